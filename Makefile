@@ -1,0 +1,28 @@
+# The two commands a new user needs (see README):
+#   make quickstart   set up (if needed), build a small demonstration dataset and print its summary
+#   make test         set up (if needed), lint, and run the test suite
+VENV ?= .venv
+BIN := $(VENV)/bin
+export HF_HUB_OFFLINE := 1
+
+.PHONY: setup quickstart test lint format benchmark
+
+setup:
+	bash scripts/setup.sh
+
+quickstart: setup
+	bash scripts/quickstart.sh
+
+lint: setup
+	$(BIN)/ruff format --check .
+	$(BIN)/ruff check .
+
+test: lint
+	$(BIN)/pytest -q
+
+format: setup
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+benchmark: setup
+	$(BIN)/python benchmarks/export_speed.py

@@ -1,0 +1,364 @@
+"""Export expert demonstrations of Meta-World tasks as ONE LeRobot v3 dataset.
+
+    dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/dcrl_metaworld
+
+Each task is rolled out by its expert until ``--episodes`` successful episodes are kept (failed episodes
+are dropped by default, ``--keep-failures`` keeps them; at most ``--max-attempts-factor x episodes``
+attempts per task). Frames carry ``observation.state`` (39), ``action`` (4), ``next.reward`` (the paper's
+modified reward), ``next.original_reward``, ``next.success``, ``next.done`` and the task description as
+``task``. ``meta/dcrl_provenance.json`` records, per task, the expert kind, attempted and kept counts and
+the success rate, and the export settings.
+
+Resumable and crash-safe: every task is first written as its own finalized LeRobot dataset under
+``<root>.parts/<task>`` (renamed into place only when complete, so re-running skips finished tasks); the
+parts are then aggregated with LeRobot's ``aggregate_datasets`` into a temporary directory that atomically
+replaces ``<root>``. An interrupted run therefore never leaves an unreadable dataset at ``<root>``.
+Tasks run in parallel worker processes (``--workers``, default: all cores).
+"""
+
+import argparse
+import dataclasses
+import json
+import multiprocessing as mp
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from datasets_build.experts import Episode, make_expert, rollout_episode
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
+from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.metaworld_env import FPS, DcrlMetaworldEnv
+
+DEFAULT_REPO_ID = "local/dcrl_metaworld"
+DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
+PART_SETTINGS_FILE = "export_settings.json"
+PART_RECORD_FILE = "part_record.json"
+
+FEATURES = {
+    "observation.state": {"dtype": "float32", "shape": (metaworld_tasks.FULL_STATE_DIM,), "names": None},
+    "action": {
+        "dtype": "float32",
+        "shape": (metaworld_tasks.ACTION_DIM,),
+        "names": ["x", "y", "z", "gripper"],
+    },
+    "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+    "next.original_reward": {"dtype": "float32", "shape": (1,), "names": None},
+    "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+    "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class ExportSettings:
+    """Everything that determines a task's exported episodes (stored with the parts to guard resumes)."""
+
+    episodes: int = 10
+    expert: str = "scripted"
+    action_noise_std: float = 0.0
+    state_only: bool = False
+    keep_failures: bool = False
+    seed: int = DEFAULT_SEED
+    max_attempts_factor: int = 3
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.action_noise_std < 0 or not np.isfinite(self.action_noise_std):
+            raise ValueError(f"action_noise_std must be a finite number >= 0, got {self.action_noise_std}")
+        if self.max_attempts_factor < 1:
+            raise ValueError(f"max_attempts_factor must be >= 1, got {self.max_attempts_factor}")
+
+    @property
+    def demo_content(self) -> str:
+        return "state" if self.state_only else "state_action"
+
+
+# -- one task ---------------------------------------------------------------------------------------------
+def episode_seeds(settings: ExportSettings) -> range:
+    """The seeds a task's attempts use, in order (the same for every task)."""
+    return range(settings.seed, settings.seed + settings.episodes * settings.max_attempts_factor)
+
+
+def collect_task_episodes(
+    task: str, settings: ExportSettings, on_attempt: Callable[[Episode, bool], None]
+) -> tuple[int, int, int]:
+    """Roll out ``task``'s expert; ``on_attempt(episode, kept)`` sees each attempt. Returns (attempted, kept, successes)."""
+    env = DcrlMetaworldEnv(task, render_frames=False)
+    expert = make_expert(settings.expert, task)
+    attempted = kept = successes = 0
+    try:
+        for seed in episode_seeds(settings):
+            episode = rollout_episode(env, expert, seed, settings.action_noise_std)
+            attempted += 1
+            successes += episode.success
+            keep = episode.success or settings.keep_failures
+            kept += keep
+            on_attempt(episode, keep)
+            if kept == settings.episodes:
+                break
+    finally:
+        env.close()
+    return attempted, kept, successes
+
+
+def write_episode(dataset, episode: Episode, task_string: str) -> None:
+    for t in range(episode.length):
+        dataset.add_frame(
+            {
+                "observation.state": episode.states[t],
+                "action": episode.actions[t],
+                "next.reward": episode.rewards[t : t + 1],
+                "next.original_reward": episode.original_rewards[t : t + 1],
+                "next.success": episode.successes[t : t + 1],
+                "next.done": episode.dones[t : t + 1],
+                "task": task_string,
+            }
+        )
+    dataset.save_episode()
+
+
+def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progress=None) -> dict:
+    """Write ``task``'s episodes as a finalized LeRobot dataset at ``part_dir`` (skipped if already there)."""
+    record_path = part_dir / PART_RECORD_FILE
+    if record_path.is_file():
+        return json.loads(record_path.read_text())
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    staging = part_dir.with_name(part_dir.name + ".incomplete")
+    shutil.rmtree(staging, ignore_errors=True)
+    dataset = LeRobotDataset.create(
+        f"parts/{task}", fps=FPS, features=FEATURES, root=staging, robot_type="sawyer", use_videos=False
+    )
+    description = metaworld_tasks.task_description(task)
+
+    def on_attempt(episode: Episode, keep: bool) -> None:
+        if keep:
+            write_episode(dataset, episode, description)
+        if progress is not None:
+            progress.put((task, int(keep)))
+
+    attempted, kept, successes = collect_task_episodes(task, settings, on_attempt)
+    dataset.finalize()
+    record = {
+        "task": task,
+        "description": description,
+        "expert": settings.expert,
+        "attempted": attempted,
+        "kept": kept,
+        "successes": successes,
+        "success_rate": successes / attempted,
+    }
+    (staging / PART_RECORD_FILE).write_text(json.dumps(record, indent=2))
+    staging.rename(part_dir)
+    return record
+
+
+def _export_task_part_star(args: tuple) -> dict:
+    return export_task_part(*args)
+
+
+# -- the whole dataset ------------------------------------------------------------------------------------
+def parts_dir_for(root: Path) -> Path:
+    return root.with_name(root.name + ".parts")
+
+
+def _check_parts_settings(parts_dir: Path, settings: ExportSettings) -> None:
+    path = parts_dir / PART_SETTINGS_FILE
+    wanted = dataclasses.asdict(settings)
+    if path.is_file():
+        stored = json.loads(path.read_text())
+        if stored != wanted:
+            raise ValueError(
+                f"{parts_dir} holds tasks exported with other settings ({stored}), not {wanted}; "
+                f"export to another --root or delete {parts_dir}"
+            )
+    else:
+        parts_dir.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(wanted, indent=2))
+
+
+def _run_parts(tasks: list[str], settings: ExportSettings, parts_dir: Path, workers: int) -> dict[str, dict]:
+    todo = [t for t in tasks if not (parts_dir / t / PART_RECORD_FILE).is_file()]
+    records = {t: export_task_part(t, settings, parts_dir / t) for t in tasks if t not in todo}
+    total = len(todo) * settings.episodes
+    with tqdm(total=total, desc=f"export {len(todo)} task(s)", unit="episode", disable=not todo) as bar:
+        if workers <= 1 or len(todo) <= 1:
+            queue = _BarQueue(bar)
+            for task in todo:
+                records[task] = export_task_part(task, settings, parts_dir / task, queue)
+        else:
+            context = mp.get_context("spawn")
+            with context.Manager() as manager, context.Pool(min(workers, len(todo))) as pool:
+                queue = manager.Queue()
+                jobs = [(t, settings, parts_dir / t, queue) for t in todo]
+                result = pool.map_async(_export_task_part_star, jobs)
+                while not result.ready() or not queue.empty():
+                    _drain(queue, bar)
+                    result.wait(0.2)
+                _drain(queue, bar)
+                for record in result.get():
+                    records[record["task"]] = record
+    return {t: records[t] for t in tasks}
+
+
+class _BarQueue:
+    """A queue stand-in that advances the progress bar directly (in-process export)."""
+
+    def __init__(self, bar: tqdm):
+        self.bar = bar
+
+    def put(self, item: tuple[str, int]) -> None:
+        self.bar.update(item[1])
+
+
+def _drain(queue, bar: tqdm) -> None:
+    while not queue.empty():
+        _, kept = queue.get()
+        bar.update(kept)
+
+
+def _provenance(tasks: list[str], records: dict[str, dict], settings: ExportSettings) -> dict:
+    return {
+        "format_version": 1,
+        "benchmark": "metaworld",
+        "demo_content": settings.demo_content,
+        "kept_episodes": "all" if settings.keep_failures else "successful only",
+        "settings": dataclasses.asdict(settings),
+        "tasks": {t: records[t] for t in tasks},
+    }
+
+
+def export_dataset(
+    tasks: list[str],
+    root: str | Path,
+    settings: ExportSettings = ExportSettings(),
+    repo_id: str = DEFAULT_REPO_ID,
+    workers: int | None = None,
+) -> Path:
+    """Export ``tasks`` to one LeRobot dataset at ``root``; returns ``root``. Safe to interrupt and re-run."""
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    for task in tasks:
+        metaworld_tasks.check_task(task)
+    if not tasks:
+        raise ValueError("no tasks to export")
+    root = Path(root).resolve()
+    if _is_complete(root, tasks, settings):
+        return root
+    parts_dir = parts_dir_for(root)
+    _check_parts_settings(parts_dir, settings)
+    records = _run_parts(tasks, settings, parts_dir, workers or os.cpu_count() or 1)
+    empty = [t for t in tasks if records[t]["kept"] == 0]
+    if empty:
+        raise RuntimeError(
+            f"no episode kept for task(s) {empty}: the expert never succeeded (see {parts_dir})"
+        )
+
+    staging = root.with_name(root.name + ".incomplete")
+    shutil.rmtree(staging, ignore_errors=True)
+    aggregate_datasets(
+        repo_ids=[f"parts/{t}" for t in tasks],
+        aggr_repo_id=repo_id,
+        roots=[parts_dir / t for t in tasks],
+        aggr_root=staging,
+    )
+    (staging / PROVENANCE_FILE).write_text(json.dumps(_provenance(tasks, records, settings), indent=2))
+    _replace_directory(staging, root)
+    return root
+
+
+def _is_complete(root: Path, tasks: list[str], settings: ExportSettings) -> bool:
+    """Whether ``root`` already holds exactly ``tasks`` exported with ``settings``."""
+    path = root / PROVENANCE_FILE
+    if not path.is_file():
+        return False
+    stored = json.loads(path.read_text())
+    return stored["settings"] == dataclasses.asdict(settings) and list(stored["tasks"]) == tasks
+
+
+def _replace_directory(new: Path, target: Path) -> None:
+    """Move ``new`` to ``target``, replacing any previous ``target`` (each step is an atomic rename)."""
+    old = target.with_name(target.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if target.exists():
+        target.rename(old)
+    new.rename(target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def summarize(root: str | Path, repo_id: str = DEFAULT_REPO_ID) -> str:
+    """A human-readable summary of an exported dataset, loaded back with ``LeRobotDataset``."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = check_dataset_root(root)
+    dataset = LeRobotDataset(repo_id, root=root)
+    provenance = json.loads((root / PROVENANCE_FILE).read_text())
+    lines = [
+        f"dataset {repo_id} at {root}",
+        f"  {dataset.meta.total_episodes} episodes, {dataset.meta.total_frames} frames, "
+        f"{dataset.meta.total_tasks} tasks, fps {dataset.meta.fps}, demo content: {provenance['demo_content']}",
+        f"  {'task':<30} {'expert':<9} {'kept':>5} {'tried':>6} {'success':>8}",
+    ]
+    for task, record in provenance["tasks"].items():
+        lines.append(
+            f"  {task:<30} {record['expert']:<9} {record['kept']:>5} {record['attempted']:>6} "
+            f"{record['success_rate']:>8.0%}"
+        )
+    return "\n".join(lines)
+
+
+def push_to_hub(root: str | Path, hub_repo_id: str) -> None:
+    """Upload an exported dataset (uses the token of ``huggingface-cli login``; never printed)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    LeRobotDataset(hub_repo_id, root=check_dataset_root(root)).push_to_hub()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dcrl-export", description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--tasks", default="fold1", help="task spec: names, difficulty groups, all, fold<k>[-train]"
+    )
+    parser.add_argument("--root", required=True, type=Path, help="directory of the dataset to write")
+    parser.add_argument("--repo-id", default=DEFAULT_REPO_ID, help="dataset id to load it with (local name)")
+    parser.add_argument(
+        "--episodes", type=int, default=ExportSettings.episodes, help="episodes kept per task"
+    )
+    parser.add_argument("--expert", default=ExportSettings.expert, help="expert kind: scripted")
+    parser.add_argument(
+        "--action-noise-std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
+    )
+    parser.add_argument("--state-only", action="store_true", help="demonstrations are state sequences only")
+    parser.add_argument("--keep-failures", action="store_true", help="also keep unsuccessful episodes")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each task's first attempt")
+    parser.add_argument("--max-attempts-factor", type=int, default=ExportSettings.max_attempts_factor)
+    parser.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
+    parser.add_argument("--push-to-hub", metavar="HUB_REPO_ID", default=None, help="upload the dataset there")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    settings = ExportSettings(
+        episodes=args.episodes,
+        expert=args.expert,
+        action_noise_std=args.action_noise_std,
+        state_only=args.state_only,
+        keep_failures=args.keep_failures,
+        seed=args.seed,
+        max_attempts_factor=args.max_attempts_factor,
+    )
+    root = export_dataset(
+        metaworld_tasks.resolve_tasks(args.tasks), args.root, settings, args.repo_id, args.workers
+    )
+    print(summarize(root, args.repo_id))
+    if args.push_to_hub:
+        push_to_hub(root, args.push_to_hub)
+
+
+if __name__ == "__main__":
+    main()

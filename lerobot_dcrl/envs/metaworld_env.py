@@ -1,0 +1,200 @@
+"""A state-based Meta-World v3 environment with the paper's modified reward and demonstrations in the observation.
+
+Observation (a dict, as LeRobot expects):
+- ``agent_pos`` (39,) float32: Meta-World's full observation; LeRobot maps it to ``observation.state``.
+  The paper's 13-dim state is ``metaworld_tasks.paper_state(agent_pos)``.
+- when ``n_demos > 0``: ``demos`` (n_demos, demo_max_len, d) float32 and ``demo_lengths`` (n_demos,) int64, a
+  collection of distinct demonstrations of the current task sampled at every reset (zero-padded past each
+  length). ``lerobot-eval`` passes them on as ``observation.demos`` and ``observation.demo_lengths``.
+
+Reward (supplementary 4.1.3): ``R(s_{t+1}) - R(s_t)``, the change of Meta-World's original reward ``R``.
+The paper sets the reward of the episode's last state to 0; in a gymnasium env no action is taken from the
+last state, so every step returns the difference and the return telescopes to ``R(s_T) - R(s_0)``
+(``R(s_0)`` is Meta-World's reward evaluated on the initial state with a zero action). The original
+reward is in ``info["original_reward"]``.
+
+An episode terminates on success and truncates after ``max_episode_steps`` (500, Meta-World's limit).
+Object and goal positions are re-sampled at every reset from the env's RNG, which ``reset(seed=...)``
+seeds (the demonstration collection is drawn from the same seeded RNG).
+"""
+
+import logging
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_dcrl.demos.dataset import DemonstrationBank, demonstration_dim
+from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.rendering import configure_headless_gl, gl_available
+
+logger = logging.getLogger(__name__)
+
+MAX_EPISODE_STEPS = 500  # Meta-World's max_path_length
+CAMERA_NAME = "corner2"
+FPS = 80  # Meta-World's control rate: frame_skip 5 x 2.5 ms
+
+
+def make_metaworld_env(task: str, render_size: int | None = None) -> Any:
+    """A raw Meta-World v3 env of ``task`` with per-reset randomized object and goal positions.
+
+    Built as LeRobot's Meta-World integration builds it (MT1, first train task, then unfrozen seeded
+    randomization), so initial-state distributions match LeRobot's. ``render_size`` enables offscreen
+    rendering from the ``corner2`` camera.
+    """
+    configure_headless_gl()
+    import metaworld
+
+    metaworld_tasks.check_task(task)
+    benchmark = metaworld.MT1(task, seed=42)
+    render_kwargs = {}
+    if render_size is not None:
+        render_kwargs = dict(
+            render_mode="rgb_array", camera_name=CAMERA_NAME, width=render_size, height=render_size
+        )
+    env = benchmark.train_classes[task](**render_kwargs)
+    env.set_task(benchmark.train_tasks[0])
+    if render_size is not None:
+        env.model.cam_pos[2] = [0.75, 0.075, 0.7]  # LeRobot's corner2 placement
+    env.reset()
+    env._freeze_rand_vec = False
+    env.seeded_rand_vec = True
+    return env
+
+
+def initial_original_reward(env: Any, observation: np.ndarray) -> float:
+    """Meta-World's original reward of the initial state (reward functions take an action: use zeros)."""
+    reward, _ = env.evaluate_state(observation, np.zeros(metaworld_tasks.ACTION_DIM, dtype=np.float32))
+    return float(reward)
+
+
+class DcrlMetaworldEnv(gym.Env):
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": FPS}
+
+    def __init__(
+        self,
+        task: str,
+        n_demos: int = 0,
+        demo_repo_id: str | None = None,
+        demo_root: str | None = None,
+        demo_max_len: int = MAX_EPISODE_STEPS,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
+        render_frames: bool = True,
+        render_size: int = 256,
+    ):
+        super().__init__()
+        metaworld_tasks.check_task(task)
+        if not 1 <= max_episode_steps <= MAX_EPISODE_STEPS:
+            raise ValueError(f"max_episode_steps must be in 1..{MAX_EPISODE_STEPS}, got {max_episode_steps}")
+        if n_demos > 0 and demo_root is None:
+            raise ValueError("n_demos > 0 needs a demonstration dataset (demo_root)")
+        self.task = task
+        self.task_description = metaworld_tasks.task_description(task)
+        self.render_mode = "rgb_array"
+        self._max_episode_steps = max_episode_steps
+        self.n_demos = n_demos
+        self.demo_max_len = demo_max_len
+        self._demo_source = (demo_repo_id, demo_root)
+        self._bank: DemonstrationBank | None = None
+        configure_headless_gl()
+        self._render_frames = render_frames and gl_available()
+        self._render_size = render_size
+        if render_frames and not self._render_frames:
+            logger.warning(
+                "no OpenGL backend found (install libosmesa6): dcrl_metaworld renders blank frames"
+            )
+
+        observation = {
+            "agent_pos": spaces.Box(-np.inf, np.inf, (metaworld_tasks.FULL_STATE_DIM,), np.float32),
+        }
+        if n_demos > 0:
+            demo_dim = demonstration_dim(demo_root, metaworld_tasks.FULL_STATE_DIM)
+            observation["demos"] = spaces.Box(-np.inf, np.inf, (n_demos, demo_max_len, demo_dim), np.float32)
+            observation["demo_lengths"] = spaces.Box(0, demo_max_len, (n_demos,), np.int64)
+        self.observation_space = spaces.Dict(observation)
+        self.action_space = spaces.Box(-1.0, 1.0, (metaworld_tasks.ACTION_DIM,), np.float32)
+
+        self._env: Any = None  # built on first reset, inside the vector-env worker process
+        self._elapsed = 0
+        self._previous_original_reward = 0.0
+        self._demo_observation: dict[str, np.ndarray] = {}
+
+    # -- gymnasium API ----------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        self._ensure_env()
+        if seed is not None:
+            self._env.seed(seed)
+        raw, _ = self._env.reset()
+        self._elapsed = 0
+        self._previous_original_reward = initial_original_reward(self._env, raw)
+        self._demo_observation = self._sample_demonstrations()
+        info = {"is_success": False, "original_reward": self._previous_original_reward}
+        return self._observation(raw), info
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        if self._env is None:
+            raise RuntimeError("call reset() before step()")
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"expected an action of shape {self.action_space.shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action contains NaN or inf: {action}")
+        raw, original_reward, _, _, info = self._env.step(np.clip(action, -1.0, 1.0))
+        self._elapsed += 1
+        original_reward = float(original_reward)
+        reward = original_reward - self._previous_original_reward
+        self._previous_original_reward = original_reward
+        success = bool(info["success"])
+        terminated = success
+        truncated = not terminated and self._elapsed >= self._max_episode_steps
+        info = {**info, "is_success": success, "original_reward": original_reward}
+        return self._observation(raw), reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray:
+        blank = np.zeros((self._render_size, self._render_size, 3), dtype=np.uint8)
+        if not self._render_frames:
+            return blank
+        self._ensure_env()
+        try:
+            frame = self._env.render()
+        except Exception as error:  # a GL context that cannot be created: degrade, once, loudly
+            logger.warning("dcrl_metaworld rendering failed (%s); rendering blank frames from now on", error)
+            self._render_frames = False
+            return blank
+        return np.ascontiguousarray(np.flip(frame, (0, 1)))  # the corner2 camera's image is upside down
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None
+
+    # -- internals --------------------------------------------------------------------------------------
+    def _ensure_env(self) -> None:
+        if self._env is None:
+            self._env = make_metaworld_env(self.task, self._render_size if self._render_frames else None)
+
+    def _observation(self, raw: np.ndarray) -> dict[str, np.ndarray]:
+        # fresh arrays every call (gymnasium's contract: callers may keep and modify what they receive)
+        demos = {key: value.copy() for key, value in self._demo_observation.items()}
+        return {"agent_pos": raw.astype(np.float32), **demos}
+
+    def _sample_demonstrations(self) -> dict[str, np.ndarray]:
+        if self.n_demos == 0:
+            return {}
+        if self._bank is None:
+            repo_id, root = self._demo_source
+            self._bank = DemonstrationBank.from_dataset(repo_id, root, tasks=[self.task_description])
+            check_enough_demonstrations(
+                self.task, self._bank.n_available(self.task_description), self.n_demos
+            )
+        collection = self._bank.sample(self.task_description, self.n_demos, self.np_random, self.demo_max_len)
+        return {"demos": collection.demos, "demo_lengths": collection.lengths}
+
+
+def check_enough_demonstrations(task: str, n_available: int, n_demos: int) -> None:
+    if n_available < n_demos:
+        raise ValueError(
+            f"task {task!r} has {n_available} demonstration(s) in the dataset, fewer than n_demos={n_demos}"
+        )

@@ -1,0 +1,142 @@
+"""Meta-World v3 task names, natural-language descriptions, the paper's folds and task-spec parsing.
+
+Nothing here imports ``metaworld`` (it is slow and grabs a GL context): the task table is LeRobot's own
+``metaworld_config.json``, read as JSON, so the descriptions we write into datasets are exactly the ``task``
+strings LeRobot's Meta-World integration uses, and the ones ``lerobot-eval`` hands to the policy.
+"""
+
+import json
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_dcrl.paths import CONFIGS_DIR
+
+_LEROBOT_METAWORLD_CONFIG = "metaworld_config.json"
+FOLDS_FILE = CONFIGS_DIR / "metaworld_folds.json"
+N_FOLDS = 10
+
+# LeRobot gives push-v3 and push-back-v3 the same description ("Push the puck to a goal"). One dataset
+# indexes tasks by their description, so two tasks sharing one would merge. Meta-World's own paper calls
+# push-back "pull a puck to a goal"; we disambiguate push-back-v3 and keep every other description as is.
+DESCRIPTION_OVERRIDES = {"push-back-v3": "Push the puck back to a goal"}
+
+# The paper's 13-dim Meta-World state (supplementary 4.1.2): s = (hand xyz, object-1 xyz, object-2 xyz,
+# goal xyz, gripper opening), selected from Meta-World v3's 39-dim observation, whose layout is
+# hand xyz (0:3), gripper (3), object-1 xyz (4:7) + quat (7:11), object-2 xyz (11:14) + quat (14:18),
+# the previous frame's 18 values (18:36), goal xyz (36:39).
+PAPER_STATE_INDICES: tuple[int, ...] = (0, 1, 2, 4, 5, 6, 11, 12, 13, 36, 37, 38, 3)
+FULL_STATE_DIM = 39
+ACTION_DIM = 4
+
+
+def paper_state(observation: np.ndarray) -> np.ndarray:
+    """Select the paper's 13-dim state from (a batch of) 39-dim Meta-World observations (last axis)."""
+    if observation.shape[-1] != FULL_STATE_DIM:
+        raise ValueError(
+            f"expected a {FULL_STATE_DIM}-dim Meta-World observation, got shape {observation.shape}"
+        )
+    return observation[..., list(PAPER_STATE_INDICES)]
+
+
+@cache
+def _lerobot_task_table() -> dict:
+    import lerobot.envs
+
+    path = Path(lerobot.envs.__file__).parent / _LEROBOT_METAWORLD_CONFIG
+    with open(path) as f:
+        return json.load(f)
+
+
+def task_names() -> list[str]:
+    """The 50 Meta-World v3 task names, sorted."""
+    return sorted(_lerobot_task_table()["TASK_DESCRIPTIONS"])
+
+
+def task_description(task: str) -> str:
+    """The natural-language description of a task: the ``task`` string of its dataset frames and eval env."""
+    check_task(task)
+    return DESCRIPTION_OVERRIDES.get(task, _lerobot_task_table()["TASK_DESCRIPTIONS"][task])
+
+
+def expert_policy_class_name(task: str) -> str:
+    """Name of Meta-World's scripted ``Sawyer...V3Policy`` for a task."""
+    check_task(task)
+    return _lerobot_task_table()["TASK_POLICY_MAPPING"][task]
+
+
+def check_task(task: str) -> None:
+    if task not in _lerobot_task_table()["TASK_DESCRIPTIONS"]:
+        raise ValueError(
+            f"unknown Meta-World task {task!r}; expected a v3 name such as 'reach-v3' "
+            f"(the 50 names: {', '.join(task_names())})"
+        )
+
+
+@cache
+def folds() -> dict[int, list[str]]:
+    """The paper's 10 folds: fold number (1-10) -> its five test tasks."""
+    with open(FOLDS_FILE) as f:
+        raw = json.load(f)["folds"]
+    return {int(k): list(v) for k, v in raw.items()}
+
+
+def fold_test_tasks(k: int) -> list[str]:
+    if k not in folds():
+        raise ValueError(f"fold {k} is out of range: the paper's folds are numbered 1 to {N_FOLDS}")
+    return folds()[k]
+
+
+def fold_train_tasks(k: int) -> list[str]:
+    """The 45 tasks outside fold k (the tasks a model tested on fold k is trained on)."""
+    test = set(fold_test_tasks(k))
+    return [t for t in task_names() if t not in test]
+
+
+def difficulty_groups() -> dict[str, list[str]]:
+    """LeRobot's Meta-World difficulty groups: easy, medium, hard, very_hard."""
+    return dict(_lerobot_task_table()["DIFFICULTY_TO_TASKS"])
+
+
+def _expand_item(item: str) -> list[str]:
+    groups = difficulty_groups()
+    if item in groups:
+        return list(groups[item])
+    if item in ("all", "mt50"):
+        return task_names()
+    if item.startswith("fold"):
+        body = item.removeprefix("fold")
+        train = body.endswith("-train")
+        number = body.removesuffix("-train")
+        if not number.isdigit():
+            raise ValueError(
+                f"cannot parse fold spec {item!r}: expected 'fold<k>' or 'fold<k>-train', k in 1..10"
+            )
+        k = int(number)
+        return fold_train_tasks(k) if train else fold_test_tasks(k)
+    name = item if item.endswith("-v3") else f"{item}-v3"
+    check_task(name)
+    return [name]
+
+
+def resolve_task_groups(spec: str) -> dict[str, list[str]]:
+    """Parse a task spec into ordered groups of task names.
+
+    A spec is a comma-separated list of items; each item is a task name ('reach-v3' or 'reach'), a LeRobot
+    difficulty group ('easy', 'medium', 'hard', 'very_hard'), 'all', or one of the paper's folds: 'fold<k>'
+    (its five test tasks) or 'fold<k>-train' (the other 45). Each item becomes one group (``lerobot-eval``
+    reports per group).
+    """
+    items = [item.strip() for item in spec.split(",") if item.strip()]
+    if not items:
+        raise ValueError(f"empty Meta-World task spec {spec!r}")
+    return {item: _expand_item(item) for item in items}
+
+
+def resolve_tasks(spec: str) -> list[str]:
+    """All task names of a spec, in order, without duplicates."""
+    seen: dict[str, None] = {}
+    for tasks in resolve_task_groups(spec).values():
+        seen.update(dict.fromkeys(tasks))
+    return list(seen)
