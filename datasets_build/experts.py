@@ -38,9 +38,13 @@ class ScriptedMetaworldExpert:
 EXPERT_KINDS = {"scripted": ScriptedMetaworldExpert}
 
 
-def make_expert(kind: str, task: str) -> Expert:
+def check_expert_kind(kind: str) -> None:
     if kind not in EXPERT_KINDS:
         raise ValueError(f"unknown expert kind {kind!r}; available: {sorted(EXPERT_KINDS)}")
+
+
+def make_expert(kind: str, task: str) -> Expert:
+    check_expert_kind(kind)
     return EXPERT_KINDS[kind](task)
 
 

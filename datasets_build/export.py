@@ -17,18 +17,19 @@ Tasks run in parallel worker processes (``--workers``, default: all cores).
 """
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from datasets_build.experts import Episode, make_expert, rollout_episode
+from datasets_build.experts import Episode, check_expert_kind, make_expert, rollout_episode
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.metaworld_env import FPS, DcrlMetaworldEnv
@@ -121,6 +122,32 @@ def write_episode(dataset, episode: Episode, task_string: str) -> None:
     dataset.save_episode()
 
 
+@contextlib.contextmanager
+def skip_noop_image_embedding() -> Iterator[None]:
+    """Skip LeRobot's per-episode ``embed_images`` pass when no feature needs embedding.
+
+    LeRobot 0.6.1's ``DatasetWriter._save_episode_data`` runs ``datasets.Dataset.map(embed_table_storage)``
+    row by row on every saved episode, images or not. For a state-only dataset it returns the table
+    unchanged (``embed_table_storage`` only rewrites features for which ``require_storage_embed`` holds), but
+    it costs ~1.5 ms a frame, more than the simulator step. The files written are byte-for-byte the same.
+    """
+    from datasets.features.features import require_storage_embed
+    from lerobot.datasets import dataset_writer
+
+    original = dataset_writer.embed_images
+
+    def embed_images(dataset):
+        if any(require_storage_embed(feature) for feature in dataset.features.values()):
+            return original(dataset)
+        return dataset
+
+    dataset_writer.embed_images = embed_images
+    try:
+        yield
+    finally:
+        dataset_writer.embed_images = original
+
+
 def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progress=None) -> dict:
     """Write ``task``'s episodes as a finalized LeRobot dataset at ``part_dir`` (skipped if already there)."""
     record_path = part_dir / PART_RECORD_FILE
@@ -141,7 +168,8 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
         if progress is not None:
             progress.put((task, int(keep)))
 
-    attempted, kept, successes = collect_task_episodes(task, settings, on_attempt)
+    with skip_noop_image_embedding():
+        attempted, kept, successes = collect_task_episodes(task, settings, on_attempt)
     dataset.finalize()
     record = {
         "task": task,
@@ -244,6 +272,7 @@ def export_dataset(
 
     for task in tasks:
         metaworld_tasks.check_task(task)
+    check_expert_kind(settings.expert)
     if not tasks:
         raise ValueError("no tasks to export")
     root = Path(root).resolve()

@@ -6,6 +6,7 @@ strings LeRobot's Meta-World integration uses, and the ones ``lerobot-eval`` han
 """
 
 import json
+import re
 from functools import cache
 from pathlib import Path
 
@@ -115,7 +116,7 @@ def _expand_item(item: str) -> list[str]:
             )
         k = int(number)
         return fold_train_tasks(k) if train else fold_test_tasks(k)
-    name = item if item.endswith("-v3") else f"{item}-v3"
+    name = item if re.search(r"-v\d+$", item) else f"{item}-v3"
     check_task(name)
     return [name]
 

@@ -1,0 +1,74 @@
+"""Export speed against the simulator: is writing the LeRobot dataset much slower than rolling out?
+
+In one run, for the same tasks, episodes and seeds, it times
+  (a) pure rollouts of the expert (the exporter's own rollout loop, nothing written), and
+  (b) the full export (rollouts, LeRobot add_frame/save_episode/finalize per task, aggregation, provenance),
+both with the same worker processes over tasks, and prints the ratio (b)/(a). Target: <= 1.5 with all cores.
+It also prints the single-process ratio, which shows the writing overhead without process start-up.
+
+    .venv/bin/python benchmarks/export_speed.py [--tasks reach-v3,push-v3,...] [--episodes 50] [--workers N]
+"""
+
+import argparse
+import multiprocessing as mp
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+from datasets_build.export import ExportSettings, collect_task_episodes, export_dataset
+from lerobot_dcrl.envs import metaworld_tasks
+
+DEFAULT_TASKS = "reach-v3,push-v3,button-press-v3,drawer-close-v3"
+
+
+def _rollouts_only(args: tuple[str, ExportSettings]) -> int:
+    task, settings = args
+    steps = []
+    collect_task_episodes(task, settings, lambda episode, keep: steps.append(episode.length))
+    return sum(steps)
+
+
+def time_rollouts(tasks: list[str], settings: ExportSettings, workers: int) -> tuple[float, int]:
+    start = time.perf_counter()
+    if workers <= 1:
+        steps = sum(_rollouts_only((t, settings)) for t in tasks)
+    else:
+        with mp.get_context("spawn").Pool(min(workers, len(tasks))) as pool:
+            steps = sum(pool.map(_rollouts_only, [(t, settings) for t in tasks]))
+    return time.perf_counter() - start, steps
+
+
+def time_export(tasks: list[str], settings: ExportSettings, workers: int) -> float:
+    scratch = Path(tempfile.mkdtemp(prefix="export_speed_"))
+    try:
+        start = time.perf_counter()
+        export_dataset(tasks, scratch / "dataset", settings, workers=workers)
+        return time.perf_counter() - start
+    finally:
+        shutil.rmtree(scratch)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", default=DEFAULT_TASKS)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
+    args = parser.parse_args()
+    tasks = metaworld_tasks.resolve_tasks(args.tasks)
+    settings = ExportSettings(episodes=args.episodes)
+    print(f"{len(tasks)} tasks x {args.episodes} episodes, scripted expert")
+    for workers in sorted({args.workers, 1}, reverse=True):
+        rollout_s, steps = time_rollouts(tasks, settings, workers)
+        export_s = time_export(tasks, settings, workers)
+        print(
+            f"workers={workers}: rollouts {rollout_s:.1f}s ({steps / rollout_s:.0f} steps/s), "
+            f"export {export_s:.1f}s, ratio export/rollouts = {export_s / rollout_s:.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,19 @@
+"""Shared fixtures. Nothing is downloaded: datasets are exported locally and loaded with ``root=``."""
+
+import os
+
+os.environ["HF_HUB_OFFLINE"] = "1"
+
+import pytest
+
+from datasets_build.export import ExportSettings, export_dataset
+
+EXPORT_TASKS = ["reach-v3", "push-v3"]
+EXPORT_EPISODES = 2
+
+
+@pytest.fixture(scope="session")
+def exported_root(tmp_path_factory):
+    """2 tasks x 2 scripted-expert episodes, exported with two worker processes (the parallel path)."""
+    root = tmp_path_factory.mktemp("export") / "dcrl_metaworld"
+    return export_dataset(EXPORT_TASKS, root, ExportSettings(episodes=EXPORT_EPISODES), workers=2)

@@ -1,0 +1,110 @@
+"""Demonstrations in the dcrl_metaworld observation, the env config, and its errors."""
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from datasets_build.export import DEFAULT_REPO_ID
+from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
+from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
+from tests.conftest import EXPORT_EPISODES, EXPORT_TASKS
+
+
+def _stored_episodes(root, task):
+    frames = LeRobotDataset(DEFAULT_REPO_ID, root=root).hf_dataset.with_format("numpy")[:]
+    task_index = LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.tasks.loc[
+        metaworld_tasks.task_description(task)
+    ]
+    vectors = np.concatenate([frames["observation.state"], frames["action"]], axis=1)
+    rows = np.asarray(frames["task_index"]) == int(task_index["task_index"])
+    episodes = np.asarray(frames["episode_index"])
+    return [vectors[rows & (episodes == e)] for e in np.unique(episodes[rows])]
+
+
+def test_env_samples_distinct_stored_demonstrations_of_its_task(exported_root):
+    env = DcrlMetaworldEnv("push-v3", n_demos=2, demo_root=str(exported_root), render_frames=False)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert obs["demos"].shape == (2, 500, 43) and obs["demo_lengths"].shape == (2,)
+    stored = _stored_episodes(exported_root, "push-v3")
+    matched = []
+    for demo, length in zip(obs["demos"], obs["demo_lengths"], strict=True):
+        assert not demo[length:].any()  # zero padding past the length
+        matches = [
+            i for i, ep in enumerate(stored) if len(ep) == length and np.array_equal(ep, demo[:length])
+        ]
+        assert len(matches) == 1
+        matched.append(matches[0])
+    assert len(set(matched)) == 2  # distinct demonstrations
+    step_obs, *_ = env.step(np.zeros(4, np.float32))
+    np.testing.assert_array_equal(step_obs["demos"], obs["demos"])  # fixed for the episode
+    env.close()
+
+
+def test_demonstrations_are_resampled_per_reset_and_controlled_by_the_seed(exported_root):
+    env = DcrlMetaworldEnv("reach-v3", n_demos=1, demo_root=str(exported_root), render_frames=False)
+    first = [env.reset(seed=s)[0]["demo_lengths"][0] for s in range(8)]
+    again = [env.reset(seed=s)[0]["demo_lengths"][0] for s in range(8)]
+    assert first == again
+    assert len(set(first)) == EXPORT_EPISODES  # both stored demonstrations get drawn
+    env.close()
+
+
+def test_no_demonstrations_with_n_demos_zero():
+    obs, _ = DcrlMetaworldEnv("reach-v3", render_frames=False).reset(seed=0)
+    assert set(obs) == {"agent_pos"}
+
+
+def test_config_builds_lerobot_vector_envs_per_group_and_task(exported_root):
+    config = DcrlMetaworldEnvConfig(task="reach,push-v3", n_demos=2, demo_root=str(exported_root))
+    envs = config.create_envs(n_envs=2)
+    assert {g: list(t) for g, t in envs.items()} == {"reach": [0], "push-v3": [0]}
+    vec = envs["push-v3"][0]
+    obs, _ = vec.reset(seed=[0, 1])
+    assert obs["demos"].shape == (2, 2, 500, 43) and obs["agent_pos"].shape == (2, 39)
+    assert list(vec.call("task_description")) == [metaworld_tasks.task_description("push-v3")] * 2
+    assert vec.call("_max_episode_steps") == (500, 500)
+    for group in envs.values():
+        for env in group.values():
+            env.close()
+
+
+def test_fold_groups():
+    groups = DcrlMetaworldEnvConfig(task="fold3").create_envs(n_envs=1)
+    assert list(groups) == ["fold3"] and len(groups["fold3"]) == 5
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"task": "reach-v7"}, ValueError, "unknown Meta-World task 'reach-v7'"),
+        ({"task": "fold12"}, ValueError, "fold 12 is out of range"),
+        ({"n_demos": 6, "demo_root": "x"}, ValueError, "n_demos must be between 0 and 5"),
+        ({"n_demos": 1}, ValueError, "needs a demonstration dataset"),
+    ],
+)
+def test_bad_config_is_a_clear_error(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        DcrlMetaworldEnvConfig(**kwargs)
+
+
+def test_missing_dataset_root_is_a_clear_error(tmp_path):
+    config = DcrlMetaworldEnvConfig(task="reach", n_demos=1, demo_root=str(tmp_path / "nowhere"))
+    with pytest.raises(FileNotFoundError, match=r"no LeRobot dataset at .*nowhere"):
+        config.create_envs(n_envs=1)
+    assert not (tmp_path / "nowhere").exists()  # nothing created, no Hub attempt
+
+
+def test_more_demonstrations_than_stored_names_the_task(exported_root):
+    config = DcrlMetaworldEnvConfig(task="reach", n_demos=EXPORT_EPISODES + 1, demo_root=str(exported_root))
+    with pytest.raises(ValueError, match="task 'reach-v3' has 2 demonstration"):
+        config.create_envs(n_envs=1)
+
+
+def test_task_without_demonstrations_names_the_task(exported_root):
+    assert "drawer-close-v3" not in EXPORT_TASKS
+    config = DcrlMetaworldEnvConfig(task="drawer-close", n_demos=1, demo_root=str(exported_root))
+    with pytest.raises(ValueError, match="task 'drawer-close-v3' has 0 demonstration"):
+        config.create_envs(n_envs=1)

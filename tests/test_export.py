@@ -1,0 +1,138 @@
+"""The exporter writes one LeRobot v3 dataset that LeRobot loads offline, resumably and crash-safely."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+import datasets_build.export as export
+from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, DemonstrationBank
+from lerobot_dcrl.envs import metaworld_tasks
+from tests.conftest import EXPORT_EPISODES, EXPORT_TASKS
+
+
+def test_dataset_loads_with_features_tasks_and_episodes(exported_root):
+    dataset = LeRobotDataset(DEFAULT_REPO_ID, root=exported_root)
+    features = dataset.meta.features
+    assert features["observation.state"]["shape"] == (39,)
+    assert features["action"]["shape"] == (4,)
+    for key in ("next.reward", "next.original_reward", "next.success", "next.done"):
+        assert key in features
+    assert dataset.meta.total_episodes == len(EXPORT_TASKS) * EXPORT_EPISODES
+    assert set(dataset.meta.tasks.index) == {metaworld_tasks.task_description(t) for t in EXPORT_TASKS}
+    assert not dataset.meta.video_keys
+    frame = dataset[0]
+    assert frame["task"] == metaworld_tasks.task_description(EXPORT_TASKS[0])
+    assert frame["observation.state"].shape == (39,)
+
+
+def test_episodes_end_at_success_and_rewards_are_modified(exported_root):
+    frames = LeRobotDataset(DEFAULT_REPO_ID, root=exported_root).hf_dataset.with_format("numpy")[:]
+    episode = np.asarray(frames["episode_index"])
+    success = np.asarray(frames["next.success"]).reshape(-1)
+    done = np.asarray(frames["next.done"]).reshape(-1)
+    for e in np.unique(episode):
+        rows = episode == e
+        assert done[rows][-1] and not done[rows][:-1].any()
+        assert success[rows][-1]  # only successful episodes are kept by default
+    original = np.asarray(frames["next.original_reward"]).reshape(-1)
+    reward = np.asarray(frames["next.reward"]).reshape(-1)
+    first = np.flatnonzero(episode == 0)
+    np.testing.assert_allclose(reward[first][1:], np.diff(original[first]), atol=1e-5)
+
+
+def test_provenance_records_expert_counts_and_success_rate(exported_root):
+    provenance = json.loads((exported_root / PROVENANCE_FILE).read_text())
+    assert list(provenance["tasks"]) == EXPORT_TASKS
+    assert provenance["demo_content"] == "state_action"
+    assert provenance["kept_episodes"] == "successful only"
+    for record in provenance["tasks"].values():
+        assert record["expert"] == "scripted"
+        assert record["kept"] == EXPORT_EPISODES
+        assert record["attempted"] >= record["kept"]
+        assert record["success_rate"] == pytest.approx(record["successes"] / record["attempted"])
+
+
+def test_works_with_a_torch_dataloader_as_lerobot_train_uses_it(exported_root):
+    dataset = LeRobotDataset(DEFAULT_REPO_ID, root=exported_root, delta_timestamps={"action": [0.0, 1 / 80]})
+    batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=4, shuffle=True)))
+    assert batch["action"].shape == (4, 2, 4) and batch["observation.state"].shape == (4, 39)
+    assert len(batch["task"]) == 4
+
+
+def test_rerun_skips_finished_work(exported_root, monkeypatch):
+    def fail(*args, **kwargs):
+        raise AssertionError("a finished task was rolled out again")
+
+    monkeypatch.setattr(export, "rollout_episode", fail)
+    assert (
+        export_dataset(EXPORT_TASKS, exported_root, ExportSettings(episodes=EXPORT_EPISODES)) == exported_root
+    )
+
+
+def test_interrupted_export_leaves_the_previous_dataset_readable_and_resumes(
+    exported_root, tmp_path, monkeypatch
+):
+    """Extend a copy of the dataset by one task, crash mid-task, check, then resume."""
+    import shutil
+
+    root = tmp_path / "dcrl_metaworld"
+    shutil.copytree(exported_root, root)
+    shutil.copytree(export.parts_dir_for(exported_root), export.parts_dir_for(root))
+    real_rollout = export.rollout_episode
+    calls = {"n": 0}
+
+    def crash_on_second_episode(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real_rollout(*args, **kwargs)
+
+    monkeypatch.setattr(export, "rollout_episode", crash_on_second_episode)
+    tasks = [*EXPORT_TASKS, "button-press-v3"]
+    settings = ExportSettings(episodes=EXPORT_EPISODES)
+    with pytest.raises(KeyboardInterrupt):
+        export_dataset(tasks, root, settings, workers=1)
+    assert LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.total_episodes == 4  # the old dataset, intact
+
+    monkeypatch.setattr(export, "rollout_episode", real_rollout)
+    export_dataset(tasks, root, settings, workers=1)
+    resumed = LeRobotDataset(DEFAULT_REPO_ID, root=root)
+    assert resumed.meta.total_episodes == 6
+    assert calls["n"] == 2  # the first two tasks were not rolled out again
+    assert list(json.loads((root / PROVENANCE_FILE).read_text())["tasks"]) == tasks
+
+
+def test_other_settings_on_the_same_root_are_refused(exported_root):
+    with pytest.raises(ValueError, match="other settings"):
+        export_dataset(
+            EXPORT_TASKS, exported_root, ExportSettings(episodes=EXPORT_EPISODES, action_noise_std=0.5)
+        )
+
+
+def test_state_only_and_noisy_demonstrators(tmp_path):
+    clean = export_dataset(["reach-v3"], tmp_path / "clean", ExportSettings(episodes=1, keep_failures=True))
+    noisy_settings = ExportSettings(episodes=1, keep_failures=True, action_noise_std=0.5, state_only=True)
+    noisy = export_dataset(["reach-v3"], tmp_path / "noisy", noisy_settings)
+    clean_bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, clean)
+    noisy_bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, noisy)
+    assert (clean_bank.dim, noisy_bank.dim) == (43, 39)  # state-only demonstrations carry no action
+    description = metaworld_tasks.task_description("reach-v3")
+    clean_demo, noisy_demo = (
+        clean_bank.demonstrations[description][0],
+        noisy_bank.demonstrations[description][0],
+    )
+    np.testing.assert_array_equal(clean_demo[0, :39], noisy_demo[0, :39])  # same seed, same initial state
+    assert not np.allclose(clean_demo[1, :39], noisy_demo[1, :39])  # the noisy demonstrator moved elsewhere
+
+
+def test_unknown_expert_and_task_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="unknown expert kind 'ppo-oracle'"):
+        export_dataset(
+            ["reach-v3"], tmp_path / "x", ExportSettings(episodes=1, expert="ppo-oracle"), workers=1
+        )
+    with pytest.raises(ValueError, match="unknown Meta-World task 'reach-v1'"):
+        export_dataset(["reach-v1"], tmp_path / "y", ExportSettings(episodes=1))
