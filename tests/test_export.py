@@ -56,11 +56,25 @@ def test_provenance_records_expert_counts_and_success_rate(exported_root):
         assert record["success_rate"] == pytest.approx(record["successes"] / record["attempted"])
 
 
-def test_works_with_a_torch_dataloader_as_lerobot_train_uses_it(exported_root):
-    dataset = LeRobotDataset(DEFAULT_REPO_ID, root=exported_root, delta_timestamps={"action": [0.0, 1 / 80]})
-    batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=4, shuffle=True)))
-    assert batch["action"].shape == (4, 2, 4) and batch["observation.state"].shape == (4, 39)
-    assert len(batch["task"]) == 4
+def test_loads_through_lerobot_trains_dataset_factory_and_sampler(exported_root):
+    """What ``lerobot-train --dataset.repo_id=... --dataset.root=...`` builds (factory, delta indices, sampler)."""
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.datasets.factory import make_dataset
+    from lerobot.datasets.sampler import EpisodeAwareSampler
+    from lerobot.policies.act.configuration_act import ACTConfig
+
+    config = TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id=DEFAULT_REPO_ID, root=str(exported_root)),
+        policy=ACTConfig(device="cpu", chunk_size=8, n_action_steps=8),
+    )
+    dataset = make_dataset(config)
+    sampler = EpisodeAwareSampler(
+        dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"], shuffle=True
+    )
+    batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=4, sampler=sampler)))
+    assert batch["action"].shape == (4, 8, 4) and batch["action_is_pad"].shape == (4, 8)
+    assert batch["observation.state"].shape == (4, 39) and len(batch["task"]) == 4
 
 
 def test_rerun_skips_finished_work(exported_root, monkeypatch):

@@ -38,13 +38,8 @@ def pad_demonstrations(
     return DemonstrationCollection(demos, lengths)
 
 
-def sample_demonstration_indices(
-    n_available: int, n: int, rng: np.random.Generator, exclude: int | None = None
-) -> np.ndarray:
-    """``n`` distinct indices drawn uniformly without replacement from ``range(n_available)`` minus ``exclude``."""
-    candidates = np.arange(n_available)
-    if exclude is not None:
-        candidates = candidates[candidates != exclude]
-    if n > len(candidates):
-        raise ValueError(f"cannot sample {n} distinct demonstrations from {len(candidates)} available")
-    return rng.choice(candidates, size=n, replace=False)
+def sample_demonstration_indices(n_available: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` distinct indices drawn uniformly without replacement from ``range(n_available)``."""
+    if n > n_available:
+        raise ValueError(f"cannot sample {n} distinct demonstrations from {n_available} available")
+    return rng.choice(n_available, size=n, replace=False)

@@ -78,7 +78,6 @@ class DemonstrationBank:
     """The demonstrations of some tasks, as ``(T, d)`` float32 arrays keyed by task string."""
 
     demonstrations: dict[str, list[np.ndarray]]
-    episode_indices: dict[str, list[int]]
     demo_content: str
     state_dim: int
     dim: int  # per-step vector size: state_dim, plus the action dim for state-action demonstrations
@@ -121,7 +120,6 @@ class DemonstrationBank:
         per_episode = {e: vectors[a:b] for e, (a, b) in starts.items()}
         return cls(
             demonstrations={t: [per_episode[e] for e in by_task[t]] for t in wanted},
-            episode_indices={t: list(by_task[t]) for t in wanted},
             demo_content=content,
             state_dim=np.asarray(table[STATE_KEY]).shape[1],
             dim=vectors.shape[1],
