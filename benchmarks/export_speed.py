@@ -3,14 +3,14 @@
 In one run, for the same tasks, episodes and seeds, it times
   (a) pure rollouts of the expert (the exporter's own rollout loop, nothing written), and
   (b) the full export (rollouts, LeRobot add_frame/save_episode/finalize per task, aggregation, provenance),
-both with the same worker processes over tasks, and prints the ratio (b)/(a). Target: <= 1.5 with all cores.
+both with the same kind of worker pool over tasks (forked from one forkserver, started before either timing),
+and prints the ratio (b)/(a). Target: <= 1.5 with all cores.
 It also prints the single-process ratio, which shows the writing overhead without process start-up.
 
     .venv/bin/python benchmarks/export_speed.py [--tasks reach-v3,push-v3,...] [--episodes 50] [--workers N]
 """
 
 import argparse
-import multiprocessing as mp
 import os
 import shutil
 import tempfile
@@ -19,7 +19,7 @@ from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from datasets_build.export import ExportSettings, collect_task_episodes, export_dataset
+from datasets_build.export import ExportSettings, collect_task_episodes, export_dataset, make_worker_pool
 from lerobot_dcrl.envs import metaworld_tasks
 
 DEFAULT_TASKS = "reach-v3,push-v3,button-press-v3,drawer-close-v3"
@@ -37,7 +37,7 @@ def time_rollouts(tasks: list[str], settings: ExportSettings, workers: int) -> t
     if workers <= 1:
         steps = sum(_rollouts_only((t, settings)) for t in tasks)
     else:
-        with mp.get_context("spawn").Pool(min(workers, len(tasks))) as pool:
+        with make_worker_pool(min(workers, len(tasks))) as pool:
             steps = sum(pool.map(_rollouts_only, [(t, settings) for t in tasks]))
     return time.perf_counter() - start, steps
 
@@ -61,6 +61,8 @@ def main() -> None:
     tasks = metaworld_tasks.resolve_tasks(args.tasks)
     settings = ExportSettings(episodes=args.episodes)
     print(f"{len(tasks)} tasks x {args.episodes} episodes, scripted expert")
+    with make_worker_pool(args.workers) as pool:  # start the shared forkserver outside both timings
+        pool.map(abs, range(args.workers))
     for workers in sorted({args.workers, 1}, reverse=True):
         rollout_s, steps = time_rollouts(tasks, settings, workers)
         export_s = time_export(tasks, settings, workers)

@@ -21,10 +21,12 @@ import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
+import multiprocessing.pool
 import os
 import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from queue import Empty
 
 import numpy as np
 from tqdm import tqdm
@@ -185,8 +187,36 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
     return record
 
 
-def _export_task_part_star(args: tuple) -> dict:
-    return export_task_part(*args)
+# -- worker processes -------------------------------------------------------------------------------------
+# Workers fork from a forkserver that imported LeRobot's dataset code and Meta-World once, instead of each
+# worker importing them again (seconds of CPU per worker on a 2-core machine).
+_WORKER_PRELOAD = [
+    "datasets_build.export",
+    "lerobot.datasets.lerobot_dataset",
+    "metaworld",
+    "metaworld.policies",
+]
+_worker_progress = None  # the progress queue of this worker process (set by the pool initializer)
+
+
+def _init_worker(progress) -> None:
+    global _worker_progress
+    _worker_progress = progress
+
+
+def make_worker_pool(workers: int, progress=None) -> mp.pool.Pool:
+    """A process pool for per-task work; ``progress`` (a queue from ``worker_context()``) reaches each worker."""
+    return worker_context().Pool(workers, initializer=_init_worker, initargs=(progress,))
+
+
+def worker_context() -> mp.context.BaseContext:
+    context = mp.get_context("forkserver")
+    context.set_forkserver_preload(_WORKER_PRELOAD)
+    return context
+
+
+def _export_task_part_in_worker(args: tuple[str, ExportSettings, Path]) -> dict:
+    return export_task_part(*args, progress=_worker_progress)
 
 
 # -- the whole dataset ------------------------------------------------------------------------------------
@@ -219,12 +249,12 @@ def _run_parts(tasks: list[str], settings: ExportSettings, parts_dir: Path, work
             for task in todo:
                 records[task] = export_task_part(task, settings, parts_dir / task, queue)
         else:
-            context = mp.get_context("spawn")
-            with context.Manager() as manager, context.Pool(min(workers, len(todo))) as pool:
-                queue = manager.Queue()
-                jobs = [(t, settings, parts_dir / t, queue) for t in todo]
-                result = pool.map_async(_export_task_part_star, jobs)
-                while not result.ready() or not queue.empty():
+            queue = worker_context().Queue()
+            with make_worker_pool(min(workers, len(todo)), queue) as pool:
+                result = pool.map_async(
+                    _export_task_part_in_worker, [(t, settings, parts_dir / t) for t in todo]
+                )
+                while not result.ready():
                     _drain(queue, bar)
                     result.wait(0.2)
                 _drain(queue, bar)
@@ -244,9 +274,10 @@ class _BarQueue:
 
 
 def _drain(queue, bar: tqdm) -> None:
-    while not queue.empty():
-        _, kept = queue.get()
-        bar.update(kept)
+    with contextlib.suppress(Empty):
+        while True:
+            _, kept = queue.get_nowait()
+            bar.update(kept)
 
 
 def _provenance(tasks: list[str], records: dict[str, dict], settings: ExportSettings) -> dict:
