@@ -240,26 +240,36 @@ def _check_parts_settings(parts_dir: Path, settings: ExportSettings) -> None:
 
 
 def _run_parts(tasks: list[str], settings: ExportSettings, parts_dir: Path, workers: int) -> dict[str, dict]:
+    """Export every task's part (in ``workers`` processes), under one progress bar over episodes and tasks."""
     todo = [t for t in tasks if not (parts_dir / t / PART_RECORD_FILE).is_file()]
     records = {t: export_task_part(t, settings, parts_dir / t) for t in tasks if t not in todo}
     total = len(todo) * settings.episodes
-    with tqdm(total=total, desc=f"export {len(todo)} task(s)", unit="episode", disable=not todo) as bar:
+    with tqdm(total=total, desc="export", unit="episode", disable=not todo) as bar:
+
+        def task_done(record: dict) -> None:
+            records[record["task"]] = record
+            bar.set_postfix_str(
+                f"tasks {len(records) - len(tasks) + len(todo)}/{len(todo)}, last {record['task']}"
+            )
+
         if workers <= 1 or len(todo) <= 1:
-            queue = _BarQueue(bar)
             for task in todo:
-                records[task] = export_task_part(task, settings, parts_dir / task, queue)
-        else:
-            queue = worker_context().Queue()
-            with make_worker_pool(min(workers, len(todo)), queue) as pool:
-                result = pool.map_async(
-                    _export_task_part_in_worker, [(t, settings, parts_dir / t) for t in todo]
-                )
-                while not result.ready():
+                task_done(export_task_part(task, settings, parts_dir / task, _BarQueue(bar)))
+            return {t: records[t] for t in tasks}
+        queue = worker_context().Queue()
+        with make_worker_pool(min(workers, len(todo)), queue) as pool:
+            finished = pool.imap_unordered(
+                _export_task_part_in_worker, [(t, settings, parts_dir / t) for t in todo]
+            )
+            for _ in todo:
+                while True:
                     _drain(queue, bar)
-                    result.wait(0.2)
-                _drain(queue, bar)
-                for record in result.get():
-                    records[record["task"]] = record
+                    try:
+                        task_done(finished.next(timeout=0.2))
+                        break
+                    except mp.TimeoutError:
+                        continue
+            _drain(queue, bar)
     return {t: records[t] for t in tasks}
 
 

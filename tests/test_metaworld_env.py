@@ -87,3 +87,29 @@ def test_bad_actions_are_rejected(reach_env, action, message):
 def test_unknown_task_is_rejected():
     with pytest.raises(ValueError, match="unknown Meta-World task 'reach-v2'"):
         DcrlMetaworldEnv("reach-v2")
+
+
+def test_render_degrades_to_blank_frames_when_gl_fails(caplog):
+    env = DcrlMetaworldEnv("reach-v3", render_size=32)
+    env.reset(seed=0)
+
+    def broken_gl():
+        raise RuntimeError("cannot create an OpenGL context")
+
+    env._env.render = broken_gl  # what a machine without a working GL driver does
+    with caplog.at_level("WARNING"):
+        frame = env.render()
+    assert frame.shape == (32, 32, 3) and not frame.any()
+    assert "rendering failed" in caplog.text and "cannot create an OpenGL context" in caplog.text
+    assert not env.render().any()
+    env.close()
+
+
+def test_no_gl_library_means_blank_frames_and_a_warning(monkeypatch, caplog):
+    monkeypatch.setenv("MUJOCO_GL", "no-such-backend")
+    with caplog.at_level("WARNING"):
+        env = DcrlMetaworldEnv("reach-v3", render_size=16)
+    assert "renders blank frames" in caplog.text
+    env.reset(seed=0)
+    assert env.render().shape == (16, 16, 3) and not env.render().any()
+    env.close()
