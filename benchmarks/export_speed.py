@@ -61,7 +61,11 @@ def main() -> None:
     tasks = metaworld_tasks.resolve_tasks(args.tasks)
     settings = ExportSettings(episodes=args.episodes)
     print(f"{len(tasks)} tasks x {args.episodes} episodes, scripted expert")
-    with make_worker_pool(args.workers) as pool:  # start the shared forkserver outside both timings
+    # Outside both timings: start the shared forkserver, and import LeRobot's dataset code in this process
+    # (the export aggregates here; a one-off import must not be charged to whichever timing runs first).
+    import lerobot.datasets.aggregate  # noqa: F401
+
+    with make_worker_pool(args.workers) as pool:
         pool.map(abs, range(args.workers))
     for workers in sorted({args.workers, 1}, reverse=True):
         rollout_s, steps = time_rollouts(tasks, settings, workers)

@@ -200,8 +200,14 @@ _worker_progress = None  # the progress queue of this worker process (set by the
 
 
 def _init_worker(progress) -> None:
+    """One worker per core: keep its libraries' own thread pools to one thread, so workers do not contend."""
+    import pyarrow
+    import torch
+
     global _worker_progress
     _worker_progress = progress
+    pyarrow.set_cpu_count(1)
+    torch.set_num_threads(1)
 
 
 def make_worker_pool(workers: int, progress=None) -> mp.pool.Pool:
@@ -319,6 +325,8 @@ def export_dataset(
     root = Path(root).resolve()
     if _is_complete(root, tasks, settings):
         return root
+    if root.exists() and not (root / PROVENANCE_FILE).is_file():
+        raise FileExistsError(f"{root} exists and was not written by dcrl-export; refusing to replace it")
     parts_dir = parts_dir_for(root)
     _check_parts_settings(parts_dir, settings)
     records = _run_parts(tasks, settings, parts_dir, workers or os.cpu_count() or 1)

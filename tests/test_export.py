@@ -143,6 +143,14 @@ def test_state_only_and_noisy_demonstrators(tmp_path):
     assert not np.allclose(clean_demo[1, :39], noisy_demo[1, :39])  # the noisy demonstrator moved elsewhere
 
 
+def test_an_unrelated_existing_directory_is_never_replaced(tmp_path):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep me")
+    with pytest.raises(FileExistsError, match="was not written by dcrl-export"):
+        export_dataset(["reach-v3"], tmp_path / "mine", ExportSettings(episodes=1), workers=1)
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
+
+
 def test_unknown_expert_and_task_are_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown expert kind 'ppo-oracle'"):
         export_dataset(

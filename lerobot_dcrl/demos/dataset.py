@@ -44,6 +44,14 @@ def read_provenance(root: str | Path) -> dict:
         return json.load(f)
 
 
+def demo_content(root: str | Path) -> str:
+    """``state_action`` or ``state``: what each step of the dataset's demonstrations holds."""
+    content = read_provenance(root).get("demo_content", "state_action")
+    if content not in DEMO_CONTENTS:
+        raise ValueError(f"{Path(root) / PROVENANCE_FILE}: unknown demo_content {content!r}")
+    return content
+
+
 def demonstration_dim(root: str | Path, expected_state_dim: int) -> int:
     """Per-step size of a dataset's demonstrations, checking its state size against the benchmark's."""
     with open(check_dataset_root(root) / "meta" / "info.json") as f:
@@ -58,7 +66,7 @@ def demonstration_dim(root: str | Path, expected_state_dim: int) -> int:
             "(a dataset of the other benchmark?)"
         )
     (action_dim,) = features[ACTION_KEY]["shape"]
-    return state_dim if read_provenance(root).get("demo_content") == "state" else state_dim + action_dim
+    return state_dim if demo_content(root) == "state" else state_dim + action_dim
 
 
 def episodes_by_task(repo_id: str, root: str | Path) -> dict[str, list[int]]:
@@ -103,9 +111,7 @@ class DemonstrationBank:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         root = check_dataset_root(root)
-        content = read_provenance(root).get("demo_content", "state_action")
-        if content not in DEMO_CONTENTS:
-            raise ValueError(f"{root / PROVENANCE_FILE}: unknown demo_content {content!r}")
+        content = demo_content(root)
         by_task = episodes_by_task(repo_id, root)
         wanted = list(by_task) if tasks is None else tasks
         missing = [t for t in wanted if t not in by_task]
@@ -116,7 +122,11 @@ class DemonstrationBank:
         columns = [STATE_KEY] if content == "state" else [STATE_KEY, ACTION_KEY]
         table = frames.select_columns([*columns, "episode_index"])[:]
         vectors = np.concatenate([np.asarray(table[c], dtype=np.float32) for c in columns], axis=1)
-        starts = _episode_starts(np.asarray(table["episode_index"]))
+        episode_index = np.asarray(table["episode_index"])
+        if not np.isfinite(vectors).all():
+            bad = sorted({int(e) for e in episode_index[~np.isfinite(vectors).all(axis=1)]})
+            raise ValueError(f"dataset {root}: episode(s) {bad} contain NaN or inf in {columns}")
+        starts = _episode_starts(episode_index)
         per_episode = {e: vectors[a:b] for e, (a, b) in starts.items()}
         return cls(
             demonstrations={t: [per_episode[e] for e in by_task[t]] for t in wanted},
