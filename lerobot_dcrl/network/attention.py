@@ -1,0 +1,79 @@
+"""Multi-head attention, feed-forward blocks and masks shared by the encoder and the decoder.
+
+Masks are boolean and True where a key may be attended. A query whose keys are all masked (an absent
+demonstration, or a time step past every demonstration's end) would get NaN from the softmax; such
+queries are themselves padding, so ``attention_mask_or_self`` lets them attend everything, which keeps
+every value finite, and the layers zero padded positions afterwards. Padding can therefore never change a
+valid output.
+"""
+
+import math
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor, nn
+
+
+class MultiHeadAttention(nn.Module):
+    """Scaled dot-product attention with separate query and key/value inputs (Xavier-initialized)."""
+
+    def __init__(self, hidden_dim: int, n_heads: int, dropout: float = 0.0):
+        super().__init__()
+        if hidden_dim % n_heads:
+            raise ValueError(f"hidden_dim={hidden_dim} is not divisible by n_heads={n_heads}")
+        self.n_heads = n_heads
+        self.head_dim = hidden_dim // n_heads
+        self.dropout = dropout
+        self.query = nn.Linear(hidden_dim, hidden_dim)
+        self.key = nn.Linear(hidden_dim, hidden_dim)
+        self.value = nn.Linear(hidden_dim, hidden_dim)
+        self.out = nn.Linear(hidden_dim, hidden_dim)
+        for linear in (self.query, self.key, self.value, self.out):
+            nn.init.xavier_uniform_(linear.weight)
+            nn.init.zeros_(linear.bias)
+
+    def split_heads(self, x: Tensor) -> Tensor:
+        """(N, L, H) -> (N, heads, L, head_dim)."""
+        return x.unflatten(-1, (self.n_heads, self.head_dim)).transpose(1, 2)
+
+    def keys_values(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Per-head keys and values of ``x`` (N, L, H), each (N, heads, L, head_dim)."""
+        return self.split_heads(self.key(x)), self.split_heads(self.value(x))
+
+    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, mask: Tensor) -> Tensor:
+        """``queries`` (N, Lq, H) attend per-head ``keys``/``values``; ``mask`` (N, Lq, Lk) True = allowed."""
+        q = self.split_heads(self.query(queries))
+        dropout = self.dropout if self.training else 0.0
+        y = F.scaled_dot_product_attention(q, keys, values, attn_mask=mask.unsqueeze(1), dropout_p=dropout)
+        return self.out(y.transpose(1, 2).flatten(-2))
+
+    def forward(self, queries: Tensor, context: Tensor, mask: Tensor) -> Tensor:
+        return self.attend(queries, *self.keys_values(context), mask)
+
+
+class FeedForward(nn.Sequential):
+    def __init__(self, hidden_dim: int, feedforward_dim: int, dropout: float = 0.0):
+        super().__init__(
+            nn.Linear(hidden_dim, feedforward_dim),
+            nn.ReLU(),
+            nn.Dropout(dropout),
+            nn.Linear(feedforward_dim, hidden_dim),
+        )
+
+
+def attention_mask_or_self(mask: Tensor) -> Tensor:
+    """Let queries whose every key is masked attend all keys (they are padding; this avoids NaN)."""
+    return mask | ~mask.any(dim=-1, keepdim=True)
+
+
+def sinusoidal_positions(positions: Tensor, dim: int) -> Tensor:
+    """The transformer's sine/cosine encoding of integer ``positions`` (any shape) -> (*shape, dim)."""
+    half = dim // 2
+    frequencies = torch.exp(-math.log(10_000.0) * torch.arange(half, device=positions.device) / half)
+    angles = positions.unsqueeze(-1).float() * frequencies
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+def lengths_to_mask(lengths: Tensor, max_len: int) -> Tensor:
+    """(…,) lengths -> (…, max_len) True for the first ``length`` steps."""
+    return torch.arange(max_len, device=lengths.device) < lengths.unsqueeze(-1)

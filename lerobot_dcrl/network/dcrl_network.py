@@ -1,0 +1,105 @@
+"""The demonstration-conditioned policy network (supplementary 2.3, Table 1), in plain PyTorch.
+
+    demonstrations (B, n, T, d) --linear + time encoding--> axial encoder --> memory (once per episode)
+    history (B, t, d_obs) --linear + time encoding--> causal decoder (attends to memory) --> features (B, t, H)
+    features --> action head (Gaussian or categorical) and value head
+
+A collection with no demonstration (n = 0, the paper's no-demonstration policy) is fed as one all-zero
+step, so the architecture is the same for every n. This module knows nothing of LeRobot, datasets or
+normalization: it takes normalized arrays.
+"""
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_dcrl.network.attention import lengths_to_mask, sinusoidal_positions
+from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache, HistoryDecoder
+from lerobot_dcrl.network.encoder import DemonstrationEncoder
+from lerobot_dcrl.network.heads import CategoricalActionHead, GaussianActionHead, mlp
+
+
+@dataclass(frozen=True)
+class DcrlNetworkConfig:
+    demo_dim: int  # per-step size of a demonstration (state, or state and action)
+    observation_dim: int  # per-step size of the agent's history
+    action_dim: int  # continuous: action size; discrete: number of actions
+    discrete_actions: bool = False
+    hidden_dim: int = 64
+    n_heads: int = 8
+    feedforward_dim: int = 512
+    n_temporal_layers: int = 2
+    n_cross_demo_layers: int = 2
+    n_decoder_layers: int = 2
+    head_hidden_dims: tuple[int, ...] = (64, 64)
+    history_window: int | None = None  # None: full history (paper default); k: the last k steps only
+    dropout: float = 0.0
+    init_log_std: float = 0.0
+
+
+class DcrlNetwork(nn.Module):
+    def __init__(self, config: DcrlNetworkConfig):
+        super().__init__()
+        self.config = config
+        h = config.hidden_dim
+        self.demo_embedding = nn.Linear(config.demo_dim, h)
+        self.history_embedding = nn.Linear(config.observation_dim, h)
+        self.encoder = DemonstrationEncoder(
+            h, config.n_heads, config.feedforward_dim, config.n_temporal_layers, config.n_cross_demo_layers,
+            config.dropout,
+        )  # fmt: skip
+        self.decoder = HistoryDecoder(
+            h, config.n_heads, config.feedforward_dim, config.n_decoder_layers, config.dropout, config.history_window
+        )
+        if config.discrete_actions:
+            self.action_head = CategoricalActionHead(h, config.head_hidden_dims, config.action_dim)
+        else:
+            self.action_head = GaussianActionHead(h, config.head_hidden_dims, config.action_dim, config.init_log_std)
+        self.value_head = mlp(h, config.head_hidden_dims, 1)
+
+    def encode(self, demos: Tensor, demo_lengths: Tensor) -> DemonstrationMemory:
+        """Encode a collection ``demos`` (B, n, T, demo_dim), ``demo_lengths`` (B, n) (0 = no demonstration)."""
+        self._check_last_dim(demos, self.config.demo_dim, "demonstration")
+        demos, demo_lengths = _with_zero_demonstration_where_empty(demos, demo_lengths.long())
+        valid = lengths_to_mask(demo_lengths, demos.shape[2])
+        steps = torch.arange(demos.shape[2], device=demos.device)
+        x = self.demo_embedding(demos) + sinusoidal_positions(steps, self.config.hidden_dim)
+        return self.decoder.memory(self.encoder(x, valid), valid)
+
+    def decode(
+        self, memory: DemonstrationMemory, history: Tensor, cache: HistoryCache | None = None
+    ) -> tuple[Tensor, HistoryCache]:
+        """Features (B, t, H) of new history steps (B, t, observation_dim) following the ``cache``d ones."""
+        self._check_last_dim(history, self.config.observation_dim, "history")
+        start = 0 if cache is None else int(cache.positions[-1]) + 1
+        positions = torch.arange(start, start + history.shape[1], device=history.device)
+        x = self.history_embedding(history) + sinusoidal_positions(positions, self.config.hidden_dim)
+        return self.decoder(x, positions, memory, cache)
+
+    def forward(self, demos: Tensor, demo_lengths: Tensor, history: Tensor) -> Tensor:
+        """Features of every history step, from one pass: (B, t, H)."""
+        return self.decode(self.encode(demos, demo_lengths), history)[0]
+
+    def value(self, features: Tensor) -> Tensor:
+        return self.value_head(features).squeeze(-1)
+
+    @staticmethod
+    def _check_last_dim(x: Tensor, expected: int, what: str) -> None:
+        if x.shape[-1] != expected:
+            raise ValueError(f"{what} steps have {x.shape[-1]} features, expected {expected} (shape {tuple(x.shape)})")
+
+
+def _with_zero_demonstration_where_empty(demos: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor]:
+    """Give every collection without a demonstration (n = 0, or all lengths 0) one all-zero step."""
+    if demos.shape[1] == 0 or demos.shape[2] == 0:
+        batch = demos.shape[0]
+        return demos.new_zeros(batch, 1, 1, demos.shape[-1]), lengths.new_ones(batch, 1)
+    empty = lengths.sum(dim=1) == 0
+    if not empty.any():
+        return demos, lengths
+    lengths = lengths.clone()
+    lengths[empty, 0] = 1
+    demos = demos.clone()
+    demos[empty, 0, 0] = 0.0
+    return demos, lengths
