@@ -135,10 +135,9 @@ def test_state_only_and_noisy_demonstrators(tmp_path):
     noisy_bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, noisy)
     assert (clean_bank.dim, noisy_bank.dim) == (43, 39)  # state-only demonstrations carry no action
     description = metaworld_tasks.task_description("reach-v3")
-    clean_demo, noisy_demo = (
-        clean_bank.demonstrations[description][0],
-        noisy_bank.demonstrations[description][0],
-    )
+    rng = np.random.default_rng(0)
+    clean_demo = clean_bank.sample(description, 1, rng, max_len=500).demos[0]
+    noisy_demo = noisy_bank.sample(description, 1, rng, max_len=500).demos[0]
     np.testing.assert_array_equal(clean_demo[0, :39], noisy_demo[0, :39])  # same seed, same initial state
     assert not np.allclose(clean_demo[1, :39], noisy_demo[1, :39])  # the noisy demonstrator moved elsewhere
 

@@ -12,11 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.demos.collection import (
-    DemonstrationCollection,
-    pad_demonstrations,
-    sample_demonstration_indices,
-)
+from lerobot_dcrl.demos.collection import DemonstrationCollection, sample_demonstration_indices
 
 PROVENANCE_FILE = Path("meta") / "dcrl_provenance.json"
 STATE_KEY = "observation.state"
@@ -83,35 +79,69 @@ def episodes_by_task(repo_id: str, root: str | Path) -> dict[str, list[int]]:
 
 @dataclass
 class DemonstrationBank:
-    """The demonstrations of some tasks, as ``(T, d)`` float32 arrays keyed by task string."""
+    """Every episode of some tasks, as flat frame arrays plus an episode table.
 
-    demonstrations: dict[str, list[np.ndarray]]
+    Frames of all episodes are concatenated: ``states`` (N, state_dim) and ``actions`` (N, action_dim).
+    Episode ``e`` (a row of the table, not a dataset episode index) spans rows ``starts[e]:starts[e] +
+    lengths[e]`` and belongs to task ``tasks[task_ids[e]]``. A demonstration step is the state, followed by
+    the action unless ``demo_content == "state"``.
+    """
+
+    states: np.ndarray
+    actions: np.ndarray
+    starts: np.ndarray  # (E,) int64
+    lengths: np.ndarray  # (E,) int64
+    episode_index: np.ndarray  # (E,) the dataset's episode indices
+    task_ids: np.ndarray  # (E,) int64 into ``tasks``
+    tasks: list[str]
     demo_content: str
-    state_dim: int
-    dim: int  # per-step vector size: state_dim, plus the action dim for state-action demonstrations
+
+    @property
+    def state_dim(self) -> int:
+        return self.states.shape[1]
+
+    @property
+    def dim(self) -> int:
+        """Per-step size of a demonstration: state_dim, plus the action size for state-action ones."""
+        return self.state_dim + (0 if self.demo_content == "state" else self.actions.shape[1])
+
+    def episodes_of(self, task: str) -> np.ndarray:
+        """Table rows of ``task``'s episodes."""
+        if task not in self.tasks:
+            raise KeyError(f"no demonstrations of task {task!r} in this bank (it has: {self.tasks})")
+        return np.flatnonzero(self.task_ids == self.tasks.index(task))
 
     def n_available(self, task: str) -> int:
-        return len(self.demonstrations.get(task, []))
+        return len(self.episodes_of(task)) if task in self.tasks else 0
+
+    def collection(self, episodes: np.ndarray, max_len: int) -> DemonstrationCollection:
+        """Episodes (…, n) (table rows; -1 = no demonstration) as a padded collection (…, n, max_len, dim)."""
+        present = episodes >= 0
+        rows = np.where(present, episodes, 0)
+        lengths = np.where(present, self.lengths[rows], 0)
+        if lengths.size and lengths.max() > max_len:
+            raise ValueError(f"a demonstration has {lengths.max()} steps, more than max_len={max_len}")
+        steps = np.arange(max_len)
+        frame = self.starts[rows][..., None] + np.minimum(steps, np.maximum(lengths[..., None] - 1, 0))
+        vectors = self.states[frame]
+        if self.demo_content != "state":
+            vectors = np.concatenate([vectors, self.actions[frame]], axis=-1)
+        vectors[steps >= lengths[..., None]] = 0.0
+        return DemonstrationCollection(vectors.astype(np.float32, copy=False), lengths.astype(np.int64))
 
     def sample(self, task: str, n: int, rng: np.random.Generator, max_len: int) -> DemonstrationCollection:
         """A collection of ``n`` distinct demonstrations of ``task``, padded to ``max_len`` steps."""
-        if task not in self.demonstrations:
-            raise KeyError(
-                f"no demonstrations of task {task!r} in this bank (it has: {sorted(self.demonstrations)})"
-            )
-        chosen = sample_demonstration_indices(self.n_available(task), n, rng)
-        demos = [self.demonstrations[task][i] for i in chosen]
-        return pad_demonstrations(demos, max_len, self.dim)
+        candidates = self.episodes_of(task)
+        return self.collection(candidates[sample_demonstration_indices(len(candidates), n, rng)], max_len)
 
     @classmethod
     def from_dataset(
         cls, repo_id: str, root: str | Path, tasks: list[str] | None = None
     ) -> "DemonstrationBank":
-        """Load the demonstrations of ``tasks`` (task strings; all when None) from a local LeRobot dataset."""
+        """Load the episodes of ``tasks`` (task strings; all when None) from a local LeRobot dataset."""
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
         root = check_dataset_root(root)
-        content = demo_content(root)
         by_task = episodes_by_task(repo_id, root)
         wanted = list(by_task) if tasks is None else tasks
         missing = [t for t in wanted if t not in by_task]
@@ -119,20 +149,28 @@ class DemonstrationBank:
             raise ValueError(f"dataset {root} has no demonstrations of task(s) {missing}")
         episodes = sorted(e for t in wanted for e in by_task[t])
         frames = LeRobotDataset(repo_id, root=root, episodes=episodes).hf_dataset.with_format("numpy")
-        columns = [STATE_KEY] if content == "state" else [STATE_KEY, ACTION_KEY]
-        table = frames.select_columns([*columns, "episode_index"])[:]
-        vectors = np.concatenate([np.asarray(table[c], dtype=np.float32) for c in columns], axis=1)
-        episode_index = np.asarray(table["episode_index"])
-        if not np.isfinite(vectors).all():
-            bad = sorted({int(e) for e in episode_index[~np.isfinite(vectors).all(axis=1)]})
-            raise ValueError(f"dataset {root}: episode(s) {bad} contain NaN or inf in {columns}")
-        starts = _episode_starts(episode_index)
-        per_episode = {e: vectors[a:b] for e, (a, b) in starts.items()}
+        table = frames.select_columns([STATE_KEY, ACTION_KEY, "episode_index"])[:]
+        states = np.asarray(table[STATE_KEY], dtype=np.float32)
+        actions = np.asarray(table[ACTION_KEY], dtype=np.float32).reshape(len(states), -1)
+        frame_episode = np.asarray(table["episode_index"])
+        finite = np.isfinite(states).all(axis=1) & np.isfinite(actions).all(axis=1)
+        if not finite.all():
+            bad = sorted({int(e) for e in frame_episode[~finite]})
+            raise ValueError(
+                f"dataset {root}: episode(s) {bad} contain NaN or inf in {STATE_KEY} or {ACTION_KEY}"
+            )
+        spans = _episode_starts(frame_episode)
+        task_of = {e: t for t in wanted for e in by_task[t]}
+        order = sorted(spans)
         return cls(
-            demonstrations={t: [per_episode[e] for e in by_task[t]] for t in wanted},
-            demo_content=content,
-            state_dim=np.asarray(table[STATE_KEY]).shape[1],
-            dim=vectors.shape[1],
+            states=states,
+            actions=actions,
+            starts=np.array([spans[e][0] for e in order], dtype=np.int64),
+            lengths=np.array([spans[e][1] - spans[e][0] for e in order], dtype=np.int64),
+            episode_index=np.array(order, dtype=np.int64),
+            task_ids=np.array([wanted.index(task_of[e]) for e in order], dtype=np.int64),
+            tasks=wanted,
+            demo_content=demo_content(root),
         )
 
 

@@ -50,12 +50,19 @@ class DcrlNetwork(nn.Module):
             config.dropout,
         )  # fmt: skip
         self.decoder = HistoryDecoder(
-            h, config.n_heads, config.feedforward_dim, config.n_decoder_layers, config.dropout, config.history_window
+            h,
+            config.n_heads,
+            config.feedforward_dim,
+            config.n_decoder_layers,
+            config.dropout,
+            config.history_window,
         )
         if config.discrete_actions:
             self.action_head = CategoricalActionHead(h, config.head_hidden_dims, config.action_dim)
         else:
-            self.action_head = GaussianActionHead(h, config.head_hidden_dims, config.action_dim, config.init_log_std)
+            self.action_head = GaussianActionHead(
+                h, config.head_hidden_dims, config.action_dim, config.init_log_std
+            )
         self.value_head = mlp(h, config.head_hidden_dims, 1)
 
     def encode(self, demos: Tensor, demo_lengths: Tensor) -> DemonstrationMemory:
@@ -87,7 +94,9 @@ class DcrlNetwork(nn.Module):
     @staticmethod
     def _check_last_dim(x: Tensor, expected: int, what: str) -> None:
         if x.shape[-1] != expected:
-            raise ValueError(f"{what} steps have {x.shape[-1]} features, expected {expected} (shape {tuple(x.shape)})")
+            raise ValueError(
+                f"{what} steps have {x.shape[-1]} features, expected {expected} (shape {tuple(x.shape)})"
+            )
 
 
 def _with_zero_demonstration_where_empty(demos: Tensor, lengths: Tensor) -> tuple[Tensor, Tensor]:

@@ -72,7 +72,13 @@ class DecoderLayer(nn.Module):
 
 class HistoryDecoder(nn.Module):
     def __init__(
-        self, hidden_dim: int, n_heads: int, feedforward_dim: int, n_layers: int, dropout: float, window: int | None
+        self,
+        hidden_dim: int,
+        n_heads: int,
+        feedforward_dim: int,
+        n_layers: int,
+        dropout: float,
+        window: int | None,
     ):
         super().__init__()
         self.window = window
@@ -83,7 +89,9 @@ class HistoryDecoder(nn.Module):
     def memory(self, encoding: Tensor, valid: Tensor) -> DemonstrationMemory:
         """Cross-attention keys/values of an encoded collection (B, n, T, H) with ``valid`` (B, n, T)."""
         flat = encoding.flatten(1, 2)
-        return DemonstrationMemory([layer.cross_attention.keys_values(flat) for layer in self.layers], valid.flatten(1))
+        return DemonstrationMemory(
+            [layer.cross_attention.keys_values(flat) for layer in self.layers], valid.flatten(1)
+        )
 
     def forward(
         self, x: Tensor, positions: Tensor, memory: DemonstrationMemory, cache: HistoryCache | None = None
@@ -104,4 +112,6 @@ class HistoryDecoder(nn.Module):
         if self.window is None or len(cache.positions) < self.window:
             return cache
         keep = slice(len(cache.positions) - (self.window - 1), None)
-        return HistoryCache([(k[:, :, keep], v[:, :, keep]) for k, v in cache.keys_values], cache.positions[keep])
+        return HistoryCache(
+            [(k[:, :, keep], v[:, :, keep]) for k, v in cache.keys_values], cache.positions[keep]
+        )

@@ -59,7 +59,13 @@ class DemonstrationEncoder(nn.Module):
     """Alternating temporal and cross-demonstration layers (the paper: 2 of each), temporal first."""
 
     def __init__(
-        self, hidden_dim: int, n_heads: int, feedforward_dim: int, n_temporal: int, n_cross: int, dropout: float
+        self,
+        hidden_dim: int,
+        n_heads: int,
+        feedforward_dim: int,
+        n_temporal: int,
+        n_cross: int,
+        dropout: float,
     ):
         super().__init__()
         axes: list[Axis] = []

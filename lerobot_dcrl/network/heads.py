@@ -58,6 +58,6 @@ class CategoricalActionHead(nn.Module):
     def behaviour_cloning_loss(self, features: Tensor, actions: Tensor) -> Tensor:
         """Cross-entropy of the demonstrator's action index: (…) -> (…)."""
         logits = self.logits(features)
-        return nn.functional.cross_entropy(logits.flatten(0, -2), actions.flatten().long(), reduction="none").view(
-            actions.shape
-        )
+        return nn.functional.cross_entropy(
+            logits.flatten(0, -2), actions.flatten().long(), reduction="none"
+        ).view(actions.shape)
