@@ -92,6 +92,7 @@ class DemonstrationBank:
     starts: np.ndarray  # (E,) int64
     lengths: np.ndarray  # (E,) int64
     episode_index: np.ndarray  # (E,) the dataset's episode indices
+    first_index: np.ndarray  # (E,) the dataset's global frame index of each episode's first frame
     task_ids: np.ndarray  # (E,) int64 into ``tasks``
     tasks: list[str]
     demo_content: str
@@ -110,6 +111,16 @@ class DemonstrationBank:
         if task not in self.tasks:
             raise KeyError(f"no demonstrations of task {task!r} in this bank (it has: {self.tasks})")
         return np.flatnonzero(self.task_ids == self.tasks.index(task))
+
+    def rows_of_episodes(self, episode_index: np.ndarray) -> np.ndarray:
+        """Table rows of dataset episode indices (an error for an episode not in the bank)."""
+        rows = np.searchsorted(self.episode_index, episode_index)
+        rows = np.minimum(rows, len(self.episode_index) - 1)
+        if not np.array_equal(self.episode_index[rows], episode_index):
+            raise KeyError(
+                f"episode(s) {np.setdiff1d(episode_index, self.episode_index)} are not in the bank"
+            )
+        return rows
 
     def n_available(self, task: str) -> int:
         return len(self.episodes_of(task)) if task in self.tasks else 0
@@ -149,7 +160,7 @@ class DemonstrationBank:
             raise ValueError(f"dataset {root} has no demonstrations of task(s) {missing}")
         episodes = sorted(e for t in wanted for e in by_task[t])
         frames = LeRobotDataset(repo_id, root=root, episodes=episodes).hf_dataset.with_format("numpy")
-        table = frames.select_columns([STATE_KEY, ACTION_KEY, "episode_index"])[:]
+        table = frames.select_columns([STATE_KEY, ACTION_KEY, "episode_index", "index"])[:]
         states = np.asarray(table[STATE_KEY], dtype=np.float32)
         actions = np.asarray(table[ACTION_KEY], dtype=np.float32).reshape(len(states), -1)
         frame_episode = np.asarray(table["episode_index"])
@@ -168,6 +179,7 @@ class DemonstrationBank:
             starts=np.array([spans[e][0] for e in order], dtype=np.int64),
             lengths=np.array([spans[e][1] - spans[e][0] for e in order], dtype=np.int64),
             episode_index=np.array(order, dtype=np.int64),
+            first_index=np.asarray(table["index"], dtype=np.int64)[[spans[e][0] for e in order]],
             task_ids=np.array([wanted.index(task_of[e]) for e in order], dtype=np.int64),
             tasks=wanted,
             demo_content=demo_content(root),

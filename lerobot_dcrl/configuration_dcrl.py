@@ -1,0 +1,135 @@
+"""Configuration of the ``dcrl`` policy: the demonstration-conditioned transformer of DCRL (Dance et al., 2021).
+
+Defaults are the paper's (supplementary Table 1 for the network, Table 3 for behaviour-cloning training,
+section 3.3 for the sampling of demonstration collections). ``lerobot-train --policy.type=dcrl`` fills the
+input/output features from the dataset; the demonstration content (state-action or state-only) is read from
+the dataset's ``meta/dcrl_provenance.json`` at training time and saved in ``config.json``.
+"""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamWConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM
+
+HISTORY_MODES = ("full", "last_k")
+DEMO_CONTENTS = ("state_action", "state")
+
+
+@PreTrainedConfig.register_subclass("dcrl")
+@dataclass
+class DcrlConfig(PreTrainedConfig):
+    """
+    Network (Table 1): ``hidden_dim`` H=64, ``n_heads`` 8, ``feedforward_dim`` 512, ReLU,
+    ``n_temporal_layers`` 2 and ``n_cross_demo_layers`` 2 (the axial demonstration encoder),
+    ``n_decoder_layers`` 2 (the history decoder), policy and value MLPs ``head_hidden_dims`` (64, 64).
+
+    Demonstrations: training collections hold n ~ Uniform{1..``max_demos``} distinct demonstrations of the
+    sample's task (other than the sample's own episode); at evaluation the policy accepts 0..``max_demos``.
+
+    History: ``full`` (the paper's default) or ``last_k`` (the last ``history_k`` = 4 observations, the
+    paper's no-history variant).
+
+    State: with ``use_paper_state`` the policy selects the paper's 13-dim Meta-World state (hand, object 1,
+    object 2, goal, gripper) from the 39-dim observation, in the history and in the demonstrations.
+
+    Normalization: states are standardized INSIDE the policy with the training dataset's
+    ``observation.state`` mean and std (``min_state_std`` floors the std, so that a coordinate that never
+    moves in the training tasks, such as a second object that only some tasks have, cannot explode on a new
+    task). It happens there, not in a processor, because training demonstrations are drawn from the dataset
+    inside the policy and evaluation demonstrations arrive raw from the env: one function normalizes both.
+    Actions (already in [-1, 1]) are not normalized, so action log-probabilities are in env units.
+
+    Optimizer (Table 3): AdamW, lr 1e-4, weight decay 1e-2, no gradient clipping; the paper's batch size is
+    256 (``--batch_size=256``).
+    """
+
+    # Network (Table 1).
+    hidden_dim: int = 64
+    n_heads: int = 8
+    feedforward_dim: int = 512
+    n_temporal_layers: int = 2
+    n_cross_demo_layers: int = 2
+    n_decoder_layers: int = 2
+    head_hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
+    dropout: float = 0.0
+    init_log_std: float = 0.0
+
+    # Demonstrations, history and state.
+    max_demos: int = 5
+    demo_content: str = "state_action"
+    demo_max_len: int = 500
+    history: str = "full"
+    history_k: int = 4
+    use_paper_state: bool = True
+    min_state_std: float = 0.01
+
+    # Actions: continuous (Gaussian head) or discrete (categorical head over n_discrete_actions).
+    discrete_actions: bool = False
+    n_discrete_actions: int = 4
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+            "VISUAL": NormalizationMode.IDENTITY,
+        }
+    )
+
+    # Training preset (Table 3).
+    optimizer_lr: float = 1e-4
+    optimizer_weight_decay: float = 1e-2
+    optimizer_grad_clip_norm: float = 0.0
+
+    push_to_hub: bool = False
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.history not in HISTORY_MODES:
+            raise ValueError(f"history must be one of {HISTORY_MODES}, got {self.history!r}")
+        if self.demo_content not in DEMO_CONTENTS:
+            raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
+        if self.max_demos < 1:
+            raise ValueError(f"max_demos must be >= 1, got {self.max_demos}")
+        if self.n_obs_steps != 1:
+            raise ValueError("dcrl keeps its own history of observations: n_obs_steps must be 1")
+
+    def validate_features(self) -> None:
+        if self.robot_state_feature is None:
+            raise ValueError(f"dcrl needs a {OBS_STATE!r} input feature")
+        if self.action_feature is None:
+            raise ValueError(f"dcrl needs an {ACTION!r} output feature")
+        (state_dim,) = self.robot_state_feature.shape
+        if self.use_paper_state and state_dim != FULL_STATE_DIM:
+            raise ValueError(
+                f"use_paper_state selects the paper's 13-dim state from Meta-World's {FULL_STATE_DIM}-dim "
+                f"observation, but {OBS_STATE} has {state_dim} dims; pass --policy.use_paper_state=false"
+            )
+
+    @property
+    def history_window(self) -> int | None:
+        return self.history_k if self.history == "last_k" else None
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

@@ -1,0 +1,60 @@
+"""Behaviour-cloning training samples (supplementary 3.3), drawn from a demonstration bank.
+
+For each sampled frame (episode ``e``, step ``f``) of the training dataset:
+- the collection: ``n ~ Uniform{1..k}`` distinct demonstrations of ``e``'s task, excluding ``e`` itself
+  (so the policy cannot copy its own trajectory), with ``k = min(max_demos, episodes of the task - 1)``;
+- the history: ``e``'s own observations of steps ``0..f``, with the demonstrator's actions as targets at
+  every one of those steps. The decoder is causal, so the loss at every step of the history costs no more
+  than the loss at step ``f`` alone; each step's prediction sees only steps before and at it.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lerobot_dcrl.demos.collection import sample_demonstration_indices
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+
+
+@dataclass
+class TrainingBatch:
+    demos: np.ndarray  # (B, max_demos, T, dim), zero past each length
+    demo_lengths: np.ndarray  # (B, max_demos), 0 for unused slots
+    history: np.ndarray  # (B, t, state_dim), zero past each length
+    actions: np.ndarray  # (B, t, action_dim): the demonstrator's action at each history step
+    history_lengths: np.ndarray  # (B,)
+
+
+def check_trainable(bank: DemonstrationBank) -> None:
+    """Every task needs two episodes: one to imitate, one other as its demonstration."""
+    single = [t for i, t in enumerate(bank.tasks) if np.sum(bank.task_ids == i) < 2]
+    if single:
+        raise ValueError(f"dcrl training needs >= 2 episodes per task; these tasks have one: {single}")
+
+
+def sample_training_batch(
+    bank: DemonstrationBank,
+    episode_index: np.ndarray,
+    frame_index: np.ndarray,
+    max_demos: int,
+    rng: np.random.Generator,
+) -> TrainingBatch:
+    """Collections and histories for frames (``episode_index``, step ``frame_index`` within the episode)."""
+    rows = bank.rows_of_episodes(episode_index)
+    chosen = np.full((len(rows), max_demos), -1, dtype=np.int64)
+    for i, row in enumerate(rows):
+        others = bank.episodes_of(bank.tasks[bank.task_ids[row]])
+        others = others[others != row]
+        n = rng.integers(1, min(max_demos, len(others)) + 1)
+        chosen[i, :n] = others[sample_demonstration_indices(len(others), n, rng)]
+    present = chosen >= 0
+    max_len = int(bank.lengths[np.where(present, chosen, rows[:, None])].max())
+    collection = bank.collection(chosen, max_len)
+
+    history_lengths = frame_index + 1
+    steps = np.arange(history_lengths.max())
+    frames = bank.starts[rows, None] + np.minimum(steps, frame_index[:, None])
+    valid = steps < history_lengths[:, None]
+    history = np.where(valid[..., None], bank.states[frames], 0.0).astype(np.float32)
+    actions = np.where(valid[..., None], bank.actions[frames], 0.0).astype(np.float32)
+    return TrainingBatch(collection.demos, collection.lengths, history, actions, history_lengths)

@@ -1,0 +1,221 @@
+"""The ``dcrl`` policy: LeRobot batches <-> the demonstration-conditioned network.
+
+Training (``lerobot-train``): LeRobot hands the policy single frames. The policy builds a demonstration bank
+from the training dataset it is given (``dataset_meta``), and for every frame draws a collection of other
+demonstrations of the frame's task and the frame's own episode history (``lerobot_dcrl.demos.training``);
+the loss is the paper's behaviour-cloning loss (squared error, or cross-entropy for discrete actions) at
+every history step.
+
+Evaluation (``lerobot-eval``): demonstrations arrive with the observation (``observation.demos``,
+``observation.demo_lengths``, from the env). ``reset()`` starts an episode; the first ``select_action`` of
+an episode encodes the demonstrations once, and every call extends the history decoder's key/value cache
+by one step.
+
+RL (a later stage): ``evaluate_actions`` returns log-probabilities, entropies and values with gradients.
+"""
+
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import OBS_STATE
+from torch import Tensor
+
+from lerobot_dcrl.configuration_dcrl import DcrlConfig
+from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
+from lerobot_dcrl.demos.training import check_trainable, sample_training_batch
+from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
+from lerobot_dcrl.network.attention import lengths_to_mask
+from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
+from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache
+
+OBS_DEMOS = "observation.demos"
+OBS_DEMO_LENGTHS = "observation.demo_lengths"
+
+
+class DcrlPolicy(PreTrainedPolicy):
+    config_class = DcrlConfig
+    name = "dcrl"
+
+    def __init__(
+        self, config: DcrlConfig, dataset_stats: dict | None = None, dataset_meta: Any = None, **kwargs
+    ):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        (self.state_dim,) = config.robot_state_feature.shape
+        self.action_dim = 1 if config.discrete_actions else config.action_feature.shape[0]
+        self.bank: DemonstrationBank | None = None
+        if dataset_meta is not None:
+            config.demo_content = demo_content(dataset_meta.root)
+            self.bank = DemonstrationBank.from_dataset(dataset_meta.repo_id, dataset_meta.root)
+            check_trainable(self.bank)
+        self.register_buffer("state_indices", self._state_indices(), persistent=False)
+        self.register_buffer("state_mean", torch.zeros(self.state_dim))
+        self.register_buffer("state_std", torch.ones(self.state_dim))
+        if dataset_stats is not None and OBS_STATE in dataset_stats:
+            self.state_mean.copy_(
+                torch.as_tensor(np.asarray(dataset_stats[OBS_STATE]["mean"]), dtype=torch.float32)
+            )
+            self.state_std.copy_(
+                torch.as_tensor(np.asarray(dataset_stats[OBS_STATE]["std"]), dtype=torch.float32)
+            )
+        observation_dim = len(self.state_indices)
+        self.network = DcrlNetwork(
+            DcrlNetworkConfig(
+                demo_dim=observation_dim + (0 if config.demo_content == "state" else self.action_dim),
+                observation_dim=observation_dim,
+                action_dim=config.n_discrete_actions if config.discrete_actions else self.action_dim,
+                discrete_actions=config.discrete_actions,
+                hidden_dim=config.hidden_dim,
+                n_heads=config.n_heads,
+                feedforward_dim=config.feedforward_dim,
+                n_temporal_layers=config.n_temporal_layers,
+                n_cross_demo_layers=config.n_cross_demo_layers,
+                n_decoder_layers=config.n_decoder_layers,
+                head_hidden_dims=tuple(config.head_hidden_dims),
+                history_window=config.history_window,
+                dropout=config.dropout,
+                init_log_std=config.init_log_std,
+            )
+        )
+        self._rng = np.random.default_rng(torch.initial_seed())
+        self.reset()
+
+    # -- inputs -----------------------------------------------------------------------------------------
+    def _state_indices(self) -> Tensor:
+        indices = PAPER_STATE_INDICES if self.config.use_paper_state else range(self.state_dim)
+        return torch.tensor(list(indices), dtype=torch.long)
+
+    @property
+    def raw_demo_dim(self) -> int:
+        """Per-step size of the demonstrations the policy takes in (full state, plus action)."""
+        return self.state_dim + (0 if self.config.demo_content == "state" else self.action_dim)
+
+    def prepare_states(self, states: Tensor) -> Tensor:
+        """Raw states (…, state_dim) -> standardized, selected network observations (…, observation_dim)."""
+        std = self.state_std.clamp_min(self.config.min_state_std)
+        return ((states - self.state_mean) / std)[..., self.state_indices]
+
+    def prepare_demos(self, demos: Tensor, lengths: Tensor) -> Tensor:
+        """Raw demonstrations (B, n, T, raw_demo_dim) -> network demonstration steps, zero past each length."""
+        steps = torch.cat(
+            [self.prepare_states(demos[..., : self.state_dim]), demos[..., self.state_dim :]], -1
+        )
+        return steps * lengths_to_mask(lengths, demos.shape[2]).unsqueeze(-1)
+
+    def check_demos(self, demos: Tensor, lengths: Tensor) -> None:
+        """Clear errors for demonstrations the policy cannot take."""
+        if demos.ndim != 4 or demos.shape[-1] != self.raw_demo_dim:
+            raise ValueError(
+                f"{OBS_DEMOS} must be (batch, n, T, {self.raw_demo_dim}) for {self.config.demo_content} "
+                f"demonstrations of {self.state_dim}-dim states; got {tuple(demos.shape)}"
+            )
+        if demos.shape[1] > self.config.max_demos:
+            raise ValueError(
+                f"got {demos.shape[1]} demonstrations, more than max_demos={self.config.max_demos}"
+            )
+        if lengths.shape != demos.shape[:2]:
+            raise ValueError(
+                f"{OBS_DEMO_LENGTHS} must be {tuple(demos.shape[:2])}, got {tuple(lengths.shape)}"
+            )
+        if not torch.isfinite(demos).all():
+            raise ValueError(f"{OBS_DEMOS} contains NaN or inf")
+
+    def check_states(self, states: Tensor) -> None:
+        if states.shape[-1] != self.state_dim:
+            raise ValueError(f"{OBS_STATE} has {states.shape[-1]} dims, expected {self.state_dim}")
+        if not torch.isfinite(states).all():
+            raise ValueError(f"{OBS_STATE} contains NaN or inf")
+
+    def _demos_of(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """The batch's demonstrations, or an empty collection (the no-demonstration policy)."""
+        states = batch[OBS_STATE]
+        if OBS_DEMOS not in batch:
+            return states.new_zeros(states.shape[0], 0, 0, self.raw_demo_dim), states.new_zeros(
+                states.shape[0], 0
+            )
+        demos, lengths = batch[OBS_DEMOS], batch[OBS_DEMO_LENGTHS].long()
+        self.check_demos(demos, lengths)
+        return demos, lengths
+
+    # -- LeRobot policy API -----------------------------------------------------------------------------
+    def get_optim_params(self) -> dict:
+        return self.parameters()
+
+    def reset(self) -> None:
+        """Start new episodes: the next ``select_action`` encodes their demonstrations."""
+        self._memory: DemonstrationMemory | None = None
+        self._history_cache: HistoryCache | None = None
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        states = batch[OBS_STATE]
+        self.check_states(states)
+        if self._memory is None:
+            demos, lengths = self._demos_of(batch)
+            self._memory = self.network.encode(self.prepare_demos(demos, lengths), lengths)
+        features, self._history_cache = self.network.decode(
+            self._memory, self.prepare_states(states).unsqueeze(1), self._history_cache
+        )
+        action = self.network.action_head.mode(features[:, -1])
+        return action.unsqueeze(-1).float() if self.config.discrete_actions else action
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """The current step's action as a chunk of one (advances the episode's history like select_action)."""
+        return self.select_action(batch).unsqueeze(1)
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Behaviour-cloning loss of frames of the training dataset (see module docstring)."""
+        if self.bank is None:
+            raise RuntimeError(
+                "dcrl training needs its dataset: build the policy with dataset_meta (lerobot-train does)"
+            )
+        episode_index = batch["episode_index"].cpu().numpy().astype(np.int64)
+        rows = self.bank.rows_of_episodes(episode_index)
+        frame_index = batch["index"].cpu().numpy().astype(np.int64) - self.bank.first_index[rows]
+        sample = sample_training_batch(
+            self.bank, episode_index, frame_index, self.config.max_demos, self._rng
+        )
+        device = self.state_mean.device
+        demos, demo_lengths, history, actions, history_lengths = (
+            torch.from_numpy(x).to(device)
+            for x in (
+                sample.demos,
+                sample.demo_lengths,
+                sample.history,
+                sample.actions,
+                sample.history_lengths,
+            )
+        )
+        features = self.network(
+            self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
+        )
+        targets = actions.squeeze(-1) if self.config.discrete_actions else actions
+        per_step = self.network.action_head.behaviour_cloning_loss(features, targets)
+        valid = lengths_to_mask(history_lengths, history.shape[1])
+        per_sample = (per_step * valid).sum(1) / valid.sum(1)
+        loss = per_sample.mean() if reduction == "mean" else per_sample
+        info = {
+            "bc_loss": per_sample.mean().item(),
+            "n_demos": (demo_lengths > 0).sum(1).float().mean().item(),
+            "history_len": history_lengths.float().mean().item(),
+        }
+        return loss, info
+
+    def evaluate_actions(
+        self, demos: Tensor, demo_lengths: Tensor, history: Tensor, actions: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Log-probability, entropy and value at every step of raw histories (B, t, state_dim), with gradients.
+
+        ``actions`` (B, t, A) (or (B, t) action indices when discrete) are those taken at each step.
+        """
+        self.check_demos(demos, demo_lengths)
+        self.check_states(history)
+        features = self.network(
+            self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
+        )
+        distribution = self.network.action_head.distribution(features)
+        return distribution.log_prob(actions), distribution.entropy(), self.network.value(features)
