@@ -313,8 +313,13 @@ def export_dataset(
     settings: ExportSettings = ExportSettings(),
     repo_id: str = DEFAULT_REPO_ID,
     workers: int | None = None,
+    parts_dir: Path | None = None,
 ) -> Path:
-    """Export ``tasks`` to one LeRobot dataset at ``root``; returns ``root``. Safe to interrupt and re-run."""
+    """Export ``tasks`` to one LeRobot dataset at ``root``; returns ``root``. Safe to interrupt and re-run.
+
+    ``parts_dir`` (default ``<root>.parts``) holds the finished per-task parts; datasets that share one
+    (see ``subset_dataset``) reuse each other's episodes.
+    """
     from lerobot.datasets.aggregate import aggregate_datasets
 
     for task in tasks:
@@ -327,7 +332,7 @@ def export_dataset(
         return root
     if root.exists() and not (root / PROVENANCE_FILE).is_file():
         raise FileExistsError(f"{root} exists and was not written by dcrl-export; refusing to replace it")
-    parts_dir = parts_dir_for(root)
+    parts_dir = parts_dir or parts_dir_for(root)
     _check_parts_settings(parts_dir, settings)
     records = _run_parts(tasks, settings, parts_dir, workers or os.cpu_count() or 1)
     empty = [t for t in tasks if records[t]["kept"] == 0]
@@ -347,6 +352,23 @@ def export_dataset(
     (staging / PROVENANCE_FILE).write_text(json.dumps(_provenance(tasks, records, settings), indent=2))
     _replace_directory(staging, root)
     return root
+
+
+def subset_dataset(
+    source: str | Path, tasks: list[str], root: str | Path, repo_id: str = DEFAULT_REPO_ID
+) -> Path:
+    """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset, from its parts.
+
+    This is how a fold's training set is made: ``--subset-of data/all --tasks fold3-train`` writes a dataset
+    with the 45 training tasks of fold 3 and no episode of its five test tasks. Nothing is rolled out again.
+    """
+    source = check_dataset_root(source).resolve()
+    provenance = json.loads((source / PROVENANCE_FILE).read_text())
+    missing = [t for t in tasks if t not in provenance["tasks"]]
+    if missing:
+        raise ValueError(f"{source} has no episodes of task(s) {missing}; export them there first")
+    settings = ExportSettings(**provenance["settings"])
+    return export_dataset(tasks, root, settings, repo_id, workers=1, parts_dir=parts_dir_for(source))
 
 
 def _is_complete(root: Path, tasks: list[str], settings: ExportSettings) -> bool:
@@ -416,6 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-attempts-factor", type=int, default=ExportSettings.max_attempts_factor)
     parser.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
     parser.add_argument("--push-to-hub", metavar="HUB_REPO_ID", default=None, help="upload the dataset there")
+    parser.add_argument(
+        "--subset-of", type=Path, default=None, metavar="SOURCE_ROOT",
+        help="write only --tasks of this exported dataset (e.g. a fold's training tasks), from its parts",
+    )  # fmt: skip
     return parser
 
 
@@ -430,9 +456,11 @@ def main(argv: list[str] | None = None) -> None:
         seed=args.seed,
         max_attempts_factor=args.max_attempts_factor,
     )
-    root = export_dataset(
-        metaworld_tasks.resolve_tasks(args.tasks), args.root, settings, args.repo_id, args.workers
-    )
+    tasks = metaworld_tasks.resolve_tasks(args.tasks)
+    if args.subset_of is not None:
+        root = subset_dataset(args.subset_of, tasks, args.root, args.repo_id)
+    else:
+        root = export_dataset(tasks, args.root, settings, args.repo_id, args.workers)
     print(summarize(root, args.repo_id))
     if args.push_to_hub:
         push_to_hub(root, args.push_to_hub)

@@ -1,10 +1,14 @@
 """The history decoder: the agent's observation history attends to itself (causally) and to the demonstrations.
 
-Causal self-attention (step t sees steps <= t, or only the last ``window`` steps in the paper's no-history
-variant) is our choice; the paper does not say. It buys two things: one forward pass over a whole episode
-gives every step's output (training), and at inference a key/value cache is extended by one step at a time
-instead of re-running the whole history. Training and incremental inference run the same code: a forward
-over new steps with an empty cache is the training pass.
+Causal self-attention (step t sees steps <= t) is our choice; the paper does not say. It buys two things: one
+forward pass over a whole episode gives every step's output (training), and at inference a key/value cache
+is extended by one step at a time instead of re-running the whole history. Training and incremental
+inference run the same code: a forward over new steps with an empty cache is the training pass.
+
+The paper's no-history variant sees only the last k observations. Restricting each layer's attention to a
+window would not do (stacked layers see further back), so in that mode every step is decoded from its own
+window of the last k embedded observations: the windows are independent sequences for self-attention and
+one long query sequence for the cross-attention to the demonstrations (which treats queries independently).
 """
 
 from dataclasses import dataclass
@@ -12,7 +16,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from lerobot_dcrl.network.attention import FeedForward, MultiHeadAttention
+from lerobot_dcrl.network.attention import FeedForward, MultiHeadAttention, attention_mask_or_self
 
 
 @dataclass
@@ -25,22 +29,23 @@ class DemonstrationMemory:
 
 @dataclass
 class HistoryCache:
-    """Per decoder layer, the self-attention keys and values of the history steps seen so far."""
+    """What the next step needs of the steps seen so far.
 
-    keys_values: list[tuple[Tensor, Tensor]]  # (B, heads, L, head_dim) each
-    positions: Tensor  # (L,) the steps' positions in the episode
+    Full history: per decoder layer, the self-attention keys and values of every step. Last-k history: the
+    embedded inputs of the last k - 1 steps (``recent``).
+    """
 
-
-def self_attention_mask(query_positions: Tensor, key_positions: Tensor, window: int | None) -> Tensor:
-    """(Lq, Lk) True where a query may attend a key: key position <= query position, within ``window``."""
-    allowed = key_positions.unsqueeze(0) <= query_positions.unsqueeze(1)
-    if window is not None:
-        allowed &= key_positions.unsqueeze(0) > query_positions.unsqueeze(1) - window
-    return allowed
+    positions: Tensor  # (L,) the cached steps' positions in the episode
+    keys_values: list[tuple[Tensor, Tensor]]  # (B, heads, L, head_dim) each; empty in last-k mode
+    recent: Tensor | None = None  # (B, L, H) in last-k mode
 
 
 class DecoderLayer(nn.Module):
-    """Post-norm transformer decoder layer: causal self-attention, cross-attention to demos, feed-forward."""
+    """Post-norm transformer decoder layer: self-attention, cross-attention to demos, feed-forward.
+
+    Works on S independent streams of L steps, ``x`` (B, S, L, H): self-attention stays within a stream,
+    cross-attention and the feed-forward treat all S*L steps alike.
+    """
 
     def __init__(self, hidden_dim: int, n_heads: int, feedforward_dim: int, dropout: float):
         super().__init__()
@@ -58,16 +63,21 @@ class DecoderLayer(nn.Module):
         self_mask: Tensor,
         past: tuple[Tensor, Tensor] | None,
         memory: tuple[Tensor, Tensor],
-        memory_mask: Tensor,
+        memory_valid: Tensor,
     ) -> tuple[Tensor, tuple[Tensor, Tensor]]:
-        keys, values = self.self_attention.keys_values(x)
+        """``self_mask`` (S, L, L_past + L) True = allowed; ``past`` keys/values only with S == 1."""
+        batch, streams, steps, hidden = x.shape
+        seq = x.flatten(0, 1)
+        keys, values = self.self_attention.keys_values(seq)
         if past is not None:
             keys, values = torch.cat([past[0], keys], dim=2), torch.cat([past[1], values], dim=2)
-        mask = self_mask.expand(x.shape[0], -1, -1)
-        x = self.norm1(x + self.dropout(self.self_attention.attend(x, keys, values, mask)))
-        x = self.norm2(x + self.dropout(self.cross_attention.attend(x, *memory, memory_mask)))
-        x = self.norm3(x + self.dropout(self.feedforward(x)))
-        return x, (keys, values)
+        mask = self_mask.repeat(batch, 1, 1)
+        seq = self.norm1(seq + self.dropout(self.self_attention.attend(seq, keys, values, mask)))
+        flat = seq.view(batch, streams * steps, hidden)
+        cross_mask = memory_valid.unsqueeze(1).expand(-1, streams * steps, -1)
+        flat = self.norm2(flat + self.dropout(self.cross_attention.attend(flat, *memory, cross_mask)))
+        flat = self.norm3(flat + self.dropout(self.feedforward(flat)))
+        return flat.view(batch, streams, steps, hidden), (keys, values)
 
 
 class HistoryDecoder(nn.Module):
@@ -81,6 +91,8 @@ class HistoryDecoder(nn.Module):
         window: int | None,
     ):
         super().__init__()
+        if window is not None and window < 1:
+            raise ValueError(f"the history window must be >= 1, got {window}")
         self.window = window
         self.layers = nn.ModuleList(
             DecoderLayer(hidden_dim, n_heads, feedforward_dim, dropout) for _ in range(n_layers)
@@ -96,22 +108,48 @@ class HistoryDecoder(nn.Module):
     def forward(
         self, x: Tensor, positions: Tensor, memory: DemonstrationMemory, cache: HistoryCache | None = None
     ) -> tuple[Tensor, HistoryCache]:
-        """Decode new history steps ``x`` (B, t, H) at episode ``positions`` (t,), after the cached ones."""
-        key_positions = positions if cache is None else torch.cat([cache.positions, positions])
-        self_mask = self_attention_mask(positions, key_positions, self.window)
-        memory_mask = memory.valid.unsqueeze(1).expand(-1, x.shape[1], -1)
-        new_keys_values = []
-        for i, layer in enumerate(self.layers):
-            past = None if cache is None else cache.keys_values[i]
-            x, keys_values = layer(x, self_mask, past, memory.keys_values[i], memory_mask)
-            new_keys_values.append(keys_values)
-        return x, self._trimmed(HistoryCache(new_keys_values, key_positions))
+        """Decode new embedded steps ``x`` (B, t, H) at episode ``positions`` (t,), after the cached ones."""
+        if self.window is None:
+            return self._decode_full(x, positions, memory, cache)
+        return self._decode_windows(x, positions, memory, cache)
 
-    def _trimmed(self, cache: HistoryCache) -> HistoryCache:
-        """Drop cached steps that no future query can attend (only in the windowed variant)."""
-        if self.window is None or len(cache.positions) < self.window:
-            return cache
-        keep = slice(len(cache.positions) - (self.window - 1), None)
-        return HistoryCache(
-            [(k[:, :, keep], v[:, :, keep]) for k, v in cache.keys_values], cache.positions[keep]
+    def _run_layers(
+        self, x: Tensor, self_mask: Tensor, memory: DemonstrationMemory, past: list | None
+    ) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
+        keys_values = []
+        for i, layer in enumerate(self.layers):
+            x, layer_keys_values = layer(
+                x, self_mask, None if past is None else past[i], memory.keys_values[i], memory.valid
+            )
+            keys_values.append(layer_keys_values)
+        return x, keys_values
+
+    def _decode_full(
+        self, x: Tensor, positions: Tensor, memory: DemonstrationMemory, cache: HistoryCache | None
+    ) -> tuple[Tensor, HistoryCache]:
+        key_positions = positions if cache is None else torch.cat([cache.positions, positions])
+        causal = key_positions.unsqueeze(0) <= positions.unsqueeze(1)
+        y, keys_values = self._run_layers(
+            x.unsqueeze(1), causal.unsqueeze(0), memory, cache and cache.keys_values
         )
+        return y.squeeze(1), HistoryCache(key_positions, keys_values)
+
+    def _decode_windows(
+        self, x: Tensor, positions: Tensor, memory: DemonstrationMemory, cache: HistoryCache | None
+    ) -> tuple[Tensor, HistoryCache]:
+        k = self.window
+        recent = x if cache is None else torch.cat([cache.recent, x], dim=1)
+        recent_positions = positions if cache is None else torch.cat([cache.positions, positions])
+        offset = recent.shape[1] - x.shape[1]
+        index = (
+            offset
+            + torch.arange(x.shape[1], device=x.device).unsqueeze(1)
+            + torch.arange(1 - k, 1, device=x.device)
+        )
+        valid = index >= 0  # (t, k): window steps before the episode's start are padding
+        windows = recent[:, index.clamp_min(0)]  # (B, t, k, H)
+        causal = torch.ones(k, k, dtype=torch.bool, device=x.device).tril()
+        self_mask = attention_mask_or_self(causal & valid.unsqueeze(1))  # (t, k, k)
+        y, _ = self._run_layers(windows, self_mask, memory, None)
+        keep = slice(max(recent.shape[1] - (k - 1), 0), None)
+        return y[:, :, -1], HistoryCache(recent_positions[keep], [], recent[:, keep])
