@@ -1,0 +1,234 @@
+"""The dcrl policy under LeRobot's policy contract (adapted from LeRobot's tests/policies/test_policies.py)."""
+
+import inspect
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.policies.factory import get_policy_class, make_policy_config, make_pre_post_processors
+from lerobot.processor import PolicyProcessorPipeline
+
+from datasets_build.export import DEFAULT_REPO_ID, subset_dataset
+from lerobot_dcrl.configuration_dcrl import DcrlConfig
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import sample_training_batch
+from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+FEATURES = {
+    "input_features": {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(39,))},
+    "output_features": {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,))},
+}
+
+
+def _policy(**overrides) -> DcrlPolicy:
+    torch.manual_seed(0)
+    return DcrlPolicy(make_policy_config("dcrl", device="cpu", **FEATURES, **overrides))
+
+
+def test_policy_and_config_classes_are_found_by_name():
+    policy_cls = get_policy_class("dcrl")
+    assert policy_cls is DcrlPolicy and policy_cls.name == "dcrl"
+    config = make_policy_config("dcrl")
+    assert issubclass(
+        config.__class__, inspect.signature(policy_cls.__init__).parameters["config"].annotation
+    )
+
+
+def test_defaults_are_the_papers():
+    config = DcrlConfig()
+    assert (config.hidden_dim, config.n_heads, config.feedforward_dim) == (64, 8, 512)
+    assert (config.n_temporal_layers, config.n_cross_demo_layers, config.n_decoder_layers) == (2, 2, 2)
+    assert config.head_hidden_dims == [64, 64] and config.max_demos == 5 and not config.push_to_hub
+    optimizer = config.get_optimizer_preset()
+    assert (optimizer.lr, optimizer.weight_decay, optimizer.grad_clip_norm) == (1e-4, 1e-2, 0.0)
+
+
+def test_policy_builds_without_dataset(tmp_path):
+    policy = _policy()
+    assert policy.bank is None
+    with pytest.raises(RuntimeError, match="needs its dataset"):
+        policy.forward({"episode_index": torch.zeros(1), "index": torch.zeros(1)})
+
+
+def test_save_and_load_round_trip_exactly(tmp_path):
+    policy = _policy(history="last_k", demo_content="state")
+    policy.state_mean.fill_(0.3)
+    policy.save_pretrained(tmp_path)
+    loaded = DcrlPolicy.from_pretrained(tmp_path)
+    assert loaded.config.history == "last_k" and loaded.config.demo_content == "state"
+    original, restored = policy.state_dict(), loaded.state_dict()
+    assert original.keys() == restored.keys()
+    for key in original:
+        torch.testing.assert_close(restored[key], original[key], rtol=0, atol=0)
+
+
+def test_processors_resolve_and_round_trip(tmp_path):
+    config = make_policy_config("dcrl", device="cpu", **FEATURES)
+    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=None)
+    preprocessor.save_pretrained(tmp_path)
+
+    reloaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="policy_preprocessor.json")
+    batch = {"observation.state": torch.randn(39), "observation.demos": torch.randn(1, 2, 5, 43), "task": "t"}
+    out = reloaded(batch)
+    assert out["observation.state"].shape == (1, 39) and out["observation.demos"].shape == (1, 2, 5, 43)
+    action = torch.rand(1, 4)
+    torch.testing.assert_close(postprocessor(action), action)  # actions are not normalized
+
+
+def _episode_inputs(n=3, steps=12, batch=2):
+    generator = torch.Generator().manual_seed(1)
+    demos = torch.randn(batch, n, 20, 43, generator=generator)
+    lengths = torch.tensor([[20, 7, 12], [5, 20, 9]])[:batch, :n]
+    states = torch.randn(batch, steps, 39, generator=generator)
+    return demos, lengths, states
+
+
+@pytest.mark.parametrize("history", ["full", "last_k"])
+def test_cached_select_action_equals_recomputing_everything_each_step(history):
+    policy = _policy(history=history).eval()
+    demos, lengths, states = _episode_inputs()
+    policy.reset()
+    with torch.no_grad():
+        for t in range(states.shape[1]):
+            batch = {
+                "observation.state": states[:, t],
+                "observation.demos": demos,
+                "observation.demo_lengths": lengths,
+            }
+            cached = policy.select_action(batch)
+            features = policy.network(
+                policy.prepare_demos(demos, lengths), lengths, policy.prepare_states(states[:, : t + 1])
+            )
+            torch.testing.assert_close(
+                cached, policy.network.action_head.mode(features[:, -1]), atol=1e-5, rtol=1e-5
+            )
+    policy.reset()
+    assert policy._memory is None and policy._history_cache is None
+
+
+def test_demonstrations_are_encoded_once_per_episode(monkeypatch):
+    policy = _policy().eval()
+    demos, lengths, states = _episode_inputs()
+    calls = []
+    original = policy.network.encode
+    monkeypatch.setattr(policy.network, "encode", lambda *a: calls.append(1) or original(*a))
+    for _ in range(2):
+        policy.reset()
+        for t in range(5):
+            policy.select_action(
+                {
+                    "observation.state": states[:, t],
+                    "observation.demos": demos,
+                    "observation.demo_lengths": lengths,
+                }
+            )
+    assert len(calls) == 2
+
+
+def test_without_demonstrations_the_policy_acts_as_the_no_demonstration_policy():
+    policy = _policy().eval()
+    assert policy.select_action({"observation.state": torch.randn(3, 39)}).shape == (3, 4)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"observation.demos": torch.randn(2, 3, 20, 40)}, r"must be \(batch, n, T, 43\)"),
+        ({"observation.state": torch.randn(2, 13)}, "has 13 dims, expected 39"),
+        ({"observation.demos": torch.full((2, 3, 20, 43), float("nan"))}, "NaN"),
+        (
+            {"observation.demos": torch.randn(2, 6, 20, 43), "observation.demo_lengths": torch.ones(2, 6)},
+            "6 demonstrations, more than max_demos=5",
+        ),
+    ],
+)
+def test_bad_inputs_are_clear_errors(change, message):
+    demos, lengths, states = _episode_inputs()
+    batch = {
+        "observation.state": states[:, 0],
+        "observation.demos": demos,
+        "observation.demo_lengths": lengths,
+    }
+    with pytest.raises(ValueError, match=message):
+        _policy().eval().select_action({**batch, **change})
+
+
+def test_paper_state_needs_metaworld_observations():
+    with pytest.raises(ValueError, match="use_paper_state"):
+        DcrlPolicy(
+            make_policy_config(
+                "dcrl",
+                input_features={"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(7,))},
+                output_features=FEATURES["output_features"],
+            )
+        )
+
+
+def test_evaluate_actions_gives_log_prob_entropy_value_with_gradients():
+    policy = _policy()
+    demos, lengths, states = _episode_inputs()
+    log_prob, entropy, value = policy.evaluate_actions(demos, lengths, states, torch.rand(2, 12, 4) * 2 - 1)
+    assert log_prob.shape == entropy.shape == value.shape == (2, 12)
+    (log_prob.sum() + value.sum()).backward()
+    assert policy.network.demo_embedding.weight.grad.abs().sum() > 0
+
+
+# -- training on a real exported dataset -------------------------------------------------------------------
+def _training_policy(root):
+    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=root)
+    config = make_policy_config("dcrl", device="cpu", max_demos=5, **FEATURES)
+    return DcrlPolicy(config, dataset_stats=meta.stats, dataset_meta=meta)
+
+
+def test_training_samples_follow_the_papers_protocol(exported_root):
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    episodes = np.repeat(bank.episode_index, 5)
+    frames = np.minimum(np.tile(np.arange(5) * 7, len(bank.episode_index)), np.repeat(bank.lengths, 5) - 1)
+    batch = sample_training_batch(bank, episodes, frames, max_demos=5, rng=np.random.default_rng(0))
+    rows = bank.rows_of_episodes(episodes)
+    for i, row in enumerate(rows):
+        used = batch.demo_lengths[i] > 0
+        assert 1 <= used.sum() <= 5
+        start = bank.starts[row]
+        np.testing.assert_array_equal(
+            batch.history[i, : frames[i] + 1], bank.states[start : start + frames[i] + 1]
+        )
+        np.testing.assert_array_equal(batch.actions[i, frames[i]], bank.actions[start + frames[i]])
+        assert batch.history_lengths[i] == frames[i] + 1
+        for demo, length in zip(batch.demos[i][used], batch.demo_lengths[i][used], strict=True):
+            matches = [
+                e for e in bank.episodes_of(bank.tasks[bank.task_ids[row]])
+                if bank.lengths[e] == length and np.array_equal(bank.states[bank.starts[e]], demo[0, :39])
+            ]  # fmt: skip
+            assert matches and row not in matches  # a demonstration of the same task, never the own episode
+
+
+def test_behaviour_cloning_on_lerobot_batches_lowers_the_loss(exported_root):
+    policy = _training_policy(exported_root)
+    assert policy.state_std.ne(1).any()  # standardization from the dataset's statistics
+    dataset = LeRobotDataset(DEFAULT_REPO_ID, root=exported_root)
+    batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=16, shuffle=True)))
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(15):
+        loss, info = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(info["bc_loss"])
+    assert losses[-1] < 0.5 * losses[0]
+    per_sample, _ = policy.forward(batch, reduction="none")
+    assert per_sample.shape == (16,)
+
+
+def test_a_folds_training_subset_holds_no_test_task(exported_root, tmp_path):
+    train_tasks = [t for t in metaworld_tasks.fold_train_tasks(1) if t in ("reach-v3", "push-v3")]
+    assert train_tasks == ["push-v3"]  # reach-v3 is one of fold 1's test tasks
+    subset = subset_dataset(exported_root, train_tasks, tmp_path / "fold1_train")
+    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=subset)
+    assert set(meta.tasks.index) == {metaworld_tasks.task_description("push-v3")}
+    policy = _training_policy(subset)
+    assert policy.bank.tasks == [metaworld_tasks.task_description("push-v3")]
