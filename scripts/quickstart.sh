@@ -1,9 +1,40 @@
 #!/usr/bin/env bash
-# The main job on its embedded default: export a small Meta-World demonstration dataset with the scripted
-# expert (3 tasks of fold 1's training split, 5 episodes each) and print its summary, loaded back with
-# LeRobotDataset. Re-running reuses what is already exported.
+# The main job at SMOKE SCALE (minutes on 2 CPU cores; the numbers it prints say nothing about DCRL's
+# performance): few-shot imitation on fold 1 of the paper's Meta-World folds.
+#   1. export scripted-expert demonstrations of 8 of fold 1's 45 training tasks and 2 of its 5 test tasks;
+#   2. write the training subset (the 8 training tasks only: no episode of a test task reaches training);
+#   3. lerobot-train --policy.type=dcrl on it (behaviour cloning, the paper's DCBC+MT baseline), briefly;
+#   4. lerobot-eval on the 2 held-out test tasks with 1 and with 3 demonstrations of each;
+#   5. print a table: task, demonstrations, success rate, return.
+# Re-running reuses what exists (delete outputs/quickstart to start over).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1
-ROOT=${ROOT:-outputs/quickstart/dcrl_metaworld}
-.venv/bin/dcrl-export --tasks assembly-v3,button-press-v3,drawer-close-v3 --episodes 5 --expert scripted --root "$ROOT"
+OUT=${OUT:-outputs/quickstart}
+TRAIN_TASKS=button-press-v3,drawer-close-v3,drawer-open-v3,door-close-v3,faucet-open-v3,window-open-v3,window-close-v3,handle-press-v3
+TEST_TASKS=reach-v3,plate-slide-side-v3
+STEPS=${STEPS:-300}
+BIN=.venv/bin
+
+echo "== SMOKE-SCALE run: a few minutes of CPU training; success rates here are not the paper's =="
+$BIN/dcrl-export --tasks "$TRAIN_TASKS,$TEST_TASKS" --episodes 10 --expert scripted --root "$OUT/metaworld"
+$BIN/dcrl-export --subset-of "$OUT/metaworld" --tasks "$TRAIN_TASKS" --root "$OUT/metaworld_fold1_train"
+
+CHECKPOINT="$OUT/train/checkpoints/last/pretrained_model"
+if [ ! -f "$CHECKPOINT/model.safetensors" ]; then
+    rm -rf "$OUT/train"
+    $BIN/lerobot-train --policy.type=dcrl --policy.device=cpu \
+        --dataset.repo_id=local/dcrl_metaworld --dataset.root="$OUT/metaworld_fold1_train" \
+        --steps="$STEPS" --batch_size=32 --num_workers=0 --env_eval_freq=0 --wandb.enable=false \
+        --save_freq="$STEPS" --log_freq=50 --output_dir="$OUT/train"
+fi
+
+for N in 1 3; do
+    rm -rf "$OUT/eval_${N}demo"
+    $BIN/lerobot-eval --policy.path="$CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TEST_TASKS" \
+        --env.n_demos="$N" --env.demo_root="$OUT/metaworld" --env.render_frames=false \
+        --eval.n_episodes=5 --eval.batch_size=5 --output_dir="$OUT/eval_${N}demo"
+done
+
+echo "== SMOKE-SCALE results (held-out fold-1 tasks, $STEPS training steps) =="
+$BIN/python -m lerobot_dcrl.experiments.eval_table 1="$OUT/eval_1demo" 3="$OUT/eval_3demo"
