@@ -14,6 +14,7 @@ by one step.
 RL (a later stage): ``evaluate_actions`` returns log-probabilities, entropies and values with gradients.
 """
 
+import time
 from typing import Any
 
 import numpy as np
@@ -173,23 +174,9 @@ class DcrlPolicy(PreTrainedPolicy):
             raise RuntimeError(
                 "dcrl training needs its dataset: build the policy with dataset_meta (lerobot-train does)"
             )
-        episode_index = batch["episode_index"].cpu().numpy().astype(np.int64)
-        rows = self.bank.rows_of_episodes(episode_index)
-        frame_index = batch["index"].cpu().numpy().astype(np.int64) - self.bank.first_index[rows]
-        sample = sample_training_batch(
-            self.bank, episode_index, frame_index, self.config.max_demos, self._rng
-        )
-        device = self.state_mean.device
-        demos, demo_lengths, history, actions, history_lengths = (
-            torch.from_numpy(x).to(device)
-            for x in (
-                sample.demos,
-                sample.demo_lengths,
-                sample.history,
-                sample.actions,
-                sample.history_lengths,
-            )
-        )
+        prep_start = time.perf_counter()
+        demos, demo_lengths, history, actions, history_lengths = self._training_sample(batch)
+        prep_s = time.perf_counter() - prep_start
         features = self.network(
             self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
         )
@@ -202,8 +189,20 @@ class DcrlPolicy(PreTrainedPolicy):
             "bc_loss": per_sample.mean().item(),
             "n_demos": (demo_lengths > 0).sum(1).float().mean().item(),
             "history_len": history_lengths.float().mean().item(),
+            "demo_prep_s": prep_s,  # drawing collections and histories from the bank (see benchmarks/)
         }
         return loss, info
+
+    def _training_sample(self, batch: dict[str, Tensor]) -> tuple[Tensor, ...]:
+        """Collections and own-episode histories for the batch's frames, drawn from the bank, as tensors."""
+        episode_index = batch["episode_index"].cpu().numpy().astype(np.int64)
+        rows = self.bank.rows_of_episodes(episode_index)
+        frame_index = batch["index"].cpu().numpy().astype(np.int64) - self.bank.first_index[rows]
+        sample = sample_training_batch(
+            self.bank, episode_index, frame_index, self.config.max_demos, self._rng
+        )
+        arrays = (sample.demos, sample.demo_lengths, sample.history, sample.actions, sample.history_lengths)
+        return tuple(torch.from_numpy(x).to(self.state_mean.device) for x in arrays)
 
     def evaluate_actions(
         self, demos: Tensor, demo_lengths: Tensor, history: Tensor, actions: Tensor
