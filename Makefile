@@ -1,5 +1,5 @@
 # The two commands a new user needs (see README):
-#   make quickstart   set up (if needed), build a small demonstration dataset and print its summary
+#   make quickstart   set up (if needed), then export -> lerobot-train dcrl -> lerobot-eval (smoke scale)
 #   make test         set up (if needed), lint, and run the test suite
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -26,3 +26,6 @@ format: setup
 
 benchmark: setup
 	$(BIN)/python benchmarks/export_speed.py
+	$(BIN)/python benchmarks/axial_attention.py
+	$(BIN)/python benchmarks/select_action_latency.py
+	$(BIN)/python benchmarks/bc_throughput.py
