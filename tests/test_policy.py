@@ -232,3 +232,24 @@ def test_a_folds_training_subset_holds_no_test_task(exported_root, tmp_path):
     assert set(meta.tasks.index) == {metaworld_tasks.task_description("push-v3")}
     policy = _training_policy(subset)
     assert policy.bank.tasks == [metaworld_tasks.task_description("push-v3")]
+
+
+def test_forward_and_select_action_do_not_mutate_their_inputs(exported_root):
+    """As LeRobot's test_policy checks: the batch and the observation come out unchanged."""
+    policy = _training_policy(exported_root)
+    batch = next(
+        iter(torch.utils.data.DataLoader(LeRobotDataset(DEFAULT_REPO_ID, root=exported_root), batch_size=4))
+    )
+    before = {k: v.clone() for k, v in batch.items() if isinstance(v, torch.Tensor)}
+    policy.forward(batch)
+    demos, lengths, states = _episode_inputs()
+    observation = {
+        "observation.state": states[:, 0],
+        "observation.demos": demos,
+        "observation.demo_lengths": lengths,
+    }
+    observation_before = {k: v.clone() for k, v in observation.items()}
+    policy.eval().select_action(observation)
+    for inputs, originals in ((batch, before), (observation, observation_before)):
+        for key, value in originals.items():
+            torch.testing.assert_close(inputs[key], value, rtol=0, atol=0)
