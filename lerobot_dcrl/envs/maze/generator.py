@@ -1,0 +1,134 @@
+"""Maze generation (supplementary 5.1.1), deterministic from one seed.
+
+A maze is an 800 x 800 square split into a 4 x 4 grid of 200 x 200 cells. Generation starts with a wall on
+every edge between two cells, then deletes interior walls in random order, checking after each deletion
+whether every cell can reach every other; it stops as soon as they can (so every point of the free space is
+reachable from every other). A maze equal to an earlier one is rejected. Mazes are named MAP01..MAP60; MAP01-50
+are the training tasks, MAP51-60 the test tasks.
+
+A wall is an interior cell edge ``((row, col), (row, col))`` between two adjacent cells; the outer boundary is
+always closed. ``wall_segments`` gives walls (boundary included) as line segments in map units.
+"""
+
+import json
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+from lerobot_dcrl.paths import CONFIGS_DIR
+
+GRID = 4
+CELL = 200
+SIZE = GRID * CELL
+N_MAZES = 60
+N_TRAIN = 50
+GENERATOR_SEED = 2021
+LAYOUTS_FILE = CONFIGS_DIR / "maze_layouts.json"
+
+Cell = tuple[int, int]
+Edge = tuple[Cell, Cell]
+
+
+def interior_edges() -> list[Edge]:
+    """The 24 edges between horizontally or vertically adjacent cells, in a fixed order."""
+    edges = [((r, c), (r, c + 1)) for r in range(GRID) for c in range(GRID - 1)]
+    return edges + [((r, c), (r + 1, c)) for r in range(GRID - 1) for c in range(GRID)]
+
+
+def is_connected(walls: set[Edge]) -> bool:
+    """Whether every cell reaches every other through edges that are not walls."""
+    open_edges = [e for e in interior_edges() if e not in walls]
+    neighbours: dict[Cell, list[Cell]] = {}
+    for a, b in open_edges:
+        neighbours.setdefault(a, []).append(b)
+        neighbours.setdefault(b, []).append(a)
+    seen, frontier = {(0, 0)}, [(0, 0)]
+    while frontier:
+        for n in neighbours.get(frontier.pop(), []):
+            if n not in seen:
+                seen.add(n)
+                frontier.append(n)
+    return len(seen) == GRID * GRID
+
+
+def generate_maze(rng: np.random.Generator) -> frozenset[Edge]:
+    """Delete walls in random order until the maze is connected; return the remaining walls."""
+    edges = interior_edges()
+    walls = set(edges)
+    for index in rng.permutation(len(edges)):
+        walls.discard(edges[index])
+        if is_connected(walls):
+            break
+    return frozenset(walls)
+
+
+def generate_mazes(n: int = N_MAZES, seed: int = GENERATOR_SEED) -> list[frozenset[Edge]]:
+    """``n`` distinct mazes from one seed."""
+    rng = np.random.default_rng(seed)
+    mazes: list[frozenset[Edge]] = []
+    while len(mazes) < n:
+        maze = generate_maze(rng)
+        if maze not in mazes:
+            mazes.append(maze)
+    return mazes
+
+
+def map_name(index: int) -> str:
+    """0 -> 'MAP01'."""
+    return f"MAP{index + 1:02d}"
+
+
+def map_names() -> list[str]:
+    return [map_name(i) for i in range(N_MAZES)]
+
+
+@dataclass(frozen=True)
+class Maze:
+    name: str
+    walls: frozenset[Edge]
+
+    def wall_segments(self) -> np.ndarray:
+        """(K, 4) segments x1, y1, x2, y2 in map units: the 4 boundary sides, then the interior walls.
+
+        Cell (row, col) spans x in [col*200, (col+1)*200] and y in [row*200, (row+1)*200].
+        """
+        segments = [[0, 0, SIZE, 0], [SIZE, 0, SIZE, SIZE], [SIZE, SIZE, 0, SIZE], [0, SIZE, 0, 0]]
+        for (r1, c1), (r2, _) in sorted(self.walls):
+            if r1 == r2:  # horizontally adjacent cells: a vertical wall at x = (c1 + 1) * CELL
+                x = (c1 + 1) * CELL
+                segments.append([x, r1 * CELL, x, (r1 + 1) * CELL])
+            else:  # vertically adjacent cells: a horizontal wall at y = (r1 + 1) * CELL
+                y = (r1 + 1) * CELL
+                segments.append([c1 * CELL, y, (c1 + 1) * CELL, y])
+        return np.asarray(segments, dtype=np.float64)
+
+
+def layouts_to_json(mazes: list[frozenset[Edge]]) -> dict:
+    return {
+        "grid": GRID,
+        "cell_size": CELL,
+        "generator_seed": GENERATOR_SEED,
+        "mazes": {map_name(i): sorted([list(a), list(b)] for a, b in walls) for i, walls in enumerate(mazes)},
+    }
+
+
+@cache
+def mazes() -> dict[str, Maze]:
+    """The 60 mazes, from the committed layouts (``configs/maze_layouts.json``, written by the generator)."""
+    layouts = json.loads(LAYOUTS_FILE.read_text())["mazes"]
+    return {
+        name: Maze(name, frozenset((tuple(a), tuple(b)) for a, b in walls)) for name, walls in layouts.items()
+    }
+
+
+def check_map(name: str) -> None:
+    if name not in map_names():
+        raise ValueError(
+            f"unknown maze {name!r}; the mazes are MAP01..MAP{N_MAZES} (train MAP01-50, test MAP51-60)"
+        )
+
+
+if __name__ == "__main__":  # regenerate the committed layouts
+    LAYOUTS_FILE.write_text(json.dumps(layouts_to_json(generate_mazes()), indent=1) + "\n")
+    print(f"wrote {LAYOUTS_FILE}")
