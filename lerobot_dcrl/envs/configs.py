@@ -96,7 +96,7 @@ class DcrlMetaworldEnvConfig(EnvConfig):
         if self.n_demos == 0:
             return
         from lerobot_dcrl.demos.dataset import episodes_by_task
-        from lerobot_dcrl.envs.metaworld_env import check_enough_demonstrations
+        from lerobot_dcrl.demos.source import check_enough_demonstrations
 
         by_task = episodes_by_task(self.demo_repo_id, self.demo_root)
         for task in {t for tasks in groups.values() for t in tasks}:

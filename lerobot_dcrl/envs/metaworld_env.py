@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_dcrl.demos.dataset import DemonstrationBank, demonstration_dim
+from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.rendering import configure_headless_gl, gl_available
 
@@ -87,16 +87,14 @@ class DcrlMetaworldEnv(gym.Env):
         metaworld_tasks.check_task(task)
         if not 1 <= max_episode_steps <= MAX_EPISODE_STEPS:
             raise ValueError(f"max_episode_steps must be in 1..{MAX_EPISODE_STEPS}, got {max_episode_steps}")
-        if n_demos > 0 and demo_root is None:
-            raise ValueError("n_demos > 0 needs a demonstration dataset (demo_root)")
         self.task = task
         self.task_description = metaworld_tasks.task_description(task)
         self.render_mode = "rgb_array"
         self._max_episode_steps = max_episode_steps
-        self.n_demos = n_demos
-        self.demo_max_len = demo_max_len
-        self._demo_source = (demo_repo_id, demo_root)
-        self._bank: DemonstrationBank | None = None
+        self.demonstrations = DemonstrationSource(
+            task, self.task_description, n_demos, demo_repo_id, demo_root, demo_max_len,
+            metaworld_tasks.FULL_STATE_DIM,
+        )  # fmt: skip
         configure_headless_gl()
         self._render_frames = render_frames and gl_available()
         self._render_size = render_size
@@ -105,14 +103,12 @@ class DcrlMetaworldEnv(gym.Env):
                 "no OpenGL backend found (install libosmesa6): dcrl_metaworld renders blank frames"
             )
 
-        observation = {
-            "agent_pos": spaces.Box(-np.inf, np.inf, (metaworld_tasks.FULL_STATE_DIM,), np.float32),
-        }
-        if n_demos > 0:
-            demo_dim = demonstration_dim(demo_root, metaworld_tasks.FULL_STATE_DIM)
-            observation["demos"] = spaces.Box(-np.inf, np.inf, (n_demos, demo_max_len, demo_dim), np.float32)
-            observation["demo_lengths"] = spaces.Box(0, demo_max_len, (n_demos,), np.int64)
-        self.observation_space = spaces.Dict(observation)
+        self.observation_space = spaces.Dict(
+            {
+                "agent_pos": spaces.Box(-np.inf, np.inf, (metaworld_tasks.FULL_STATE_DIM,), np.float32),
+                **self.demonstrations.observation_spaces(),
+            }
+        )
         self.action_space = spaces.Box(-1.0, 1.0, (metaworld_tasks.ACTION_DIM,), np.float32)
 
         self._env: Any = None  # built on first reset, inside the vector-env worker process
@@ -129,7 +125,7 @@ class DcrlMetaworldEnv(gym.Env):
         raw, _ = self._env.reset()
         self._elapsed = 0
         self._previous_original_reward = initial_original_reward(self._env, raw)
-        self._demo_observation = self._sample_demonstrations()
+        self._demo_observation = self.demonstrations.sample(self.np_random)
         info = {"is_success": False, "original_reward": self._previous_original_reward}
         return self._observation(raw), info
 
@@ -179,22 +175,3 @@ class DcrlMetaworldEnv(gym.Env):
         # fresh arrays every call (gymnasium's contract: callers may keep and modify what they receive)
         demos = {key: value.copy() for key, value in self._demo_observation.items()}
         return {"agent_pos": raw.astype(np.float32), **demos}
-
-    def _sample_demonstrations(self) -> dict[str, np.ndarray]:
-        if self.n_demos == 0:
-            return {}
-        if self._bank is None:
-            repo_id, root = self._demo_source
-            self._bank = DemonstrationBank.from_dataset(repo_id, root, tasks=[self.task_description])
-            check_enough_demonstrations(
-                self.task, self._bank.n_available(self.task_description), self.n_demos
-            )
-        collection = self._bank.sample(self.task_description, self.n_demos, self.np_random, self.demo_max_len)
-        return {"demos": collection.demos, "demo_lengths": collection.lengths}
-
-
-def check_enough_demonstrations(task: str, n_available: int, n_demos: int) -> None:
-    if n_available < n_demos:
-        raise ValueError(
-            f"task {task!r} has {n_available} demonstration(s) in the dataset, fewer than n_demos={n_demos}"
-        )

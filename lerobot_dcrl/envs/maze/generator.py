@@ -74,6 +74,17 @@ def generate_mazes(n: int = N_MAZES, seed: int = GENERATOR_SEED) -> list[frozens
     return mazes
 
 
+@cache
+def _cached_segments(maze: "Maze") -> np.ndarray:
+    return maze.wall_segments()
+
+
+def cell_of(point: np.ndarray) -> Cell:
+    """The (row, col) of the cell containing a point (x, y)."""
+    x, y = np.clip(point, 0, SIZE - 1e-6)
+    return int(y // CELL), int(x // CELL)
+
+
 def map_name(index: int) -> str:
     """0 -> 'MAP01'."""
     return f"MAP{index + 1:02d}"
@@ -102,6 +113,38 @@ class Maze:
                 y = (r1 + 1) * CELL
                 segments.append([c1 * CELL, y, (c1 + 1) * CELL, y])
         return np.asarray(segments, dtype=np.float64)
+
+    def distance_to_walls(self, points: np.ndarray) -> np.ndarray:
+        """Distance from each point (P, 2) to the nearest wall: (P,)."""
+        return distance_to_segments(np.atleast_2d(points), self._segments)
+
+    def sample_free_point(self, rng: np.random.Generator, clearance: float) -> np.ndarray:
+        """A point uniform over the square, at least ``clearance`` from every wall (rejection sampling)."""
+        while True:
+            point = rng.uniform(0.0, SIZE, size=2)
+            if self.distance_to_walls(point)[0] >= clearance:
+                return point
+
+    def open_neighbours(self, cell: Cell) -> list[Cell]:
+        """Cells adjacent to ``cell`` with no wall between them."""
+        r, c = cell
+        around = [(r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)]
+        inside = [(a, b) for a, b in around if 0 <= a < GRID and 0 <= b < GRID]
+        return [n for n in inside if tuple(sorted((cell, n))) not in self.walls]
+
+    @property
+    def _segments(self) -> np.ndarray:
+        return _cached_segments(self)
+
+
+def distance_to_segments(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Euclidean distance from each point (P, 2) to its nearest segment (K, 4): (P,)."""
+    start, end = segments[:, :2], segments[:, 2:]
+    direction = end - start
+    offset = points[:, None, :] - start[None]
+    t = np.clip((offset * direction).sum(-1) / (direction * direction).sum(-1), 0.0, 1.0)
+    nearest = start[None] + t[..., None] * direction[None]
+    return np.linalg.norm(points[:, None, :] - nearest, axis=-1).min(axis=1)
 
 
 def layouts_to_json(mazes: list[frozenset[Edge]]) -> dict:

@@ -1,0 +1,57 @@
+"""Demonstrations of one task inside an env's observation (shared by the Meta-World and maze envs).
+
+At every reset the env draws a collection of ``n_demos`` distinct demonstrations of its task from a LeRobot
+dataset, with the env's own seeded RNG. They are returned as ``demos`` (n_demos, max_len, d) float32 and
+``demo_lengths`` (n_demos,) int64, which ``lerobot-eval`` passes on as ``observation.demos`` and
+``observation.demo_lengths``. The dataset is read lazily (inside vector-env worker processes), and only the
+episodes of the env's task.
+"""
+
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_dcrl.demos.dataset import DemonstrationBank, demonstration_dim
+
+
+def check_enough_demonstrations(task: str, n_available: int, n_demos: int) -> None:
+    if n_available < n_demos:
+        raise ValueError(
+            f"task {task!r} has {n_available} demonstration(s) in the dataset, fewer than n_demos={n_demos}"
+        )
+
+
+class DemonstrationSource:
+    def __init__(
+        self,
+        task: str,
+        description: str,
+        n_demos: int,
+        repo_id: str | None,
+        root: str | None,
+        max_len: int,
+        state_dim: int,
+    ):
+        if n_demos > 0 and root is None:
+            raise ValueError("n_demos > 0 needs a demonstration dataset (demo_root)")
+        self.task, self.description, self.n_demos, self.max_len = task, description, n_demos, max_len
+        self._repo_id, self._root = repo_id, root
+        self.dim = demonstration_dim(root, state_dim) if n_demos > 0 else 0
+        self._bank: DemonstrationBank | None = None
+
+    def observation_spaces(self) -> dict[str, spaces.Box]:
+        if self.n_demos == 0:
+            return {}
+        return {
+            "demos": spaces.Box(-np.inf, np.inf, (self.n_demos, self.max_len, self.dim), np.float32),
+            "demo_lengths": spaces.Box(0, self.max_len, (self.n_demos,), np.int64),
+        }
+
+    def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """A fresh collection for a new episode (empty when n_demos is 0)."""
+        if self.n_demos == 0:
+            return {}
+        if self._bank is None:
+            self._bank = DemonstrationBank.from_dataset(self._repo_id, self._root, tasks=[self.description])
+            check_enough_demonstrations(self.task, self._bank.n_available(self.description), self.n_demos)
+        collection = self._bank.sample(self.description, self.n_demos, rng, self.max_len)
+        return {"demos": collection.demos, "demo_lengths": collection.lengths}
