@@ -1,12 +1,18 @@
 """DCRL (Demonstration-Conditioned Reinforcement Learning, Dance et al., ICML 2021) for LeRobot.
 
-Importing this package registers the plugin's LeRobot types: the ``dcrl`` policy and the ``dcrl_metaworld``
-env type.
+Importing this package registers the plugin's LeRobot types: the ``dcrl`` policy and the ``dcrl_metaworld`` and
+``dcrl_maze`` env types.
 """
 
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
-from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
+from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.processor_dcrl import make_dcrl_pre_post_processors
 
-__all__ = ["DcrlConfig", "DcrlMetaworldEnvConfig", "DcrlPolicy", "make_dcrl_pre_post_processors"]
+__all__ = [
+    "DcrlConfig",
+    "DcrlMazeEnvConfig",
+    "DcrlMetaworldEnvConfig",
+    "DcrlPolicy",
+    "make_dcrl_pre_post_processors",
+]

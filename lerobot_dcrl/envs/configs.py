@@ -1,12 +1,13 @@
-"""LeRobot env types of this plugin: ``--env.type=dcrl_metaworld``.
+"""LeRobot env types of this plugin: ``--env.type=dcrl_metaworld`` and ``--env.type=dcrl_maze``.
 
 ``create_envs`` returns LeRobot's ``{group: {task_id: VectorEnv}}``: one group per item of ``--env.task``
-(a task, a difficulty group, ``fold<k>`` or ``fold<k>-train``), one vector env of ``n_envs`` copies per task.
-Async vector envs are created lazily (LeRobot's ``_LazyAsyncVectorEnv``: only the task being evaluated has
-worker processes) and every sub-env freezes after its episode ends (LeRobot's ``FreezeAfterEpisodeEnd``),
-as LeRobot's own Meta-World integration does.
+(for Meta-World a task, a difficulty group, ``fold<k>`` or ``fold<k>-train``; for the mazes a map, ``train``
+or ``test``), one vector env of ``n_envs`` copies per task. Async vector envs are created lazily (LeRobot's
+``_LazyAsyncVectorEnv``: only the task being evaluated has worker processes) and every sub-env freezes after
+its episode ends (LeRobot's ``FreezeAfterEpisodeEnd``), as LeRobot's own Meta-World integration does.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -16,8 +17,21 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.maze import generator as maze_generator
 
 MAX_DEMOS = 5  # the paper's collections hold 1 to 5 demonstrations
+VectorEnvs = dict[str, dict[int, gym.vector.VectorEnv]]
+
+
+def _features(action_dim: int, state_dim: int) -> dict[str, PolicyFeature]:
+    return {
+        "action": PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,)),
+        "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(state_dim,)),
+    }
+
+
+def _features_map() -> dict[str, str]:
+    return {"action": ACTION, "agent_pos": OBS_STATE}
 
 
 @EnvConfig.register_subclass("dcrl_metaworld")
@@ -42,19 +56,13 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     render_frames: bool = True
     render_size: int = 256
     features: dict[str, PolicyFeature] = field(
-        default_factory=lambda: {
-            "action": PolicyFeature(type=FeatureType.ACTION, shape=(metaworld_tasks.ACTION_DIM,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(metaworld_tasks.FULL_STATE_DIM,)),
-        }
+        default_factory=lambda: _features(metaworld_tasks.ACTION_DIM, metaworld_tasks.FULL_STATE_DIM)
     )
-    features_map: dict[str, str] = field(default_factory=lambda: {"action": ACTION, "agent_pos": OBS_STATE})
+    features_map: dict[str, str] = field(default_factory=_features_map)
 
     def __post_init__(self):
         metaworld_tasks.resolve_task_groups(self.task)  # unknown names and bad folds fail here, clearly
-        if not 0 <= self.n_demos <= MAX_DEMOS:
-            raise ValueError(f"n_demos must be between 0 and {MAX_DEMOS}, got {self.n_demos}")
-        if self.n_demos > 0 and not self.demo_root:
-            raise ValueError("n_demos > 0 needs a demonstration dataset: pass --env.demo_root=<dataset dir>")
+        check_n_demos(self.n_demos, self.demo_root)
 
     @property
     def gym_kwargs(self) -> dict:
@@ -68,37 +76,94 @@ class DcrlMetaworldEnvConfig(EnvConfig):
             "render_size": self.render_size,
         }
 
-    def create_envs(
-        self, n_envs: int, use_async_envs: bool = False
-    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        from lerobot.envs.utils import _LazyAsyncVectorEnv, freeze_after_episode_end
-
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
         from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
 
         groups = metaworld_tasks.resolve_task_groups(self.task)
-        self._check_demonstrations(groups)
-        envs: dict[str, dict[int, gym.vector.VectorEnv]] = {}
-        for group, tasks in groups.items():
-            envs[group] = {}
-            for task_id, task in enumerate(tasks):
-                factories = [partial(DcrlMetaworldEnv, task=task, **self.gym_kwargs) for _ in range(n_envs)]
-                if use_async_envs and n_envs > 1:
-                    envs[group][task_id] = _LazyAsyncVectorEnv(factories)
-                else:
-                    envs[group][task_id] = gym.vector.SyncVectorEnv(
-                        [freeze_after_episode_end(f) for f in factories],
-                        autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP,
-                    )
-        return envs
+        check_demonstrations(groups, metaworld_tasks.task_description, self)
+        return build_vector_envs(groups, partial(DcrlMetaworldEnv, **self.gym_kwargs), n_envs, use_async_envs)
 
-    def _check_demonstrations(self, groups: dict[str, list[str]]) -> None:
-        """Fail before any worker starts if a task has fewer than ``n_demos`` demonstrations."""
-        if self.n_demos == 0:
-            return
-        from lerobot_dcrl.demos.dataset import episodes_by_task
-        from lerobot_dcrl.demos.source import check_enough_demonstrations
 
-        by_task = episodes_by_task(self.demo_repo_id, self.demo_root)
-        for task in {t for tasks in groups.values() for t in tasks}:
-            n_available = len(by_task.get(metaworld_tasks.task_description(task), []))
-            check_enough_demonstrations(task, n_available, self.n_demos)
+@EnvConfig.register_subclass("dcrl_maze")
+@dataclass
+class DcrlMazeEnvConfig(EnvConfig):
+    """The navigation benchmark: 60 VizDoom mazes (MAP01-50 train, MAP51-60 test), 7-dim states, 4 actions.
+
+    ``task``: comma-separated maps (``MAP51``), ``train``, ``test`` or ``all``. Demonstrations as for
+    ``dcrl_metaworld`` (``n_demos`` 0-5 from ``demo_root``). ``render()`` draws the maze from above.
+    """
+
+    task: str = "test"
+    fps: int = 8  # 35 Doom tics per second / 4 tics per action
+    episode_length: int = 300
+    tics_per_action: int = 4
+    n_demos: int = 0
+    demo_repo_id: str = "local/dcrl_maze"
+    demo_root: str | None = None
+    demo_max_len: int = 300
+    render_size: int = 256
+    features: dict[str, PolicyFeature] = field(default_factory=lambda: _features(1, 7))
+    features_map: dict[str, str] = field(default_factory=_features_map)
+
+    def __post_init__(self):
+        maze_generator.resolve_map_groups(self.task)
+        check_n_demos(self.n_demos, self.demo_root)
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "n_demos": self.n_demos,
+            "demo_repo_id": self.demo_repo_id,
+            "demo_root": self.demo_root,
+            "demo_max_len": self.demo_max_len,
+            "max_episode_steps": self.episode_length,
+            "tics_per_action": self.tics_per_action,
+            "render_size": self.render_size,
+        }
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
+        from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv, task_description
+
+        groups = maze_generator.resolve_map_groups(self.task)
+        check_demonstrations(groups, task_description, self)
+        return build_vector_envs(groups, partial(DcrlMazeEnv, **self.gym_kwargs), n_envs, use_async_envs)
+
+
+def check_n_demos(n_demos: int, demo_root: str | None) -> None:
+    if not 0 <= n_demos <= MAX_DEMOS:
+        raise ValueError(f"n_demos must be between 0 and {MAX_DEMOS}, got {n_demos}")
+    if n_demos > 0 and not demo_root:
+        raise ValueError("n_demos > 0 needs a demonstration dataset: pass --env.demo_root=<dataset dir>")
+
+
+def check_demonstrations(groups: dict[str, list[str]], description_of: Callable[[str], str], config) -> None:
+    """Fail before any worker starts if a task has fewer than ``config.n_demos`` demonstrations."""
+    if config.n_demos == 0:
+        return
+    from lerobot_dcrl.demos.dataset import episodes_by_task
+    from lerobot_dcrl.demos.source import check_enough_demonstrations
+
+    by_task = episodes_by_task(config.demo_repo_id, config.demo_root)
+    for task in dict.fromkeys(t for tasks in groups.values() for t in tasks):
+        check_enough_demonstrations(task, len(by_task.get(description_of(task), [])), config.n_demos)
+
+
+def build_vector_envs(
+    groups: dict[str, list[str]], make_env: Callable[..., gym.Env], n_envs: int, use_async_envs: bool
+) -> VectorEnvs:
+    """One vector env of ``n_envs`` copies of ``make_env(task=...)`` per task, grouped as LeRobot expects."""
+    from lerobot.envs.utils import _LazyAsyncVectorEnv, freeze_after_episode_end
+
+    envs: VectorEnvs = {}
+    for group, tasks in groups.items():
+        envs[group] = {}
+        for task_id, task in enumerate(tasks):
+            factories = [partial(make_env, task=task) for _ in range(n_envs)]
+            if use_async_envs and n_envs > 1:
+                envs[group][task_id] = _LazyAsyncVectorEnv(factories)
+            else:
+                envs[group][task_id] = gym.vector.SyncVectorEnv(
+                    [freeze_after_episode_end(f) for f in factories],
+                    autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP,
+                )
+    return envs

@@ -172,6 +172,24 @@ def check_map(name: str) -> None:
         )
 
 
+def resolve_map_groups(spec: str) -> dict[str, list[str]]:
+    """Parse a maze spec: comma-separated items, each a map ('MAP51'), 'train' (MAP01-50), 'test' (MAP51-60) or
+    'all'; each item is one group."""
+    names = map_names()
+    named = {"train": names[:N_TRAIN], "test": names[N_TRAIN:], "all": names}
+    items = [item.strip() for item in spec.split(",") if item.strip()]
+    if not items:
+        raise ValueError(f"empty maze spec {spec!r}")
+    for item in items:
+        if item not in named:
+            check_map(item)
+    return {item: named.get(item, [item]) for item in items}
+
+
+def resolve_maps(spec: str) -> list[str]:
+    return list(dict.fromkeys(m for maps in resolve_map_groups(spec).values() for m in maps))
+
+
 if __name__ == "__main__":  # regenerate the committed layouts
     LAYOUTS_FILE.write_text(json.dumps(layouts_to_json(generate_mazes()), indent=1) + "\n")
     print(f"wrote {LAYOUTS_FILE}")
