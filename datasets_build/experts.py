@@ -1,18 +1,19 @@
-"""Experts that demonstrate Meta-World tasks, and the rollout of one demonstration episode.
+"""Experts that demonstrate tasks, and the rollout of one demonstration episode.
 
-An expert maps Meta-World's 39-dim observation to a 4-dim action in [-1, 1]. ``scripted`` is Meta-World's
-hand-written ``Sawyer...V3Policy`` for the task; the PPO experts of a later issue plug in through
-``make_expert``. Demonstrator noise (the paper's suboptimal demonstrators) is added here: the executed
-action is ``clip(expert(s) + N(0, sigma^2 I), -1, 1)``, and that executed action is what gets recorded.
+An expert maps a state to an action. Meta-World: ``scripted`` is Meta-World's hand-written
+``Sawyer...V3Policy`` for the task (39-dim observation -> 4-dim action in [-1, 1]). Mazes: ``planner``
+(``datasets_build.maze_planner``) returns an action index. The PPO experts of a later issue plug in through
+``make_expert``. Demonstrator noise (the paper's suboptimal demonstrators, continuous actions only) is added
+here: the executed action is ``clip(expert(s) + N(0, sigma^2 I), -1, 1)``, and that is what gets recorded.
 """
 
 from dataclasses import dataclass
 from typing import Protocol
 
+import gymnasium as gym
 import numpy as np
 
 from lerobot_dcrl.envs import metaworld_tasks
-from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
 
 
 class Expert(Protocol):
@@ -35,7 +36,13 @@ class ScriptedMetaworldExpert:
         return np.asarray(self._policy.get_action(observation), dtype=np.float32)
 
 
-EXPERT_KINDS = {"scripted": ScriptedMetaworldExpert}
+def _maze_planner(task: str) -> Expert:
+    from datasets_build.maze_planner import MazePlannerExpert
+
+    return MazePlannerExpert(task)
+
+
+EXPERT_KINDS = {"scripted": ScriptedMetaworldExpert, "planner": _maze_planner}
 
 
 def check_expert_kind(kind: str) -> None:
@@ -52,12 +59,12 @@ def make_expert(kind: str, task: str) -> Expert:
 class Episode:
     """One rollout: per step t, the observation s_t, the executed action a_t and what the step returned."""
 
-    states: np.ndarray  # (T, 39) float32
-    actions: np.ndarray  # (T, 4) float32
-    rewards: np.ndarray  # (T,) float32, the paper's modified reward
-    original_rewards: np.ndarray  # (T,) float32, Meta-World's reward
+    states: np.ndarray  # (T, state_dim) float32
+    actions: np.ndarray  # (T, action_dim) float32, or (T, 1) int64 action indices
+    rewards: np.ndarray  # (T,) float32 (Meta-World: the paper's modified reward)
     successes: np.ndarray  # (T,) bool
     dones: np.ndarray  # (T,) bool
+    columns: dict[str, np.ndarray]  # extra per-step float32 columns read from the step infos
 
     @property
     def success(self) -> bool:
@@ -69,32 +76,46 @@ class Episode:
 
 
 def rollout_episode(
-    env: DcrlMetaworldEnv, expert: Expert, seed: int, action_noise_std: float = 0.0
+    env: gym.Env,
+    expert: Expert,
+    seed: int,
+    action_noise_std: float = 0.0,
+    info_columns: dict[str, str] | None = None,
 ) -> Episode:
-    """Run ``expert`` in ``env`` from the initial state of ``seed`` until success or the time limit."""
+    """Run ``expert`` in ``env`` from the initial state of ``seed`` until success or the time limit.
+
+    ``info_columns`` maps an extra column name to the step-info key whose value it records.
+    """
+    info_columns = info_columns or {}
     noise_rng = np.random.default_rng(seed)
     observation, _ = env.reset(seed=seed)
-    states, actions, rewards, original_rewards, successes, dones = [], [], [], [], [], []
+    states, actions, rewards, successes, dones = [], [], [], [], []
+    columns: dict[str, list] = {name: [] for name in info_columns}
     done = False
     while not done:
         state = observation["agent_pos"]
         action = expert.act(state)
-        if action_noise_std > 0:
-            action = action + noise_rng.normal(0.0, action_noise_std, size=action.shape).astype(np.float32)
-        action = np.clip(action, -1.0, 1.0).astype(np.float32)
+        if np.issubdtype(
+            action.dtype, np.floating
+        ):  # continuous: what the env executes is clipped to [-1, 1]
+            noise = (
+                noise_rng.normal(0.0, action_noise_std, size=action.shape) if action_noise_std > 0 else 0.0
+            )
+            action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
         observation, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
         states.append(state)
         actions.append(action)
         rewards.append(reward)
-        original_rewards.append(info["original_reward"])
         successes.append(info["is_success"])
         dones.append(done)
+        for name, key in info_columns.items():
+            columns[name].append(info[key])
     return Episode(
         states=np.stack(states),
         actions=np.stack(actions),
         rewards=np.asarray(rewards, dtype=np.float32),
-        original_rewards=np.asarray(original_rewards, dtype=np.float32),
         successes=np.asarray(successes, dtype=bool),
         dones=np.asarray(dones, dtype=bool),
+        columns={name: np.asarray(values, dtype=np.float32) for name, values in columns.items()},
     )

@@ -1,12 +1,13 @@
 """Export expert demonstrations of Meta-World tasks as ONE LeRobot v3 dataset.
 
     dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/dcrl_metaworld
+    dcrl-export --benchmark maze --tasks all --episodes 10 --expert planner --root data/dcrl_maze
 
-Each task is rolled out by its expert until ``--episodes`` successful episodes are kept (failed episodes
+Each task (a Meta-World task or a maze) is rolled out by its expert until ``--episodes`` successful episodes are kept (failed episodes
 are dropped by default, ``--keep-failures`` keeps them; at most ``--max-attempts-factor x episodes``
-attempts per task). Frames carry ``observation.state`` (39), ``action`` (4), ``next.reward`` (the paper's
-modified reward), ``next.original_reward``, ``next.success``, ``next.done`` and the task description as
-``task``. ``meta/dcrl_provenance.json`` records, per task, the expert kind, attempted and kept counts and
+attempts per task). Frames carry ``observation.state``, ``action``, ``next.reward``, ``next.success``,
+``next.done`` and the task description as ``task``; Meta-World frames also ``next.original_reward`` (its
+``next.reward`` is the paper's modified reward); maze actions are int64 action indices. ``meta/dcrl_provenance.json`` records, per task, the expert kind, attempted and kept counts and
 the success rate, and the export settings.
 
 Resumable and crash-safe: every task is first written as its own finalized LeRobot dataset under
@@ -31,28 +32,16 @@ from queue import Empty
 import numpy as np
 from tqdm import tqdm
 
+from datasets_build.benchmarks import BENCHMARKS, Benchmark, get_benchmark
 from datasets_build.experts import Episode, check_expert_kind, make_expert, rollout_episode
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
-from lerobot_dcrl.envs import metaworld_tasks
-from lerobot_dcrl.envs.metaworld_env import FPS, DcrlMetaworldEnv
 
-DEFAULT_REPO_ID = "local/dcrl_metaworld"
+DEFAULT_REPO_ID = BENCHMARKS["metaworld"].default_repo_id
 DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
 PART_SETTINGS_FILE = "export_settings.json"
 PART_RECORD_FILE = "part_record.json"
 
-FEATURES = {
-    "observation.state": {"dtype": "float32", "shape": (metaworld_tasks.FULL_STATE_DIM,), "names": None},
-    "action": {
-        "dtype": "float32",
-        "shape": (metaworld_tasks.ACTION_DIM,),
-        "names": ["x", "y", "z", "gripper"],
-    },
-    "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
-    "next.original_reward": {"dtype": "float32", "shape": (1,), "names": None},
-    "next.success": {"dtype": "bool", "shape": (1,), "names": None},
-    "next.done": {"dtype": "bool", "shape": (1,), "names": None},
-}
+FEATURES = BENCHMARKS["metaworld"].features
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +49,7 @@ class ExportSettings:
     """Everything that determines a task's exported episodes (stored with the parts to guard resumes)."""
 
     episodes: int = 10
+    benchmark: str = "metaworld"
     expert: str = "scripted"
     action_noise_std: float = 0.0
     state_only: bool = False
@@ -74,6 +64,18 @@ class ExportSettings:
             raise ValueError(f"action_noise_std must be a finite number >= 0, got {self.action_noise_std}")
         if self.max_attempts_factor < 1:
             raise ValueError(f"max_attempts_factor must be >= 1, got {self.max_attempts_factor}")
+        benchmark = get_benchmark(self.benchmark)
+        check_expert_kind(self.expert)
+        if self.expert not in benchmark.expert_kinds:
+            raise ValueError(
+                f"expert {self.expert!r} is not for {self.benchmark}; use one of {benchmark.expert_kinds}"
+            )
+        if self.action_noise_std > 0 and benchmark.discrete_actions:
+            raise ValueError(f"action noise is for continuous actions; {self.benchmark} actions are discrete")
+
+    @property
+    def bench(self) -> Benchmark:
+        return get_benchmark(self.benchmark)
 
     @property
     def demo_content(self) -> str:
@@ -90,12 +92,14 @@ def collect_task_episodes(
     task: str, settings: ExportSettings, on_attempt: Callable[[Episode, bool], None]
 ) -> tuple[int, int, int]:
     """Roll out ``task``'s expert; ``on_attempt(episode, kept)`` sees each attempt. Returns (attempted, kept, successes)."""
-    env = DcrlMetaworldEnv(task, render_frames=False)
+    env = settings.bench.make_env(task)
     expert = make_expert(settings.expert, task)
     attempted = kept = successes = 0
     try:
         for seed in episode_seeds(settings):
-            episode = rollout_episode(env, expert, seed, settings.action_noise_std)
+            episode = rollout_episode(
+                env, expert, seed, settings.action_noise_std, settings.bench.info_columns
+            )
             attempted += 1
             successes += episode.success
             keep = episode.success or settings.keep_failures
@@ -115,7 +119,7 @@ def write_episode(dataset, episode: Episode, task_string: str) -> None:
                 "observation.state": episode.states[t],
                 "action": episode.actions[t],
                 "next.reward": episode.rewards[t : t + 1],
-                "next.original_reward": episode.original_rewards[t : t + 1],
+                **{name: column[t : t + 1] for name, column in episode.columns.items()},
                 "next.success": episode.successes[t : t + 1],
                 "next.done": episode.dones[t : t + 1],
                 "task": task_string,
@@ -159,10 +163,12 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
 
     staging = part_dir.with_name(part_dir.name + ".incomplete")
     shutil.rmtree(staging, ignore_errors=True)
+    bench = settings.bench
     dataset = LeRobotDataset.create(
-        f"parts/{task}", fps=FPS, features=FEATURES, root=staging, robot_type="sawyer", use_videos=False
-    )
-    description = metaworld_tasks.task_description(task)
+        f"parts/{task}", fps=bench.fps, features=bench.features, root=staging, robot_type=bench.robot_type,
+        use_videos=False,
+    )  # fmt: skip
+    description = bench.task_description(task)
 
     def on_attempt(episode: Episode, keep: bool) -> None:
         if keep:
@@ -193,8 +199,7 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
 _WORKER_PRELOAD = [
     "datasets_build.export",
     "lerobot.datasets.lerobot_dataset",
-    "metaworld",
-    "metaworld.policies",
+    *sorted({module for bench in BENCHMARKS.values() for module in bench.worker_preload}),
 ]
 _worker_progress = None  # the progress queue of this worker process (set by the pool initializer)
 
@@ -299,7 +304,7 @@ def _drain(queue, bar: tqdm) -> None:
 def _provenance(tasks: list[str], records: dict[str, dict], settings: ExportSettings) -> dict:
     return {
         "format_version": 1,
-        "benchmark": "metaworld",
+        "benchmark": settings.benchmark,
         "demo_content": settings.demo_content,
         "kept_episodes": "all" if settings.keep_failures else "successful only",
         "settings": dataclasses.asdict(settings),
@@ -323,8 +328,7 @@ def export_dataset(
     from lerobot.datasets.aggregate import aggregate_datasets
 
     for task in tasks:
-        metaworld_tasks.check_task(task)
-    check_expert_kind(settings.expert)
+        settings.bench.check_task(task)
     if not tasks:
         raise ValueError("no tasks to export")
     root = Path(root).resolve()
@@ -420,15 +424,22 @@ def push_to_hub(root: str | Path, hub_repo_id: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dcrl-export", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--benchmark", default="metaworld", choices=sorted(BENCHMARKS))
     parser.add_argument(
-        "--tasks", default="fold1", help="task spec: names, difficulty groups, all, fold<k>[-train]"
-    )
+        "--tasks", default=None,
+        help="Meta-World: names, difficulty groups, all, fold<k>[-train] (default fold1); "
+        "mazes: MAP01.., train, test, all (default all)",
+    )  # fmt: skip
     parser.add_argument("--root", required=True, type=Path, help="directory of the dataset to write")
-    parser.add_argument("--repo-id", default=DEFAULT_REPO_ID, help="dataset id to load it with (local name)")
+    parser.add_argument(
+        "--repo-id", default=None, help="dataset id to load it with (default local/dcrl_<benchmark>)"
+    )
     parser.add_argument(
         "--episodes", type=int, default=ExportSettings.episodes, help="episodes kept per task"
     )
-    parser.add_argument("--expert", default=ExportSettings.expert, help="expert kind: scripted")
+    parser.add_argument(
+        "--expert", default=None, help="metaworld: scripted (default); maze: planner (default)"
+    )
     parser.add_argument(
         "--action-noise-std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
     )
@@ -447,21 +458,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
+    bench = get_benchmark(args.benchmark)
     settings = ExportSettings(
         episodes=args.episodes,
-        expert=args.expert,
+        benchmark=bench.name,
+        expert=args.expert or bench.default_expert,
         action_noise_std=args.action_noise_std,
         state_only=args.state_only,
         keep_failures=args.keep_failures,
         seed=args.seed,
         max_attempts_factor=args.max_attempts_factor,
     )
-    tasks = metaworld_tasks.resolve_tasks(args.tasks)
+    tasks = bench.resolve_tasks(args.tasks or bench.default_tasks)
+    repo_id = args.repo_id or bench.default_repo_id
     if args.subset_of is not None:
-        root = subset_dataset(args.subset_of, tasks, args.root, args.repo_id)
+        root = subset_dataset(args.subset_of, tasks, args.root, repo_id)
     else:
-        root = export_dataset(tasks, args.root, settings, args.repo_id, args.workers)
-    print(summarize(root, args.repo_id))
+        root = export_dataset(tasks, args.root, settings, repo_id, args.workers)
+    print(summarize(root, repo_id))
     if args.push_to_hub:
         push_to_hub(root, args.push_to_hub)
 

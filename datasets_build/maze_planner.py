@@ -1,0 +1,68 @@
+"""The maze expert (``--expert planner``): a shortest path on the maze's cell graph, followed by a controller.
+
+The path is a breadth-first shortest path over the 4 x 4 cells from the agent's cell to the goal's; its
+waypoints are the centres of the cells after the agent's (each removed wall is a whole 200-unit opening, so
+centre-to-centre lines keep 100 units from its corners), then the goal itself. The controller turns toward
+the current waypoint when the heading error exceeds ``turn_threshold`` degrees, and moves forward otherwise;
+a waypoint is passed once the agent is inside its cell.
+"""
+
+from collections import deque
+
+import numpy as np
+
+from lerobot_dcrl.envs.maze.generator import CELL, Cell, Maze, cell_of, mazes
+from lerobot_dcrl.envs.maze.maze_env import ACTIONS
+
+FORWARD, TURN_LEFT, TURN_RIGHT = (
+    ACTIONS.index("forward"),
+    ACTIONS.index("turn_left"),
+    ACTIONS.index("turn_right"),
+)
+
+
+def shortest_cell_path(maze: Maze, start: Cell, goal: Cell) -> list[Cell]:
+    """Cells from ``start`` to ``goal`` inclusive, fewest moves first (breadth-first search)."""
+    previous: dict[Cell, Cell | None] = {start: None}
+    frontier = deque([start])
+    while frontier:
+        cell = frontier.popleft()
+        if cell == goal:
+            break
+        for neighbour in maze.open_neighbours(cell):
+            if neighbour not in previous:
+                previous[neighbour] = cell
+                frontier.append(neighbour)
+    path = [goal]
+    while previous[path[-1]] is not None:
+        path.append(previous[path[-1]])
+    return path[::-1]
+
+
+def cell_centre(cell: Cell) -> np.ndarray:
+    row, col = cell
+    return np.array([(col + 0.5) * CELL, (row + 0.5) * CELL])
+
+
+class MazePlannerExpert:
+    kind = "planner"
+
+    def __init__(self, task: str, turn_threshold: float = 12.0):
+        self.maze = mazes()[task]
+        self.turn_threshold = turn_threshold
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        position, goal, angle = (
+            observation[:2].astype(np.float64),
+            observation[4:6].astype(np.float64),
+            observation[6],
+        )
+        path = shortest_cell_path(self.maze, cell_of(position), cell_of(goal))
+        target = cell_centre(path[1]) if len(path) > 1 else goal
+        heading = np.degrees(np.arctan2(*(target - position)[::-1]))
+        error = (heading - angle + 180.0) % 360.0 - 180.0
+        if error > self.turn_threshold:
+            return np.array([TURN_LEFT], dtype=np.int64)
+        if error < -self.turn_threshold:
+            return np.array([TURN_RIGHT], dtype=np.int64)
+        return np.array([FORWARD], dtype=np.int64)
