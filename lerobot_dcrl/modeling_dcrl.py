@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot.utils.constants import OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
+from torch.nn import functional as F  # noqa: N812
 
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
@@ -43,13 +44,15 @@ class DcrlPolicy(PreTrainedPolicy):
         self, config: DcrlConfig, dataset_stats: dict | None = None, dataset_meta: Any = None, **kwargs
     ):
         super().__init__(config)
+        if dataset_meta is not None:  # training: the dataset says what demonstrations and actions are
+            config.demo_content = demo_content(dataset_meta.root)
+            config.discrete_actions = dataset_meta.features[ACTION]["dtype"].startswith("int")
         config.validate_features()
         self.config = config
         (self.state_dim,) = config.robot_state_feature.shape
         self.action_dim = 1 if config.discrete_actions else config.action_feature.shape[0]
         self.bank: DemonstrationBank | None = None
         if dataset_meta is not None:
-            config.demo_content = demo_content(dataset_meta.root)
             self.bank = DemonstrationBank.from_dataset(dataset_meta.repo_id, dataset_meta.root)
             check_trainable(self.bank)
         self.register_buffer("state_indices", self._state_indices(), persistent=False)
@@ -65,7 +68,7 @@ class DcrlPolicy(PreTrainedPolicy):
         observation_dim = len(self.state_indices)
         self.network = DcrlNetwork(
             DcrlNetworkConfig(
-                demo_dim=observation_dim + (0 if config.demo_content == "state" else self.action_dim),
+                demo_dim=observation_dim + self._network_demo_action_dim(),
                 observation_dim=observation_dim,
                 action_dim=config.n_discrete_actions if config.discrete_actions else self.action_dim,
                 discrete_actions=config.discrete_actions,
@@ -89,6 +92,12 @@ class DcrlPolicy(PreTrainedPolicy):
         indices = PAPER_STATE_INDICES if self.config.use_paper_state else range(self.state_dim)
         return torch.tensor(list(indices), dtype=torch.long)
 
+    def _network_demo_action_dim(self) -> int:
+        """Action features per demonstration step inside the network (discrete actions are one-hot)."""
+        if self.config.demo_content == "state":
+            return 0
+        return self.config.n_discrete_actions if self.config.discrete_actions else self.action_dim
+
     @property
     def raw_demo_dim(self) -> int:
         """Per-step size of the demonstrations the policy takes in (full state, plus action)."""
@@ -101,9 +110,10 @@ class DcrlPolicy(PreTrainedPolicy):
 
     def prepare_demos(self, demos: Tensor, lengths: Tensor) -> Tensor:
         """Raw demonstrations (B, n, T, raw_demo_dim) -> network demonstration steps, zero past each length."""
-        steps = torch.cat(
-            [self.prepare_states(demos[..., : self.state_dim]), demos[..., self.state_dim :]], -1
-        )
+        actions = demos[..., self.state_dim :]
+        if self.config.discrete_actions and actions.shape[-1]:  # action index -> one-hot
+            actions = F.one_hot(actions[..., 0].long(), self.config.n_discrete_actions).to(demos.dtype)
+        steps = torch.cat([self.prepare_states(demos[..., : self.state_dim]), actions], -1)
         return steps * lengths_to_mask(lengths, demos.shape[2]).unsqueeze(-1)
 
     def check_demos(self, demos: Tensor, lengths: Tensor) -> None:
