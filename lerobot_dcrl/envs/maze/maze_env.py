@@ -122,16 +122,10 @@ class DcrlMazeEnv(gym.Env):
     # -- gymnasium API ----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
-        if self._game is None:
-            self._game = make_doom_game(self.task)
         clearance = PLAYER_RADIUS + 1.0
         start = np.round(self.maze.sample_free_point(self.np_random, clearance + 1.0))  # warp takes integers
-        self._goal = self.maze.sample_free_point(self.np_random, clearance)
-        angle = self.np_random.uniform(0.0, 360.0)
-        self._game.new_episode()
-        self._place_player(start, angle)
-        self._elapsed = 0
-        self._path = [tuple(self._state[:2])]
+        goal = self.maze.sample_free_point(self.np_random, clearance)
+        self.start_episode(start, goal, angle=self.np_random.uniform(0.0, 360.0))
         self._demo_observation = self.demonstrations.sample(self.np_random)
         return self._observation(), {"is_success": self._distance_to_goal() < GOAL_RADIUS}
 
@@ -165,6 +159,16 @@ class DcrlMazeEnv(gym.Env):
         if self._game is not None:
             self._game.close()
             self._game = None
+
+    def start_episode(self, start: np.ndarray, goal: np.ndarray, angle: float) -> None:
+        """Begin a VizDoom episode with the player at rest at ``start`` (whole map units), facing ``angle``."""
+        if self._game is None:
+            self._game = make_doom_game(self.task)
+        self._game.new_episode()
+        self._goal = np.asarray(goal, dtype=np.float64)
+        self._place_player(start, angle)
+        self._elapsed = 0
+        self._path = [tuple(self._state[:2])]
 
     # -- internals --------------------------------------------------------------------------------------
     def _place_player(self, position: np.ndarray, angle: float) -> None:

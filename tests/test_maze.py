@@ -1,0 +1,137 @@
+"""The navigation benchmark: generated mazes, the VizDoom env, its reward, the planner expert, its errors."""
+
+import json
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from datasets_build.maze_planner import MazePlannerExpert
+from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
+from lerobot_dcrl.envs.maze import generator
+from lerobot_dcrl.envs.maze.maze_env import (
+    GOAL_BONUS,
+    WALL_PENALTY,
+    DcrlMazeEnv,
+    navigation_reward,
+    task_description,
+)
+from lerobot_dcrl.envs.maze.render import draw_maze
+from tests.conftest import MAZE_REPO_ID
+
+
+def test_sixty_distinct_connected_mazes_equal_to_the_committed_layouts():
+    generated = generator.generate_mazes()
+    assert len(generated) == 60 and len(set(generated)) == 60
+    assert all(generator.is_connected(set(walls)) for walls in generated)
+    assert generated == generator.generate_mazes()  # deterministic
+    committed = json.loads(generator.LAYOUTS_FILE.read_text())
+    assert generator.layouts_to_json(generated) == committed
+    assert generator.resolve_map_groups("train,test")["test"] == [f"MAP{i}" for i in range(51, 61)]
+
+
+def test_deleting_any_remaining_wall_was_not_needed():
+    """Generation stops as soon as the maze is connected: putting back the last deleted wall disconnects it."""
+    for walls in generator.generate_mazes()[:10]:
+        removed = [e for e in generator.interior_edges() if e not in walls]
+        assert any(not generator.is_connected(set(walls) | {edge}) for edge in removed)
+
+
+def test_reward_terms():
+    assert navigation_reward(100.0, 90.0, 50.0) == pytest.approx(10.0)
+    assert navigation_reward(100.0, 90.0, 10.0) == pytest.approx(10.0 - WALL_PENALTY)
+    assert navigation_reward(70.0, 60.0, 50.0) == pytest.approx(10.0 + GOAL_BONUS)
+
+
+@pytest.fixture
+def maze_env():
+    env = DcrlMazeEnv("MAP01")
+    yield env
+    env.close()
+
+
+def test_passes_the_env_checker_and_seeded_resets_reproduce(maze_env):
+    check_env(maze_env, skip_render_check=True)
+    first = maze_env.reset(seed=5)[0]["agent_pos"]
+    other = maze_env.reset(seed=6)[0]["agent_pos"]
+    again = maze_env.reset(seed=5)[0]["agent_pos"]
+    np.testing.assert_array_equal(first, again)
+    assert not np.allclose(first, other)
+    _, _, vx, vy, gx, gy, angle = first
+    assert (vx, vy) == (0, 0) and 0 <= angle < 360 and 0 < gx < 800 and 0 < gy < 800
+
+
+def test_wall_penalty_and_goal_bonus_on_hand_placed_states(maze_env):
+    maze_env.reset(seed=0)
+    maze_env.start_episode(
+        np.array([783.0, 300.0]), np.array([400.0, 100.0]), 0.0
+    )  # 17 units from the east wall
+    _, reward, terminated, _, info = maze_env.step(0)
+    assert info["distance_to_wall"] < 20 and reward < -WALL_PENALTY + 5 and not terminated
+    maze_env.start_episode(
+        np.array([400.0, 180.0]), np.array([400.0, 100.0]), 270.0
+    )  # 80 north of the goal, facing it
+    for _ in range(10):
+        _, reward, terminated, _, info = maze_env.step(0)
+        if terminated:
+            break
+    assert terminated and info["is_success"] and reward > GOAL_BONUS
+
+
+def test_planner_expert_succeeds_and_success_terminates(maze_env):
+    expert = MazePlannerExpert("MAP01")
+    for seed in range(5):
+        obs, _ = maze_env.reset(seed=seed)
+        for _ in range(maze_env._max_episode_steps):
+            obs, _, terminated, truncated, info = maze_env.step(expert.act(obs["agent_pos"]))
+            if terminated or truncated:
+                break
+        assert terminated and info["is_success"]
+
+
+def test_top_down_render_shows_walls_agent_and_demonstration_weights(maze_env):
+    maze_env.reset(seed=1)
+    frame = maze_env.render()
+    assert frame.shape == (256, 256, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    demo = np.stack([np.linspace(100, 700, 20), np.full(20, 100.0)], axis=1)
+    weighted = draw_maze(maze_env.maze, 128, demonstrations=[demo], weights=[np.linspace(0, 1, 20)])
+    plain = draw_maze(maze_env.maze, 128)
+    assert weighted.shape == (128, 128, 3) and (weighted != plain).any()
+
+
+def test_async_vector_envs_run_one_vizdoom_per_process():
+    envs = DcrlMazeEnvConfig(task="MAP02").create_envs(n_envs=2, use_async_envs=True)
+    vec = envs["MAP02"][0]
+    obs, _ = vec.reset(seed=[0, 1])
+    assert obs["agent_pos"].shape == (2, 7) and not np.allclose(obs["agent_pos"][0], obs["agent_pos"][1])
+    obs, reward, *_ = vec.step(np.array([0, 2]))
+    assert reward.shape == (2,)
+    vec.close()
+
+
+def test_exported_maze_demonstrations_reach_the_env(maze_root):
+    env = DcrlMazeEnv("MAP51", n_demos=2, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root))
+    obs, _ = env.reset(seed=0)
+    assert obs["demos"].shape == (2, 300, 8)  # 7-dim state + the action index
+    lengths = obs["demo_lengths"]
+    actions = obs["demos"][0, : lengths[0], 7]
+    assert set(np.unique(actions)) <= {0.0, 1.0, 2.0, 3.0}
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [({"task": "MAP61"}, "unknown maze 'MAP61'"), ({"task": "maze1"}, "unknown maze 'maze1'")],
+)
+def test_unknown_maps_are_clear_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        DcrlMazeEnvConfig(**kwargs)
+
+
+def test_a_metaworld_dataset_is_refused_for_mazes(exported_root):
+    with pytest.raises(ValueError, match="39-dim states, but this benchmark's states are 7-dim"):
+        DcrlMazeEnv("MAP01", n_demos=1, demo_root=str(exported_root))
+
+
+def test_maze_task_strings_are_distinct():
+    assert len({task_description(m) for m in generator.map_names()}) == 60
