@@ -29,3 +29,4 @@ benchmark: setup
 	$(BIN)/python benchmarks/axial_attention.py
 	$(BIN)/python benchmarks/select_action_latency.py
 	$(BIN)/python benchmarks/bc_throughput.py
+	$(BIN)/python benchmarks/maze_speed.py
