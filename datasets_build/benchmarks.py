@@ -85,7 +85,7 @@ BENCHMARKS = {
         check_task=metaworld_tasks.check_task,
         task_description=metaworld_tasks.task_description,
         make_env=_metaworld_env,
-        expert_kinds=("scripted",),
+        expert_kinds=("scripted", "ppo"),
         info_columns={"next.original_reward": "original_reward"},
         worker_preload=("metaworld", "metaworld.policies"),
     ),
@@ -103,7 +103,7 @@ BENCHMARKS = {
         check_task=maze_generator.check_map,
         task_description=_maze_description,
         make_env=_maze_env,
-        expert_kinds=("planner",),
+        expert_kinds=("planner", "ppo"),
         worker_preload=("vizdoom",),
     ),
 }

@@ -7,6 +7,7 @@ An expert maps a state to an action. Meta-World: ``scripted`` is Meta-World's ha
 here: the executed action is ``clip(expert(s) + N(0, sigma^2 I), -1, 1)``, and that is what gets recorded.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -36,13 +37,23 @@ class ScriptedMetaworldExpert:
         return np.asarray(self._policy.get_action(observation), dtype=np.float32)
 
 
-def _maze_planner(task: str) -> Expert:
+def _maze_planner(benchmark: str, task: str) -> Expert:
     from datasets_build.maze_planner import MazePlannerExpert
 
     return MazePlannerExpert(task)
 
 
-EXPERT_KINDS = {"scripted": ScriptedMetaworldExpert, "planner": _maze_planner}
+def _ppo(benchmark: str, task: str) -> Expert:
+    from datasets_build.ppo_experts import PPOExpert
+
+    return PPOExpert(benchmark, task)
+
+
+EXPERT_KINDS: dict[str, Callable[[str, str], Expert]] = {
+    "scripted": lambda benchmark, task: ScriptedMetaworldExpert(task),
+    "planner": _maze_planner,
+    "ppo": _ppo,
+}
 
 
 def check_expert_kind(kind: str) -> None:
@@ -50,9 +61,10 @@ def check_expert_kind(kind: str) -> None:
         raise ValueError(f"unknown expert kind {kind!r}; available: {sorted(EXPERT_KINDS)}")
 
 
-def make_expert(kind: str, task: str) -> Expert:
+def make_expert(kind: str, task: str, benchmark: str = "metaworld") -> Expert:
+    """The ``kind`` expert of ``benchmark``'s ``task`` (``ppo`` loads the committed one from ``experts/``)."""
     check_expert_kind(kind)
-    return EXPERT_KINDS[kind](task)
+    return EXPERT_KINDS[kind](benchmark, task)
 
 
 @dataclass

@@ -93,7 +93,7 @@ def collect_task_episodes(
 ) -> tuple[int, int, int]:
     """Roll out ``task``'s expert; ``on_attempt(episode, kept)`` sees each attempt. Returns (attempted, kept, successes)."""
     env = settings.bench.make_env(task)
-    expert = make_expert(settings.expert, task)
+    expert = make_expert(settings.expert, task, settings.benchmark)
     attempted = kept = successes = 0
     try:
         for seed in episode_seeds(settings):

@@ -1,0 +1,360 @@
+"""Per-task PPO experts (supplementary Table 5), trained with stable-baselines3, warm-started from the script.
+
+From-scratch PPO does not reach high success on 110 tasks within 2 CPU cores (measured: reach-v3 at 10% after
+300k frames), so an expert is obtained in phases, each recorded in its manifest:
+  1. behaviour cloning of the scripted (Meta-World) or planner (maze) expert: maximum likelihood of the
+     demonstrator's actions under the PPO policy (``bc_episodes`` episodes, ``bc_epochs`` passes);
+  2. value warm-up: the value network alone regresses the discounted returns of those episodes, so that the
+     first PPO updates do not move a good policy with a random critic's advantages;
+  3. PPO on the task's reward (the paper's modified reward for Meta-World: a success-seeking, telescoping
+     reward; the paper's navigation reward for mazes) for ``ppo_frames`` frames.
+The quality gate evaluates the deterministic policy on ``gate_episodes`` fresh seeded episodes; an expert is
+accepted at ``gate_success`` (0.9 Meta-World, 0.95 mazes). Weights are saved as safetensors with a JSON
+manifest (no pickle), under ``experts/<benchmark>/<task>/``; a killed run resumes from the last saved phase or
+PPO checkpoint (the optimizer state restarts).
+"""
+
+import dataclasses
+import json
+import time
+from functools import partial
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+from tqdm import tqdm
+
+from datasets_build.benchmarks import Benchmark, get_benchmark
+from datasets_build.experts import make_expert, rollout_episode
+from lerobot_dcrl.paths import REPO_ROOT
+
+EXPERTS_DIR = REPO_ROOT / "experts"
+GATE_SEED = 200_000  # far from the export (100000+) and lerobot-eval (1000+) seeds
+WEIGHTS_FILE = "policy.safetensors"
+MANIFEST_FILE = "manifest.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOSettings:
+    """Table 5, plus the warm-start phases and the gate."""
+
+    clip_range: float = 0.2
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    update_timesteps: int = 4096  # frames per PPO update, over all envs
+    batch_size: int = 1024
+    n_epochs: int = 6
+    learning_rate: float = 3e-4  # linearly annealed to 0
+    max_grad_norm: float = 0.5
+    ent_coef: float = 1e-3
+    vf_coef: float = 0.5
+    hidden: int = 64  # 3 linear layers: 64, 64, output; tanh
+    n_envs: int = 4
+    bc_episodes: int = 50
+    bc_epochs: int = 1500
+    bc_learning_rate: float = 1e-3
+    value_epochs: int = 500
+    ppo_frames: int = 200_000
+    gate_episodes: int = 100
+    seed: int = 0
+
+
+class AgentPosObservation(gym.ObservationWrapper):
+    """The env's state vector alone (what the experts see; demonstrations are not part of an expert's input)."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.observation_space = env.observation_space["agent_pos"]
+
+    def observation(self, observation: dict) -> np.ndarray:
+        return observation["agent_pos"]
+
+
+def make_training_env(benchmark: str, task: str) -> gym.Env:
+    return AgentPosObservation(get_benchmark(benchmark).make_env(task))
+
+
+def gate_success(bench: Benchmark) -> float:
+    return 0.95 if bench.discrete_actions else 0.9
+
+
+def _policy_kwargs(settings: PPOSettings) -> dict:
+    arch = [settings.hidden, settings.hidden]
+    return {"net_arch": {"pi": arch, "vf": arch}, "activation_fn": nn.Tanh}
+
+
+def make_ppo(benchmark: str, task: str, settings: PPOSettings, n_envs: int | None = None):
+    """A stable-baselines3 PPO with Table 5's settings on ``n_envs`` copies of the task's env."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    n_envs = n_envs or settings.n_envs
+    factories = [partial(make_training_env, benchmark, task) for _ in range(n_envs)]
+    vec_env = SubprocVecEnv(factories, start_method="forkserver") if n_envs > 1 else DummyVecEnv(factories)
+    return PPO(
+        "MlpPolicy",
+        vec_env,
+        learning_rate=lambda progress_remaining: settings.learning_rate * progress_remaining,
+        n_steps=settings.update_timesteps // n_envs,
+        batch_size=settings.batch_size,
+        n_epochs=settings.n_epochs,
+        gamma=settings.gamma,
+        gae_lambda=settings.gae_lambda,
+        clip_range=settings.clip_range,
+        ent_coef=settings.ent_coef,
+        vf_coef=settings.vf_coef,
+        max_grad_norm=settings.max_grad_norm,
+        policy_kwargs=_policy_kwargs(settings),
+        seed=settings.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+# -- warm start ---------------------------------------------------------------------------------------------
+def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> tuple[np.ndarray, ...]:
+    """States, actions and discounted returns-to-go of the scripted/planner expert's episodes."""
+    bench = get_benchmark(benchmark)
+    env = bench.make_env(task)
+    expert = make_expert(bench.default_expert, task, benchmark)
+    states, actions, returns = [], [], []
+    for i in range(settings.bc_episodes):
+        episode = rollout_episode(env, expert, seed=settings.seed + i)
+        states.append(episode.states)
+        actions.append(episode.actions)
+        returns.append(_returns_to_go(episode.rewards, settings.gamma))
+    env.close()
+    return np.concatenate(states), np.concatenate(actions), np.concatenate(returns)
+
+
+def _returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    out, running = np.zeros_like(rewards), 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        out[t] = running
+    return out
+
+
+def behaviour_clone(policy, states: np.ndarray, actions: np.ndarray, settings: PPOSettings) -> float:
+    """Fit the policy to the demonstrator by maximum likelihood; returns the final mean negative log-likelihood."""
+    obs = torch.as_tensor(states, dtype=torch.float32)
+    target = torch.as_tensor(actions)
+    target = target.squeeze(-1).long() if policy.action_space.shape == () else target.float()
+    params = [p for name, p in policy.named_parameters() if "value" not in name and "vf" not in name]
+    optimizer = torch.optim.Adam(params, lr=settings.bc_learning_rate)
+    nll = torch.tensor(0.0)
+    for _ in range(settings.bc_epochs):
+        _, log_prob, _ = policy.evaluate_actions(obs, target)
+        nll = -log_prob.mean()
+        optimizer.zero_grad()
+        nll.backward()
+        optimizer.step()
+    return float(nll)
+
+
+def warm_up_value(policy, states: np.ndarray, returns: np.ndarray, settings: PPOSettings) -> float:
+    """Regress the value network alone on the demonstrations' returns; returns the final mean squared error."""
+    obs = torch.as_tensor(states, dtype=torch.float32)
+    target = torch.as_tensor(returns, dtype=torch.float32)
+    params = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
+    optimizer = torch.optim.Adam(params, lr=settings.bc_learning_rate)
+    error = torch.tensor(0.0)
+    for _ in range(settings.value_epochs):
+        error = (policy.predict_values(obs).squeeze(-1) - target).pow(2).mean()
+        optimizer.zero_grad()
+        error.backward()
+        optimizer.step()
+    return float(error)
+
+
+# -- evaluation, saving, loading ----------------------------------------------------------------------------
+def evaluate(act, benchmark: str, task: str, episodes: int, seed: int = GATE_SEED) -> tuple[float, float]:
+    """Success rate and mean return of ``act(state) -> action`` over seeded episodes."""
+    env = make_training_env(benchmark, task)
+    successes, returns = [], []
+    for i in range(episodes):
+        observation, _ = env.reset(seed=seed + i)
+        done, total, info = False, 0.0, {}
+        while not done:
+            observation, reward, terminated, truncated, info = env.step(act(observation))
+            total += reward
+            done = terminated or truncated
+        successes.append(info["is_success"])
+        returns.append(total)
+    env.close()
+    return float(np.mean(successes)), float(np.mean(returns))
+
+
+def deterministic_actor(policy):
+    def act(observation: np.ndarray) -> np.ndarray:
+        action, _ = policy.predict(observation, deterministic=True)
+        return np.asarray(action)
+
+    return act
+
+
+def save_expert(policy, directory: Path, manifest: dict) -> None:
+    """Weights (safetensors) and manifest (JSON), each written atomically."""
+    directory.mkdir(parents=True, exist_ok=True)
+    weights = {k: v.detach().contiguous() for k, v in policy.state_dict().items()}
+    save_file(weights, str(directory / (WEIGHTS_FILE + ".tmp")))
+    (directory / (WEIGHTS_FILE + ".tmp")).replace(directory / WEIGHTS_FILE)
+    (directory / (MANIFEST_FILE + ".tmp")).write_text(json.dumps(manifest, indent=2))
+    (directory / (MANIFEST_FILE + ".tmp")).replace(directory / MANIFEST_FILE)
+
+
+def load_policy(directory: Path):
+    """Rebuild an expert's stable-baselines3 policy from its manifest and safetensors weights."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    manifest = json.loads((directory / MANIFEST_FILE).read_text())
+    settings = PPOSettings(**manifest["settings"])
+    env = make_training_env(manifest["benchmark"], manifest["task"])
+    policy = ActorCriticPolicy(
+        env.observation_space, env.action_space, lambda _: 0.0, **_policy_kwargs(settings)
+    )
+    env.close()
+    policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
+    return policy.eval()
+
+
+def expert_dir(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
+    return root / benchmark / task
+
+
+class PPOExpert:
+    """A committed PPO expert as an exporter expert (``--expert ppo``): deterministic actions."""
+
+    kind = "ppo"
+
+    def __init__(self, benchmark: str, task: str, root: Path = EXPERTS_DIR):
+        directory = expert_dir(benchmark, task, root)
+        if not (directory / MANIFEST_FILE).is_file():
+            raise FileNotFoundError(
+                f"no PPO expert for {benchmark} task {task!r} at {directory}; train it first"
+            )
+        self._act = deterministic_actor(load_policy(directory))
+        self._discrete = get_benchmark(benchmark).discrete_actions
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        action = self._act(observation)
+        return action.reshape(1).astype(np.int64) if self._discrete else action.astype(np.float32)
+
+
+# -- training with phases, checkpoints and the gate ---------------------------------------------------------
+class _Progress:
+    """A stable-baselines3 callback: a tqdm bar over PPO frames with the running success rate, and checkpoints."""
+
+    def __new__(cls, *args, **kwargs):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Callback(BaseCallback):
+            def __init__(self, total: int, on_update):
+                super().__init__()
+                self.bar = tqdm(total=total, unit="frame", desc="ppo")
+                self.successes: list[bool] = []
+                self.on_update = on_update
+
+            def _on_step(self) -> bool:
+                self.bar.update(self.training_env.num_envs)
+                for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+                    if done:
+                        self.successes = [*self.successes[-99:], bool(info.get("is_success", False))]
+                if self.successes:
+                    self.bar.set_postfix(success=f"{np.mean(self.successes):.0%}")
+                return True
+
+            def _on_rollout_end(self) -> None:
+                self.on_update(self.num_timesteps)
+
+            def _on_training_end(self) -> None:
+                self.bar.close()
+
+        return Callback(*args, **kwargs)
+
+
+def train_expert(
+    benchmark: str, task: str, settings: PPOSettings = PPOSettings(), root: Path = EXPERTS_DIR
+) -> dict:
+    """Train (or resume) ``task``'s expert through the phases; returns its manifest. Finished experts are skipped."""
+    bench = get_benchmark(benchmark)
+    bench.check_task(task)
+    directory = expert_dir(benchmark, task, root)
+    manifest = (
+        json.loads((directory / MANIFEST_FILE).read_text()) if (directory / MANIFEST_FILE).is_file() else None
+    )
+    if manifest is not None and manifest["settings"] != dataclasses.asdict(settings):
+        raise ValueError(
+            f"{directory} holds an expert trained with other settings; delete it or use the same ones"
+        )
+    if manifest is not None and manifest["phase"] == "done":
+        return manifest
+    start = time.perf_counter()
+    model = make_ppo(benchmark, task, settings)
+    manifest = manifest or {
+        "benchmark": benchmark, "task": task, "algorithm": "PPO (stable-baselines3 2.9.2), BC warm start",
+        "settings": dataclasses.asdict(settings), "phase": "new", "frames": {"bc": 0, "ppo": 0}, "wall_s": 0.0,
+    }  # fmt: skip
+    if manifest["phase"] != "new":
+        model.policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
+
+    def checkpoint(phase: str, ppo_frames: int | None = None) -> None:
+        manifest["phase"] = phase
+        if ppo_frames is not None:
+            manifest["frames"]["ppo"] = ppo_frames
+        manifest["wall_s"] = round(manifest["wall_s"] + time.perf_counter() - checkpoint.since, 1)
+        checkpoint.since = time.perf_counter()
+        save_expert(model.policy, directory, manifest)
+
+    checkpoint.since = start
+    if manifest["phase"] == "new":
+        states, actions, returns = expert_demonstrations(benchmark, task, settings)
+        manifest["frames"]["bc"] = len(states)
+        manifest["bc_nll"] = behaviour_clone(model.policy, states, actions, settings)
+        manifest["value_mse"] = warm_up_value(model.policy, states, returns, settings)
+        checkpoint("warm_started")
+    remaining = settings.ppo_frames - manifest["frames"]["ppo"]
+    if remaining > 0:
+        done_before = manifest["frames"]["ppo"]
+        callback = _Progress(remaining, lambda n: checkpoint("ppo", done_before + n))
+        model.learn(total_timesteps=remaining, callback=callback)
+    model.get_env().close()
+    success, mean_return = evaluate(
+        deterministic_actor(model.policy), benchmark, task, settings.gate_episodes
+    )
+    manifest.update(
+        gate_success_rate=success, gate_mean_return=mean_return, gate_episodes=settings.gate_episodes,
+        accepted=success >= gate_success(bench),
+    )  # fmt: skip
+    checkpoint("done", settings.ppo_frames)
+    return manifest
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="dcrl-train-experts", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--benchmark", default="metaworld", choices=["metaworld", "maze"])
+    parser.add_argument("--tasks", default=None, help="task spec (as for dcrl-export); default: all tasks")
+    parser.add_argument("--ppo-frames", type=int, default=PPOSettings.ppo_frames, help="PPO budget per task")
+    parser.add_argument("--n-envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
+    parser.add_argument("--root", type=Path, default=EXPERTS_DIR, help="where experts are written")
+    args = parser.parse_args(argv)
+    bench = get_benchmark(args.benchmark)
+    settings = PPOSettings(ppo_frames=args.ppo_frames, n_envs=args.n_envs)
+    tasks = bench.resolve_tasks(args.tasks or "all")
+    bar = tqdm(tasks, desc=f"{args.benchmark} experts", unit="task")
+    for task in bar:
+        bar.set_postfix_str(task)
+        manifest = train_expert(args.benchmark, task, settings, args.root)
+        verdict = "accepted" if manifest["accepted"] else "REJECTED (below the gate)"
+        tqdm.write(
+            f"{task}: success {manifest['gate_success_rate']:.0%} over {manifest['gate_episodes']} episodes, {verdict}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+"""Per-task PPO experts: warm start, PPO, the gate, safetensors round trip, resume, committed manifests."""
+
+import json
+
+import numpy as np
+import pytest
+
+import datasets_build.ppo_experts as ppo
+from datasets_build.benchmarks import get_benchmark
+from datasets_build.ppo_experts import PPOExpert, PPOSettings, evaluate, train_expert
+
+TINY = PPOSettings(
+    update_timesteps=1024, batch_size=256, n_envs=1, bc_episodes=10, bc_epochs=300, value_epochs=100,
+    ppo_frames=1024, gate_episodes=10,
+)  # fmt: skip
+
+
+def _random_actor(seed=0):
+    rng = np.random.default_rng(seed)
+    return lambda observation: rng.uniform(-1, 1, size=4).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def reach_expert(tmp_path_factory):
+    root = tmp_path_factory.mktemp("experts")
+    return root, train_expert("metaworld", "reach-v3", TINY, root)
+
+
+def test_a_tiny_budget_expert_beats_a_random_policy(reach_expert):
+    root, manifest = reach_expert
+    assert manifest["phase"] == "done" and manifest["frames"]["ppo"] == TINY.ppo_frames
+    assert manifest["frames"]["bc"] > 0 and manifest["algorithm"].startswith("PPO")
+    expert = PPOExpert("metaworld", "reach-v3", root)
+    expert_success, expert_return = evaluate(expert.act, "metaworld", "reach-v3", episodes=10, seed=7)
+    random_success, random_return = evaluate(_random_actor(), "metaworld", "reach-v3", episodes=10, seed=7)
+    assert expert_return > random_return + 1.0 and expert_success > random_success
+
+
+def test_saved_expert_reloads_to_the_same_actions(reach_expert, tmp_path):
+    root, _ = reach_expert
+    policy = ppo.load_policy(ppo.expert_dir("metaworld", "reach-v3", root))
+    ppo.save_expert(
+        policy,
+        tmp_path / "copy",
+        json.loads((ppo.expert_dir("metaworld", "reach-v3", root) / "manifest.json").read_text()),
+    )
+    reloaded = ppo.load_policy(tmp_path / "copy")
+    observations = np.random.default_rng(0).normal(size=(16, 39)).astype(np.float32)
+    np.testing.assert_array_equal(
+        policy.predict(observations, deterministic=True)[0],
+        reloaded.predict(observations, deterministic=True)[0],
+    )
+    assert not any(p.suffix in (".pkl", ".zip", ".pt") for p in (tmp_path / "copy").iterdir())  # no pickle
+
+
+def test_the_gate_rejects_a_random_policy():
+    success, _ = evaluate(_random_actor(), "metaworld", "reach-v3", episodes=10)
+    assert success < ppo.gate_success(get_benchmark("metaworld"))
+
+
+def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_path, monkeypatch):
+    root, manifest = reach_expert
+    monkeypatch.setattr(ppo, "make_ppo", lambda *a, **k: pytest.fail("a finished expert was trained again"))
+    assert train_expert("metaworld", "reach-v3", TINY, root) == manifest
+    monkeypatch.undo()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ppo, "evaluate", interrupted)  # killed after PPO, before the gate
+    with pytest.raises(KeyboardInterrupt):
+        train_expert("metaworld", "push-v3", TINY, tmp_path)
+    saved = json.loads((tmp_path / "metaworld" / "push-v3" / "manifest.json").read_text())
+    assert saved["phase"] == "ppo" and saved["frames"]["ppo"] == TINY.ppo_frames
+    monkeypatch.undo()
+    monkeypatch.setattr(ppo, "expert_demonstrations", lambda *a: pytest.fail("the warm start was redone"))
+    resumed = train_expert("metaworld", "push-v3", TINY, tmp_path)
+    assert resumed["phase"] == "done" and "gate_success_rate" in resumed
+
+
+def test_other_settings_on_an_existing_expert_are_refused(reach_expert):
+    root, _ = reach_expert
+    with pytest.raises(ValueError, match="other settings"):
+        train_expert("metaworld", "reach-v3", PPOSettings(), root)
+
+
+def test_missing_expert_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no PPO expert for maze task 'MAP07'"):
+        PPOExpert("maze", "MAP07", tmp_path)
+
+
+def test_every_committed_expert_passes_the_gate_or_is_listed_as_failed():
+    failures = (ppo.EXPERTS_DIR / "FAILURES.md").read_text()
+    manifests = sorted(ppo.EXPERTS_DIR.glob("*/*/manifest.json"))
+    assert manifests, "no committed expert"
+    for path in manifests:
+        manifest = json.loads(path.read_text())
+        gate = ppo.gate_success(get_benchmark(manifest["benchmark"]))
+        assert manifest["phase"] == "done", path
+        assert manifest["gate_success_rate"] >= gate or f"`{manifest['task']}`" in failures, path
