@@ -98,3 +98,13 @@ def test_every_committed_expert_passes_the_gate_or_is_listed_as_failed():
         gate = ppo.gate_success(get_benchmark(manifest["benchmark"]))
         assert manifest["phase"] == "done", path
         assert manifest["gate_success_rate"] >= gate or f"`{manifest['task']}`" in failures, path
+
+
+def test_the_exporter_records_demonstrations_of_a_committed_ppo_expert(tmp_path):
+    from datasets_build.export import ExportSettings, export_dataset
+
+    root = export_dataset(
+        ["reach-v3"], tmp_path / "ppo_demos", ExportSettings(episodes=2, expert="ppo"), workers=1
+    )
+    record = json.loads((root / "meta" / "dcrl_provenance.json").read_text())["tasks"]["reach-v3"]
+    assert record["expert"] == "ppo" and record["kept"] == 2
