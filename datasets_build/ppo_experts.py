@@ -152,7 +152,7 @@ def behaviour_clone(policy, states: np.ndarray, actions: np.ndarray, settings: P
         optimizer.zero_grad()
         nll.backward()
         optimizer.step()
-    return float(nll)
+    return nll.item()
 
 
 def warm_up_value(policy, states: np.ndarray, returns: np.ndarray, settings: PPOSettings) -> float:
@@ -167,7 +167,7 @@ def warm_up_value(policy, states: np.ndarray, returns: np.ndarray, settings: PPO
         optimizer.zero_grad()
         error.backward()
         optimizer.step()
-    return float(error)
+    return error.item()
 
 
 # -- evaluation, saving, loading ----------------------------------------------------------------------------
