@@ -17,6 +17,7 @@ PPO checkpoint (the optimizer state restarts).
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
@@ -245,35 +246,32 @@ class PPOExpert:
 
 
 # -- training with phases, checkpoints and the gate ---------------------------------------------------------
-class _Progress:
-    """A stable-baselines3 callback: a tqdm bar over PPO frames with the running success rate, and checkpoints."""
+def progress_callback(total: int, on_update: Callable[[int], None]):
+    """A stable-baselines3 callback: a tqdm bar over PPO frames with the running success rate (last 100
+    episodes), and ``on_update(frames)`` after every rollout (the checkpoint)."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
-    def __new__(cls, *args, **kwargs):
-        from stable_baselines3.common.callbacks import BaseCallback
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, unit="frame", desc="ppo")
+            self.successes: list[bool] = []
 
-        class Callback(BaseCallback):
-            def __init__(self, total: int, on_update):
-                super().__init__()
-                self.bar = tqdm(total=total, unit="frame", desc="ppo")
-                self.successes: list[bool] = []
-                self.on_update = on_update
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+                if done:
+                    self.successes = [*self.successes[-99:], bool(info.get("is_success", False))]
+            if self.successes:
+                self.bar.set_postfix(success=f"{np.mean(self.successes):.0%}")
+            return True
 
-            def _on_step(self) -> bool:
-                self.bar.update(self.training_env.num_envs)
-                for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
-                    if done:
-                        self.successes = [*self.successes[-99:], bool(info.get("is_success", False))]
-                if self.successes:
-                    self.bar.set_postfix(success=f"{np.mean(self.successes):.0%}")
-                return True
+        def _on_rollout_end(self) -> None:
+            on_update(self.num_timesteps)
 
-            def _on_rollout_end(self) -> None:
-                self.on_update(self.num_timesteps)
+        def _on_training_end(self) -> None:
+            self.bar.close()
 
-            def _on_training_end(self) -> None:
-                self.bar.close()
-
-        return Callback(*args, **kwargs)
+    return Progress()
 
 
 def train_expert(
@@ -319,7 +317,7 @@ def train_expert(
     remaining = settings.ppo_frames - manifest["frames"]["ppo"]
     if remaining > 0:
         done_before = manifest["frames"]["ppo"]
-        callback = _Progress(remaining, lambda n: checkpoint("ppo", done_before + n))
+        callback = progress_callback(remaining, lambda n: checkpoint("ppo", done_before + n))
         model.learn(total_timesteps=remaining, callback=callback)
     model.get_env().close()
     success, mean_return = evaluate(

@@ -66,15 +66,7 @@ class DcrlMetaworldEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        return {
-            "n_demos": self.n_demos,
-            "demo_repo_id": self.demo_repo_id,
-            "demo_root": self.demo_root,
-            "demo_max_len": self.demo_max_len,
-            "max_episode_steps": self.episode_length,
-            "render_frames": self.render_frames,
-            "render_size": self.render_size,
-        }
+        return {**episode_kwargs(self), "render_frames": self.render_frames, "render_size": self.render_size}
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
         from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
@@ -112,11 +104,7 @@ class DcrlMazeEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {
-            "n_demos": self.n_demos,
-            "demo_repo_id": self.demo_repo_id,
-            "demo_root": self.demo_root,
-            "demo_max_len": self.demo_max_len,
-            "max_episode_steps": self.episode_length,
+            **episode_kwargs(self),
             "tics_per_action": self.tics_per_action,
             "render_size": self.render_size,
         }
@@ -127,6 +115,17 @@ class DcrlMazeEnvConfig(EnvConfig):
         groups = maze_generator.resolve_map_groups(self.task)
         check_demonstrations(groups, task_description, self)
         return build_vector_envs(groups, partial(DcrlMazeEnv, **self.gym_kwargs), n_envs, use_async_envs)
+
+
+def episode_kwargs(config) -> dict:
+    """The env arguments both env types share: demonstrations and the time limit."""
+    return {
+        "n_demos": config.n_demos,
+        "demo_repo_id": config.demo_repo_id,
+        "demo_root": config.demo_root,
+        "demo_max_len": config.demo_max_len,
+        "max_episode_steps": config.episode_length,
+    }
 
 
 def check_n_demos(n_demos: int, demo_root: str | None) -> None:
