@@ -24,7 +24,9 @@ import json
 import multiprocessing as mp
 import multiprocessing.pool
 import os
+import shlex
 import shutil
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from queue import Empty
@@ -33,6 +35,7 @@ import numpy as np
 from tqdm import tqdm
 
 from datasets_build.benchmarks import BENCHMARKS, Benchmark, get_benchmark
+from datasets_build.card import card_kwargs, card_tags, write_card
 from datasets_build.experts import Episode, check_expert_kind, make_expert, rollout_episode
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 
@@ -319,6 +322,7 @@ def export_dataset(
     repo_id: str = DEFAULT_REPO_ID,
     workers: int | None = None,
     parts_dir: Path | None = None,
+    command: str | None = None,
 ) -> Path:
     """Export ``tasks`` to one LeRobot dataset at ``root``; returns ``root``. Safe to interrupt and re-run.
 
@@ -353,13 +357,21 @@ def export_dataset(
         roots=[parts_dir / t for t in tasks],
         aggr_root=staging,
     )
-    (staging / PROVENANCE_FILE).write_text(json.dumps(_provenance(tasks, records, settings), indent=2))
+    provenance = _provenance(tasks, records, settings)
+    if command is not None:
+        provenance["command"] = command
+    (staging / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
+    write_card(staging, repo_id)
     _replace_directory(staging, root)
     return root
 
 
 def subset_dataset(
-    source: str | Path, tasks: list[str], root: str | Path, repo_id: str = DEFAULT_REPO_ID
+    source: str | Path,
+    tasks: list[str],
+    root: str | Path,
+    repo_id: str = DEFAULT_REPO_ID,
+    command: str | None = None,
 ) -> Path:
     """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset, from its parts.
 
@@ -372,7 +384,9 @@ def subset_dataset(
     if missing:
         raise ValueError(f"{source} has no episodes of task(s) {missing}; export them there first")
     settings = ExportSettings(**provenance["settings"])
-    return export_dataset(tasks, root, settings, repo_id, workers=1, parts_dir=parts_dir_for(source))
+    return export_dataset(
+        tasks, root, settings, repo_id, workers=1, parts_dir=parts_dir_for(source), command=command
+    )
 
 
 def _is_complete(root: Path, tasks: list[str], settings: ExportSettings) -> bool:
@@ -416,10 +430,11 @@ def summarize(root: str | Path, repo_id: str = DEFAULT_REPO_ID) -> str:
 
 
 def push_to_hub(root: str | Path, hub_repo_id: str) -> None:
-    """Upload an exported dataset (uses the token of ``huggingface-cli login``; never printed)."""
+    """Upload an exported dataset with its card (uses the token of ``huggingface-cli login``; never printed)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    LeRobotDataset(hub_repo_id, root=check_dataset_root(root)).push_to_hub()
+    dataset = LeRobotDataset(hub_repo_id, root=check_dataset_root(root))
+    dataset.push_to_hub(tags=card_tags(root), **card_kwargs(root, hub_repo_id))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -471,10 +486,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     tasks = bench.resolve_tasks(args.tasks or bench.default_tasks)
     repo_id = args.repo_id or bench.default_repo_id
+    command = shlex.join(["dcrl-export", *(sys.argv[1:] if argv is None else argv)])
     if args.subset_of is not None:
-        root = subset_dataset(args.subset_of, tasks, args.root, repo_id)
+        root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command)
     else:
-        root = export_dataset(tasks, args.root, settings, repo_id, args.workers)
+        root = export_dataset(tasks, args.root, settings, repo_id, args.workers, command=command)
     print(summarize(root, repo_id))
     if args.push_to_hub:
         push_to_hub(root, args.push_to_hub)

@@ -157,3 +157,35 @@ def test_unknown_expert_and_task_are_clear_errors(tmp_path):
         )
     with pytest.raises(ValueError, match="unknown Meta-World task 'reach-v1'"):
         export_dataset(["reach-v1"], tmp_path / "y", ExportSettings(episodes=1))
+
+
+def test_dataset_card_describes_the_dataset(exported_root):
+    card = (exported_root / "README.md").read_text()
+    assert "**metaworld** benchmark" in card and "LeRobotDataset(" in card
+    for task in EXPORT_TASKS:
+        assert f"| {task} | {metaworld_tasks.task_description(task)} | scripted | {EXPORT_EPISODES} |" in card
+    assert "`observation.state` float32 (39,)" in card and "Rebuilt with:" in card
+
+
+def test_push_to_hub_sends_the_dataset_with_its_card(exported_root, monkeypatch):
+    """Never contacts the Hub: LeRobot's push_to_hub is replaced by a recorder of its arguments."""
+    calls = []
+    monkeypatch.setattr(
+        LeRobotDataset, "push_to_hub", lambda self, **kwargs: calls.append((self.repo_id, kwargs))
+    )
+    export.push_to_hub(exported_root, "someone/dcrl_metaworld_demos")
+    ((repo_id, kwargs),) = calls
+    assert repo_id == "someone/dcrl_metaworld_demos"
+    assert "metaworld" in kwargs["tags"] and kwargs["license"] == "apache-2.0"
+    assert "| reach-v3 |" in kwargs["dataset_description"]
+
+
+def test_cli_records_its_command_in_the_provenance_and_card(tmp_path, capsys):
+    export.main(["--tasks", "reach", "--episodes", "1", "--root", str(tmp_path / "cli"), "--workers", "1"])
+    assert "reach-v3" in capsys.readouterr().out
+    provenance = json.loads((tmp_path / "cli" / PROVENANCE_FILE).read_text())
+    assert (
+        provenance["command"]
+        == f"dcrl-export --tasks reach --episodes 1 --root {tmp_path / 'cli'} --workers 1"
+    )
+    assert provenance["command"] in (tmp_path / "cli" / "README.md").read_text()
