@@ -87,19 +87,38 @@ class Episode:
         return len(self.actions)
 
 
+@dataclass(frozen=True)
+class DemonstratorVariant:
+    """How the demonstrator departs from its expert (continuous actions only).
+
+    ``action_noise_std``: the paper's suboptimal demonstrators, Gaussian noise of that standard deviation.
+    ``action_scale`` and ``action_delay``: a domain-shifted demonstrator (standing in for the paper's
+    LIMS2-AMBIDEX robot, which Meta-World does not have): the executed action is the expert's action of
+    ``action_delay`` steps earlier (zeros before the first), times ``action_scale``, as a robot with other
+    actuation gains and latency would execute it.
+    """
+
+    action_noise_std: float = 0.0
+    action_scale: float = 1.0
+    action_delay: int = 0
+
+    @property
+    def is_identity(self) -> bool:
+        return self == DemonstratorVariant()
+
+
 def rollout_episode(
     env: gym.Env,
     expert: Expert,
     seed: int,
-    action_noise_std: float = 0.0,
+    variant: DemonstratorVariant = DemonstratorVariant(),
     info_columns: dict[str, str] | None = None,
 ) -> Episode:
-    """Run ``expert`` in ``env`` from the initial state of ``seed`` until success or the time limit.
-
-    ``info_columns`` maps an extra column name to the step-info key whose value it records.
-    """
+    """Run ``expert`` (as ``variant`` alters it) in ``env`` from the initial state of ``seed`` until success or
+    the time limit. ``info_columns`` maps an extra column name to the step-info key whose value it records."""
     info_columns = info_columns or {}
     noise_rng = np.random.default_rng(seed)
+    pending: list[np.ndarray] = []
     observation, _ = env.reset(seed=seed)
     states, actions, rewards, successes, dones = [], [], [], [], []
     columns: dict[str, list] = {name: [] for name in info_columns}
@@ -107,13 +126,11 @@ def rollout_episode(
     while not done:
         state = observation["agent_pos"]
         action = expert.act(state)
-        if np.issubdtype(
-            action.dtype, np.floating
-        ):  # continuous: what the env executes is clipped to [-1, 1]
-            noise = (
-                noise_rng.normal(0.0, action_noise_std, size=action.shape) if action_noise_std > 0 else 0.0
-            )
-            action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
+        if np.issubdtype(action.dtype, np.floating):  # continuous: what the env executes, clipped to [-1, 1]
+            pending.append(action)
+            action = pending.pop(0) if len(pending) > variant.action_delay else np.zeros_like(action)
+            noise = noise_rng.normal(0.0, variant.action_noise_std, size=action.shape)
+            action = np.clip(variant.action_scale * action + noise, -1.0, 1.0).astype(np.float32)
         observation, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
         states.append(state)

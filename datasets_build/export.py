@@ -36,11 +36,18 @@ from tqdm import tqdm
 
 from datasets_build.benchmarks import BENCHMARKS, Benchmark, get_benchmark
 from datasets_build.card import card_kwargs, card_tags, write_card
-from datasets_build.experts import Episode, check_expert_kind, make_expert, rollout_episode
+from datasets_build.experts import (
+    DemonstratorVariant,
+    Episode,
+    check_expert_kind,
+    make_expert,
+    rollout_episode,
+)
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].default_repo_id
 DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
+DISCOUNT = 0.99  # the paper's gamma, for the discounted returns recorded per episode
 PART_SETTINGS_FILE = "export_settings.json"
 PART_RECORD_FILE = "part_record.json"
 
@@ -55,6 +62,8 @@ class ExportSettings:
     benchmark: str = "metaworld"
     expert: str = "scripted"
     action_noise_std: float = 0.0
+    action_scale: float = 1.0
+    action_delay: int = 0
     state_only: bool = False
     keep_failures: bool = False
     seed: int = DEFAULT_SEED
@@ -73,8 +82,18 @@ class ExportSettings:
             raise ValueError(
                 f"expert {self.expert!r} is not for {self.benchmark}; use one of {benchmark.expert_kinds}"
             )
-        if self.action_noise_std > 0 and benchmark.discrete_actions:
-            raise ValueError(f"action noise is for continuous actions; {self.benchmark} actions are discrete")
+        if not self.action_scale > 0 or self.action_delay < 0:
+            raise ValueError(
+                f"action_scale must be > 0 and action_delay >= 0, got {self.action_scale}, {self.action_delay}"
+            )
+        if benchmark.discrete_actions and not self.variant.is_identity:
+            raise ValueError(
+                f"demonstrator variants are for continuous actions; {self.benchmark} actions are discrete"
+            )
+
+    @property
+    def variant(self) -> DemonstratorVariant:
+        return DemonstratorVariant(self.action_noise_std, self.action_scale, self.action_delay)
 
     @property
     def bench(self) -> Benchmark:
@@ -93,26 +112,42 @@ def episode_seeds(settings: ExportSettings) -> range:
 
 def collect_task_episodes(
     task: str, settings: ExportSettings, on_attempt: Callable[[Episode, bool], None]
-) -> tuple[int, int, int]:
-    """Roll out ``task``'s expert; ``on_attempt(episode, kept)`` sees each attempt. Returns (attempted, kept, successes)."""
+) -> dict:
+    """Roll out ``task``'s demonstrator; ``on_attempt(episode, kept)`` sees each attempt.
+
+    Returns the counts (attempted, kept, successes) and the return of every kept episode, in order, undiscounted
+    and discounted with the paper's gamma (0.99). Meta-World's modified reward telescopes, so its undiscounted
+    return hardly depends on the path; the discounted return is what a slower (noisier) demonstrator loses.
+    """
     env = settings.bench.make_env(task)
     expert = make_expert(settings.expert, task, settings.benchmark)
-    attempted = kept = successes = 0
+    counts = {
+        "attempted": 0,
+        "kept": 0,
+        "successes": 0,
+        "episode_returns": [],
+        "episode_discounted_returns": [],
+    }
     try:
         for seed in episode_seeds(settings):
-            episode = rollout_episode(
-                env, expert, seed, settings.action_noise_std, settings.bench.info_columns
-            )
-            attempted += 1
-            successes += episode.success
+            episode = rollout_episode(env, expert, seed, settings.variant, settings.bench.info_columns)
             keep = episode.success or settings.keep_failures
-            kept += keep
+            counts["attempted"] += 1
+            counts["successes"] += int(episode.success)
+            counts["kept"] += int(keep)
+            if keep:
+                counts["episode_returns"].append(round(float(episode.rewards.sum()), 4))
+                counts["episode_discounted_returns"].append(round(discounted_return(episode.rewards), 4))
             on_attempt(episode, keep)
-            if kept == settings.episodes:
+            if counts["kept"] == settings.episodes:
                 break
     finally:
         env.close()
-    return attempted, kept, successes
+    return counts
+
+
+def discounted_return(rewards: np.ndarray, gamma: float = DISCOUNT) -> float:
+    return float(np.sum(rewards * gamma ** np.arange(len(rewards))))
 
 
 def write_episode(dataset, episode: Episode, task_string: str) -> None:
@@ -180,16 +215,14 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
             progress.put((task, int(keep)))
 
     with skip_noop_image_embedding():
-        attempted, kept, successes = collect_task_episodes(task, settings, on_attempt)
+        counts = collect_task_episodes(task, settings, on_attempt)
     dataset.finalize()
     record = {
         "task": task,
         "description": description,
         "expert": settings.expert,
-        "attempted": attempted,
-        "kept": kept,
-        "successes": successes,
-        "success_rate": successes / attempted,
+        **counts,
+        "success_rate": counts["successes"] / counts["attempted"],
     }
     (staging / PART_RECORD_FILE).write_text(json.dumps(record, indent=2))
     staging.rename(part_dir)
@@ -458,6 +491,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--action-noise-std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
     )
+    parser.add_argument(
+        "--action-scale", type=float, default=1.0, help="domain-shifted demonstrator: action gain"
+    )
+    parser.add_argument(
+        "--action-delay", type=int, default=0, help="domain-shifted demonstrator: steps of delay"
+    )
     parser.add_argument("--state-only", action="store_true", help="demonstrations are state sequences only")
     parser.add_argument("--keep-failures", action="store_true", help="also keep unsuccessful episodes")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each task's first attempt")
@@ -479,6 +518,8 @@ def main(argv: list[str] | None = None) -> None:
         benchmark=bench.name,
         expert=args.expert or bench.default_expert,
         action_noise_std=args.action_noise_std,
+        action_scale=args.action_scale,
+        action_delay=args.action_delay,
         state_only=args.state_only,
         keep_failures=args.keep_failures,
         seed=args.seed,

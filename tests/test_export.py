@@ -189,3 +189,39 @@ def test_cli_records_its_command_in_the_provenance_and_card(tmp_path, capsys):
         == f"dcrl-export --tasks reach --episodes 1 --root {tmp_path / 'cli'} --workers 1"
     )
     assert provenance["command"] in (tmp_path / "cli" / "README.md").read_text()
+
+
+def _returns(root, key="episode_discounted_returns", task="reach-v3"):
+    return json.loads((root / PROVENANCE_FILE).read_text())["tasks"][task][key]
+
+
+def test_noisy_demonstrators_have_lower_returns_on_the_same_seeds(tmp_path):
+    clean = export_dataset(["reach-v3"], tmp_path / "c", ExportSettings(episodes=4, keep_failures=True))
+    noisy = export_dataset(
+        ["reach-v3"], tmp_path / "n", ExportSettings(episodes=4, keep_failures=True, action_noise_std=1.0)
+    )
+    assert len(_returns(clean, "episode_returns")) == len(_returns(noisy, "episode_returns")) == 4
+    assert np.mean(_returns(noisy)) < np.mean(_returns(clean))  # discounted: the noisy demonstrator is slower
+
+
+def test_domain_shifted_demonstrator_scales_and_delays_actions(tmp_path):
+    settings = ExportSettings(episodes=1, keep_failures=True, action_scale=0.5, action_delay=3)
+    shifted = export_dataset(["reach-v3"], tmp_path / "shifted", settings)
+    actions = np.asarray(
+        LeRobotDataset(DEFAULT_REPO_ID, root=shifted).hf_dataset.with_format("numpy")["action"]
+    )
+    assert not actions[:3].any() and actions[3:].any()  # nothing executed before the delay has passed
+    unshifted = export_dataset(
+        ["reach-v3"], tmp_path / "plain", ExportSettings(episodes=1, keep_failures=True)
+    )
+    plain = np.asarray(
+        LeRobotDataset(DEFAULT_REPO_ID, root=unshifted).hf_dataset.with_format("numpy")["action"]
+    )
+    assert (
+        np.abs(plain).max() == 1.0 and np.abs(actions).max() < 1.0
+    )  # the expert saturates; halved, it does not
+
+
+def test_demonstrator_variants_are_refused_for_discrete_actions():
+    with pytest.raises(ValueError, match="demonstrator variants are for continuous actions"):
+        ExportSettings(benchmark="maze", expert="planner", action_noise_std=0.3)
