@@ -274,22 +274,35 @@ def progress_callback(total: int, on_update: Callable[[int], None]):
     return Progress()
 
 
+def _without_budget(settings: dict) -> dict:
+    return {k: v for k, v in settings.items() if k != "ppo_frames"}
+
+
 def train_expert(
     benchmark: str, task: str, settings: PPOSettings = PPOSettings(), root: Path = EXPERTS_DIR
 ) -> dict:
-    """Train (or resume) ``task``'s expert through the phases; returns its manifest. Finished experts are skipped."""
+    """Train (or resume) ``task``'s expert through the phases; returns its manifest.
+
+    Finished experts are skipped, except that a larger ``ppo_frames`` budget continues the PPO phase of an
+    expert the gate rejected (the learning-rate annealing restarts over the added frames).
+    """
     bench = get_benchmark(benchmark)
     bench.check_task(task)
     directory = expert_dir(benchmark, task, root)
     manifest = (
         json.loads((directory / MANIFEST_FILE).read_text()) if (directory / MANIFEST_FILE).is_file() else None
     )
-    if manifest is not None and manifest["settings"] != dataclasses.asdict(settings):
-        raise ValueError(
-            f"{directory} holds an expert trained with other settings; delete it or use the same ones"
-        )
-    if manifest is not None and manifest["phase"] == "done":
-        return manifest
+    if manifest is not None:
+        if _without_budget(manifest["settings"]) != _without_budget(dataclasses.asdict(settings)):
+            raise ValueError(
+                f"{directory} holds an expert trained with other settings; delete it or use the same ones"
+            )
+        more_budget = settings.ppo_frames > manifest["frames"]["ppo"]
+        if manifest["phase"] == "done" and (manifest["accepted"] or not more_budget):
+            return manifest
+        if manifest["phase"] == "done":
+            manifest["phase"] = "ppo"
+        manifest["settings"] = dataclasses.asdict(settings)
     start = time.perf_counter()
     model = make_ppo(benchmark, task, settings)
     manifest = manifest or {

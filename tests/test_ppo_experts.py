@@ -108,3 +108,18 @@ def test_the_exporter_records_demonstrations_of_a_committed_ppo_expert(tmp_path)
     )
     record = json.loads((root / "meta" / "dcrl_provenance.json").read_text())["tasks"]["reach-v3"]
     assert record["expert"] == "ppo" and record["kept"] == 2
+
+
+def test_a_larger_budget_continues_a_rejected_expert(reach_expert, tmp_path):
+    import shutil
+
+    root, manifest = reach_expert
+    shutil.copytree(root, tmp_path, dirs_exist_ok=True)
+    path = tmp_path / "metaworld" / "reach-v3" / "manifest.json"
+    rejected = {**manifest, "accepted": False, "gate_success_rate": 0.5}
+    path.write_text(json.dumps(rejected))
+    more = PPOSettings(**{**TINY.__dict__, "ppo_frames": 2 * TINY.ppo_frames})
+    assert train_expert("metaworld", "reach-v3", TINY, tmp_path) == rejected  # same budget: left as it is
+    continued = train_expert("metaworld", "reach-v3", more, tmp_path)
+    assert continued["frames"]["ppo"] == 2 * TINY.ppo_frames and continued["phase"] == "done"
+    assert continued["frames"]["bc"] == manifest["frames"]["bc"]  # the warm start was not redone
