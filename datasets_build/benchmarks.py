@@ -8,7 +8,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import gymnasium as gym
+import numpy as np
 
+from datasets_build.expert_inputs import maze_expert_input
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.maze import generator as maze_generator
 
@@ -34,6 +36,7 @@ class Benchmark:
     make_env: Callable[[str], gym.Env]
     expert_kinds: tuple[str, ...]
     info_columns: dict[str, str] = field(default_factory=dict)  # dataset feature -> per-step info key
+    expert_input: Callable[[np.ndarray], np.ndarray] | None = None  # PPO experts' input; None: the state
     worker_preload: tuple[str, ...] = ()
 
     @property
@@ -104,6 +107,7 @@ BENCHMARKS = {
         task_description=_maze_description,
         make_env=_maze_env,
         expert_kinds=("planner", "ppo"),
+        expert_input=maze_expert_input,
         worker_preload=("vizdoom",),
     ),
 }

@@ -63,19 +63,39 @@ class PPOSettings:
     seed: int = 0
 
 
-class AgentPosObservation(gym.ObservationWrapper):
-    """The env's state vector alone (what the experts see; demonstrations are not part of an expert's input)."""
+# Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (MAP01, 64 x 64 MLP on
+# the maze expert input: 76% gate success from 100 planner episodes, 90% from 400) and a shorter PPO phase
+# (MAP01 reached 100% training success within the first 10k PPO frames; 100% at the gate after 200k).
+BENCHMARK_SETTINGS: dict[str, dict] = {"metaworld": {}, "maze": {"bc_episodes": 400, "ppo_frames": 50_000}}
 
-    def __init__(self, env: gym.Env):
+
+def default_settings(benchmark: str, **changes) -> PPOSettings:
+    """The settings a benchmark's experts are trained with, with ``changes`` (e.g. the budget) applied."""
+    return PPOSettings(**{**BENCHMARK_SETTINGS[get_benchmark(benchmark).name], **changes})
+
+
+def expert_input(benchmark: str) -> Callable[[np.ndarray], np.ndarray]:
+    """The benchmark's encoding of one state vector into its experts' input (the identity for Meta-World)."""
+    encode = get_benchmark(benchmark).expert_input
+    return encode if encode is not None else np.asarray
+
+
+class ExpertObservation(gym.ObservationWrapper):
+    """What an expert sees: the env's state vector through the benchmark's expert input encoding
+    (``datasets_build.expert_inputs``); demonstrations are not part of an expert's input."""
+
+    def __init__(self, env: gym.Env, benchmark: str):
         super().__init__(env)
-        self.observation_space = env.observation_space["agent_pos"]
+        self.encode = expert_input(benchmark)
+        dim = len(self.encode(env.observation_space["agent_pos"].sample()))
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float32)
 
     def observation(self, observation: dict) -> np.ndarray:
-        return observation["agent_pos"]
+        return self.encode(observation["agent_pos"])
 
 
 def make_training_env(benchmark: str, task: str) -> gym.Env:
-    return AgentPosObservation(get_benchmark(benchmark).make_env(task))
+    return ExpertObservation(get_benchmark(benchmark).make_env(task), benchmark)
 
 
 def gate_success(bench: Benchmark) -> float:
@@ -121,10 +141,11 @@ def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> t
     bench = get_benchmark(benchmark)
     env = bench.make_env(task)
     expert = make_expert(bench.default_expert, task, benchmark)
+    encode = expert_input(benchmark)
     states, actions, returns = [], [], []
     for i in range(settings.bc_episodes):
         episode = rollout_episode(env, expert, seed=settings.seed + i)
-        states.append(episode.states)
+        states.append(np.stack([encode(state) for state in episode.states]))
         actions.append(episode.actions)
         returns.append(_returns_to_go(episode.rewards, settings.gamma))
     env.close()
@@ -238,10 +259,11 @@ class PPOExpert:
                 f"no PPO expert for {benchmark} task {task!r} at {directory}; train it first"
             )
         self._act = deterministic_actor(load_policy(directory))
+        self._encode = expert_input(benchmark)
         self._discrete = get_benchmark(benchmark).discrete_actions
 
     def act(self, observation: np.ndarray) -> np.ndarray:
-        action = self._act(observation)
+        action = self._act(self._encode(observation))
         return action.reshape(1).astype(np.int64) if self._discrete else action.astype(np.float32)
 
 
@@ -307,6 +329,7 @@ def train_expert(
     model = make_ppo(benchmark, task, settings)
     manifest = manifest or {
         "benchmark": benchmark, "task": task, "algorithm": "PPO (stable-baselines3 2.9.2), BC warm start",
+        "input": "state" if bench.expert_input is None else bench.expert_input.__name__,
         "settings": dataclasses.asdict(settings), "phase": "new", "frames": {"bc": 0, "ppo": 0}, "wall_s": 0.0,
     }  # fmt: skip
     if manifest["phase"] != "new":
@@ -350,12 +373,15 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="dcrl-train-experts", description=__doc__.split("\n\n")[0])
     parser.add_argument("--benchmark", default="metaworld", choices=["metaworld", "maze"])
     parser.add_argument("--tasks", default=None, help="task spec (as for dcrl-export); default: all tasks")
-    parser.add_argument("--ppo-frames", type=int, default=PPOSettings.ppo_frames, help="PPO budget per task")
+    parser.add_argument(
+        "--ppo-frames", type=int, default=None, help="PPO budget per task (default: metaworld 200k, maze 50k)"
+    )
     parser.add_argument("--n-envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
     parser.add_argument("--root", type=Path, default=EXPERTS_DIR, help="where experts are written")
     args = parser.parse_args(argv)
     bench = get_benchmark(args.benchmark)
-    settings = PPOSettings(ppo_frames=args.ppo_frames, n_envs=args.n_envs)
+    budget = {} if args.ppo_frames is None else {"ppo_frames": args.ppo_frames}
+    settings = default_settings(args.benchmark, n_envs=args.n_envs, **budget)
     tasks = bench.resolve_tasks(args.tasks or "all")
     bar = tqdm(tasks, desc=f"{args.benchmark} experts", unit="task")
     for task in bar:

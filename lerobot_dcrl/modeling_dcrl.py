@@ -11,7 +11,9 @@ Evaluation (``lerobot-eval``): demonstrations arrive with the observation (``obs
 an episode encodes the demonstrations once, and every call extends the history decoder's key/value cache
 by one step.
 
-RL (a later stage): ``evaluate_actions`` returns log-probabilities, entropies and values with gradients.
+RL (``lerobot_dcrl.rl``): rollouts call ``start_episodes`` and ``sample_action`` (the same encoding and
+history cache as evaluation); updates call ``evaluate_actions`` (log-probabilities, entropies and values of
+whole episodes, with gradients) and, for the optional imitation term, ``behaviour_cloning_loss``.
 """
 
 import time
@@ -26,7 +28,7 @@ from torch.nn import functional as F  # noqa: N812
 
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
-from lerobot_dcrl.demos.training import check_trainable, sample_training_batch
+from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
 from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network.attention import lengths_to_mask
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
@@ -147,9 +149,7 @@ class DcrlPolicy(PreTrainedPolicy):
             return states.new_zeros(states.shape[0], 0, 0, self.raw_demo_dim), states.new_zeros(
                 states.shape[0], 0
             )
-        demos, lengths = batch[OBS_DEMOS], batch[OBS_DEMO_LENGTHS].long()
-        self.check_demos(demos, lengths)
-        return demos, lengths
+        return batch[OBS_DEMOS], batch[OBS_DEMO_LENGTHS].long()
 
     # -- LeRobot policy API -----------------------------------------------------------------------------
     def get_optim_params(self) -> dict:
@@ -162,15 +162,10 @@ class DcrlPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        states = batch[OBS_STATE]
-        self.check_states(states)
         if self._memory is None:
-            demos, lengths = self._demos_of(batch)
-            self._memory = self.network.encode(self.prepare_demos(demos, lengths), lengths)
-        features, self._history_cache = self.network.decode(
-            self._memory, self.prepare_states(states).unsqueeze(1), self._history_cache
-        )
-        action = self.network.action_head.mode(features[:, -1])
+            self.start_episodes(*self._demos_of(batch))
+        features = self._next_step_features(batch[OBS_STATE])
+        action = self.network.action_head.mode(features)
         return action.unsqueeze(-1).float() if self.config.discrete_actions else action
 
     @torch.no_grad()
@@ -185,8 +180,26 @@ class DcrlPolicy(PreTrainedPolicy):
                 "dcrl training needs its dataset: build the policy with dataset_meta (lerobot-train does)"
             )
         prep_start = time.perf_counter()
-        demos, demo_lengths, history, actions, history_lengths = self._training_sample(batch)
+        sample = self._training_sample(batch)
         prep_s = time.perf_counter() - prep_start
+        per_sample, info = self.behaviour_cloning_loss(sample)
+        loss = per_sample.mean() if reduction == "mean" else per_sample
+        info["demo_prep_s"] = prep_s  # drawing collections and histories from the bank (see benchmarks/)
+        return loss, info
+
+    def behaviour_cloning_loss(self, sample: TrainingBatch) -> tuple[Tensor, dict]:
+        """Per-sample loss (B,) of a training sample (collections, histories and the demonstrator's actions),
+        averaged over every step of each history; also used as the RL stage's optional imitation term."""
+        demos, demo_lengths, history, actions, history_lengths = (
+            torch.from_numpy(x).to(self.state_mean.device)
+            for x in (
+                sample.demos,
+                sample.demo_lengths,
+                sample.history,
+                sample.actions,
+                sample.history_lengths,
+            )
+        )
         features = self.network(
             self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
         )
@@ -194,25 +207,43 @@ class DcrlPolicy(PreTrainedPolicy):
         per_step = self.network.action_head.behaviour_cloning_loss(features, targets)
         valid = lengths_to_mask(history_lengths, history.shape[1])
         per_sample = (per_step * valid).sum(1) / valid.sum(1)
-        loss = per_sample.mean() if reduction == "mean" else per_sample
         info = {
             "bc_loss": per_sample.mean().item(),
             "n_demos": (demo_lengths > 0).sum(1).float().mean().item(),
             "history_len": history_lengths.float().mean().item(),
-            "demo_prep_s": prep_s,  # drawing collections and histories from the bank (see benchmarks/)
         }
-        return loss, info
+        return per_sample, info
 
-    def _training_sample(self, batch: dict[str, Tensor]) -> tuple[Tensor, ...]:
-        """Collections and own-episode histories for the batch's frames, drawn from the bank, as tensors."""
+    def _training_sample(self, batch: dict[str, Tensor]) -> TrainingBatch:
+        """Collections and own-episode histories for the batch's frames, drawn from the bank."""
         episode_index = batch["episode_index"].cpu().numpy().astype(np.int64)
         rows = self.bank.rows_of_episodes(episode_index)
         frame_index = batch["index"].cpu().numpy().astype(np.int64) - self.bank.first_index[rows]
-        sample = sample_training_batch(
-            self.bank, episode_index, frame_index, self.config.max_demos, self._rng
+        return sample_training_batch(self.bank, episode_index, frame_index, self.config.max_demos, self._rng)
+
+    # -- RL (lerobot_dcrl.rl) ---------------------------------------------------------------------------
+    def start_episodes(self, demos: Tensor, demo_lengths: Tensor) -> None:
+        """Begin a batch of episodes: encode their collections (B, n, T, raw_demo_dim) once, empty history."""
+        self.check_demos(demos, demo_lengths)
+        self._memory = self.network.encode(self.prepare_demos(demos, demo_lengths), demo_lengths)
+        self._history_cache = None
+
+    def _next_step_features(self, states: Tensor) -> Tensor:
+        """Decoder features (B, H) of the episodes' next states (B, state_dim), extending the cached history."""
+        self.check_states(states)
+        features, self._history_cache = self.network.decode(
+            self._memory, self.prepare_states(states).unsqueeze(1), self._history_cache
         )
-        arrays = (sample.demos, sample.demo_lengths, sample.history, sample.actions, sample.history_lengths)
-        return tuple(torch.from_numpy(x).to(self.state_mean.device) for x in arrays)
+        return features[:, -1]
+
+    @torch.no_grad()
+    def sample_action(self, states: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """A sampled action (B, A) (or (B,) indices), its log-probability and the value of the next states of
+        the episodes begun by ``start_episodes``: how RL rollouts act, with the cache evaluation uses."""
+        features = self._next_step_features(states)
+        distribution = self.network.action_head.distribution(features)
+        action = distribution.sample()
+        return action, distribution.log_prob(action), self.network.value(features)
 
     def evaluate_actions(
         self, demos: Tensor, demo_lengths: Tensor, history: Tensor, actions: Tensor

@@ -123,3 +123,27 @@ def test_a_larger_budget_continues_a_rejected_expert(reach_expert, tmp_path):
     continued = train_expert("metaworld", "reach-v3", more, tmp_path)
     assert continued["frames"]["ppo"] == 2 * TINY.ppo_frames and continued["phase"] == "done"
     assert continued["frames"]["bc"] == manifest["frames"]["bc"]  # the warm start was not redone
+
+
+def test_the_maze_expert_input_encodes_cells_and_the_agent_frame():
+    from datasets_build.expert_inputs import MAZE_EXPERT_INPUT_DIM, maze_expert_input
+
+    # agent in cell (row 0, col 1) facing +y (90 degrees); goal in cell (row 2, col 1), straight ahead
+    state = np.array([300.0, 100.0, 0.0, 0.0, 300.0, 500.0, 90.0], dtype=np.float32)
+    x = maze_expert_input(state)
+    assert x.shape == (MAZE_EXPERT_INPUT_DIM,)
+    assert x[:16].argmax() == 1 and x[:16].sum() == 1  # agent cell: row 0 * 4 + col 1
+    assert x[16:32].argmax() == 2 * 4 + 1 and x[16:32].sum() == 1  # goal cell
+    ahead, left = x[36:38]
+    assert ahead == pytest.approx(400 / 800, abs=1e-5) and left == pytest.approx(0.0, abs=1e-5)
+    with pytest.raises(ValueError, match="a maze state has 7 values"):
+        maze_expert_input(np.zeros(39))
+
+
+def test_the_committed_maze_expert_demonstrates_through_its_input_encoding(tmp_path):
+    from datasets_build.export import ExportSettings, export_dataset
+
+    settings = ExportSettings(episodes=3, benchmark="maze", expert="ppo")
+    root = export_dataset(["MAP01"], tmp_path / "maze_ppo", settings, "local/dcrl_maze", workers=1)
+    record = json.loads((root / "meta" / "dcrl_provenance.json").read_text())["tasks"]["MAP01"]
+    assert record["expert"] == "ppo" and record["kept"] == 3 and record["attempted"] <= 4

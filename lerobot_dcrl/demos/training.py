@@ -32,6 +32,16 @@ def check_trainable(bank: DemonstrationBank) -> None:
         raise ValueError(f"dcrl training needs >= 2 episodes per task; these tasks have one: {single}")
 
 
+def choose_collections(candidates: list[np.ndarray], max_demos: int, rng: np.random.Generator) -> np.ndarray:
+    """Per item, ``n ~ Uniform{1..min(max_demos, len(candidates))}`` distinct bank rows of its candidates:
+    (B, max_demos), -1 in unused slots (the paper's collections, for BC samples and RL episodes alike)."""
+    chosen = np.full((len(candidates), max_demos), -1, dtype=np.int64)
+    for i, rows in enumerate(candidates):
+        n = rng.integers(1, min(max_demos, len(rows)) + 1)
+        chosen[i, :n] = rows[sample_demonstration_indices(len(rows), n, rng)]
+    return chosen
+
+
 def sample_training_batch(
     bank: DemonstrationBank,
     episode_index: np.ndarray,
@@ -41,12 +51,8 @@ def sample_training_batch(
 ) -> TrainingBatch:
     """Collections and histories for frames (``episode_index``, step ``frame_index`` within the episode)."""
     rows = bank.rows_of_episodes(episode_index)
-    chosen = np.full((len(rows), max_demos), -1, dtype=np.int64)
-    for i, row in enumerate(rows):
-        others = bank.episodes_of(bank.tasks[bank.task_ids[row]])
-        others = others[others != row]
-        n = rng.integers(1, min(max_demos, len(others)) + 1)
-        chosen[i, :n] = others[sample_demonstration_indices(len(others), n, rng)]
+    others = [bank.episodes_of(bank.tasks[bank.task_ids[row]]) for row in rows]
+    chosen = choose_collections([o[o != row] for o, row in zip(others, rows, strict=True)], max_demos, rng)
     present = chosen >= 0
     max_len = int(bank.lengths[np.where(present, chosen, rows[:, None])].max())
     collection = bank.collection(chosen, max_len)

@@ -68,12 +68,20 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     def gym_kwargs(self) -> dict:
         return {**episode_kwargs(self), "render_frames": self.render_frames, "render_size": self.render_size}
 
-    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
+    def task_groups(self) -> dict[str, list[str]]:
+        return metaworld_tasks.resolve_task_groups(self.task)
+
+    def task_description(self, task: str) -> str:
+        return metaworld_tasks.task_description(task)
+
+    def env_factory(self, **overrides) -> Callable[..., gym.Env]:
+        """``factory(task=...)`` builds one env of this config (``overrides`` replace its gym kwargs)."""
         from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
 
-        groups = metaworld_tasks.resolve_task_groups(self.task)
-        check_demonstrations(groups, metaworld_tasks.task_description, self)
-        return build_vector_envs(groups, partial(DcrlMetaworldEnv, **self.gym_kwargs), n_envs, use_async_envs)
+        return partial(DcrlMetaworldEnv, **{**self.gym_kwargs, **overrides})
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
+        return create_task_envs(self, n_envs, use_async_envs)
 
 
 @EnvConfig.register_subclass("dcrl_maze")
@@ -109,12 +117,22 @@ class DcrlMazeEnvConfig(EnvConfig):
             "render_size": self.render_size,
         }
 
-    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
-        from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv, task_description
+    def task_groups(self) -> dict[str, list[str]]:
+        return maze_generator.resolve_map_groups(self.task)
 
-        groups = maze_generator.resolve_map_groups(self.task)
-        check_demonstrations(groups, task_description, self)
-        return build_vector_envs(groups, partial(DcrlMazeEnv, **self.gym_kwargs), n_envs, use_async_envs)
+    def task_description(self, task: str) -> str:
+        from lerobot_dcrl.envs.maze.maze_env import task_description
+
+        return task_description(task)
+
+    def env_factory(self, **overrides) -> Callable[..., gym.Env]:
+        """``factory(task=...)`` builds one env of this config (``overrides`` replace its gym kwargs)."""
+        from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv
+
+        return partial(DcrlMazeEnv, **{**self.gym_kwargs, **overrides})
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
+        return create_task_envs(self, n_envs, use_async_envs)
 
 
 def episode_kwargs(config) -> dict:
@@ -135,16 +153,29 @@ def check_n_demos(n_demos: int, demo_root: str | None) -> None:
         raise ValueError("n_demos > 0 needs a demonstration dataset: pass --env.demo_root=<dataset dir>")
 
 
-def check_demonstrations(groups: dict[str, list[str]], description_of: Callable[[str], str], config) -> None:
-    """Fail before any worker starts if a task has fewer than ``config.n_demos`` demonstrations."""
-    if config.n_demos == 0:
+def create_task_envs(config, n_envs: int, use_async_envs: bool) -> VectorEnvs:
+    """What ``lerobot-eval`` asks of an env type: a vector env per task of ``config.task``."""
+    groups = config.task_groups()
+    check_demonstrations(task_names(config), config, config.n_demos)
+    return build_vector_envs(groups, config.env_factory(), n_envs, use_async_envs)
+
+
+def task_names(config) -> list[str]:
+    """The distinct tasks of ``config.task``, in order."""
+    return list(dict.fromkeys(t for tasks in config.task_groups().values() for t in tasks))
+
+
+def check_demonstrations(tasks: list[str], config, n_demos: int) -> None:
+    """Fail before any worker starts if a task has fewer than ``n_demos`` demonstrations in the config's
+    dataset (``demo_repo_id`` at ``demo_root``)."""
+    if n_demos == 0:
         return
     from lerobot_dcrl.demos.dataset import episodes_by_task
     from lerobot_dcrl.demos.source import check_enough_demonstrations
 
     by_task = episodes_by_task(config.demo_repo_id, config.demo_root)
-    for task in dict.fromkeys(t for tasks in groups.values() for t in tasks):
-        check_enough_demonstrations(task, len(by_task.get(description_of(task), [])), config.n_demos)
+    for task in tasks:
+        check_enough_demonstrations(task, len(by_task.get(config.task_description(task), [])), n_demos)
 
 
 def build_vector_envs(

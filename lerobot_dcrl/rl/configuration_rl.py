@@ -1,0 +1,134 @@
+"""Configuration of the RL stage (``lerobot-dcrl-rl``): PPO over many training tasks, demonstrations as input.
+
+Parsed by draccus like ``lerobot-train``'s: ``--policy.path=<lerobot-train checkpoint>/pretrained_model`` (a
+``dcrl`` checkpoint, e.g. the imitation pipeline's) or ``--policy.type=dcrl`` (from scratch),
+``--env.type=dcrl_metaworld --env.task=fold3-train --env.demo_root=<dataset>`` (the training tasks and the
+dataset their demonstrations are drawn from), ``--ppo.*`` (supplementary Table 2) and the run's own fields.
+"""
+
+import datetime as dt
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs import PreTrainedConfig, parser
+from lerobot.configs.default import EvalConfig
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_dcrl.envs.configs import MAX_DEMOS, DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
+
+RL_CONFIG_NAME = "rl_config.json"
+
+
+@dataclass
+class PPOConfig:
+    """Supplementary Table 2, plus what the imitation pipeline adds (all off or neutral by default).
+
+    ``steps_per_env``: the paper's 1024 update time-steps, per sub-env; a round runs one whole episode per
+    sub-env, so an update takes rounds until ``steps_per_env * n_envs`` frames are reached (a little more).
+    ``batch_size``: steps per minibatch; minibatches hold whole episodes (the causal history needs every
+    earlier step), ``round(frames / batch_size)`` of them per epoch, balanced by steps.
+    ``bc_coef``: weight of a behaviour-cloning term on ``bc_batch_size`` frames of the demonstration dataset
+    (0 reproduces the paper). ``value_warmup_updates``: first updates that train the value head alone (use
+    it when starting from a BC checkpoint, whose critic is untrained, so that random advantages do not move
+    a good policy). ``initial_log_std``: reset the Gaussian policy's log standard deviation at the start
+    (a BC checkpoint never trained it; None keeps it).
+    """
+
+    clip: float = 0.2
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    epochs: int = 6
+    lr: float = 3e-4
+    anneal_lr: bool = True  # linear annealing to 0 over the run's total_frames
+    entropy_coef: float = 1e-3
+    value_coef: float = 0.5
+    weight_decay: float = 1e-4  # AdamW
+    steps_per_env: int = 1024
+    batch_size: int = 256
+    max_grad_norm: float = 0.5
+    normalize_advantages: bool = True
+    bc_coef: float = 0.0
+    bc_batch_size: int = 32
+    value_warmup_updates: int = 0
+    initial_log_std: float | None = None
+
+    def __post_init__(self):
+        for name in ("epochs", "steps_per_env", "batch_size", "bc_batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"ppo.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("clip", "lr", "bc_coef", "value_warmup_updates"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"ppo.{name} must be >= 0, got {getattr(self, name)}")
+
+
+@dataclass
+class RLTrainConfig:
+    """``max_demos``: collections of n ~ Uniform{1..max_demos} demonstrations per episode (0: no-demonstration
+    policy). ``total_frames``: the run's budget. ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated
+    every ``eval_freq`` updates and at the end through LeRobot's own eval loop, with ``eval_n_demos``
+    demonstrations from ``--env.demo_root``. A checkpoint (``checkpoints/last``) is written after every
+    update; every ``save_freq``-th is kept. ``--resume=true`` continues from ``checkpoints/last``."""
+
+    env: EnvConfig
+    policy: PreTrainedConfig | None = None
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    eval: EvalConfig = field(default_factory=lambda: EvalConfig(n_episodes=10, batch_size=5))
+    n_envs: int = 4
+    use_async_envs: bool = True
+    max_demos: int = MAX_DEMOS
+    total_frames: int = 200_000
+    eval_task: str | None = None
+    eval_n_demos: int = 1
+    eval_freq: int = 10
+    save_freq: int = 10
+    output_dir: Path | None = None
+    job_name: str | None = None
+    resume: bool = False
+    seed: int = 1000
+
+    def __post_init__(self) -> None:
+        policy_path = parser.get_path_arg("policy")
+        if policy_path:
+            cli_overrides = parser.get_cli_overrides("policy") or []
+            self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=cli_overrides)
+            self.policy.pretrained_path = Path(policy_path)
+        self.validate()
+        if not self.job_name:
+            self.job_name = f"dcrl_rl_{self.env.type}"
+        if self.output_dir is None:
+            now = dt.datetime.now()
+            self.output_dir = Path("outputs/rl") / f"{now:%Y-%m-%d}/{now:%H-%M-%S}_{self.job_name}"
+            logging.info(f"no --output_dir given, writing to {self.output_dir}")
+
+    def validate(self) -> None:
+        """Clear errors for a run that cannot work, before any env or worker starts."""
+        if not isinstance(self.env, DcrlMetaworldEnvConfig | DcrlMazeEnvConfig):
+            raise ValueError(
+                f"the RL stage runs on this plugin's env types (dcrl_metaworld, dcrl_maze), got {self.env.type!r}"
+            )
+        if self.policy is None and not self.resume:
+            raise ValueError("give a policy: --policy.path=<dcrl checkpoint> or --policy.type=dcrl")
+        if self.policy is not None and self.policy.type != "dcrl":
+            raise ValueError(
+                f"the RL stage trains a dcrl policy; {self.policy.pretrained_path or '--policy.type'} is a "
+                f"{self.policy.type!r} policy"
+            )
+        if not 0 <= self.max_demos <= MAX_DEMOS:
+            raise ValueError(f"max_demos must be between 0 and {MAX_DEMOS}, got {self.max_demos}")
+        if not self.env.demo_root:
+            raise ValueError(
+                f"--env.type={self.env.type} has no demonstration dataset configured, but the RL stage draws "
+                f"collections of up to max_demos={self.max_demos} demonstrations (and, from scratch, the state "
+                "statistics) from one: pass --env.demo_root=<dataset dir> (and --env.demo_repo_id)"
+            )
+        if self.n_envs < 1 or self.total_frames < 1:
+            raise ValueError(f"n_envs and total_frames must be >= 1, got {self.n_envs}, {self.total_frames}")
+
+    @property
+    def frames_per_update(self) -> int:
+        return self.ppo.steps_per_env * self.n_envs
+
+    @classmethod
+    def __get_path_fields__(cls) -> list[str]:
+        return ["policy"]

@@ -1,0 +1,77 @@
+"""PPO's pieces (Schulman et al., 2017), written out as CleanRL does: GAE, the clipped surrogate, the value
+loss, the entropy bonus and the diagnostics (approximate KL, clip fraction).
+
+The trainer works on whole episodes, so advantages are computed per episode and the losses take padded
+(B, T) tensors with a ``valid`` mask. No value clipping (supplementary Table 2).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+
+def generalized_advantages(
+    rewards: np.ndarray, values: np.ndarray, last_value: float, gamma: float, gae_lambda: float
+) -> np.ndarray:
+    """GAE(gamma, lambda) of one episode: rewards and values (T,) of its steps; ``last_value`` is V of the
+    state after the last step (0 when the episode terminated, the critic's estimate when it was truncated)."""
+    next_values = np.append(values[1:], last_value)
+    deltas = rewards + gamma * next_values - values
+    advantages = np.zeros_like(deltas, dtype=np.float64)
+    running = 0.0
+    for t in range(len(deltas) - 1, -1, -1):
+        running = deltas[t] + gamma * gae_lambda * running
+        advantages[t] = running
+    return advantages.astype(np.float32)
+
+
+def masked_mean(x: Tensor, valid: Tensor) -> Tensor:
+    return (x * valid).sum() / valid.sum().clamp_min(1)
+
+
+def normalize_advantages(advantages: Tensor, valid: Tensor) -> Tensor:
+    """Zero mean, unit standard deviation over the valid steps of a minibatch."""
+    mean = masked_mean(advantages, valid)
+    std = masked_mean((advantages - mean).pow(2), valid).sqrt()
+    return (advantages - mean) / (std + 1e-8)
+
+
+@dataclass
+class PPOLosses:
+    policy: Tensor  # the clipped surrogate, negated (to minimise)
+    value: Tensor  # 0.5 * squared error to the returns
+    entropy: Tensor  # mean entropy of the action distribution
+    approx_kl: Tensor  # E[(r - 1) - log r], r the probability ratio (Schulman's k3 estimator)
+    clip_fraction: Tensor  # share of steps whose ratio left [1 - clip, 1 + clip]
+
+    def total(self, value_coef: float, entropy_coef: float) -> Tensor:
+        return self.policy + value_coef * self.value - entropy_coef * self.entropy
+
+
+def ppo_losses(
+    log_probs: Tensor,
+    old_log_probs: Tensor,
+    advantages: Tensor,
+    values: Tensor,
+    returns: Tensor,
+    entropy: Tensor,
+    valid: Tensor,
+    clip: float,
+) -> PPOLosses:
+    """The PPO losses over the valid steps of (B, T) tensors (``advantages`` already normalized if wanted)."""
+    valid = valid.to(log_probs.dtype)
+    log_ratio = log_probs - old_log_probs
+    ratio = log_ratio.exp()
+    surrogate = torch.min(ratio * advantages, ratio.clamp(1 - clip, 1 + clip) * advantages)
+    with torch.no_grad():
+        approx_kl = masked_mean((ratio - 1) - log_ratio, valid)
+        clip_fraction = masked_mean(((ratio - 1).abs() > clip).to(valid.dtype), valid)
+    return PPOLosses(
+        policy=-masked_mean(surrogate, valid),
+        value=0.5 * masked_mean((values - returns).pow(2), valid),
+        entropy=masked_mean(entropy, valid),
+        approx_kl=approx_kl,
+        clip_fraction=clip_fraction,
+    )

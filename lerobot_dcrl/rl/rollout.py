@@ -1,0 +1,120 @@
+"""Rollout rounds: one episode per training sub-env, all begun together, acted by the policy as at evaluation.
+
+A round resets every sub-env (each draws its task), draws each episode a fresh collection of ``n ~
+Uniform{1..max_demos}`` demonstrations of its task from the bank (none when ``max_demos`` is 0: the
+no-demonstration policy), encodes the collections once (``DcrlPolicy.start_episodes``) and then samples
+actions step by step through the history decoder's key/value cache (``DcrlPolicy.sample_action``), exactly
+the path ``select_action`` takes in ``lerobot-eval``. A sub-env whose episode ends is frozen; its further
+steps are ignored. Truncated episodes (time limit) are bootstrapped with the critic's value of the state
+they stopped in, read from the policy's next decoding step for that sub-env (same history, same position).
+"""
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from lerobot.envs.utils import NEW_ROLLOUT_OPTION
+
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import choose_collections
+from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.rl.envs import episode_tasks
+
+
+@dataclass
+class RolloutEpisode:
+    """One episode of a round: its collection, and per step the state, action, log-prob, value, reward."""
+
+    task: str
+    demos: np.ndarray  # (n, T_demo, raw_demo_dim) float32, zero past each length
+    demo_lengths: np.ndarray  # (n,)
+    states: np.ndarray  # (T, state_dim)
+    actions: np.ndarray  # (T, action_dim) float32 as sampled (before clipping), or (T,) int64 indices
+    log_probs: np.ndarray  # (T,)
+    values: np.ndarray  # (T,)
+    rewards: np.ndarray  # (T,)
+    last_value: float  # V of the state after the last step: 0 if terminated, the critic's if truncated
+    success: bool
+
+    @property
+    def length(self) -> int:
+        return len(self.rewards)
+
+
+def draw_collections(
+    bank: DemonstrationBank, descriptions: list[str], max_demos: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode, a collection of its task (task strings as in the dataset): (B, max_demos, T, d), (B, max_demos)."""
+    if max_demos == 0:
+        return np.zeros((len(descriptions), 0, 0, bank.dim), np.float32), np.zeros(
+            (len(descriptions), 0), np.int64
+        )
+    chosen = choose_collections([bank.episodes_of(d) for d in descriptions], max_demos, rng)
+    max_len = int(bank.lengths[np.where(chosen >= 0, chosen, 0)].max())
+    collection = bank.collection(chosen, max_len)
+    return collection.demos, collection.lengths
+
+
+def _env_actions(actions: torch.Tensor, discrete: bool) -> np.ndarray:
+    """What the envs execute: action indices, or continuous actions clipped to the [-1, 1] box."""
+    return actions.numpy().astype(np.int64) if discrete else actions.clamp(-1.0, 1.0).numpy()
+
+
+def collect_round(
+    envs: gym.vector.VectorEnv,
+    policy: DcrlPolicy,
+    bank: DemonstrationBank,
+    description_of: dict[str, str],
+    max_demos: int,
+    seeds: list[int],
+    rng: np.random.Generator,
+) -> list[RolloutEpisode]:
+    """Run one episode in every sub-env of ``envs``; ``description_of`` maps task names to the dataset's
+    task strings."""
+    n_envs = envs.num_envs
+    observation, info = envs.reset(seed=seeds, options={NEW_ROLLOUT_OPTION: True})
+    tasks = episode_tasks(info, n_envs)
+    demos, demo_lengths = draw_collections(bank, [description_of[t] for t in tasks], max_demos, rng)
+    policy.start_episodes(torch.from_numpy(demos), torch.from_numpy(demo_lengths))
+    discrete = policy.config.discrete_actions
+    steps: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("states", "actions", "log_probs", "values", "rewards")
+    }
+    active = np.ones(n_envs, dtype=bool)
+    lengths = np.zeros(n_envs, dtype=np.int64)
+    success = np.zeros(n_envs, dtype=bool)
+    last_value = np.zeros(n_envs, dtype=np.float32)
+    needs_bootstrap = np.zeros(n_envs, dtype=bool)
+    while True:
+        states = np.asarray(observation["agent_pos"], dtype=np.float32)
+        action, log_prob, value = policy.sample_action(torch.from_numpy(states))
+        last_value[needs_bootstrap] = value.numpy()[needs_bootstrap]
+        needs_bootstrap[:] = False
+        if not active.any():
+            break
+        observation, reward, terminated, truncated, info = envs.step(_env_actions(action, discrete))
+        for key, x in zip(
+            steps, (states, action.numpy(), log_prob.numpy(), value.numpy(), reward), strict=True
+        ):
+            steps[key].append(np.asarray(x))
+        lengths += active
+        success |= active & np.asarray(info["is_success"], dtype=bool)
+        needs_bootstrap = active & truncated & ~terminated
+        active &= ~(terminated | truncated)
+    per_step = {k: np.stack(v, axis=1) for k, v in steps.items()}  # (n_envs, T_max, ...)
+    return [
+        RolloutEpisode(
+            task=tasks[i],
+            demos=demos[i, : int((demo_lengths[i] > 0).sum()), : int(demo_lengths[i].max(initial=0))],
+            demo_lengths=demo_lengths[i, demo_lengths[i] > 0],
+            states=per_step["states"][i, : lengths[i]],
+            actions=per_step["actions"][i, : lengths[i]],
+            log_probs=per_step["log_probs"][i, : lengths[i]].astype(np.float32),
+            values=per_step["values"][i, : lengths[i]].astype(np.float32),
+            rewards=per_step["rewards"][i, : lengths[i]].astype(np.float32),
+            last_value=float(last_value[i]),
+            success=bool(success[i]),
+        )
+        for i in range(n_envs)
+    ]

@@ -1,0 +1,373 @@
+"""``lerobot-dcrl-rl``: DCRL's reinforcement-learning stage (paper section 3, supplementary Table 2).
+
+One demonstration-conditioned policy is trained with PPO to maximise the average return over the training
+tasks, each episode given a fresh collection of demonstrations of its task. Read top to bottom:
+
+    setup       policy (a dcrl checkpoint or from scratch), processors, demonstration bank, training envs,
+                AdamW with linear learning-rate annealing, resume from the newest checkpoint
+    per update  rollout rounds (``lerobot_dcrl.rl.rollout``) until steps_per_env * n_envs frames,
+                GAE per episode, ``epochs`` passes of PPO over minibatches of whole episodes,
+                optional behaviour-cloning term, value-head warm-up for the first updates,
+                a log line and metrics.jsonl row, a checkpoint, every eval_freq updates LeRobot's eval loop
+                on the held-out tasks
+
+Data-parallel scale-out: under ``accelerate launch``, every process runs its own envs and rollouts (seeds
+offset by the process index) and gradients are averaged across processes before each optimizer step; the
+main process logs, evaluates and writes checkpoints.
+"""
+
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from accelerate import Accelerator
+from lerobot.configs import PreTrainedConfig, parser
+from tqdm import tqdm
+
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import check_trainable, sample_training_batch
+from lerobot_dcrl.envs.configs import check_demonstrations, task_names
+from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
+from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
+from lerobot_dcrl.rl.envs import make_training_envs
+from lerobot_dcrl.rl.ppo import generalized_advantages, normalize_advantages, ppo_losses
+from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
+
+TRAIN_SEED_OFFSET = 1_000_000  # training episodes never reuse lerobot-eval's seeds (cfg.seed + i)
+METRICS_FILE = "metrics.jsonl"
+
+
+# -- setup --------------------------------------------------------------------------------------------------
+def make_rl_policy(cfg: RLTrainConfig) -> DcrlPolicy:
+    """The policy to train: a dcrl checkpoint (its own config and weights), or a new one whose features and
+    state statistics come from the demonstration dataset."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy
+
+    if cfg.policy.pretrained_path:
+        return make_policy(cfg.policy, env_cfg=cfg.env)
+    meta = LeRobotDatasetMetadata(cfg.env.demo_repo_id, root=cfg.env.demo_root)
+    return make_policy(cfg.policy, ds_meta=meta)
+
+
+def make_processors(cfg: RLTrainConfig):
+    """LeRobot pre/post-processors saved with every checkpoint (the rollouts feed the policy raw states: it
+    standardizes them itself and its processors' normalization is the identity)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_pre_post_processors
+
+    if cfg.policy.pretrained_path:
+        return make_pre_post_processors(cfg.policy, pretrained_path=str(cfg.policy.pretrained_path))
+    stats = LeRobotDatasetMetadata(cfg.env.demo_repo_id, root=cfg.env.demo_root).stats
+    return make_pre_post_processors(cfg.policy, dataset_stats=stats)
+
+
+def load_bank(cfg: RLTrainConfig, tasks: list[str]) -> DemonstrationBank:
+    """The training tasks' demonstrations, checked against the policy's expectations."""
+    check_demonstrations(tasks, cfg.env, 1)  # collections hold up to min(max_demos, available) demonstrations
+    bank = DemonstrationBank.from_dataset(
+        cfg.env.demo_repo_id, cfg.env.demo_root, [cfg.env.task_description(t) for t in tasks]
+    )
+    if cfg.ppo.bc_coef > 0:
+        check_trainable(bank)
+    return bank
+
+
+def check_policy_fits(policy: DcrlPolicy, bank: DemonstrationBank, cfg: RLTrainConfig) -> None:
+    if bank.demo_content != policy.config.demo_content and cfg.max_demos > 0:
+        raise ValueError(
+            f"the policy takes {policy.config.demo_content} demonstrations but {cfg.env.demo_root} holds "
+            f"{bank.demo_content} ones"
+        )
+    if bank.state_dim != policy.state_dim:
+        raise ValueError(f"the dataset's states have {bank.state_dim} dims, the policy's {policy.state_dim}")
+
+
+def make_optimizer(policy: DcrlPolicy, cfg: RLTrainConfig) -> torch.optim.Optimizer:
+    return torch.optim.AdamW(policy.parameters(), lr=cfg.ppo.lr, weight_decay=cfg.ppo.weight_decay)
+
+
+def anneal_learning_rate(optimizer: torch.optim.Optimizer, cfg: RLTrainConfig, frames: int) -> float:
+    """Linear annealing from ``ppo.lr`` to 0 over the run's frames (derived from the frame count, so a resumed
+    run continues the schedule); returns the learning rate of the coming update."""
+    lr = cfg.ppo.lr * (max(1.0 - frames / cfg.total_frames, 0.0) if cfg.ppo.anneal_lr else 1.0)
+    for group in optimizer.param_groups:
+        group["lr"] = lr
+    return lr
+
+
+# -- one update ---------------------------------------------------------------------------------------------
+def collect_update(
+    cfg: RLTrainConfig, envs, policy, bank, description_of, rng, state: dict, accelerator: Accelerator
+) -> list[RolloutEpisode]:
+    """Rollout rounds until the update's frames are reached (each round's seeds are new, on every process)."""
+    episodes: list[RolloutEpisode] = []
+    while sum(e.length for e in episodes) < cfg.ppo.steps_per_env * envs.num_envs:
+        first = (state["rounds"] * accelerator.num_processes + accelerator.process_index) * envs.num_envs
+        seeds = [cfg.seed + TRAIN_SEED_OFFSET + first + i for i in range(envs.num_envs)]
+        episodes += collect_round(envs, policy, bank, description_of, cfg.max_demos, seeds, rng)
+        state["rounds"] += 1
+    return episodes
+
+
+def minibatch_groups(lengths: np.ndarray, n_groups: int, rng: np.random.Generator) -> list[list[int]]:
+    """Episodes shuffled, then dealt to the group with the fewest steps so far (groups balanced by steps)."""
+    groups: list[list[int]] = [[] for _ in range(n_groups)]
+    totals = np.zeros(n_groups)
+    for i in rng.permutation(len(lengths)):
+        g = int(totals.argmin())
+        groups[g].append(int(i))
+        totals[g] += lengths[i]
+    return [g for g in groups if g]
+
+
+def pad_episodes(episodes: list[RolloutEpisode], advantages: list[np.ndarray], returns: list[np.ndarray]):
+    """A minibatch of whole episodes as padded tensors: demos (B, n, T_d, d), demo lengths (B, n), history
+    (B, T, s), actions, old log-probs, advantages, returns (B, T) and the valid-step mask (B, T)."""
+    batch, steps = len(episodes), max(e.length for e in episodes)
+    n = max(len(e.demo_lengths) for e in episodes)
+    demo_steps = max((e.demos.shape[1] for e in episodes), default=0)
+    first = episodes[0]
+    demos = np.zeros((batch, n, demo_steps, first.demos.shape[-1]), np.float32)
+    demo_lengths = np.zeros((batch, n), np.int64)
+    history = np.zeros((batch, steps, first.states.shape[-1]), np.float32)
+    actions = np.zeros((batch, steps, *first.actions.shape[1:]), first.actions.dtype)
+    per_step = np.zeros((4, batch, steps), np.float32)  # old log-probs, advantages, returns, valid
+    for b, (e, a, r) in enumerate(zip(episodes, advantages, returns, strict=True)):
+        demos[b, : e.demos.shape[0], : e.demos.shape[1]] = e.demos
+        demo_lengths[b, : len(e.demo_lengths)] = e.demo_lengths
+        history[b, : e.length] = e.states
+        actions[b, : e.length] = e.actions
+        per_step[:3, b, : e.length] = e.log_probs, a, r
+        per_step[3, b, : e.length] = 1.0
+    tensors = [torch.from_numpy(x) for x in (demos, demo_lengths, history, actions, *per_step)]
+    return [*tensors[:-1], tensors[-1].bool()]
+
+
+def behaviour_cloning_term(policy: DcrlPolicy, bank: DemonstrationBank, size: int, rng) -> torch.Tensor:
+    """The imitation term: BC loss of ``size`` random frames of the dataset, sampled as ``lerobot-train``
+    samples them (collections of other demonstrations, the frame's own history)."""
+    rows = rng.integers(len(bank.lengths), size=size)
+    frames = rng.integers(bank.lengths[rows])
+    sample = sample_training_batch(bank, bank.episode_index[rows], frames, policy.config.max_demos, rng)
+    return policy.behaviour_cloning_loss(sample)[0].mean()
+
+
+def ppo_update(
+    cfg: RLTrainConfig,
+    policy: DcrlPolicy,
+    optimizer: torch.optim.Optimizer,
+    episodes: list[RolloutEpisode],
+    bank: DemonstrationBank,
+    rng: np.random.Generator,
+    warm_up_value: bool,
+    accelerator: Accelerator,
+) -> dict[str, float]:
+    """``epochs`` passes of PPO over the update's episodes; returns the mean losses and diagnostics."""
+    ppo = cfg.ppo
+    advantages = [
+        generalized_advantages(e.rewards, e.values, e.last_value, ppo.gamma, ppo.gae_lambda) for e in episodes
+    ]
+    returns = [a + e.values for a, e in zip(advantages, episodes, strict=True)]
+    lengths = np.array([e.length for e in episodes])
+    n_groups = min(len(episodes), max(1, round(lengths.sum() / ppo.batch_size)))
+    n_groups = int(accelerator.gather(torch.tensor([n_groups])).min())  # same number of steps everywhere
+    value_params = {id(p) for p in policy.network.value_head.parameters()}
+    stats: dict[str, list[float]] = {}
+    for _ in range(ppo.epochs):
+        for group in minibatch_groups(lengths, n_groups, rng)[:n_groups]:
+            demos, demo_lengths, history, actions, old_log_probs, adv, ret, valid = (
+                t.to(accelerator.device)
+                for t in pad_episodes([episodes[i] for i in group], [advantages[i] for i in group],
+                                      [returns[i] for i in group])
+            )  # fmt: skip
+            log_probs, entropy, values = policy.evaluate_actions(demos, demo_lengths, history, actions)
+            if ppo.normalize_advantages:
+                adv = normalize_advantages(adv, valid)
+            losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip)
+            if warm_up_value:
+                loss = ppo.value_coef * losses.value
+            else:
+                loss = losses.total(ppo.value_coef, ppo.entropy_coef)
+                if ppo.bc_coef > 0:
+                    bc = behaviour_cloning_term(policy, bank, ppo.bc_batch_size, rng)
+                    loss = loss + ppo.bc_coef * bc
+                    stats.setdefault("bc_loss", []).append(bc.item())
+            optimizer.zero_grad()
+            loss.backward()
+            for p in policy.parameters():
+                if warm_up_value and id(p) not in value_params:
+                    p.grad = None  # the value head alone moves
+                elif p.grad is not None and accelerator.num_processes > 1:
+                    p.grad = accelerator.reduce(p.grad, reduction="mean")
+            grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), ppo.max_grad_norm)
+            optimizer.step()
+            for name, value in (
+                ("policy_loss", losses.policy), ("value_loss", losses.value), ("entropy", losses.entropy),
+                ("approx_kl", losses.approx_kl), ("clip_fraction", losses.clip_fraction), ("grad_norm", grad_norm),
+            ):  # fmt: skip
+                stats.setdefault(name, []).append(float(value))
+    return {name: float(np.mean(values)) for name, values in stats.items()}
+
+
+def episode_metrics(episodes: list[RolloutEpisode], gamma: float) -> dict[str, float]:
+    discount = [float(np.sum(e.rewards * gamma ** np.arange(e.length))) for e in episodes]
+    return {
+        "return": float(np.mean([e.rewards.sum() for e in episodes])),
+        "discounted_return": float(np.mean(discount)),
+        "success": float(np.mean([e.success for e in episodes])),
+        "episode_length": float(np.mean([e.length for e in episodes])),
+        "n_demos": float(np.mean([len(e.demo_lengths) for e in episodes])),
+    }
+
+
+# -- evaluation on held-out tasks ---------------------------------------------------------------------------
+def evaluate_held_out(cfg: RLTrainConfig, policy, preprocessor, postprocessor) -> dict:
+    """LeRobot's own eval loop (``eval_policy_all``, as lerobot-train's periodic eval) on ``cfg.eval_task``."""
+    from lerobot.envs.factory import make_env, make_env_pre_post_processors
+    from lerobot.scripts.lerobot_eval import eval_policy_all
+
+    env_cfg = dataclasses.replace(cfg.env, task=cfg.eval_task, n_demos=cfg.eval_n_demos)
+    envs = make_env(env_cfg, n_envs=cfg.eval.batch_size, use_async_envs=cfg.eval.use_async_envs)
+    env_preprocessor, env_postprocessor = make_env_pre_post_processors(env_cfg, cfg.policy)
+    policy.eval()
+    try:
+        with torch.no_grad():
+            info = eval_policy_all(
+                envs, policy, env_preprocessor, env_postprocessor, preprocessor, postprocessor,
+                cfg.eval.n_episodes, start_seed=cfg.seed,
+            )  # fmt: skip
+    finally:
+        for group in envs.values():
+            for env in group.values():
+                env.close()
+        policy.train()
+    overall = info["overall"]
+    return {"eval_success": overall["pc_success"] / 100.0, "eval_return": overall["avg_sum_reward"]}
+
+
+# -- the run ------------------------------------------------------------------------------------------------
+def prepare_run(cfg: RLTrainConfig) -> Path | None:
+    """The checkpoint to resume from (None for a new run); refuses to overwrite an existing run."""
+    output_dir = Path(cfg.output_dir)
+    if cfg.resume:
+        checkpoint = latest_checkpoint(output_dir)
+        cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
+        cfg.policy.pretrained_path = checkpoint / "pretrained_model"
+        return checkpoint
+    if output_dir.exists() and any(output_dir.iterdir()):
+        raise FileExistsError(f"{output_dir} already holds a run; pass --resume=true or another --output_dir")
+    return None
+
+
+def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -> None:
+    """Append a row to metrics.jsonl (``keep_up_to``: first drop rows of updates a resumed run redoes)."""
+    path = Path(output_dir) / METRICS_FILE
+    if keep_up_to is not None and path.is_file():
+        rows = [line for line in path.read_text().splitlines() if json.loads(line)["update"] <= keep_up_to]
+        path.write_text("".join(f"{line}\n" for line in rows))
+    if row:
+        with open(path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+def train(cfg: RLTrainConfig) -> Path:
+    """Run (or resume) the RL stage; returns the last checkpoint."""
+    accelerator = Accelerator(cpu=cfg.policy is not None and cfg.policy.device == "cpu")
+    resume_from = prepare_run(cfg)
+    torch.manual_seed(cfg.seed + accelerator.process_index)
+    rng = np.random.default_rng([cfg.seed, accelerator.process_index])
+    tasks = task_names(cfg.env)
+    bank = load_bank(cfg, tasks)
+    policy = make_rl_policy(cfg).to(accelerator.device).train()
+    check_policy_fits(policy, bank, cfg)
+    preprocessor, postprocessor = make_processors(cfg)
+    optimizer = make_optimizer(policy, cfg)
+    state = {"update": 0, "frames": 0, "rounds": 0, "wall_s": 0.0}
+    if resume_from is not None:
+        state = load_checkpoint_state(resume_from, optimizer)
+        rng.bit_generator.state = state.pop("rng")
+        append_metrics(cfg.output_dir, {}, keep_up_to=state["update"])
+    elif cfg.ppo.initial_log_std is not None and not policy.config.discrete_actions:
+        policy.network.action_head.log_std.data.fill_(cfg.ppo.initial_log_std)
+    Path(cfg.output_dir).mkdir(parents=True, exist_ok=True)
+    description_of = {t: cfg.env.task_description(t) for t in tasks}
+    envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=0), cfg.n_envs, cfg.use_async_envs)
+    bar = tqdm(total=cfg.total_frames, initial=state["frames"], unit="frame", desc="dcrl rl",
+               disable=not accelerator.is_main_process)  # fmt: skip
+    checkpoint = resume_from
+    try:
+        while state["frames"] < cfg.total_frames:
+            lr = anneal_learning_rate(optimizer, cfg, state["frames"])
+            start = time.perf_counter()
+            policy.eval()  # no dropout while acting
+            episodes = collect_update(cfg, envs, policy, bank, description_of, rng, state, accelerator)
+            policy.train()
+            rollout_s = time.perf_counter() - start
+            warm_up = state["update"] < cfg.ppo.value_warmup_updates
+            losses = ppo_update(cfg, policy, optimizer, episodes, bank, rng, warm_up, accelerator)
+            update_s = time.perf_counter() - start - rollout_s
+            frames = sum(e.length for e in episodes)
+            state["update"] += 1
+            state["frames"] += int(accelerator.reduce(torch.tensor(frames), reduction="sum"))
+            state["wall_s"] = round(state["wall_s"] + rollout_s + update_s, 2)
+            row = {
+                "update": state["update"], "frames": state["frames"], **episode_metrics(episodes, cfg.ppo.gamma),
+                **losses, "lr": lr, "warm_up_value": warm_up,
+                "rollout_s": round(rollout_s, 2), "update_s": round(update_s, 2),
+                "fps": round(frames / (rollout_s + update_s), 1),
+            }  # fmt: skip
+            if accelerator.is_main_process:
+                if (
+                    cfg.eval_task
+                    and cfg.eval_freq > 0
+                    and (state["update"] % cfg.eval_freq == 0 or state["frames"] >= cfg.total_frames)
+                ):
+                    row.update(evaluate_held_out(cfg, policy, preprocessor, postprocessor))
+                append_metrics(cfg.output_dir, row)
+                checkpoint = save_checkpoint(
+                    cfg, state["update"], {**state, "rng": rng.bit_generator.state},
+                    policy, optimizer, preprocessor, postprocessor,
+                )  # fmt: skip
+                bar.update(state["frames"] - bar.n)
+                bar.set_postfix(
+                    ret=f"{row['return']:.1f}", success=f"{row['success']:.0%}", kl=f"{row['approx_kl']:.3f}"
+                )
+                tqdm.write(_log_line(row))
+            accelerator.wait_for_everyone()
+    finally:
+        envs.close()
+        bar.close()
+    return checkpoint
+
+
+def _log_line(row: dict) -> str:
+    keys = ("update", "frames", "return", "success", "policy_loss", "value_loss", "entropy", "approx_kl", "fps",
+            "rollout_s", "update_s", "eval_success", "eval_return")  # fmt: skip
+    return " ".join(
+        f"{k}={row[k]:.4g}" if isinstance(row[k], float) else f"{k}={row[k]}" for k in keys if k in row
+    )
+
+
+@parser.wrap()
+def _train_cli(cfg: RLTrainConfig) -> None:
+    train(cfg)
+
+
+def main() -> None:
+    from lerobot.utils.import_utils import register_third_party_plugins
+    from lerobot.utils.utils import init_logging
+
+    init_logging()
+    register_third_party_plugins()
+    logging.getLogger("lerobot").setLevel(logging.WARNING)
+    _train_cli()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""The RL stage: PPO's pieces against hand-computed values, rollouts that act as evaluation does, the trainer
+end to end through its CLI (from a lerobot-train checkpoint, to a checkpoint lerobot-eval loads), resume after
+a kill, and clear errors for bad input."""
+
+import json
+import math
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import torch
+from lerobot.policies.act.configuration_act import ACTConfig
+from safetensors.torch import load_file
+from torch.distributions import Categorical, Normal
+
+from datasets_build.export import DEFAULT_REPO_ID
+from lerobot_dcrl.configuration_dcrl import DcrlConfig
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
+from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
+from lerobot_dcrl.rl.envs import MultiTaskEnv, make_training_envs, tasks_of_sub_env
+from lerobot_dcrl.rl.ppo import generalized_advantages, ppo_losses
+from lerobot_dcrl.rl.rollout import collect_round
+from lerobot_dcrl.rl.trainer import make_rl_policy, pad_episodes
+from tests.cli import BIN, lerobot_eval, lerobot_train, run_cli
+
+
+# -- PPO's pieces -------------------------------------------------------------------------------------------
+def test_gae_matches_a_hand_computation():
+    rewards, values = np.array([1.0, 0.0, 2.0]), np.array([0.5, 0.4, 0.3])
+    gamma, lam, last_value = 0.9, 0.8, 0.2
+    # deltas: r_t + gamma V_{t+1} - V_t
+    d2 = 2.0 + 0.9 * 0.2 - 0.3  # 1.88
+    d1 = 0.0 + 0.9 * 0.3 - 0.4  # -0.13
+    d0 = 1.0 + 0.9 * 0.4 - 0.5  # 0.86
+    a2 = d2
+    a1 = d1 + 0.72 * a2
+    a0 = d0 + 0.72 * a1
+    got = generalized_advantages(rewards, values, last_value, gamma, lam)
+    np.testing.assert_allclose(got, [a0, a1, a2], rtol=1e-6)
+    # terminated (last value 0) with lambda = 1 gives the discounted return minus the value
+    got = generalized_advantages(rewards, values, 0.0, gamma, 1.0)
+    np.testing.assert_allclose(got, [1 + 0.81 * 2 - 0.5, 0.9 * 2 - 0.4, 2 - 0.3], rtol=1e-6)
+
+
+def test_clipped_objective_value_loss_and_kl_by_hand():
+    old = torch.zeros(1, 3)
+    new = torch.log(torch.tensor([[1.5, 0.5, 1.1]]))  # ratios 1.5, 0.5, 1.1
+    advantages = torch.tensor([[1.0, 1.0, -2.0]])
+    values, returns = torch.tensor([[1.0, 2.0, 0.0]]), torch.tensor([[0.0, 2.0, 2.0]])
+    entropy = torch.tensor([[1.0, 2.0, 3.0]])
+    valid = torch.tensor([[True, True, True]])
+    losses = ppo_losses(new, old, advantages, values, returns, entropy, valid, clip=0.2)
+    # min(r A, clip(r) A): 1.2 (clipped above), 0.5 (unclipped is smaller), -2.2 (1.1 * -2)
+    assert losses.policy.item() == pytest.approx(-(1.2 + 0.5 - 2.2) / 3)
+    assert losses.value.item() == pytest.approx(0.5 * (1 + 0 + 4) / 3)
+    assert losses.entropy.item() == pytest.approx(2.0)
+    assert losses.clip_fraction.item() == pytest.approx(2 / 3)
+    kl = np.mean([(r - 1) - math.log(r) for r in (1.5, 0.5, 1.1)])
+    assert losses.approx_kl.item() == pytest.approx(kl, rel=1e-5)
+    assert losses.total(0.5, 0.01).item() == pytest.approx(
+        losses.policy.item() + 0.5 * losses.value.item() - 0.01 * 2.0
+    )
+    # padded steps do not count
+    masked = ppo_losses(
+        new, old, advantages, values, returns, entropy, torch.tensor([[True, False, False]]), 0.2
+    )
+    assert masked.policy.item() == pytest.approx(-1.2) and masked.value.item() == pytest.approx(0.5)
+
+
+@pytest.fixture(scope="module")
+def rl_policy(exported_root):
+    cfg = rl_config(exported_root, policy=DcrlConfig(device="cpu"))
+    return make_rl_policy(cfg).eval()
+
+
+def rl_config(root, **changes) -> RLTrainConfig:
+    env = DcrlMetaworldEnvConfig(task="reach-v3,push-v3", demo_root=str(root), episode_length=25)
+    return RLTrainConfig(env=env, **changes)
+
+
+def test_log_probs_and_entropy_match_torch_distributions(rl_policy, exported_root):
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    collection = bank.sample(bank.tasks[0], 2, np.random.default_rng(0), 200)
+    demos, lengths = (torch.from_numpy(x)[None] for x in (collection.demos, collection.lengths))
+    history = torch.from_numpy(bank.states[:6])[None]
+    actions = torch.randn(1, 6, 4)
+    log_prob, entropy, _ = rl_policy.evaluate_actions(demos, lengths, history, actions)
+    network = rl_policy.network
+    features = network(rl_policy.prepare_demos(demos, lengths), lengths, rl_policy.prepare_states(history))
+    std = network.action_head.log_std.exp()
+    reference = Normal(network.action_head.mean(features), std)
+    torch.testing.assert_close(log_prob, reference.log_prob(actions).sum(-1))
+    torch.testing.assert_close(entropy, (0.5 * torch.log(2 * math.pi * math.e * std**2)).sum().expand(1, 6))
+    logits = torch.randn(2, 3, 4)
+    categorical = Categorical(logits=logits)
+    torch.testing.assert_close(categorical.log_prob(torch.tensor([[0, 3, 1]] * 2)),
+                               torch.log_softmax(logits, -1)[:, torch.arange(3), [0, 3, 1]])  # fmt: skip
+
+
+# -- envs and rollouts --------------------------------------------------------------------------------------
+def test_sub_envs_cover_every_training_task():
+    tasks = [f"t{i}" for i in range(7)]
+    owned = [tasks_of_sub_env(tasks, i, 3) for i in range(3)]
+    assert sorted(t for o in owned for t in o) == tasks
+    assert [tasks_of_sub_env(tasks[:2], i, 4) for i in range(4)] == [["t0"], ["t1"], ["t0"], ["t1"]]
+
+
+def test_multitask_env_draws_tasks_from_its_seed():
+    factory = DcrlMetaworldEnvConfig(task="reach-v3", episode_length=10).env_factory(render_frames=False)
+    env = MultiTaskEnv(["reach-v3", "push-v3"], factory)
+    drawn = [env.reset(seed=s)[1]["task"] for s in range(12)]
+    assert set(drawn) == {"reach-v3", "push-v3"}
+    assert drawn == [env.reset(seed=s)[1]["task"] for s in range(12)]
+    env.close()
+
+
+def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_root):
+    """Acting step by step through the cache (as evaluation does) and re-scoring whole episodes in one pass
+    (as the PPO update does) must agree: otherwise the first probability ratio is not 1."""
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    cfg = rl_config(exported_root, policy=DcrlConfig(device="cpu"))
+    tasks = ["reach-v3", "push-v3"]
+    envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=0), 2, use_async=False)
+    description_of = {t: cfg.env.task_description(t) for t in tasks}
+    episodes = collect_round(envs, rl_policy, bank, description_of, 2, [5, 6], np.random.default_rng(1))
+    envs.close()
+    assert all(e.length == 25 and e.last_value != 0.0 for e in episodes)  # truncated: bootstrapped
+    for e in episodes:
+        assert 1 <= len(e.demo_lengths) <= 2 and description_of[e.task] in bank.tasks
+    demos, demo_lengths, history, actions, old_log_probs, *_, valid = pad_episodes(
+        episodes, [e.rewards for e in episodes], [e.rewards for e in episodes]
+    )
+    with torch.no_grad():
+        log_probs, _, values = rl_policy.evaluate_actions(demos, demo_lengths, history, actions)
+    torch.testing.assert_close(log_probs[valid], old_log_probs[valid], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(values[valid], torch.from_numpy(np.concatenate([e.values for e in episodes])),
+                               atol=1e-4, rtol=1e-4)  # fmt: skip
+
+
+# -- the trainer, end to end --------------------------------------------------------------------------------
+def rl_cli(exported_root, output_dir, *extra: str) -> list:
+    return [
+        BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
+        f"--env.demo_root={exported_root}", "--env.episode_length=30", "--env.render_frames=false",
+        "--n_envs=2", "--ppo.steps_per_env=30", "--ppo.epochs=2", f"--output_dir={output_dir}", *extra,
+    ]  # fmt: skip
+
+
+def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_path):
+    bc = lerobot_train(DEFAULT_REPO_ID, exported_root, tmp_path / "bc")
+    out = tmp_path / "rl"
+    run_cli(rl_cli(exported_root, out, f"--policy.path={bc}", "--total_frames=120", "--ppo.value_warmup_updates=1",
+                   "--ppo.bc_coef=0.5", "--eval_task=push-v3", "--eval_freq=2", "--eval.n_episodes=2",
+                   "--eval.batch_size=2"))  # fmt: skip
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["update"] for r in rows] == [1, 2] and rows[-1]["frames"] >= 120
+    assert rows[0]["warm_up_value"] and not rows[1]["warm_up_value"] and "bc_loss" in rows[1]
+    assert "eval_success" in rows[1] and rows[1]["lr"] < rows[0]["lr"]
+    checkpoint = out / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads((checkpoint / "config.json").read_text())["type"] == "dcrl"
+    bc_weights, rl_weights = load_file(bc / "model.safetensors"), load_file(checkpoint / "model.safetensors")
+    assert not torch.equal(
+        bc_weights["network.value_head.0.weight"], rl_weights["network.value_head.0.weight"]
+    )
+    info = lerobot_eval(checkpoint, tmp_path / "eval", "--env.type=dcrl_metaworld", "--env.task=push-v3",
+                        "--env.n_demos=1", f"--env.demo_root={exported_root}", "--env.episode_length=30",
+                        "--env.render_frames=false", "--env.render_size=32")  # fmt: skip
+    assert info["overall"]["n_episodes"] == 2
+
+
+def _optimizer_steps(checkpoint) -> float:
+    return load_file(checkpoint / "training_state" / "optimizer_state.safetensors")["state/0/step"].item()
+
+
+def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
+    out = tmp_path / "rl"
+    args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--use_async_envs=false",
+                  "--n_envs=1", "--ppo.steps_per_env=60", "--total_frames=6000")  # fmt: skip
+    process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while not (out / "checkpoints" / "000001").is_dir() and time.time() < deadline and process.poll() is None:
+        time.sleep(0.5)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    done = sorted(p.name for p in (out / "checkpoints").iterdir() if p.name.isdigit())
+    assert done, "the run wrote no checkpoint before the kill"
+    killed_at = int(done[-1])
+    steps_at_kill = _optimizer_steps(out / "checkpoints" / done[-1])
+    assert steps_at_kill == 2 * killed_at  # 2 epochs x 1 minibatch per update
+    frames = json.loads((out / "checkpoints" / done[-1] / "training_state" / "rl_state.json").read_text())[
+        "frames"
+    ]
+    target = frames + 60  # one more update
+    run_cli([*args[:-1], f"--total_frames={target}", "--resume=true"])
+    state = json.loads((out / "checkpoints" / "last" / "training_state" / "rl_state.json").read_text())
+    assert state["update"] == killed_at + 1 and state["frames"] >= target
+    assert _optimizer_steps(out / "checkpoints" / "last") == 2 * (killed_at + 1)  # Adam's state continued
+    rows = [json.loads(line)["update"] for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert rows == list(range(1, killed_at + 2))
+
+
+# -- bad input ----------------------------------------------------------------------------------------------
+def test_demonstrations_are_required(exported_root):
+    with pytest.raises(ValueError, match=r"no demonstration dataset configured.*max_demos=5"):
+        RLTrainConfig(env=DcrlMetaworldEnvConfig(task="reach-v3"), policy=DcrlConfig())
+
+
+def test_another_policy_type_is_refused(exported_root, tmp_path):
+    with pytest.raises(ValueError, match=r"trains a dcrl policy.*'act'"):
+        rl_config(exported_root, policy=ACTConfig())
+    ACTConfig().save_pretrained(tmp_path / "act")
+    result = subprocess.run(
+        rl_cli(exported_root, tmp_path / "out", f"--policy.path={tmp_path / 'act'}"),
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode != 0 and "trains a dcrl policy" in result.stderr
+
+
+def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "metrics.jsonl").write_text("")
+    from lerobot_dcrl.rl.trainer import prepare_run
+
+    with pytest.raises(FileExistsError, match="--resume=true"):
+        prepare_run(rl_config(exported_root, policy=DcrlConfig(), output_dir=tmp_path / "out"))
