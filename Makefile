@@ -30,3 +30,4 @@ benchmark: setup
 	$(BIN)/python benchmarks/select_action_latency.py
 	$(BIN)/python benchmarks/bc_throughput.py
 	$(BIN)/python benchmarks/maze_speed.py
+	$(BIN)/python benchmarks/rl_throughput.py

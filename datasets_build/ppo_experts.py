@@ -34,6 +34,8 @@ from lerobot_dcrl.paths import REPO_ROOT
 
 EXPERTS_DIR = REPO_ROOT / "experts"
 GATE_SEED = 200_000  # far from the export (100000+) and lerobot-eval (1000+) seeds
+SELECTION_SEED = 300_000  # model selection during PPO: never the gate's episodes
+BEST_WEIGHTS_FILE = "best_policy.safetensors"  # the selected weights while PPO runs (removed when done)
 WEIGHTS_FILE = "policy.safetensors"
 MANIFEST_FILE = "manifest.json"
 
@@ -61,6 +63,8 @@ class PPOSettings:
     ppo_frames: int = 200_000
     gate_episodes: int = 100
     seed: int = 0
+    selection_episodes: int = 20  # model selection during PPO (0: off), on seeds apart from the gate's
+    selection_every: int = 50_000  # PPO frames between selection evaluations
 
 
 # Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (MAP01, 64 x 64 MLP on
@@ -270,7 +274,8 @@ class PPOExpert:
 # -- training with phases, checkpoints and the gate ---------------------------------------------------------
 def progress_callback(total: int, on_update: Callable[[int], None]):
     """A stable-baselines3 callback: a tqdm bar over PPO frames with the running success rate (last 100
-    episodes), and ``on_update(frames)`` after every rollout (the checkpoint)."""
+    episodes), and ``on_update(frames)`` before every rollout, when the weights have been trained on exactly
+    ``frames`` frames of this ``learn`` call (the checkpoint and the model selection)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Progress(BaseCallback):
@@ -287,7 +292,7 @@ def progress_callback(total: int, on_update: Callable[[int], None]):
                 self.bar.set_postfix(success=f"{np.mean(self.successes):.0%}")
             return True
 
-        def _on_rollout_end(self) -> None:
+        def _on_rollout_start(self) -> None:
             on_update(self.num_timesteps)
 
         def _on_training_end(self) -> None:
@@ -297,7 +302,58 @@ def progress_callback(total: int, on_update: Callable[[int], None]):
 
 
 def _without_budget(settings: dict) -> dict:
-    return {k: v for k, v in settings.items() if k != "ppo_frames"}
+    """What must match to continue an expert: everything but the budget and the model selection."""
+    return {
+        k: v for k, v in settings.items() if k not in ("ppo_frames", "selection_episodes", "selection_every")
+    }
+
+
+class ModelSelection:
+    """Keeps the best weights seen during PPO (success, then return, of the deterministic policy over
+    ``selection_episodes`` episodes at SELECTION_SEED+), so that PPO degrading a warm-started policy cannot
+    make the committed expert worse than its best point. Measured: handle-pull-side-v3 fell from 68% at 200k
+    PPO frames to 38% at 400k. State lives in the manifest and ``best_policy.safetensors`` (resumable)."""
+
+    def __init__(
+        self, model, benchmark: str, task: str, settings: PPOSettings, manifest: dict, directory: Path
+    ):
+        self.model, self.benchmark, self.task, self.settings = model, benchmark, task, settings
+        self.path = directory / BEST_WEIGHTS_FILE
+        self.record = manifest.setdefault("selection", {"evaluations": []})
+        if "best" in self.record and not self.path.is_file():  # continuing a finished expert: its weights
+            self._keep_current_weights()
+
+    @property
+    def enabled(self) -> bool:
+        return self.settings.selection_episodes > 0
+
+    def due(self, ppo_frames: int) -> bool:
+        done = [frames for frames, *_ in self.record["evaluations"]]
+        return self.enabled and (not done or ppo_frames - done[-1] >= self.settings.selection_every)
+
+    def evaluate(self, ppo_frames: int) -> None:
+        """Score the current weights; keep them if they are the best so far."""
+        act = deterministic_actor(self.model.policy)
+        score = evaluate(act, self.benchmark, self.task, self.settings.selection_episodes, SELECTION_SEED)
+        self.record["evaluations"].append([ppo_frames, *score])
+        best = self.record.get("best")
+        if best is None or tuple(score) > tuple(best[1:]):
+            self.record["best"] = [ppo_frames, *score]
+            self._keep_current_weights()
+
+    def _keep_current_weights(self) -> None:
+        weights = {k: v.detach().contiguous() for k, v in self.model.policy.state_dict().items()}
+        save_file(weights, str(self.path.with_suffix(".tmp")))
+        self.path.with_suffix(".tmp").replace(self.path)
+
+    def restore_best(self) -> None:
+        """Load the best weights into the model (when selection ran)."""
+        if self.enabled and self.path.is_file():
+            self.model.policy.load_state_dict(load_file(str(self.path)))
+
+    def discard(self) -> None:
+        """Forget the temporary best weights (the committed ones are the selected ones)."""
+        self.path.unlink(missing_ok=True)
 
 
 def train_expert(
@@ -350,12 +406,25 @@ def train_expert(
         manifest["bc_nll"] = behaviour_clone(model.policy, states, actions, settings)
         manifest["value_mse"] = warm_up_value(model.policy, states, returns, settings)
         checkpoint("warm_started")
+    selection = ModelSelection(model, benchmark, task, settings, manifest, directory)
+    if selection.due(manifest["frames"]["ppo"]):
+        selection.evaluate(manifest["frames"]["ppo"])
+        checkpoint(manifest["phase"])
     remaining = settings.ppo_frames - manifest["frames"]["ppo"]
     if remaining > 0:
         done_before = manifest["frames"]["ppo"]
-        callback = progress_callback(remaining, lambda n: checkpoint("ppo", done_before + n))
-        model.learn(total_timesteps=remaining, callback=callback)
+
+        def before_rollout(frames: int) -> None:
+            if selection.due(done_before + frames):
+                selection.evaluate(done_before + frames)
+            checkpoint("ppo", done_before + frames)
+
+        model.learn(total_timesteps=remaining, callback=progress_callback(remaining, before_rollout))
+        if selection.enabled:
+            selection.evaluate(settings.ppo_frames)  # the final weights
     model.get_env().close()
+    selection.restore_best()
+    checkpoint("ppo", settings.ppo_frames)  # the selected weights: a kill during the gate resumes here
     success, mean_return = evaluate(
         deterministic_actor(model.policy), benchmark, task, settings.gate_episodes
     )
@@ -364,6 +433,7 @@ def train_expert(
         accepted=success >= gate_success(bench),
     )  # fmt: skip
     checkpoint("done", settings.ppo_frames)
+    selection.discard()
     return manifest
 
 

@@ -11,7 +11,7 @@ from datasets_build.ppo_experts import PPOExpert, PPOSettings, evaluate, train_e
 
 TINY = PPOSettings(
     update_timesteps=1024, batch_size=256, n_envs=1, bc_episodes=10, bc_epochs=300, value_epochs=100,
-    ppo_frames=1024, gate_episodes=10,
+    ppo_frames=1024, gate_episodes=10, selection_episodes=2, selection_every=1024,
 )  # fmt: skip
 
 
@@ -64,10 +64,14 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
     assert train_expert("metaworld", "reach-v3", TINY, root) == manifest
     monkeypatch.undo()
 
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
+    evaluate_for_real = ppo.evaluate
 
-    monkeypatch.setattr(ppo, "evaluate", interrupted)  # killed after PPO, before the gate
+    def killed_at_the_gate(act, benchmark, task, episodes, seed=ppo.GATE_SEED):
+        if seed == ppo.GATE_SEED:
+            raise KeyboardInterrupt
+        return evaluate_for_real(act, benchmark, task, episodes, seed)
+
+    monkeypatch.setattr(ppo, "evaluate", killed_at_the_gate)  # killed after PPO, during the gate
     with pytest.raises(KeyboardInterrupt):
         train_expert("metaworld", "push-v3", TINY, tmp_path)
     saved = json.loads((tmp_path / "metaworld" / "push-v3" / "manifest.json").read_text())
@@ -147,3 +151,33 @@ def test_the_committed_maze_expert_demonstrates_through_its_input_encoding(tmp_p
     root = export_dataset(["MAP01"], tmp_path / "maze_ppo", settings, "local/dcrl_maze", workers=1)
     record = json.loads((root / "meta" / "dcrl_provenance.json").read_text())["tasks"]["MAP01"]
     assert record["expert"] == "ppo" and record["kept"] == 3 and record["attempted"] <= 4
+
+
+def test_model_selection_restores_the_best_weights_seen(tmp_path):
+    import torch
+
+    model = ppo.make_ppo("metaworld", "reach-v3", TINY, n_envs=1)
+    states, actions, _ = ppo.expert_demonstrations("metaworld", "reach-v3", TINY)
+    ppo.behaviour_clone(model.policy, states, actions, TINY)
+    good = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    manifest: dict = {}
+    selection = ppo.ModelSelection(model, "metaworld", "reach-v3", TINY, manifest, tmp_path)
+    selection.evaluate(0)
+    with torch.no_grad():
+        for parameter in model.policy.action_net.parameters():
+            parameter.zero_()  # a policy that never moves: worse
+    selection.evaluate(1024)
+    assert manifest["selection"]["best"][0] == 0 and len(manifest["selection"]["evaluations"]) == 2
+    selection.restore_best()
+    for key, value in model.policy.state_dict().items():
+        torch.testing.assert_close(value, good[key])
+    selection.discard()
+    assert not (tmp_path / ppo.BEST_WEIGHTS_FILE).exists()
+    model.get_env().close()
+
+
+def test_a_finished_expert_records_its_model_selection(reach_expert):
+    _, manifest = reach_expert
+    evaluations = manifest["selection"]["evaluations"]
+    assert [frames for frames, *_ in evaluations] == [0, TINY.ppo_frames]
+    assert manifest["selection"]["best"] in evaluations

@@ -32,12 +32,16 @@ def check_trainable(bank: DemonstrationBank) -> None:
         raise ValueError(f"dcrl training needs >= 2 episodes per task; these tasks have one: {single}")
 
 
-def choose_collections(candidates: list[np.ndarray], max_demos: int, rng: np.random.Generator) -> np.ndarray:
-    """Per item, ``n ~ Uniform{1..min(max_demos, len(candidates))}`` distinct bank rows of its candidates:
-    (B, max_demos), -1 in unused slots (the paper's collections, for BC samples and RL episodes alike)."""
+def choose_collections(
+    candidates: list[np.ndarray], max_demos: int, rng: np.random.Generator, fixed_n: bool = False
+) -> np.ndarray:
+    """Per item, ``n ~ Uniform{1..k}`` (``n = k`` if ``fixed_n``) distinct bank rows of its candidates, with
+    ``k = min(max_demos, len(candidates))``: (B, max_demos), -1 in unused slots (the paper's collections, for
+    BC samples and RL episodes alike)."""
     chosen = np.full((len(candidates), max_demos), -1, dtype=np.int64)
     for i, rows in enumerate(candidates):
-        n = rng.integers(1, min(max_demos, len(rows)) + 1)
+        k = min(max_demos, len(rows))
+        n = k if fixed_n else rng.integers(1, k + 1)
         chosen[i, :n] = rows[sample_demonstration_indices(len(rows), n, rng)]
     return chosen
 

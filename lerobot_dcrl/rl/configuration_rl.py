@@ -64,11 +64,12 @@ class PPOConfig:
 
 @dataclass
 class RLTrainConfig:
-    """``max_demos``: collections of n ~ Uniform{1..max_demos} demonstrations per episode (0: no-demonstration
-    policy). ``total_frames``: the run's budget. ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated
-    every ``eval_freq`` updates and at the end through LeRobot's own eval loop, with ``eval_n_demos``
-    demonstrations from ``--env.demo_root``. A checkpoint (``checkpoints/last``) is written after every
-    update; every ``save_freq``-th is kept. ``--resume=true`` continues from ``checkpoints/last``."""
+    """``max_demos``: collections of n ~ Uniform{1..max_demos} demonstrations per episode (0: the
+    no-demonstration policy; ``fixed_n_demos``: always max_demos). ``total_frames``: the run's budget.
+    ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated every ``eval_freq`` updates and at the end through
+    LeRobot's own eval loop, with ``eval_n_demos`` demonstrations from ``--env.demo_root``. A checkpoint
+    (``checkpoints/last``) is written after every update; every ``save_freq``-th is kept.
+    ``--resume=true`` continues from the newest checkpoint in ``--output_dir``."""
 
     env: EnvConfig
     policy: PreTrainedConfig | None = None
@@ -77,6 +78,7 @@ class RLTrainConfig:
     n_envs: int = 4
     use_async_envs: bool = True
     max_demos: int = MAX_DEMOS
+    fixed_n_demos: bool = False
     total_frames: int = 200_000
     eval_task: str | None = None
     eval_n_demos: int = 1

@@ -1,7 +1,7 @@
 """Rollout rounds: one episode per training sub-env, all begun together, acted by the policy as at evaluation.
 
 A round resets every sub-env (each draws its task), draws each episode a fresh collection of ``n ~
-Uniform{1..max_demos}`` demonstrations of its task from the bank (none when ``max_demos`` is 0: the
+Uniform{1..max_demos}`` (or exactly ``max_demos``) demonstrations of its task from the bank (none when ``max_demos`` is 0: the
 no-demonstration policy), encodes the collections once (``DcrlPolicy.start_episodes``) and then samples
 actions step by step through the history decoder's key/value cache (``DcrlPolicy.sample_action``), exactly
 the path ``select_action`` takes in ``lerobot-eval``. A sub-env whose episode ends is frozen; its further
@@ -43,14 +43,14 @@ class RolloutEpisode:
 
 
 def draw_collections(
-    bank: DemonstrationBank, descriptions: list[str], max_demos: int, rng: np.random.Generator
+    bank: DemonstrationBank, descriptions: list[str], max_demos: int, rng: np.random.Generator, fixed_n: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per episode, a collection of its task (task strings as in the dataset): (B, max_demos, T, d), (B, max_demos)."""
     if max_demos == 0:
         return np.zeros((len(descriptions), 0, 0, bank.dim), np.float32), np.zeros(
             (len(descriptions), 0), np.int64
         )
-    chosen = choose_collections([bank.episodes_of(d) for d in descriptions], max_demos, rng)
+    chosen = choose_collections([bank.episodes_of(d) for d in descriptions], max_demos, rng, fixed_n)
     max_len = int(bank.lengths[np.where(chosen >= 0, chosen, 0)].max())
     collection = bank.collection(chosen, max_len)
     return collection.demos, collection.lengths
@@ -69,14 +69,16 @@ def collect_round(
     max_demos: int,
     seeds: list[int],
     rng: np.random.Generator,
+    fixed_n: bool = False,
 ) -> list[RolloutEpisode]:
     """Run one episode in every sub-env of ``envs``; ``description_of`` maps task names to the dataset's
     task strings."""
     n_envs = envs.num_envs
     observation, info = envs.reset(seed=seeds, options={NEW_ROLLOUT_OPTION: True})
     tasks = episode_tasks(info, n_envs)
-    demos, demo_lengths = draw_collections(bank, [description_of[t] for t in tasks], max_demos, rng)
-    policy.start_episodes(torch.from_numpy(demos), torch.from_numpy(demo_lengths))
+    demos, demo_lengths = draw_collections(bank, [description_of[t] for t in tasks], max_demos, rng, fixed_n)
+    device = policy.state_mean.device
+    policy.start_episodes(torch.from_numpy(demos).to(device), torch.from_numpy(demo_lengths).to(device))
     discrete = policy.config.discrete_actions
     steps: dict[str, list[np.ndarray]] = {
         k: [] for k in ("states", "actions", "log_probs", "values", "rewards")
@@ -88,7 +90,7 @@ def collect_round(
     needs_bootstrap = np.zeros(n_envs, dtype=bool)
     while True:
         states = np.asarray(observation["agent_pos"], dtype=np.float32)
-        action, log_prob, value = policy.sample_action(torch.from_numpy(states))
+        action, log_prob, value = (x.cpu() for x in policy.sample_action(torch.from_numpy(states).to(device)))
         last_value[needs_bootstrap] = value.numpy()[needs_bootstrap]
         needs_bootstrap[:] = False
         if not active.any():

@@ -110,7 +110,9 @@ def collect_update(
     while sum(e.length for e in episodes) < cfg.ppo.steps_per_env * envs.num_envs:
         first = (state["rounds"] * accelerator.num_processes + accelerator.process_index) * envs.num_envs
         seeds = [cfg.seed + TRAIN_SEED_OFFSET + first + i for i in range(envs.num_envs)]
-        episodes += collect_round(envs, policy, bank, description_of, cfg.max_demos, seeds, rng)
+        episodes += collect_round(
+            envs, policy, bank, description_of, cfg.max_demos, seeds, rng, cfg.fixed_n_demos
+        )
         state["rounds"] += 1
     return episodes
 
@@ -211,7 +213,7 @@ def ppo_update(
                 ("policy_loss", losses.policy), ("value_loss", losses.value), ("entropy", losses.entropy),
                 ("approx_kl", losses.approx_kl), ("clip_fraction", losses.clip_fraction), ("grad_norm", grad_norm),
             ):  # fmt: skip
-                stats.setdefault(name, []).append(float(value))
+                stats.setdefault(name, []).append(float(value.detach()))
     return {name: float(np.mean(values)) for name, values in stats.items()}
 
 
@@ -278,8 +280,8 @@ def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -
 
 def train(cfg: RLTrainConfig) -> Path:
     """Run (or resume) the RL stage; returns the last checkpoint."""
-    accelerator = Accelerator(cpu=cfg.policy is not None and cfg.policy.device == "cpu")
     resume_from = prepare_run(cfg)
+    accelerator = Accelerator(cpu=cfg.policy.device == "cpu")
     torch.manual_seed(cfg.seed + accelerator.process_index)
     rng = np.random.default_rng([cfg.seed, accelerator.process_index])
     tasks = task_names(cfg.env)
@@ -317,7 +319,7 @@ def train(cfg: RLTrainConfig) -> Path:
             state["frames"] += int(accelerator.reduce(torch.tensor(frames), reduction="sum"))
             state["wall_s"] = round(state["wall_s"] + rollout_s + update_s, 2)
             row = {
-                "update": state["update"], "frames": state["frames"], **episode_metrics(episodes, cfg.ppo.gamma),
+                "update": state["update"], "frames": state["frames"], "update_frames": frames, **episode_metrics(episodes, cfg.ppo.gamma),
                 **losses, "lr": lr, "warm_up_value": warm_up,
                 "rollout_s": round(rollout_s, 2), "update_s": round(update_s, 2),
                 "fps": round(frames / (rollout_s + update_s), 1),
