@@ -181,3 +181,11 @@ def test_a_finished_expert_records_its_model_selection(reach_expert):
     evaluations = manifest["selection"]["evaluations"]
     assert [frames for frames, *_ in evaluations] == [0, TINY.ppo_frames]
     assert manifest["selection"]["best"] in evaluations
+
+
+def test_the_committed_expert_table_matches_the_manifests():
+    from datasets_build.expert_table import TABLE_FILE, expert_table
+
+    assert (ppo.EXPERTS_DIR / TABLE_FILE).read_text() == expert_table(), (
+        "experts/README.md is stale: run python -m datasets_build.expert_table"
+    )
