@@ -237,12 +237,13 @@ class DcrlPolicy(PreTrainedPolicy):
         return features[:, -1]
 
     @torch.no_grad()
-    def sample_action(self, states: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """A sampled action (B, A) (or (B,) indices), its log-probability and the value of the next states of
-        the episodes begun by ``start_episodes``: how RL rollouts act, with the cache evaluation uses."""
+    def sample_action(self, states: Tensor, deterministic: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+        """A sampled action (B, A) (or (B,) indices; the distribution's mode if ``deterministic``), its
+        log-probability and the value of the next states of the episodes begun by ``start_episodes``: how RL
+        rollouts act, with the cache evaluation uses."""
         features = self._next_step_features(states)
         distribution = self.network.action_head.distribution(features)
-        action = distribution.sample()
+        action = self.network.action_head.mode(features) if deterministic else distribution.sample()
         return action, distribution.log_prob(action), self.network.value(features)
 
     def evaluate_actions(

@@ -4,8 +4,10 @@
 #   1. export scripted-expert demonstrations of 8 of fold 1's 45 training tasks and 2 of its 5 test tasks;
 #   2. write the training subset (the 8 training tasks only: no episode of a test task reaches training);
 #   3. lerobot-train --policy.type=dcrl on it (behaviour cloning, the paper's DCBC+MT baseline), briefly;
-#   4. lerobot-eval on the 2 held-out test tasks with 1 and with 3 demonstrations of each;
-#   5. print a table: task, demonstrations, success rate, return.
+#   4. lerobot-dcrl-rl from that checkpoint: two PPO updates on the 8 training tasks (the RL stage);
+#   5. lerobot-eval on the 2 held-out test tasks with 1 and with 3 demonstrations of each (BC), and with 3
+#      for the RL checkpoint;
+#   6. print a table: task, demonstrations, success rate, return.
 # Re-running reuses what exists (delete outputs/quickstart to start over).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,6 +31,18 @@ if [ ! -f "$CHECKPOINT/model.safetensors" ]; then
         --save_freq="$STEPS" --log_freq=50 --output_dir="$OUT/train"
 fi
 
+RL_CHECKPOINT="$OUT/rl/checkpoints/last/pretrained_model"
+if [ ! -f "$RL_CHECKPOINT/model.safetensors" ]; then
+    rm -rf "$OUT/rl"
+    $BIN/lerobot-dcrl-rl --policy.path="$CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TRAIN_TASKS" \
+        --env.demo_root="$OUT/metaworld_fold1_train" --env.render_frames=false --n_envs=2 \
+        --ppo.steps_per_env=1024 --total_frames=4096 --ppo.value_warmup_updates=1 --output_dir="$OUT/rl"
+fi
+rm -rf "$OUT/eval_rl_3demo"
+$BIN/lerobot-eval --policy.path="$RL_CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TEST_TASKS" \
+    --env.n_demos=3 --env.demo_root="$OUT/metaworld" --env.render_frames=false \
+    --eval.n_episodes=5 --eval.batch_size=5 --output_dir="$OUT/eval_rl_3demo"
+
 for N in 1 3; do
     rm -rf "$OUT/eval_${N}demo"
     $BIN/lerobot-eval --policy.path="$CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TEST_TASKS" \
@@ -37,4 +51,4 @@ for N in 1 3; do
 done
 
 echo "== SMOKE-SCALE results (held-out fold-1 tasks, $STEPS training steps) =="
-$BIN/python -m lerobot_dcrl.experiments.eval_table 1="$OUT/eval_1demo" 3="$OUT/eval_3demo"
+$BIN/python -m lerobot_dcrl.experiments.eval_table 1="$OUT/eval_1demo" 3="$OUT/eval_3demo" rl:3="$OUT/eval_rl_3demo"

@@ -227,3 +227,30 @@ def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):
 
     with pytest.raises(FileExistsError, match="--resume=true"):
         prepare_run(rl_config(exported_root, policy=DcrlConfig(), output_dir=tmp_path / "out"))
+
+
+def test_evaluation_is_deterministic_and_reports_discounted_returns(rl_policy, exported_root):
+    from lerobot_dcrl.rl.evaluation import discounted_return, evaluate_tasks
+
+    assert discounted_return(np.array([1.0, 1.0, 2.0]), 0.5) == pytest.approx(1 + 0.5 + 0.5)
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    env_cfg = rl_config(exported_root, policy=DcrlConfig()).env
+    first = evaluate_tasks(rl_policy, env_cfg, bank, ["reach-v3"], n_episodes=2, n_demos=1, n_envs=1)
+    again = evaluate_tasks(rl_policy, env_cfg, bank, ["reach-v3"], n_episodes=2, n_demos=1, n_envs=1)
+    assert first == again and set(first["reach-v3"]) == {
+        "success",
+        "return",
+        "discounted_return",
+        "episode_length",
+    }
+    assert first["reach-v3"]["episode_length"] <= 25
+
+
+def test_advantages_are_normalized_over_the_whole_update():
+    from lerobot_dcrl.rl.ppo import normalize_advantages
+
+    good, bad = np.array([3.0, 4.0, 5.0]), np.array([-2.0, -1.0])
+    normalized = normalize_advantages([good, bad])
+    steps = np.concatenate(normalized)
+    assert steps.mean() == pytest.approx(0.0, abs=1e-6) and steps.std() == pytest.approx(1.0, abs=1e-5)
+    assert (normalized[0] > 0).all() and (normalized[1] < 0).all()  # a bad episode stays bad

@@ -2,12 +2,13 @@
 of Meta-World training tasks with suboptimal (Gaussian-noise) demonstrations, with the real command-line tools.
 
     1. dcrl-export       demonstrations of ``--tasks`` by the committed PPO experts with action noise sigma,
-                         failures kept (the demonstrators' mean return is then their true mean)
+                         failures kept (the demonstrators' figures are then their true ones)
     2. lerobot-train     dcrl behaviour cloning on them (the imitation pipeline)
     3. lerobot-dcrl-rl   PPO from that checkpoint on the same tasks, ``--frames`` frames
-    4. lerobot-eval      both checkpoints on the same tasks, seeds and number of demonstrations
-Prints and writes (``--results``, markdown + PNG) the table of success and return per task: BC, RL and the
-demonstrators (the paper's section 4.5 claim: DCRL improves on suboptimal demonstrations).
+    4. evaluation        both checkpoints on the same seeded episodes and collections
+                         (``lerobot_dcrl.rl.evaluation``: success, return and the paper's discounted return)
+Prints and writes (``--results``: markdown + PNG) the table per task: demonstrators, BC and RL (the paper's
+section 4.5 claim: DCRL improves on suboptimal demonstrations).
 
     .venv/bin/python -m lerobot_dcrl.experiments.rl_improves_on_bc --work-dir outputs/rl_proof \
         --results results/rl_improves_on_bc
@@ -19,13 +20,14 @@ import json
 import os
 import subprocess
 import sys
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 BIN = Path(sys.executable).parent
 REPO_ID = "local/dcrl_rl_proof"
+METRICS = ("success", "return", "discounted_return")
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,9 @@ class ProofSettings:
     bc_steps: int = 300
     bc_batch_size: int = 32
     frames: int = 60_000
+    lr: float = 3e-4
+    bc_coef: float = 0.0
+    initial_log_std: float = -1.0
     n_envs: int = 2
     eval_episodes: int = 20
     eval_n_demos: int = 3
@@ -44,19 +49,22 @@ class ProofSettings:
 def run(command: list, log: Path) -> None:
     """Run a stage, its output in ``log``; a failure shows the log's end."""
     with open(log, "w") as f:
-        result = subprocess.run(
-            command, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"}
-        )
+        env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+        result = subprocess.run(command, stdout=f, stderr=subprocess.STDOUT, env=env)
     if result.returncode != 0:
         raise RuntimeError(
             f"{command[0]} failed (exit {result.returncode}); see {log}:\n{log.read_text()[-3000:]}"
         )
 
 
-def stages(s: ProofSettings, work: Path) -> dict[str, Path]:
-    """Run what is missing; returns the eval outputs of BC and RL."""
+def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
+    """Export, behaviour cloning, RL (what is missing); returns the dataset and both checkpoints."""
     work.mkdir(parents=True, exist_ok=True)
-    data, bc, rl = work / "demos", work / "bc", work / "rl"
+    data, bc, rl = (
+        work / "demos",
+        work / "bc",
+        work / f"rl_{s.frames}_lr{s.lr}_bc{s.bc_coef}_std{s.initial_log_std}",
+    )
     if not (data / "meta" / "info.json").is_file():
         run([BIN / "dcrl-export", f"--tasks={s.tasks}", "--expert=ppo", f"--episodes={s.episodes}",
              f"--action-noise-std={s.noise_std}", "--keep-failures", f"--root={data}", f"--repo-id={REPO_ID}"],
@@ -67,87 +75,94 @@ def stages(s: ProofSettings, work: Path) -> dict[str, Path]:
              f"--dataset.root={data}", f"--steps={s.bc_steps}", f"--batch_size={s.bc_batch_size}",
              "--num_workers=0", "--env_eval_freq=0", "--wandb.enable=false", f"--save_freq={s.bc_steps}",
              f"--output_dir={bc}"], work / "bc.log")  # fmt: skip
-    rl_checkpoint = rl / "checkpoints" / "last" / "pretrained_model"
-    rl_done = rl / "done"
-    if not rl_done.is_file():
-        resume = ["--resume=true"] if (rl / "checkpoints").is_dir() else [f"--policy.path={bc_checkpoint}"]
-        run([BIN / "lerobot-dcrl-rl", *resume, "--env.type=dcrl_metaworld", f"--env.task={s.tasks}",
+    if not (rl / "done").is_file():
+        start = ["--resume=true"] if (rl / "checkpoints").is_dir() else [f"--policy.path={bc_checkpoint}"]
+        run([BIN / "lerobot-dcrl-rl", *start, "--env.type=dcrl_metaworld", f"--env.task={s.tasks}",
              f"--env.demo_repo_id={REPO_ID}", f"--env.demo_root={data}", "--env.render_frames=false",
-             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", "--ppo.value_warmup_updates=2",
-             "--ppo.initial_log_std=-1.0", f"--output_dir={rl}"], work / "rl.log")  # fmt: skip
-        rl_done.write_text("")
-    evals = {}
-    for name, checkpoint in (("bc", bc_checkpoint), ("rl", rl_checkpoint)):
-        out = work / f"eval_{name}"
-        if not (out / "eval_info.json").is_file():
-            run([BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_metaworld",
-                 f"--env.task={s.tasks}", f"--env.n_demos={s.eval_n_demos}", f"--env.demo_repo_id={REPO_ID}",
-                 f"--env.demo_root={data}", "--env.render_frames=false", f"--eval.n_episodes={s.eval_episodes}",
-                 f"--eval.batch_size={min(s.eval_episodes, 10)}", f"--output_dir={out}"],
-                work / f"eval_{name}.log")  # fmt: skip
-        evals[name] = out / "eval_info.json"
-    return {**evals, "data": data, "rl": rl}
-
-
-def per_task(eval_info: Path) -> dict[str, tuple[float, float]]:
-    """Task -> (success rate, mean return) from lerobot-eval's eval_info.json."""
-    info = json.loads(eval_info.read_text())
+             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", f"--ppo.lr={s.lr}", f"--ppo.bc_coef={s.bc_coef}",
+             "--ppo.value_warmup_updates=2", f"--ppo.initial_log_std={s.initial_log_std}", f"--output_dir={rl}"],
+            work / f"{rl.name}.log")  # fmt: skip
+        (rl / "done").write_text("")
     return {
-        t["task_group"]: (
-            float(np.mean(t["metrics"]["successes"])),
-            float(np.mean(t["metrics"]["sum_rewards"])),
-        )
-        for t in info["per_task"]
+        "data": data,
+        "bc": bc_checkpoint,
+        "rl": rl / "checkpoints" / "last" / "pretrained_model",
+        "rl_dir": rl,
     }
 
 
-def demonstrators(data: Path) -> dict[str, tuple[float, float]]:
-    """Task -> (success rate, mean return) of the noisy demonstrators (the dataset's provenance)."""
+def evaluate(s: ProofSettings, paths: dict[str, Path]) -> dict[str, dict]:
+    """Both checkpoints on the same seeded episodes and collections."""
+    from lerobot_dcrl.demos.dataset import DemonstrationBank
+    from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+    from lerobot_dcrl.rl.evaluation import evaluate_tasks
+
+    env_cfg = DcrlMetaworldEnvConfig(task=s.tasks, demo_repo_id=REPO_ID, demo_root=str(paths["data"]))
+    bank = DemonstrationBank.from_dataset(REPO_ID, paths["data"])
+    tasks = s.tasks.split(",")
+    results = {}
+    for name in ("bc", "rl"):
+        policy = DcrlPolicy.from_pretrained(paths[name])
+        results[name] = evaluate_tasks(
+            policy, env_cfg, bank, tasks, s.eval_episodes, s.eval_n_demos, s.n_envs
+        )
+    return results
+
+
+def demonstrators(data: Path) -> dict[str, dict[str, float]]:
+    """The noisy demonstrators' figures per task, from the dataset's provenance."""
     tasks = json.loads((data / "meta" / "dcrl_provenance.json").read_text())["tasks"]
     return {
-        t: (r["successes"] / r["attempted"], float(np.mean(r["episode_returns"]))) for t, r in tasks.items()
-    }
+        t: {"success": r["successes"] / r["attempted"], "return": float(np.mean(r["episode_returns"])),
+            "discounted_return": float(np.mean(r["episode_discounted_returns"]))}
+        for t, r in tasks.items()
+    }  # fmt: skip
 
 
-def table(s: ProofSettings, bc: dict, rl: dict, demo: dict, rl_frames: int) -> str:
-    tasks = list(bc)
+def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
+    columns = ("demonstrators", "bc", "rl")
+    header = " | ".join(f"{c} {m.replace('_', ' ')}" for c in columns for m in METRICS)
     lines = [
-        f"Meta-World training tasks, demonstrations by the PPO experts with action noise sigma = {s.noise_std} "
-        f"({s.episodes} per task, failures kept); BC: {s.bc_steps} lerobot-train steps at batch {s.bc_batch_size}; "
-        f"RL: {rl_frames} frames of lerobot-dcrl-rl from the BC checkpoint; evaluation: lerobot-eval, "
-        f"{s.eval_episodes} episodes per task, {s.eval_n_demos} demonstrations, the same seeds for both.",
+        f"Settings: {json.dumps(asdict(s))}. RL ran {rl_frames} frames. Demonstrators: the committed PPO experts "
+        f"with action noise sigma = {s.noise_std}, every episode kept; BC and RL: deterministic policy, the same "
+        f"{s.eval_episodes} seeded episodes per task with {s.eval_n_demos} demonstrations; discounted return "
+        "with gamma = 0.99 (the quantity PPO maximises; the modified reward's undiscounted return barely "
+        "depends on speed).",
         "",
-        "| task | demonstrators success | demonstrators return | BC success | BC return | RL success | RL return |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        f"| task | {header} |",
+        "| --- |" + " --- |" * (len(columns) * len(METRICS)),
     ]
-    rows = [(t, *demo[t], *bc[t], *rl[t]) for t in tasks]
-    rows.append(("mean", *np.mean([r[1:] for r in rows], axis=0)))
-    for t, ds, dr, bs, br, rs, rr in rows:
-        lines.append(f"| {t} | {ds:.0%} | {dr:.1f} | {bs:.0%} | {br:.1f} | {rs:.0%} | {rr:.1f} |")
+    tasks = list(results["bc"])
+    for task in [*tasks, "mean"]:
+        cells = []
+        for c in columns:
+            for m in METRICS:
+                value = np.mean([results[c][t][m] for t in tasks]) if task == "mean" else results[c][task][m]
+                cells.append(f"{value:.0%}" if m == "success" else f"{value:.2f}")
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def plot(bc: dict, rl: dict, demo: dict, metrics: Path, png: Path) -> None:
+def plot(results: dict[str, dict], metrics: Path, png: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    tasks = list(bc)
-    fig, (bars, curve) = plt.subplots(1, 2, figsize=(12, 4))
+    tasks = list(results["bc"])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     x = np.arange(len(tasks))
-    for offset, (label, values) in zip(
-        (-0.25, 0, 0.25), (("demonstrators", demo), ("BC", bc), ("RL", rl)), strict=True
-    ):
-        bars.bar(x + offset, [values[t][1] for t in tasks], width=0.25, label=label)
-    bars.set_xticks(x, tasks, rotation=15)
-    bars.set_ylabel("mean return (lerobot-eval)")
-    bars.legend()
+    for ax, m in zip(axes[:2], ("success", "discounted_return"), strict=True):
+        for offset, c in zip((-0.25, 0, 0.25), ("demonstrators", "bc", "rl"), strict=True):
+            ax.bar(x + offset, [results[c][t][m] for t in tasks], width=0.25, label=c)
+        ax.set_xticks(x, tasks, rotation=15)
+        ax.set_ylabel(m.replace("_", " "))
+        ax.legend()
     rows = [json.loads(line) for line in metrics.read_text().splitlines()]
-    curve.plot([r["frames"] for r in rows], [r["success"] for r in rows], label="training success")
-    curve.set_xlabel("RL frames")
-    curve.set_ylabel("success rate of the update's episodes")
-    curve.legend()
+    axes[2].plot([r["frames"] for r in rows], [r["discounted_return"] for r in rows])
+    axes[2].set_xlabel("RL frames")
+    axes[2].set_ylabel("discounted return of the update's episodes")
     fig.tight_layout()
     fig.savefig(png, dpi=100)
 
@@ -156,22 +171,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work-dir", type=Path, default=Path("outputs/rl_proof"))
     parser.add_argument("--results", type=Path, default=None, help="write <results>.md and <results>.png")
-    for field, default in ProofSettings.__dataclass_fields__.items():
-        parser.add_argument(
-            f"--{field.replace('_', '-')}", type=type(default.default), default=default.default
-        )
+    for name, spec in ProofSettings.__dataclass_fields__.items():
+        parser.add_argument(f"--{name.replace('_', '-')}", type=type(spec.default), default=spec.default)
     args = parser.parse_args()
-    settings = ProofSettings(**{f: getattr(args, f) for f in ProofSettings.__dataclass_fields__})
-    out = stages(settings, args.work_dir)
-    bc, rl, demo = per_task(out["bc"]), per_task(out["rl"]), demonstrators(out["data"])
-    metrics = out["rl"] / "metrics.jsonl"
-    rl_frames = json.loads(metrics.read_text().splitlines()[-1])["frames"]
-    text = table(settings, bc, rl, demo, rl_frames)
+    settings = ProofSettings(**{name: getattr(args, name) for name in ProofSettings.__dataclass_fields__})
+    paths = train_stages(settings, args.work_dir)
+    results = {"demonstrators": demonstrators(paths["data"]), **evaluate(settings, paths)}
+    metrics = paths["rl_dir"] / "metrics.jsonl"
+    text = table(settings, results, json.loads(metrics.read_text().splitlines()[-1])["frames"])
     print(text)
     if args.results:
         args.results.parent.mkdir(parents=True, exist_ok=True)
         args.results.with_suffix(".md").write_text(f"# RL from a BC checkpoint\n\n{text}")
-        plot(bc, rl, demo, metrics, args.results.with_suffix(".png"))
+        (args.results.parent / f"{args.results.name}.json").write_text(json.dumps(results, indent=2))
+        plot(results, metrics, args.results.with_suffix(".png"))
 
 
 if __name__ == "__main__":

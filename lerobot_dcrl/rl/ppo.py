@@ -31,11 +31,15 @@ def masked_mean(x: Tensor, valid: Tensor) -> Tensor:
     return (x * valid).sum() / valid.sum().clamp_min(1)
 
 
-def normalize_advantages(advantages: Tensor, valid: Tensor) -> Tensor:
-    """Zero mean, unit standard deviation over the valid steps of a minibatch."""
-    mean = masked_mean(advantages, valid)
-    std = masked_mean((advantages - mean).pow(2), valid).sqrt()
-    return (advantages - mean) / (std + 1e-8)
+def normalize_advantages(advantages: list[np.ndarray]) -> list[np.ndarray]:
+    """Zero mean, unit standard deviation over every step of an update's episodes.
+
+    Over the whole update, not per minibatch as CleanRL does: a minibatch here holds a few whole episodes
+    (often one), and normalizing within it would erase the signal that distinguishes a bad episode from a
+    good one (half of any episode's steps would get positive advantages)."""
+    steps = np.concatenate(advantages)
+    mean, std = steps.mean(), steps.std()
+    return [((a - mean) / (std + 1e-8)).astype(np.float32) for a in advantages]
 
 
 @dataclass

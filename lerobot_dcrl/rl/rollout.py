@@ -70,9 +70,10 @@ def collect_round(
     seeds: list[int],
     rng: np.random.Generator,
     fixed_n: bool = False,
+    deterministic: bool = False,
 ) -> list[RolloutEpisode]:
     """Run one episode in every sub-env of ``envs``; ``description_of`` maps task names to the dataset's
-    task strings."""
+    task strings; ``deterministic``: act with the policy's mode (evaluation) instead of sampling."""
     n_envs = envs.num_envs
     observation, info = envs.reset(seed=seeds, options={NEW_ROLLOUT_OPTION: True})
     tasks = episode_tasks(info, n_envs)
@@ -90,7 +91,9 @@ def collect_round(
     needs_bootstrap = np.zeros(n_envs, dtype=bool)
     while True:
         states = np.asarray(observation["agent_pos"], dtype=np.float32)
-        action, log_prob, value = (x.cpu() for x in policy.sample_action(torch.from_numpy(states).to(device)))
+        action, log_prob, value = (
+            x.cpu() for x in policy.sample_action(torch.from_numpy(states).to(device), deterministic)
+        )
         last_value[needs_bootstrap] = value.numpy()[needs_bootstrap]
         needs_bootstrap[:] = False
         if not active.any():

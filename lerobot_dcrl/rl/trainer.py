@@ -35,6 +35,7 @@ from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
+from lerobot_dcrl.rl.evaluation import discounted_return
 from lerobot_dcrl.rl.ppo import generalized_advantages, normalize_advantages, ppo_losses
 from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
 
@@ -176,6 +177,8 @@ def ppo_update(
         generalized_advantages(e.rewards, e.values, e.last_value, ppo.gamma, ppo.gae_lambda) for e in episodes
     ]
     returns = [a + e.values for a, e in zip(advantages, episodes, strict=True)]
+    if ppo.normalize_advantages:
+        advantages = normalize_advantages(advantages)
     lengths = np.array([e.length for e in episodes])
     n_groups = min(len(episodes), max(1, round(lengths.sum() / ppo.batch_size)))
     n_groups = int(accelerator.gather(torch.tensor([n_groups])).min())  # same number of steps everywhere
@@ -189,8 +192,6 @@ def ppo_update(
                                       [returns[i] for i in group])
             )  # fmt: skip
             log_probs, entropy, values = policy.evaluate_actions(demos, demo_lengths, history, actions)
-            if ppo.normalize_advantages:
-                adv = normalize_advantages(adv, valid)
             losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip)
             if warm_up_value:
                 loss = ppo.value_coef * losses.value
@@ -218,7 +219,7 @@ def ppo_update(
 
 
 def episode_metrics(episodes: list[RolloutEpisode], gamma: float) -> dict[str, float]:
-    discount = [float(np.sum(e.rewards * gamma ** np.arange(e.length))) for e in episodes]
+    discount = [discounted_return(e.rewards, gamma) for e in episodes]
     return {
         "return": float(np.mean([e.rewards.sum() for e in episodes])),
         "discounted_return": float(np.mean(discount)),
