@@ -37,8 +37,8 @@ class ProofSettings:
     episodes: int = 20
     bc_steps: int = 300
     bc_batch_size: int = 32
-    frames: int = 60_000
-    lr: float = 3e-4
+    frames: int = 120_000
+    lr: float = 1e-4  # fine-tuning a BC checkpoint (a run at Table 2's 3e-4 degraded it; see README)
     bc_coef: float = 0.0
     initial_log_std: float = -1.0
     n_envs: int = 2
