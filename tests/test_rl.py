@@ -254,3 +254,15 @@ def test_advantages_are_normalized_over_the_whole_update():
     steps = np.concatenate(normalized)
     assert steps.mean() == pytest.approx(0.0, abs=1e-6) and steps.std() == pytest.approx(1.0, abs=1e-5)
     assert (normalized[0] > 0).all() and (normalized[1] < 0).all()  # a bad episode stays bad
+
+
+def test_data_parallel_processes_share_updates(exported_root, tmp_path):
+    """Two CPU processes under torchrun (gloo): each runs its own rollouts, gradients are averaged, and the
+    trainer checks after every update that the replicas' weights agree (it raises otherwise)."""
+    out = tmp_path / "ddp"
+    run_cli([BIN / "torchrun", "--nproc_per_node=2", "-m", "lerobot_dcrl.rl.trainer", "--policy.type=dcrl",
+             "--policy.device=cpu", *rl_cli(exported_root, out)[1:], "--n_envs=1", "--use_async_envs=false",
+             "--total_frames=120"])  # fmt: skip
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["update"] for r in rows] == [1, 2]
+    assert [r["frames"] for r in rows] == [2 * rows[0]["update_frames"], 4 * rows[0]["update_frames"]]

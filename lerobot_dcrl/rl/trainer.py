@@ -11,9 +11,10 @@ tasks, each episode given a fresh collection of demonstrations of its task. Read
                 a log line and metrics.jsonl row, a checkpoint, every eval_freq updates LeRobot's eval loop
                 on the held-out tasks
 
-Data-parallel scale-out: under ``accelerate launch``, every process runs its own envs and rollouts (seeds
-offset by the process index) and gradients are averaged across processes before each optimizer step; the
-main process logs, evaluates and writes checkpoints.
+Data-parallel scale-out: under ``torchrun`` or ``accelerate launch``, every process starts from the same
+weights, runs its own envs and rollouts (seeds offset by the process index) and gradients are averaged across
+processes before each optimizer step (``check_replicas_agree`` verifies the weights stay equal); the main
+process logs, evaluates and writes checkpoints.
 """
 
 import dataclasses
@@ -218,6 +219,17 @@ def ppo_update(
     return {name: float(np.mean(values)) for name, values in stats.items()}
 
 
+def check_replicas_agree(policy: DcrlPolicy, accelerator: Accelerator) -> None:
+    """Data-parallel processes must hold the same weights after every update (same start, averaged
+    gradients); a cheap checksum comparison catches a divergence at once."""
+    if accelerator.num_processes == 1:
+        return
+    checksum = torch.stack([p.detach().double().sum() for p in policy.parameters()]).sum().reshape(1)
+    sums = accelerator.gather(checksum.to(accelerator.device))
+    if not torch.allclose(sums, sums[0].expand_as(sums), rtol=1e-9, atol=1e-9):
+        raise RuntimeError(f"data-parallel replicas diverged (weight checksums {sums.tolist()})")
+
+
 def episode_metrics(episodes: list[RolloutEpisode], gamma: float) -> dict[str, float]:
     discount = [discounted_return(e.rewards, gamma) for e in episodes]
     return {
@@ -283,11 +295,12 @@ def train(cfg: RLTrainConfig) -> Path:
     """Run (or resume) the RL stage; returns the last checkpoint."""
     resume_from = prepare_run(cfg)
     accelerator = Accelerator(cpu=cfg.policy.device == "cpu")
-    torch.manual_seed(cfg.seed + accelerator.process_index)
-    rng = np.random.default_rng([cfg.seed, accelerator.process_index])
+    torch.manual_seed(cfg.seed)  # the same initial weights in every process
     tasks = task_names(cfg.env)
     bank = load_bank(cfg, tasks)
     policy = make_rl_policy(cfg).to(accelerator.device).train()
+    torch.manual_seed(cfg.seed + accelerator.process_index)  # then each process samples its own actions
+    rng = np.random.default_rng([cfg.seed, accelerator.process_index])
     check_policy_fits(policy, bank, cfg)
     preprocessor, postprocessor = make_processors(cfg)
     optimizer = make_optimizer(policy, cfg)
@@ -314,6 +327,7 @@ def train(cfg: RLTrainConfig) -> Path:
             rollout_s = time.perf_counter() - start
             warm_up = state["update"] < cfg.ppo.value_warmup_updates
             losses = ppo_update(cfg, policy, optimizer, episodes, bank, rng, warm_up, accelerator)
+            check_replicas_agree(policy, accelerator)
             update_s = time.perf_counter() - start - rollout_s
             frames = sum(e.length for e in episodes)
             state["update"] += 1
