@@ -127,10 +127,6 @@ class RLTrainConfig:
         if self.n_envs < 1 or self.total_frames < 1:
             raise ValueError(f"n_envs and total_frames must be >= 1, got {self.n_envs}, {self.total_frames}")
 
-    @property
-    def frames_per_update(self) -> int:
-        return self.ppo.steps_per_env * self.n_envs
-
     @classmethod
     def __get_path_fields__(cls) -> list[str]:
         return ["policy"]
