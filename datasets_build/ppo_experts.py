@@ -68,9 +68,9 @@ class PPOSettings:
 
 
 # Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (MAP01, 64 x 64 MLP on
-# the maze expert input: 76% gate success from 100 planner episodes, 90% from 400) and a shorter PPO phase
-# (MAP01 reached 100% training success within the first 10k PPO frames; 100% at the gate after 200k).
-BENCHMARK_SETTINGS: dict[str, dict] = {"metaworld": {}, "maze": {"bc_episodes": 400, "ppo_frames": 50_000}}
+# the maze expert input: 76% gate success from 100 planner episodes, 90% from 400). 50k PPO frames left
+# MAP02-07 at 88-96% (PPO barely moved them); MAP01 reached 100% after 200k, the Meta-World budget.
+BENCHMARK_SETTINGS: dict[str, dict] = {"metaworld": {}, "maze": {"bc_episodes": 400}}
 
 
 def default_settings(benchmark: str, **changes) -> PPOSettings:
@@ -443,9 +443,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="dcrl-train-experts", description=__doc__.split("\n\n")[0])
     parser.add_argument("--benchmark", default="metaworld", choices=["metaworld", "maze"])
     parser.add_argument("--tasks", default=None, help="task spec (as for dcrl-export); default: all tasks")
-    parser.add_argument(
-        "--ppo-frames", type=int, default=None, help="PPO budget per task (default: metaworld 200k, maze 50k)"
-    )
+    parser.add_argument("--ppo-frames", type=int, default=None, help="PPO budget per task (default 200k)")
     parser.add_argument("--n-envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
     parser.add_argument("--root", type=Path, default=EXPERTS_DIR, help="where experts are written")
     args = parser.parse_args(argv)
