@@ -69,8 +69,13 @@ class PPOSettings:
 
 # Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (MAP01, 64 x 64 MLP on
 # the maze expert input: 76% gate success from 100 planner episodes, 90% from 400). 50k PPO frames left
-# MAP02-07 at 88-96% (PPO barely moved them); MAP01 reached 100% after 200k, the Meta-World budget.
-BENCHMARK_SETTINGS: dict[str, dict] = {"metaworld": {}, "maze": {"bc_episodes": 400}}
+# MAP02-07 at 88-96% (PPO barely moved them); MAP01 reached 100% after 200k, the Meta-World budget. Model
+# selection on 100 maze episodes (they are short): on 20, MAP02's selected point scored 100% there and 87% at
+# the gate.
+BENCHMARK_SETTINGS: dict[str, dict] = {
+    "metaworld": {},
+    "maze": {"bc_episodes": 400, "selection_episodes": 100},
+}
 
 
 def default_settings(benchmark: str, **changes) -> PPOSettings:
