@@ -43,6 +43,7 @@ from datasets_build.experts import (
     make_expert,
     rollout_episode,
 )
+from lerobot_dcrl.atomic import replace_directory
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].default_repo_id
@@ -395,7 +396,7 @@ def export_dataset(
         provenance["command"] = command
     (staging / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
     write_card(staging, repo_id)
-    _replace_directory(staging, root)
+    replace_directory(staging, root)
     return root
 
 
@@ -429,16 +430,6 @@ def _is_complete(root: Path, tasks: list[str], settings: ExportSettings) -> bool
         return False
     stored = json.loads(path.read_text())
     return stored["settings"] == dataclasses.asdict(settings) and list(stored["tasks"]) == tasks
-
-
-def _replace_directory(new: Path, target: Path) -> None:
-    """Move ``new`` to ``target``, replacing any previous ``target`` (each step is an atomic rename)."""
-    old = target.with_name(target.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if target.exists():
-        target.rename(old)
-    new.rename(target)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def summarize(root: str | Path, repo_id: str = DEFAULT_REPO_ID) -> str:

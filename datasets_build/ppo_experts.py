@@ -10,12 +10,15 @@ From-scratch PPO does not reach high success on 110 tasks within 2 CPU cores (me
      reward; the paper's navigation reward for mazes) for ``ppo_frames`` frames.
 The quality gate evaluates the deterministic policy on ``gate_episodes`` fresh seeded episodes; an expert is
 accepted at ``gate_success`` (0.9 Meta-World, 0.95 mazes). Weights are saved as safetensors with a JSON
-manifest (no pickle), under ``experts/<benchmark>/<task>/``; a killed run resumes from the last saved phase or
-PPO checkpoint (the optimizer state restarts).
+manifest (no pickle), under ``experts/<benchmark>/<task>/``. An expert in training lives under
+``experts/.staging/<benchmark>/<task>/`` (ignored by git) and is moved into place when it is done, so a running or
+killed trainer never leaves a half-trained expert among the committed ones; a killed run resumes from the last
+saved phase or PPO checkpoint there (the optimizer state restarts).
 """
 
 import dataclasses
 import json
+import shutil
 import time
 from collections.abc import Callable
 from functools import partial
@@ -30,6 +33,7 @@ from tqdm import tqdm
 
 from datasets_build.benchmarks import Benchmark, get_benchmark
 from datasets_build.experts import make_expert, rollout_episode
+from lerobot_dcrl.atomic import replace_directory
 from lerobot_dcrl.paths import REPO_ROOT
 
 EXPERTS_DIR = REPO_ROOT / "experts"
@@ -38,6 +42,7 @@ SELECTION_SEED = 300_000  # model selection during PPO: never the gate's episode
 BEST_WEIGHTS_FILE = "best_policy.safetensors"  # the selected weights while PPO runs (removed when done)
 WEIGHTS_FILE = "policy.safetensors"
 MANIFEST_FILE = "manifest.json"
+STAGING_DIR = ".staging"  # experts in training, under the experts root (ignored by git)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -256,6 +261,16 @@ def expert_dir(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
     return root / benchmark / task
 
 
+def staging_dir(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
+    """Where ``task``'s expert lives while it trains (moved to ``expert_dir`` when done)."""
+    return root / STAGING_DIR / benchmark / task
+
+
+def _read_manifest(directory: Path) -> dict | None:
+    path = directory / MANIFEST_FILE
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
 class PPOExpert:
     """A committed PPO expert as an exporter expert (``--expert ppo``): deterministic actions."""
 
@@ -367,22 +382,24 @@ def train_expert(
     """Train (or resume) ``task``'s expert through the phases; returns its manifest.
 
     Finished experts are skipped, except that a larger ``ppo_frames`` budget continues the PPO phase of an
-    expert the gate rejected (the learning-rate annealing restarts over the added frames).
+    expert the gate rejected (the learning-rate annealing restarts over the added frames). Training happens in
+    ``staging_dir``; the finished expert replaces ``expert_dir`` in one rename.
     """
     bench = get_benchmark(benchmark)
     bench.check_task(task)
-    directory = expert_dir(benchmark, task, root)
-    manifest = (
-        json.loads((directory / MANIFEST_FILE).read_text()) if (directory / MANIFEST_FILE).is_file() else None
-    )
+    final, directory = expert_dir(benchmark, task, root), staging_dir(benchmark, task, root)
+    in_training = _read_manifest(directory)
+    manifest = in_training or _read_manifest(final)
     if manifest is not None:
         if _without_budget(manifest["settings"]) != _without_budget(dataclasses.asdict(settings)):
             raise ValueError(
-                f"{directory} holds an expert trained with other settings; delete it or use the same ones"
+                f"{final} holds an expert trained with other settings; delete it or use the same ones"
             )
         more_budget = settings.ppo_frames > manifest["frames"]["ppo"]
         if manifest["phase"] == "done" and (manifest["accepted"] or not more_budget):
             return manifest
+        if in_training is None:  # continue a finished, rejected expert on a copy
+            shutil.copytree(final, directory, ignore=shutil.ignore_patterns("*.tmp"))
         if manifest["phase"] == "done":
             manifest["phase"] = "ppo"
         manifest["settings"] = dataclasses.asdict(settings)
@@ -439,6 +456,8 @@ def train_expert(
     )  # fmt: skip
     checkpoint("done", settings.ppo_frames)
     selection.discard()
+    final.parent.mkdir(parents=True, exist_ok=True)
+    replace_directory(directory, final)
     return manifest
 
 

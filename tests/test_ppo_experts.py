@@ -74,12 +74,18 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
     monkeypatch.setattr(ppo, "evaluate", killed_at_the_gate)  # killed after PPO, during the gate
     with pytest.raises(KeyboardInterrupt):
         train_expert("metaworld", "push-v3", TINY, tmp_path)
-    saved = json.loads((tmp_path / "metaworld" / "push-v3" / "manifest.json").read_text())
+    saved = json.loads((ppo.staging_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
     assert saved["phase"] == "ppo" and saved["frames"]["ppo"] == TINY.ppo_frames
+    assert not ppo.expert_dir("metaworld", "push-v3", tmp_path).exists()  # nothing half-trained in place
     monkeypatch.undo()
     monkeypatch.setattr(ppo, "expert_demonstrations", lambda *a: pytest.fail("the warm start was redone"))
     resumed = train_expert("metaworld", "push-v3", TINY, tmp_path)
     assert resumed["phase"] == "done" and "gate_success_rate" in resumed
+    assert (
+        json.loads((ppo.expert_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
+        == resumed
+    )
+    assert not ppo.staging_dir("metaworld", "push-v3", tmp_path).exists()
 
 
 def test_other_settings_on_an_existing_expert_are_refused(reach_expert):
@@ -127,6 +133,10 @@ def test_a_larger_budget_continues_a_rejected_expert(reach_expert, tmp_path):
     continued = train_expert("metaworld", "reach-v3", more, tmp_path)
     assert continued["frames"]["ppo"] == 2 * TINY.ppo_frames and continued["phase"] == "done"
     assert continued["frames"]["bc"] == manifest["frames"]["bc"]  # the warm start was not redone
+    assert (
+        json.loads(path.read_text()) == continued
+        and not (tmp_path / ppo.STAGING_DIR / "metaworld" / "reach-v3").exists()
+    )
 
 
 def test_the_maze_expert_input_encodes_cells_and_the_agent_frame():
