@@ -461,6 +461,39 @@ def train_expert(
     return manifest
 
 
+def _attempt_summary(manifest: dict) -> dict:
+    keys = ("settings", "frames", "wall_s", "gate_success_rate", "gate_mean_return")
+    return {key: manifest[key] for key in keys}
+
+
+def retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path = EXPERTS_DIR) -> dict:
+    """A fresh attempt, with other ``settings`` (e.g. a lower learning rate, more BC data), at an expert the gate
+    rejected. The attempt trains (resumably) under the staging directory; the one with the higher gate success
+    is kept in ``expert_dir``, and the other's figures are recorded in the kept manifest's ``attempts``.
+    Accepted experts, missing ones (train them first) and settings already tried are left as they are."""
+    committed = _read_manifest(expert_dir(benchmark, task, root))
+    if committed is None or committed["phase"] != "done" or committed["accepted"]:
+        return committed
+    tried = [committed, *committed.get("attempts", [])]
+    if any(
+        _without_budget(old["settings"]) == _without_budget(dataclasses.asdict(settings)) for old in tried
+    ):
+        return committed
+    attempt_root = root / STAGING_DIR / "retries"
+    attempt = train_expert(benchmark, task, settings, attempt_root)
+    better = attempt["gate_success_rate"] > committed["gate_success_rate"]
+    kept, other = (attempt, committed) if better else (committed, attempt)
+    kept["attempts"] = [*committed.pop("attempts", []), _attempt_summary(other)]
+    attempt_dir = expert_dir(benchmark, task, attempt_root)
+    kept_dir = attempt_dir if better else expert_dir(benchmark, task, root)
+    (kept_dir / (MANIFEST_FILE + ".tmp")).write_text(json.dumps(kept, indent=2))
+    (kept_dir / (MANIFEST_FILE + ".tmp")).replace(kept_dir / MANIFEST_FILE)
+    if better:
+        replace_directory(attempt_dir, expert_dir(benchmark, task, root))
+    shutil.rmtree(attempt_dir, ignore_errors=True)
+    return kept
+
+
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
@@ -470,15 +503,31 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--ppo-frames", type=int, default=None, help="PPO budget per task (default 200k)")
     parser.add_argument("--n-envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
     parser.add_argument("--root", type=Path, default=EXPERTS_DIR, help="where experts are written")
+    parser.add_argument("--learning-rate", type=float, default=None, help="PPO learning rate (default 3e-4)")
+    parser.add_argument("--bc-episodes", type=int, default=None, help="warm-start episodes of the script")
+    parser.add_argument(
+        "--retry-rejected",
+        action="store_true",
+        help="a fresh attempt, with these settings, at every rejected expert of --tasks (the better is kept)",
+    )
     args = parser.parse_args(argv)
     bench = get_benchmark(args.benchmark)
-    budget = {} if args.ppo_frames is None else {"ppo_frames": args.ppo_frames}
-    settings = default_settings(args.benchmark, n_envs=args.n_envs, **budget)
+    flags = {
+        "ppo_frames": args.ppo_frames,
+        "learning_rate": args.learning_rate,
+        "bc_episodes": args.bc_episodes,
+    }
+    changes = {name: value for name, value in flags.items() if value is not None}
+    settings = default_settings(args.benchmark, n_envs=args.n_envs, **changes)
+    train = retry_expert if args.retry_rejected else train_expert
     tasks = bench.resolve_tasks(args.tasks or "all")
     bar = tqdm(tasks, desc=f"{args.benchmark} experts", unit="task")
     for task in bar:
         bar.set_postfix_str(task)
-        manifest = train_expert(args.benchmark, task, settings, args.root)
+        manifest = train(args.benchmark, task, settings, args.root)
+        if manifest is None:
+            tqdm.write(f"{task}: no committed expert to retry; train it first")
+            continue
         verdict = "accepted" if manifest["accepted"] else "REJECTED (below the gate)"
         tqdm.write(
             f"{task}: success {manifest['gate_success_rate']:.0%} over {manifest['gate_episodes']} episodes, {verdict}"

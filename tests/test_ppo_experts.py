@@ -199,3 +199,27 @@ def test_the_committed_expert_table_matches_the_manifests():
     assert (ppo.EXPERTS_DIR / TABLE_FILE).read_text() == expert_table(), (
         "experts/README.md is stale: run python -m datasets_build.expert_table"
     )
+
+
+@pytest.mark.parametrize("committed_success", [-1.0, 2.0])  # below and above any attempt's figure
+def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, committed_success):
+    import shutil
+
+    root, manifest = reach_expert
+    shutil.copytree(root, tmp_path, dirs_exist_ok=True)
+    final = ppo.expert_dir("metaworld", "reach-v3", tmp_path)
+    rejected = {**manifest, "accepted": False, "gate_success_rate": committed_success}
+    (final / "manifest.json").write_text(json.dumps(rejected))
+    lower_lr = PPOSettings(**{**TINY.__dict__, "learning_rate": 1e-4})
+    kept = ppo.retry_expert("metaworld", "reach-v3", lower_lr, tmp_path)
+    assert json.loads((final / "manifest.json").read_text()) == kept
+    (other,) = kept["attempts"]
+    assert {kept["settings"]["learning_rate"], other["settings"]["learning_rate"]} == {
+        1e-4,
+        TINY.learning_rate,
+    }
+    assert (kept["settings"]["learning_rate"] == 1e-4) == (committed_success < 0)
+    assert kept["gate_success_rate"] >= other["gate_success_rate"]
+    assert committed_success in (kept["gate_success_rate"], other["gate_success_rate"])
+    assert not (tmp_path / ppo.STAGING_DIR / "retries" / "metaworld" / "reach-v3").exists()
+    assert ppo.retry_expert("metaworld", "reach-v3", lower_lr, tmp_path) == kept  # tried: left as it is
