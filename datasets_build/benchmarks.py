@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from datasets_build.expert_inputs import maze_expert_input
+from datasets_build.expert_inputs import maze_waypoint_input
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.maze import generator as maze_generator
 
@@ -36,7 +36,8 @@ class Benchmark:
     make_env: Callable[[str], gym.Env]
     expert_kinds: tuple[str, ...]
     info_columns: dict[str, str] = field(default_factory=dict)  # dataset feature -> per-step info key
-    expert_input: Callable[[np.ndarray], np.ndarray] | None = None  # PPO experts' input; None: the state
+    # PPO experts' input: task -> encoder of one state; None: the state as it is
+    expert_input: Callable[[str], Callable[[np.ndarray], np.ndarray]] | None = None
     worker_preload: tuple[str, ...] = ()
 
     @property
@@ -107,7 +108,7 @@ BENCHMARKS = {
         task_description=_maze_description,
         make_env=_maze_env,
         expert_kinds=("planner", "ppo"),
-        expert_input=maze_expert_input,
+        expert_input=maze_waypoint_input,
         worker_preload=("vizdoom",),
     ),
 }

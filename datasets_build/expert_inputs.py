@@ -1,19 +1,26 @@
 """What a per-task PPO expert sees: a fixed encoding of the env's state vector (our choice, not the paper's).
 
-Meta-World experts see the 39-dim state as it is. Maze experts see the 7-dim state (position, velocity, goal,
-orientation; supplementary 5.1.2) through ``maze_expert_input``: the one-hot cells of the agent and of the goal
-in the 4 x 4 grid, the agent's offset from its cell's centre, that centre and the goal in the agent's frame
-(rotated by its orientation), the velocity and the orientation as sine and cosine. It is a function of the
-state alone (no maze layout, no path): the expert still learns its maze from the reward. Why: behaviour
-cloning of the planner into Table 5's 64 x 64 tanh MLP on the raw state reached 17% success on MAP01, and 90%
-with this encoding (400 episodes; measured with the same gate). Demonstrations record the raw state only.
+Meta-World experts see the 39-dim state as it is. A maze expert sees the 7-dim state (position, velocity, goal,
+orientation; supplementary 5.1.2) through ``maze_waypoint_input(task)``: the next two waypoints of the shortest
+cell path to the goal (the planner's, ``datasets_build.maze_planner.next_waypoints``), the goal, and the
+velocity, all in the agent's frame (rotated by its orientation), the orientation as sine and cosine, and the
+path's length in cells. An expert is specific to its maze, so the maze's layout is a constant of its task and
+the path a function of the state; the expert still learns the control (when to turn, how close to corners) by
+behaviour cloning and PPO on the reward. Why: behaviour cloning of the planner into Table 5's 64 x 64 tanh MLP
+reached 17% gate success on MAP01 from the raw state; with cells and offsets but no path (one-hot cells of agent
+and goal, offsets in the agent's frame), 81-96% over MAP01-10 even after PPO or DAgger (MAP02: 87%; 81% after 4
+DAgger rounds); with the waypoints, MAP02 reached 100% from behaviour cloning alone. Demonstrations record the
+raw state only.
 """
+
+from collections.abc import Callable
 
 import numpy as np
 
-from lerobot_dcrl.envs.maze.generator import CELL, GRID, cell_of
+from datasets_build.maze_planner import next_waypoints
+from lerobot_dcrl.envs.maze.generator import CELL, GRID, mazes
 
-MAZE_EXPERT_INPUT_DIM = 2 * GRID * GRID + 10
+MAZE_EXPERT_INPUT_DIM = 11
 
 
 def _agent_frame(vector: np.ndarray, angle_rad: float) -> np.ndarray:
@@ -22,30 +29,26 @@ def _agent_frame(vector: np.ndarray, angle_rad: float) -> np.ndarray:
     return np.array([cos * vector[0] + sin * vector[1], -sin * vector[0] + cos * vector[1]])
 
 
-def _one_hot_cell(point: np.ndarray) -> np.ndarray:
-    row, col = cell_of(point)
-    one_hot = np.zeros(GRID * GRID)
-    one_hot[row * GRID + col] = 1.0
-    return one_hot
+def maze_waypoint_input(task: str) -> Callable[[np.ndarray], np.ndarray]:
+    """The encoder of maze ``task``'s expert: one 7-dim state -> ``MAZE_EXPERT_INPUT_DIM`` floats."""
+    maze = mazes()[task]
 
+    def encode(state: np.ndarray) -> np.ndarray:
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (7,):
+            raise ValueError(
+                f"a maze state has 7 values (position, velocity, goal, orientation), got {state.shape}"
+            )
+        position, velocity, goal, angle = state[:2], state[2:4], state[4:6], np.radians(state[6])
+        first, second, path_cells = next_waypoints(maze, position, goal)
+        return np.concatenate(
+            [
+                _agent_frame(first - position, angle) / CELL,
+                _agent_frame(second - position, angle) / CELL,
+                _agent_frame(goal - position, angle) / (GRID * CELL),
+                _agent_frame(velocity, angle) / 10.0,
+                [np.sin(angle), np.cos(angle), path_cells / (GRID * GRID)],
+            ]
+        ).astype(np.float32)
 
-def maze_expert_input(state: np.ndarray) -> np.ndarray:
-    """The maze expert's input (``MAZE_EXPERT_INPUT_DIM`` floats) from one 7-dim state."""
-    state = np.asarray(state, dtype=np.float64)
-    if state.shape != (7,):
-        raise ValueError(
-            f"a maze state has 7 values (position, velocity, goal, orientation), got {state.shape}"
-        )
-    position, velocity, goal, angle = state[:2], state[2:4], state[4:6], np.radians(state[6])
-    centre = (np.floor(np.clip(position, 0, GRID * CELL - 1e-6) / CELL) + 0.5) * CELL
-    return np.concatenate(
-        [
-            _one_hot_cell(position),
-            _one_hot_cell(goal),
-            (position - centre) / (CELL / 2),
-            _agent_frame(centre - position, angle) / (CELL / 2),
-            _agent_frame(goal - position, angle) / (GRID * CELL),
-            velocity / 10.0,
-            [np.sin(angle), np.cos(angle)],
-        ]
-    ).astype(np.float32)
+    return encode

@@ -44,6 +44,14 @@ def cell_centre(cell: Cell) -> np.ndarray:
     return np.array([(col + 0.5) * CELL, (row + 0.5) * CELL])
 
 
+def next_waypoints(maze: Maze, position: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The next two waypoints from ``position`` to ``goal`` (the goal itself once the path has no further cell
+    centre) and the number of cells on the path."""
+    path = shortest_cell_path(maze, cell_of(position), cell_of(goal))
+    centres = [cell_centre(cell) for cell in path[1:]] + [goal, goal]
+    return centres[0], centres[1], len(path)
+
+
 class MazePlannerExpert:
     kind = "planner"
 
@@ -57,8 +65,7 @@ class MazePlannerExpert:
             observation[4:6].astype(np.float64),
             observation[6],
         )
-        path = shortest_cell_path(self.maze, cell_of(position), cell_of(goal))
-        target = cell_centre(path[1]) if len(path) > 1 else goal
+        target, _, _ = next_waypoints(self.maze, position, goal)
         heading = np.degrees(np.arctan2(*(target - position)[::-1]))
         error = (heading - angle + 180.0) % 360.0 - 180.0
         if error > self.turn_threshold:

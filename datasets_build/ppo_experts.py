@@ -72,14 +72,13 @@ class PPOSettings:
     selection_every: int = 50_000  # PPO frames between selection evaluations
 
 
-# Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (MAP01, 64 x 64 MLP on
-# the maze expert input: 76% gate success from 100 planner episodes, 90% from 400). 50k PPO frames left
-# MAP02-07 at 88-96% (PPO barely moved them); MAP01 reached 100% after 200k, the Meta-World budget. Model
-# selection on 100 maze episodes (they are short): on 20, MAP02's selected point scored 100% there and 87% at
-# the gate.
+# Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (400 planner episodes:
+# about 16k frames, cheap), half the PPO budget (behaviour cloning through the waypoint input already passes the
+# gate: MAP02 100%), model selection on 100 episodes (they are short; on 20, a selected point scored 100% there
+# and 87% at the gate).
 BENCHMARK_SETTINGS: dict[str, dict] = {
     "metaworld": {},
-    "maze": {"bc_episodes": 400, "selection_episodes": 100},
+    "maze": {"bc_episodes": 400, "ppo_frames": 100_000, "selection_episodes": 100},
 }
 
 
@@ -88,19 +87,24 @@ def default_settings(benchmark: str, **changes) -> PPOSettings:
     return PPOSettings(**{**BENCHMARK_SETTINGS[get_benchmark(benchmark).name], **changes})
 
 
-def expert_input(benchmark: str) -> Callable[[np.ndarray], np.ndarray]:
-    """The benchmark's encoding of one state vector into its experts' input (the identity for Meta-World)."""
-    encode = get_benchmark(benchmark).expert_input
-    return encode if encode is not None else np.asarray
+def input_name(bench: Benchmark) -> str:
+    """The name of the benchmark's expert input encoding, recorded in each manifest."""
+    return "state" if bench.expert_input is None else bench.expert_input.__name__
+
+
+def expert_input(benchmark: str, task: str) -> Callable[[np.ndarray], np.ndarray]:
+    """The encoding of one state vector into ``task``'s expert's input (the identity for Meta-World)."""
+    encoder_of = get_benchmark(benchmark).expert_input
+    return encoder_of(task) if encoder_of is not None else np.asarray
 
 
 class ExpertObservation(gym.ObservationWrapper):
     """What an expert sees: the env's state vector through the benchmark's expert input encoding
     (``datasets_build.expert_inputs``); demonstrations are not part of an expert's input."""
 
-    def __init__(self, env: gym.Env, benchmark: str):
+    def __init__(self, env: gym.Env, benchmark: str, task: str):
         super().__init__(env)
-        self.encode = expert_input(benchmark)
+        self.encode = expert_input(benchmark, task)
         dim = len(self.encode(env.observation_space["agent_pos"].sample()))
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float32)
 
@@ -109,7 +113,7 @@ class ExpertObservation(gym.ObservationWrapper):
 
 
 def make_training_env(benchmark: str, task: str) -> gym.Env:
-    return ExpertObservation(get_benchmark(benchmark).make_env(task), benchmark)
+    return ExpertObservation(get_benchmark(benchmark).make_env(task), benchmark, task)
 
 
 def gate_success(bench: Benchmark) -> float:
@@ -155,7 +159,7 @@ def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> t
     bench = get_benchmark(benchmark)
     env = bench.make_env(task)
     expert = make_expert(bench.default_expert, task, benchmark)
-    encode = expert_input(benchmark)
+    encode = expert_input(benchmark, task)
     states, actions, returns = [], [], []
     for i in range(settings.bc_episodes):
         episode = rollout_episode(env, expert, seed=settings.seed + i)
@@ -247,6 +251,12 @@ def load_policy(directory: Path):
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     manifest = json.loads((directory / MANIFEST_FILE).read_text())
+    expected = input_name(get_benchmark(manifest["benchmark"]))
+    if manifest.get("input", "state") != expected:
+        raise ValueError(
+            f"the expert at {directory} sees its state through {manifest.get('input')!r}, not the current "
+            f"{expected!r}; retrain it"
+        )
     settings = PPOSettings(**manifest["settings"])
     env = make_training_env(manifest["benchmark"], manifest["task"])
     policy = ActorCriticPolicy(
@@ -283,7 +293,7 @@ class PPOExpert:
                 f"no PPO expert for {benchmark} task {task!r} at {directory}; train it first"
             )
         self._act = deterministic_actor(load_policy(directory))
-        self._encode = expert_input(benchmark)
+        self._encode = expert_input(benchmark, task)
         self._discrete = get_benchmark(benchmark).discrete_actions
 
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -407,7 +417,7 @@ def train_expert(
     model = make_ppo(benchmark, task, settings)
     manifest = manifest or {
         "benchmark": benchmark, "task": task, "algorithm": "PPO (stable-baselines3 2.9.2), BC warm start",
-        "input": "state" if bench.expert_input is None else bench.expert_input.__name__,
+        "input": input_name(bench),
         "settings": dataclasses.asdict(settings), "phase": "new", "frames": {"bc": 0, "ppo": 0}, "wall_s": 0.0,
     }  # fmt: skip
     if manifest["phase"] != "new":

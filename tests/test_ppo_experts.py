@@ -99,6 +99,16 @@ def test_missing_expert_is_a_clear_error(tmp_path):
         PPOExpert("maze", "MAP07", tmp_path)
 
 
+def test_an_expert_of_another_input_encoding_is_refused(reach_expert, tmp_path):
+    import shutil
+
+    root, manifest = reach_expert
+    shutil.copytree(ppo.expert_dir("metaworld", "reach-v3", root), tmp_path / "old")
+    (tmp_path / "old" / "manifest.json").write_text(json.dumps({**manifest, "input": "an_old_encoding"}))
+    with pytest.raises(ValueError, match="'an_old_encoding', not the current 'state'; retrain it"):
+        ppo.load_policy(tmp_path / "old")
+
+
 def test_every_committed_expert_passes_the_gate_or_is_listed_as_failed():
     failures = (ppo.EXPERTS_DIR / "FAILURES.md").read_text()
     manifests = sorted(ppo.EXPERTS_DIR.glob("*/*/manifest.json"))
@@ -139,19 +149,23 @@ def test_a_larger_budget_continues_a_rejected_expert(reach_expert, tmp_path):
     )
 
 
-def test_the_maze_expert_input_encodes_cells_and_the_agent_frame():
-    from datasets_build.expert_inputs import MAZE_EXPERT_INPUT_DIM, maze_expert_input
+def test_the_maze_expert_input_gives_the_planners_waypoints_in_the_agent_frame():
+    from datasets_build.expert_inputs import MAZE_EXPERT_INPUT_DIM, maze_waypoint_input
+    from datasets_build.maze_planner import shortest_cell_path
+    from lerobot_dcrl.envs.maze.generator import cell_of, mazes
 
-    # agent in cell (row 0, col 1) facing +y (90 degrees); goal in cell (row 2, col 1), straight ahead
-    state = np.array([300.0, 100.0, 0.0, 0.0, 300.0, 500.0, 90.0], dtype=np.float32)
-    x = maze_expert_input(state)
+    maze = mazes()["MAP01"]
+    start, goal = np.array([100.0, 100.0]), np.array([700.0, 700.0])  # cells (0, 0) and (3, 3)
+    path = shortest_cell_path(maze, cell_of(start), cell_of(goal))
+    first = (np.array(path[1][::-1]) + 0.5) * 200  # the next cell's centre, (x, y) = (col, row)
+    facing = np.degrees(np.arctan2(*(first - start)[::-1]))
+    x = maze_waypoint_input("MAP01")(np.array([*start, 0.0, 0.0, *goal, facing], dtype=np.float32))
     assert x.shape == (MAZE_EXPERT_INPUT_DIM,)
-    assert x[:16].argmax() == 1 and x[:16].sum() == 1  # agent cell: row 0 * 4 + col 1
-    assert x[16:32].argmax() == 2 * 4 + 1 and x[16:32].sum() == 1  # goal cell
-    ahead, left = x[36:38]
-    assert ahead == pytest.approx(400 / 800, abs=1e-5) and left == pytest.approx(0.0, abs=1e-5)
+    ahead, left = x[:2]
+    assert ahead == pytest.approx(1.0, abs=1e-5) and left == pytest.approx(0.0, abs=1e-5)  # 200 units ahead
+    assert x[-1] == pytest.approx(len(path) / 16)
     with pytest.raises(ValueError, match="a maze state has 7 values"):
-        maze_expert_input(np.zeros(39))
+        maze_waypoint_input("MAP01")(np.zeros(39))
 
 
 def test_the_committed_maze_expert_demonstrates_through_its_input_encoding(tmp_path):
