@@ -1,0 +1,196 @@
+"""The paper's evaluation protocol (supplementary 3.2), run through LeRobot's eval loop.
+
+For one policy and a set of test tasks, for each number of demonstrations n: per task, ``n_episodes`` episodes
+(the paper: 300), each with a fresh collection of n demonstrations and a fresh initial state (the env draws both
+at every seeded reset); per task the mean and standard deviation over those episodes of success, of the
+discounted return (gamma 0.99, the paper's figure) and of the undiscounted return (``lerobot-eval``'s); over
+tasks, the mean of the per-task means and the mean of the per-task standard deviations. Standard deviations are
+population ones (numpy's default, ddof = 0); the paper does not say which.
+
+Episodes run through LeRobot's ``rollout`` (the loop of ``lerobot-eval``'s ``eval_policy``: the policy's and the
+env's processors, ``select_action``, LeRobot vector envs with ``FreezeAfterEpisodeEnd``), seeded as
+``eval_policy`` seeds them, so success and return are the numbers a LeRobot user gets. ``rollout`` also returns
+the per-step rewards, which ``lerobot-eval`` only sums: hence the discounted return.
+
+    python -m lerobot_dcrl.experiments.protocol --policy.path=<checkpoint>/pretrained_model \
+        --env.type=dcrl_metaworld --env.task=fold3 --env.demo_root=data/mw --env.render_frames=false \
+        --n_demos='[1,2,3,4,5]' --n_episodes=300 --batch_size=4 --output_dir=outputs/protocol_fold3
+
+Writes ``protocol.json`` in ``output_dir`` after every (n, task) pair; a killed run resumes from it.
+"""
+
+import dataclasses
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.configs import PreTrainedConfig, parser
+from lerobot.envs.configs import EnvConfig
+from tqdm import tqdm
+
+import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with draccus)
+
+RESULTS_FILE = "protocol.json"
+METRICS = ("success", "discounted_return", "return")
+
+
+@dataclass
+class ProtocolConfig:
+    """``--policy.path`` (a dcrl checkpoint), ``--env.*`` (``task``: the test tasks; ``demo_root``: the dataset
+    their demonstrations come from), and the protocol's own fields."""
+
+    env: EnvConfig
+    policy: PreTrainedConfig | None = None
+    n_demos: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5])
+    n_episodes: int = 300
+    batch_size: int = 4  # parallel envs per task
+    use_async_envs: bool = False
+    seed: int = 1000  # lerobot-eval's default start seed
+    gamma: float = 0.99
+    output_dir: Path = Path("outputs/protocol")
+
+    def __post_init__(self):
+        policy_path = parser.get_path_arg("policy")
+        if policy_path:
+            cli_overrides = parser.get_cli_overrides("policy") or []
+            self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=cli_overrides)
+            self.policy.pretrained_path = Path(policy_path)
+
+    def validate(self) -> None:
+        if self.policy is None or self.policy.pretrained_path is None:
+            raise ValueError("give the policy to evaluate: --policy.path=<checkpoint>/pretrained_model")
+        if self.n_episodes < 1 or self.batch_size < 1:
+            raise ValueError(
+                f"n_episodes and batch_size must be >= 1, got {self.n_episodes}, {self.batch_size}"
+            )
+        if not self.n_demos:
+            raise ValueError("give at least one number of demonstrations: --n_demos='[1,2,3]'")
+
+    @classmethod
+    def __get_path_fields__(cls) -> list[str]:
+        return ["policy"]
+
+
+# -- statistics ---------------------------------------------------------------------------------------------
+def episode_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
+    """Per episode of one LeRobot ``rollout`` batch: success, discounted and undiscounted return.
+
+    An episode's steps are those up to its first ``done`` (``done`` is cumulative); ``eval_policy`` also counts
+    the step after it, where a frozen env pays no reward."""
+    reward = rollout_data["reward"].double().numpy()
+    done = rollout_data["done"].numpy().astype(bool)
+    steps = np.arange(reward.shape[1])
+    last = np.where(done.any(axis=1), done.argmax(axis=1), reward.shape[1] - 1)
+    mask = steps[None, :] <= last[:, None]
+    return {
+        "success": (rollout_data["success"].numpy().astype(bool) & mask).any(axis=1).astype(float),
+        "discounted_return": (reward * mask * gamma**steps).sum(axis=1),
+        "return": (reward * mask).sum(axis=1),
+    }
+
+
+def task_summary(episodes: dict[str, list[float]]) -> dict[str, dict[str, float]]:
+    """Metric -> mean and standard deviation over one task's episodes."""
+    return {m: {"mean": float(np.mean(episodes[m])), "std": float(np.std(episodes[m]))} for m in METRICS}
+
+
+def across_tasks(per_task: dict[str, dict]) -> dict[str, dict[str, float]]:
+    """Metric -> the mean of the per-task means and the mean of the per-task standard deviations."""
+    return {
+        m: {
+            "mean_of_means": float(np.mean([summary[m]["mean"] for summary in per_task.values()])),
+            "mean_of_stds": float(np.mean([summary[m]["std"] for summary in per_task.values()])),
+        }
+        for m in METRICS
+    }
+
+
+# -- the run ------------------------------------------------------------------------------------------------
+def load_policy(cfg: ProtocolConfig):
+    """The policy and its saved processors, as ``lerobot-eval`` builds them."""
+    from lerobot.envs.factory import make_env_pre_post_processors
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    policy = make_policy(cfg.policy, env_cfg=cfg.env).eval()
+    processors = make_pre_post_processors(cfg.policy, pretrained_path=str(cfg.policy.pretrained_path))
+    return policy, processors, make_env_pre_post_processors(cfg.env, cfg.policy)
+
+
+def evaluate_task(cfg: ProtocolConfig, env, policy, processors, env_processors) -> dict[str, list[float]]:
+    """``cfg.n_episodes`` episodes of one task's vector env, in batches of its size, seeded as ``eval_policy``."""
+    from lerobot.scripts.lerobot_eval import rollout
+
+    episodes: dict[str, list[float]] = {m: [] for m in METRICS}
+    for first in range(0, cfg.n_episodes, env.num_envs):
+        seeds = list(range(cfg.seed + first, cfg.seed + first + env.num_envs))
+        with torch.no_grad():
+            data = rollout(env, policy, *env_processors, *processors, seeds=seeds)
+        for metric, values in episode_metrics(data, cfg.gamma).items():
+            episodes[metric] += values.tolist()
+    return {m: values[: cfg.n_episodes] for m, values in episodes.items()}
+
+
+def run_protocol(cfg: ProtocolConfig) -> dict:
+    """All (n, task) pairs not yet in ``output_dir/protocol.json``; returns the completed results."""
+    from lerobot.envs.factory import make_env
+
+    cfg.validate()
+    output = Path(cfg.output_dir) / RESULTS_FILE
+    results = json.loads(output.read_text()) if output.is_file() else {"per_n": {}}
+    results["settings"] = {
+        "policy": str(cfg.policy.pretrained_path), "env": cfg.env.type, "task": cfg.env.task,
+        "n_episodes": cfg.n_episodes, "seed": cfg.seed, "gamma": cfg.gamma,
+    }  # fmt: skip
+    policy, processors, env_processors = load_policy(cfg)
+    for n in tqdm(cfg.n_demos, desc="demonstrations", unit="n"):
+        done = results["per_n"].setdefault(str(n), {"per_task": {}})
+        env_cfg = dataclasses.replace(cfg.env, n_demos=n)
+        envs = make_env(env_cfg, n_envs=cfg.batch_size, use_async_envs=cfg.use_async_envs)
+        try:
+            for group, tasks in env_cfg.task_groups().items():
+                for task_id, task in enumerate(tasks):
+                    env = envs[group][task_id]
+                    if task in done["per_task"]:
+                        continue
+                    episodes = evaluate_task(cfg, env, policy, processors, env_processors)
+                    done["per_task"][task] = task_summary(episodes)
+                    done["across_tasks"] = across_tasks(done["per_task"])
+                    _write_json(output, results)
+        finally:
+            for suite in envs.values():
+                for env in suite.values():
+                    env.close()
+    return results
+
+
+def _write_json(path: Path, content: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.with_suffix(".tmp").write_text(json.dumps(content, indent=2))
+    path.with_suffix(".tmp").replace(path)
+
+
+def format_table(results: dict) -> str:
+    """Markdown: per n, the mean of means (mean of standard deviations) of each metric over tasks."""
+    lines = ["| n | " + " | ".join(METRICS) + " | tasks |", "|" + " --- |" * (len(METRICS) + 2)]
+    for n, per_n in sorted(results["per_n"].items(), key=lambda item: int(item[0])):
+        cells = [f"{per_n['across_tasks'][m]['mean_of_means']:.3f} ({per_n['across_tasks'][m]['mean_of_stds']:.3f})"
+                 for m in METRICS]  # fmt: skip
+        lines.append(f"| {n} | " + " | ".join(cells) + f" | {len(per_n['per_task'])} |")
+    return "\n".join(lines)
+
+
+@parser.wrap()
+def protocol_main(cfg: ProtocolConfig) -> None:
+    logging.info("evaluating %s on %s", cfg.policy.pretrained_path, cfg.env.task)
+    print(format_table(run_protocol(cfg)))
+
+
+def main() -> None:
+    protocol_main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""The evaluation protocol (supplementary 3.2): its statistics by hand, and its numbers against lerobot-eval's."""
+
+import json
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_dcrl.experiments.protocol import across_tasks, episode_metrics, task_summary
+from tests.cli import lerobot_eval, lerobot_train, run_cli
+from tests.conftest import MAZE_REPO_ID
+
+
+def test_episode_metrics_stop_at_the_first_done():
+    data = {  # two episodes of one rollout batch; the first ends at step 1, the second runs out the batch
+        "reward": torch.tensor([[1.0, 2.0, 5.0], [0.5, 0.5, 0.5]]),
+        "done": torch.tensor([[False, True, True], [False, False, False]]),
+        "success": torch.tensor([[False, True, False], [False, False, False]]),
+    }
+    metrics = episode_metrics(data, gamma=0.5)
+    np.testing.assert_allclose(metrics["discounted_return"], [1.0 + 0.5 * 2.0, 0.5 + 0.25 + 0.125])
+    np.testing.assert_allclose(metrics["return"], [3.0, 1.5])
+    np.testing.assert_array_equal(metrics["success"], [1.0, 0.0])
+
+
+def test_per_task_and_across_task_statistics():
+    a = task_summary({"success": [1, 0, 1, 0], "discounted_return": [2, 4, 2, 4], "return": [1, 1, 1, 1]})
+    b = task_summary({"success": [1, 1, 1, 1], "discounted_return": [0, 0, 6, 6], "return": [3, 3, 3, 3]})
+    assert a["success"] == {"mean": 0.5, "std": 0.5} and a["discounted_return"] == {"mean": 3.0, "std": 1.0}
+    overall = across_tasks({"a": a, "b": b})
+    assert overall["success"] == {"mean_of_means": 0.75, "mean_of_stds": 0.25}
+    assert overall["discounted_return"] == {"mean_of_means": 3.0, "mean_of_stds": 2.0}
+    assert overall["return"] == {"mean_of_means": 2.0, "mean_of_stds": 0.0}
+
+
+@pytest.fixture(scope="module")
+def maze_checkpoint(maze_root, tmp_path_factory):
+    output = tmp_path_factory.mktemp("protocol") / "train"
+    return lerobot_train(MAZE_REPO_ID, maze_root, output, "--policy.use_paper_state=false")
+
+
+def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint, maze_root, tmp_path):
+    env_args = ["--env.type=dcrl_maze", "--env.task=MAP01,MAP51", f"--env.demo_root={maze_root}",
+                "--env.episode_length=40", "--env.render_size=32"]  # fmt: skip
+    protocol = [sys.executable, "-m", "lerobot_dcrl.experiments.protocol", f"--policy.path={maze_checkpoint}",
+                *env_args, "--n_demos=[1,2]", "--n_episodes=2", "--batch_size=2", f"--output_dir={tmp_path}"]  # fmt: skip
+    printed = run_cli(protocol).stdout
+    results = json.loads((tmp_path / "protocol.json").read_text())
+    assert sorted(results["per_n"]) == ["1", "2"] and "| 2 |" in printed
+    for per_n in results["per_n"].values():
+        assert sorted(per_n["per_task"]) == ["MAP01", "MAP51"]
+        assert set(per_n["across_tasks"]) == {"success", "discounted_return", "return"}
+
+    info = lerobot_eval(
+        maze_checkpoint, tmp_path / "eval", *env_args, "--env.n_demos=2", "--env.render_size=32"
+    )
+    for task in info["per_task"]:
+        ours = results["per_n"]["2"]["per_task"][task["task_group"]]
+        assert ours["return"]["mean"] == pytest.approx(np.mean(task["metrics"]["sum_rewards"]), abs=1e-4)
+        assert ours["success"]["mean"] == pytest.approx(np.mean(task["metrics"]["successes"]))
+
+    before = (tmp_path / "protocol.json").stat().st_mtime_ns
+    run_cli(protocol)  # every (n, task) pair is done: nothing is evaluated again
+    assert json.loads((tmp_path / "protocol.json").read_text())["per_n"] == results["per_n"]
+    assert (tmp_path / "protocol.json").stat().st_mtime_ns == before
+
+
+def test_a_policy_is_required(maze_root):
+    from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
+    from lerobot_dcrl.experiments.protocol import ProtocolConfig, run_protocol
+
+    with pytest.raises(ValueError, match="give the policy to evaluate"):
+        run_protocol(ProtocolConfig(env=DcrlMazeEnvConfig(task="MAP51")))
