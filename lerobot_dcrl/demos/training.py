@@ -6,6 +6,10 @@ For each sampled frame (episode ``e``, step ``f``) of the training dataset:
 - the history: ``e``'s own observations of steps ``0..f``, with the demonstrator's actions as targets at
   every one of those steps. The decoder is causal, so the loss at every step of the history costs no more
   than the loss at step ``f`` alone; each step's prediction sees only steps before and at it.
+
+Fine-tuning on the k demonstrations of a test task (``sample_finetuning_batch``) follows supplementary 3.3
+instead: the collection is ``n ~ Uniform{1..k}`` distinct ones of the k, and the history one of the k, drawn
+uniformly and whole (it may also be in the collection: the paper counts k x sum_i k!/(k-i)! samples).
 """
 
 from dataclasses import dataclass
@@ -57,6 +61,24 @@ def sample_training_batch(
     rows = bank.rows_of_episodes(episode_index)
     others = [bank.episodes_of(bank.tasks[bank.task_ids[row]]) for row in rows]
     chosen = choose_collections([o[o != row] for o, row in zip(others, rows, strict=True)], max_demos, rng)
+    return _training_batch(bank, chosen, rows, frame_index)
+
+
+def sample_finetuning_batch(
+    bank: DemonstrationBank, demo_rows: np.ndarray, batch_size: int, rng: np.random.Generator
+) -> TrainingBatch:
+    """``batch_size`` fine-tuning samples from the bank rows ``demo_rows`` of the k demonstrations at hand:
+    collections of ``n ~ Uniform{1..k}`` distinct ones, each with one of the k as its whole history."""
+    chosen = choose_collections([demo_rows] * batch_size, len(demo_rows), rng)
+    rows = rng.choice(demo_rows, size=batch_size)
+    return _training_batch(bank, chosen, rows, bank.lengths[rows] - 1)
+
+
+def _training_batch(
+    bank: DemonstrationBank, chosen: np.ndarray, rows: np.ndarray, frame_index: np.ndarray
+) -> TrainingBatch:
+    """Collections of the bank rows ``chosen`` (B, max_demos; -1 unused) and histories of episodes ``rows``
+    up to their steps ``frame_index``, with the demonstrator's actions as targets."""
     present = chosen >= 0
     max_len = int(bank.lengths[np.where(present, chosen, rows[:, None])].max())
     collection = bank.collection(chosen, max_len)

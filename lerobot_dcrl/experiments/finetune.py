@@ -1,0 +1,78 @@
+"""Few-shot imitation with fine-tuning (supplementary 3.3): behaviour cloning on the k demonstrations of a test
+task, from a trained dcrl policy (DCRL, DCBC+MT or DCBC+REPTILE), until the training loss first goes below a
+threshold.
+
+- Samples (``lerobot_dcrl.demos.training.sample_finetuning_batch``): collections of ``n ~ Uniform{1..k}``
+  distinct demonstrations of the k, each with one of the k, drawn uniformly, as its history.
+- Optimisation: the behaviour-cloning loss the policy is trained with (squared error of the action mean,
+  summed over action dimensions; cross-entropy for discrete actions), AdamW with Table 3's learning rate and
+  weight decay, the training batch size.
+- Stopping: at the first step whose batch loss is below ``loss_threshold`` (0.05 for squared error, 0.2 for
+  cross-entropy), before that step's update; ``max_steps`` caps a run that never gets there (the paper has no
+  cap; the result records whether the threshold was reached).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import sample_finetuning_batch
+from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+SQUARED_ERROR_THRESHOLD = 0.05
+CROSS_ENTROPY_THRESHOLD = 0.2
+
+
+@dataclass(frozen=True)
+class FinetuneSettings:
+    batch_size: int = 256
+    lr: float = 1e-4  # Table 3
+    weight_decay: float = 1e-2  # Table 3
+    loss_threshold: float | None = None  # None: by the action kind (0.05 squared error, 0.2 cross-entropy)
+    max_steps: int = 2000
+    seed: int = 0
+
+
+@dataclass
+class FinetuneResult:
+    losses: list[float]  # the batch loss of every step, the last one the stopping step's when reached
+    reached_threshold: bool
+
+    @property
+    def updates(self) -> int:
+        return len(self.losses) - 1 if self.reached_threshold else len(self.losses)
+
+
+def loss_threshold(policy: DcrlPolicy, settings: FinetuneSettings) -> float:
+    if settings.loss_threshold is not None:
+        return settings.loss_threshold
+    return CROSS_ENTROPY_THRESHOLD if policy.config.discrete_actions else SQUARED_ERROR_THRESHOLD
+
+
+def finetune(
+    policy: DcrlPolicy, bank: DemonstrationBank, demo_rows: np.ndarray, settings: FinetuneSettings
+) -> FinetuneResult:
+    """Fine-tune ``policy`` in place on the bank rows ``demo_rows`` (the k demonstrations of one task)."""
+    if len(demo_rows) == 0:
+        raise ValueError("fine-tuning needs at least one demonstration of the task")
+    threshold = loss_threshold(policy, settings)
+    rng = np.random.default_rng(settings.seed)
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    policy.train()
+    losses: list[float] = []
+    while len(losses) < settings.max_steps:
+        batch = sample_finetuning_batch(bank, demo_rows, settings.batch_size, rng)
+        per_sample, _ = policy.behaviour_cloning_loss(batch)
+        loss = per_sample.mean()
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"the fine-tuning loss is {loss.item()} after {len(losses)} updates")
+        losses.append(loss.item())
+        if loss.item() < threshold:
+            break
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    policy.eval()
+    return FinetuneResult(losses, reached_threshold=losses[-1] < threshold)

@@ -1,0 +1,74 @@
+"""Few-shot fine-tuning (supplementary 3.3): its samples and its stopping rule, on a real exported dataset."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from datasets_build.export import DEFAULT_REPO_ID
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import sample_finetuning_batch
+from lerobot_dcrl.experiments.finetune import FinetuneSettings, finetune
+
+
+@pytest.fixture(scope="module")
+def bank(exported_root):
+    return DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+
+
+@pytest.fixture(scope="module")
+def policy(exported_root):
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy
+
+    from lerobot_dcrl import DcrlConfig
+
+    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=exported_root)
+    return make_policy(DcrlConfig(device="cpu"), ds_meta=meta).eval()
+
+
+def test_finetuning_samples_use_only_the_k_demonstrations(bank):
+    k_rows = bank.episodes_of(bank.tasks[0])
+    batch = sample_finetuning_batch(bank, k_rows, 64, np.random.default_rng(0))
+    n = (batch.demo_lengths > 0).sum(1)
+    assert n.min() >= 1 and n.max() <= len(k_rows) and len(set(n)) > 1  # n ~ Uniform{1..k}
+    assert set(batch.history_lengths) <= set(bank.lengths[k_rows])  # whole demonstrations as histories
+    assert set(batch.demo_lengths[batch.demo_lengths > 0]) <= set(bank.lengths[k_rows])
+    first = batch.history_lengths[0]
+    (row,) = [r for r in k_rows if bank.lengths[r] == first][:1]
+    np.testing.assert_array_equal(
+        batch.actions[0, :first], bank.actions[bank.starts[row] : bank.starts[row] + first]
+    )
+
+
+def test_finetuning_stops_at_the_first_step_under_the_threshold(policy, bank):
+    k_rows = bank.episodes_of(bank.tasks[0])
+    never = FinetuneSettings(batch_size=4, loss_threshold=-1.0, max_steps=6)
+    reference = finetune(copy.deepcopy(policy), bank, k_rows, never)
+    assert not reference.reached_threshold and reference.updates == 6
+    first_best = int(np.argmin(reference.losses))
+    threshold = reference.losses[first_best] + 1e-9  # first crossed at step first_best
+    tuned = copy.deepcopy(policy)
+    result = finetune(
+        tuned, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=threshold, max_steps=6)
+    )
+    assert result.reached_threshold and len(result.losses) == first_best + 1 and result.updates == first_best
+    np.testing.assert_allclose(result.losses, reference.losses[: first_best + 1])
+
+    untouched = copy.deepcopy(policy)
+    at_once = finetune(untouched, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=np.inf))
+    assert at_once.updates == 0 and len(at_once.losses) == 1
+    for before, after in zip(policy.parameters(), untouched.parameters(), strict=True):
+        torch.testing.assert_close(before, after)
+
+
+def test_default_threshold_is_the_papers_squared_error_one(policy):
+    from lerobot_dcrl.experiments.finetune import loss_threshold
+
+    assert loss_threshold(policy, FinetuneSettings()) == 0.05  # continuous Meta-World actions
+
+
+def test_no_demonstration_is_a_clear_error(policy, bank):
+    with pytest.raises(ValueError, match="at least one demonstration"):
+        finetune(policy, bank, np.array([], dtype=np.int64), FinetuneSettings())
