@@ -108,3 +108,22 @@ def test_task_without_demonstrations_names_the_task(exported_root):
     config = DcrlMetaworldEnvConfig(task="drawer-close", n_demos=1, demo_root=str(exported_root))
     with pytest.raises(ValueError, match="task 'drawer-close-v3' has 0 demonstration"):
         config.create_envs(n_envs=1)
+
+
+def test_demonstration_dropout_removes_that_fraction_of_steps_in_order(exported_root):
+    from lerobot_dcrl.demos.collection import DemonstrationCollection, drop_steps
+
+    demos = np.zeros((2, 10, 1), dtype=np.float32)
+    demos[0, :9, 0], demos[1, :3, 0] = np.arange(1, 10), np.arange(1, 4)
+    dropped = drop_steps(DemonstrationCollection(demos, np.array([9, 3])), 0.66, np.random.default_rng(0))
+    np.testing.assert_array_equal(dropped.lengths, [3, 1])  # 9 - round(5.94), 3 - round(1.98)
+    kept = dropped.demos[0, :3, 0]
+    assert set(kept) <= set(range(1, 10)) and np.all(np.diff(kept) > 0) and not dropped.demos[0, 3:].any()
+
+    kwargs = {"n_demos": 2, "demo_root": str(exported_root), "render_frames": False}
+    full, _ = DcrlMetaworldEnv("push-v3", **kwargs).reset(seed=3)
+    thinned, _ = DcrlMetaworldEnv("push-v3", demo_dropout=0.33, **kwargs).reset(seed=3)
+    expected = full["demo_lengths"] - np.round(0.33 * full["demo_lengths"]).astype(int)
+    np.testing.assert_array_equal(thinned["demo_lengths"], expected)
+    with pytest.raises(ValueError, match="demo_dropout must be in"):
+        DcrlMetaworldEnv("push-v3", demo_dropout=1.0, **kwargs)

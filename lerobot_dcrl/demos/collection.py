@@ -21,6 +21,24 @@ class DemonstrationCollection:
         return self.demos.shape[0]
 
 
+def drop_steps(
+    collection: DemonstrationCollection, fraction: float, rng: np.random.Generator
+) -> DemonstrationCollection:
+    """Demonstration dropout (the paper's robustness test, supplementary 4.5): from each demonstration of T steps,
+    ``round(fraction * T)`` steps, drawn uniformly without replacement, are removed (at least one step is
+    kept); the others keep their order and move up, and the lengths shrink accordingly."""
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"the demonstration dropout must be in [0, 1), got {fraction}")
+    demos = np.zeros_like(collection.demos)
+    lengths = collection.lengths.copy()
+    for i, length in enumerate(collection.lengths):
+        keep = max(1, int(length) - round(fraction * int(length))) if length else 0
+        steps = np.sort(rng.choice(int(length), size=keep, replace=False))
+        demos[i, :keep] = collection.demos[i, steps]
+        lengths[i] = keep
+    return DemonstrationCollection(demos, lengths)
+
+
 def sample_demonstration_indices(n_available: int, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` distinct indices drawn uniformly without replacement from ``range(n_available)``."""
     if n > n_available:

@@ -1,7 +1,8 @@
 """Demonstrations of one task inside an env's observation (shared by the Meta-World and maze envs).
 
 At every reset the env draws a collection of ``n_demos`` distinct demonstrations of its task from a LeRobot
-dataset, with the env's own seeded RNG. They are returned as ``demos`` (n_demos, max_len, d) float32 and
+dataset, with the env's own seeded RNG (with ``dropout`` > 0, that fraction of each one's steps is then removed:
+the paper's demonstration-dropout test). They are returned as ``demos`` (n_demos, max_len, d) float32 and
 ``demo_lengths`` (n_demos,) int64, which ``lerobot-eval`` passes on as ``observation.demos`` and
 ``observation.demo_lengths``. The dataset is read lazily (inside vector-env worker processes), and only the
 episodes of the env's task.
@@ -10,6 +11,7 @@ episodes of the env's task.
 import numpy as np
 from gymnasium import spaces
 
+from lerobot_dcrl.demos.collection import drop_steps
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demonstration_dim
 
 
@@ -30,10 +32,14 @@ class DemonstrationSource:
         root: str | None,
         max_len: int,
         state_dim: int,
+        dropout: float = 0.0,
     ):
         if n_demos > 0 and root is None:
             raise ValueError("n_demos > 0 needs a demonstration dataset (demo_root)")
+        if not 0.0 <= dropout < 1.0:
+            raise ValueError(f"demo_dropout must be in [0, 1), got {dropout}")
         self.task, self.description, self.n_demos, self.max_len = task, description, n_demos, max_len
+        self.dropout = dropout
         self._repo_id, self._root = repo_id, root
         self.dim = demonstration_dim(root, state_dim) if n_demos > 0 else 0
         self._bank: DemonstrationBank | None = None
@@ -54,4 +60,6 @@ class DemonstrationSource:
             self._bank = DemonstrationBank.from_dataset(self._repo_id, self._root, tasks=[self.description])
             check_enough_demonstrations(self.task, self._bank.n_available(self.description), self.n_demos)
         collection = self._bank.sample(self.description, self.n_demos, rng, self.max_len)
+        if self.dropout > 0:
+            collection = drop_steps(collection, self.dropout, rng)
         return {"demos": collection.demos, "demo_lengths": collection.lengths}

@@ -41,7 +41,8 @@ class DcrlMetaworldEnvConfig(EnvConfig):
 
     ``task``: comma-separated task names, LeRobot difficulty groups, ``all``, ``fold<k>``, ``fold<k>-train``.
     ``n_demos`` (0-5) demonstrations of the current task are sampled from the LeRobot dataset
-    ``demo_repo_id`` at ``demo_root`` at every reset. ``render_frames=False`` makes ``render()`` return
+    ``demo_repo_id`` at ``demo_root`` at every reset; ``demo_dropout`` removes that fraction of each one's steps
+    (the paper's demonstration-dropout test, e.g. 0.33 or 0.66; 0 by default). ``render_frames=False`` makes ``render()`` return
     black frames: lerobot-eval records videos of up to 10 episodes per task, and software (OSMesa)
     rendering costs ~150 ms a frame.
     """
@@ -53,6 +54,7 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     demo_repo_id: str = "local/dcrl_metaworld"
     demo_root: str | None = None
     demo_max_len: int = 500
+    demo_dropout: float = 0.0
     render_frames: bool = True
     render_size: int = 256
     features: dict[str, PolicyFeature] = field(
@@ -101,6 +103,7 @@ class DcrlMazeEnvConfig(EnvConfig):
     demo_repo_id: str = "local/dcrl_maze"
     demo_root: str | None = None
     demo_max_len: int = 300
+    demo_dropout: float = 0.0
     render_size: int = 256
     features: dict[str, PolicyFeature] = field(default_factory=lambda: _features(1, 7))
     features_map: dict[str, str] = field(default_factory=_features_map)
@@ -142,6 +145,7 @@ def episode_kwargs(config) -> dict:
         "demo_repo_id": config.demo_repo_id,
         "demo_root": config.demo_root,
         "demo_max_len": config.demo_max_len,
+        "demo_dropout": config.demo_dropout,
         "max_episode_steps": config.episode_length,
     }
 

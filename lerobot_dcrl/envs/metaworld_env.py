@@ -79,6 +79,7 @@ class DcrlMetaworldEnv(gym.Env):
         demo_repo_id: str | None = None,
         demo_root: str | None = None,
         demo_max_len: int = MAX_EPISODE_STEPS,
+        demo_dropout: float = 0.0,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         render_frames: bool = True,
         render_size: int = 256,
@@ -93,7 +94,7 @@ class DcrlMetaworldEnv(gym.Env):
         self._max_episode_steps = max_episode_steps
         self.demonstrations = DemonstrationSource(
             task, self.task_description, n_demos, demo_repo_id, demo_root, demo_max_len,
-            metaworld_tasks.FULL_STATE_DIM,
+            metaworld_tasks.FULL_STATE_DIM, demo_dropout,
         )  # fmt: skip
         configure_headless_gl()
         self._render_frames = render_frames and gl_available()

@@ -92,6 +92,7 @@ class DcrlMazeEnv(gym.Env):
         demo_repo_id: str | None = None,
         demo_root: str | None = None,
         demo_max_len: int = MAX_EPISODE_STEPS,
+        demo_dropout: float = 0.0,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         tics_per_action: int = TICS_PER_ACTION,
         render_size: int = 256,
@@ -105,7 +106,14 @@ class DcrlMazeEnv(gym.Env):
         self.tics_per_action = tics_per_action
         self.render_size = render_size
         self.demonstrations = DemonstrationSource(
-            task, self.task_description, n_demos, demo_repo_id, demo_root, demo_max_len, STATE_DIM
+            task,
+            self.task_description,
+            n_demos,
+            demo_repo_id,
+            demo_root,
+            demo_max_len,
+            STATE_DIM,
+            demo_dropout,
         )
         low = np.array([0, 0, -np.inf, -np.inf, 0, 0, 0], dtype=np.float32)
         high = np.array([SIZE, SIZE, np.inf, np.inf, SIZE, SIZE, 360], dtype=np.float32)
