@@ -27,6 +27,13 @@ def checkpoints_dir(output_dir: Path) -> Path:
     return Path(output_dir) / "checkpoints"
 
 
+def save_pretrained_model(directory: Path, policy, preprocessor, postprocessor) -> None:
+    """What ``--policy.path`` loads: the policy (config.json, model.safetensors) and its pre/post-processors."""
+    policy.save_pretrained(directory)
+    preprocessor.save_pretrained(directory)
+    postprocessor.save_pretrained(directory)
+
+
 def save_checkpoint(
     cfg: RLTrainConfig, update: int, state: dict, policy, optimizer, preprocessor, postprocessor
 ) -> Path:
@@ -35,9 +42,7 @@ def save_checkpoint(
     final, staging = root / f"{update:06d}", root / f".{update:06d}.tmp"
     shutil.rmtree(staging, ignore_errors=True)
     pretrained = staging / PRETRAINED_MODEL_DIR
-    policy.save_pretrained(pretrained)
-    preprocessor.save_pretrained(pretrained)
-    postprocessor.save_pretrained(pretrained)
+    save_pretrained_model(pretrained, policy, preprocessor, postprocessor)
     with open(pretrained / RL_CONFIG_NAME, "w") as f, draccus.config_type("json"):
         draccus.dump(cfg, f, indent=4)
     save_training_state(staging, update, optimizer)

@@ -1,0 +1,166 @@
+"""DCBC+REPTILE (supplementary Table 4): meta-training a dcrl policy by REPTILE (Nichol, Achiam and Schulman,
+2018) on the behaviour-cloning loss, the paper's meta-learning baseline.
+
+Each outer update draws one training task, copies the weights theta, runs ``inner_updates`` AdamW steps of
+behaviour cloning on that task's frames alone (samples as ``lerobot-train``'s: a frame of one of the task's
+episodes, its history up to that frame, a collection of n ~ U{1..max_demos} other demonstrations of the task),
+and moves theta toward the adapted weights: theta <- theta + meta_lr * (theta' - theta). The inner optimizer
+starts afresh at every outer update (our choice; the paper does not say). Every outer update's randomness comes
+from (seed, outer update), so a run resumed from a checkpoint ends where an uninterrupted one does.
+
+    python -m lerobot_dcrl.experiments.reptile --dataset-root data/mw_fold3_train --output-dir outputs/reptile
+
+Checkpoints ``<output-dir>/checkpoints/<outer:06d>/pretrained_model`` (what ``lerobot-eval --policy.path``
+loads), each written under a temporary name and renamed; a rerun resumes from the newest.
+"""
+
+import argparse
+import dataclasses
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lerobot_dcrl.atomic import replace_directory
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import sample_training_batch
+from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.rl.checkpoint import save_pretrained_model
+
+STATE_FILE = "reptile_state.json"
+
+
+@dataclass(frozen=True)
+class ReptileSettings:
+    """Table 4."""
+
+    meta_lr: float = 1e-3
+    inner_updates: int = 250
+    outer_updates: int = 1000
+    lr: float = 1e-4
+    weight_decay: float = 1e-2
+    batch_size: int = 256
+    save_every: int = 50  # outer updates between checkpoints (and at the end)
+    seed: int = 0
+
+
+def task_frames(
+    bank: DemonstrationBank, task: str, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, ...]:
+    """``n`` frames drawn uniformly among ``task``'s: (dataset episode indices, frame indices in the episode)."""
+    rows = bank.episodes_of(task)
+    lengths = bank.lengths[rows]
+    chosen = rng.choice(rows, size=n, p=lengths / lengths.sum())
+    return bank.episode_index[chosen], rng.integers(0, bank.lengths[chosen])
+
+
+def adapt_to_task(policy: DcrlPolicy, bank: DemonstrationBank, task: str, s: ReptileSettings, rng) -> float:
+    """The inner loop: ``inner_updates`` AdamW steps of behaviour cloning on one task; returns the last loss."""
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+    loss = torch.tensor(float("nan"))
+    for _ in range(s.inner_updates):
+        episodes, frames = task_frames(bank, task, s.batch_size, rng)
+        batch = sample_training_batch(bank, episodes, frames, policy.config.max_demos, rng)
+        loss = policy.behaviour_cloning_loss(batch)[0].mean()
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"the behaviour-cloning loss on {task!r} is {loss.item()}")
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return loss.item()
+
+
+def outer_update(policy: DcrlPolicy, bank: DemonstrationBank, s: ReptileSettings, index: int) -> dict:
+    """One REPTILE outer update (number ``index``), seeded by (seed, index)."""
+    rng = np.random.default_rng([s.seed, index])
+    torch.manual_seed(int(rng.integers(2**31)))
+    task = str(rng.choice(bank.tasks))
+    initial = {name: p.detach().clone() for name, p in policy.named_parameters()}
+    loss = adapt_to_task(policy, bank, task, s, rng)
+    with torch.no_grad():
+        for name, parameter in policy.named_parameters():
+            parameter.copy_(initial[name] + s.meta_lr * (parameter - initial[name]))
+    return {"outer_update": index + 1, "task": task, "inner_loss": loss}
+
+
+def latest(output_dir: Path) -> Path | None:
+    root = output_dir / "checkpoints"
+    done = sorted(p for p in root.iterdir() if p.name.isdigit()) if root.is_dir() else []
+    return done[-1] if done else None
+
+
+def save(output_dir: Path, state: dict, policy, processors, settings: ReptileSettings) -> Path:
+    """Checkpoint after ``state['outer_update']`` outer updates, atomically."""
+    final = output_dir / "checkpoints" / f"{state['outer_update']:06d}"
+    staging = final.with_name(f".{final.name}.tmp")
+    shutil.rmtree(staging, ignore_errors=True)
+    save_pretrained_model(staging / "pretrained_model", policy, *processors)
+    (staging / STATE_FILE).write_text(
+        json.dumps({**state, "settings": dataclasses.asdict(settings)}, indent=2)
+    )
+    replace_directory(staging, final)
+    return final
+
+
+def meta_train(policy: DcrlPolicy, processors, settings: ReptileSettings, output_dir: Path) -> Path:
+    """Run (or resume) the outer loop on the policy's training bank; returns the last checkpoint."""
+    from safetensors.torch import load_model
+
+    if policy.bank is None:
+        raise ValueError("REPTILE needs the policy's training dataset: build it with dataset_meta")
+    start, checkpoint = 0, latest(output_dir)
+    if checkpoint is not None:
+        stored = json.loads((checkpoint / STATE_FILE).read_text())
+        if stored["settings"] != dataclasses.asdict(settings):
+            raise ValueError(
+                f"{output_dir} holds a REPTILE run with other settings; use another --output-dir"
+            )
+        load_model(policy, str(checkpoint / "pretrained_model" / "model.safetensors"))
+        start = stored["outer_update"]
+    policy.train()
+    bar = tqdm(range(start, settings.outer_updates), desc="reptile", unit="outer update", initial=start)
+    for index in bar:
+        state = outer_update(policy, policy.bank, settings, index)
+        bar.set_postfix(task=state["task"], loss=f"{state['inner_loss']:.3f}")
+        if (
+            state["outer_update"] % settings.save_every == 0
+            or state["outer_update"] == settings.outer_updates
+        ):
+            checkpoint = save(output_dir, state, policy, processors, settings)
+    policy.eval()
+    return checkpoint
+
+
+def build_policy(repo_id: str, root: Path):
+    """A fresh dcrl policy and its processors for the dataset (as lerobot-train builds them)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    from lerobot_dcrl import DcrlConfig
+
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    config = DcrlConfig(device="cpu")
+    return make_policy(config, ds_meta=meta), make_pre_post_processors(config, dataset_stats=meta.stats)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="reptile", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dataset-root", type=Path, required=True)
+    parser.add_argument("--repo-id", default="local/dcrl_metaworld")
+    parser.add_argument("--output-dir", type=Path, required=True)
+    for field in dataclasses.fields(ReptileSettings):
+        parser.add_argument(
+            f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default
+        )
+    args = parser.parse_args(argv)
+    settings = ReptileSettings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(ReptileSettings)})
+    policy, processors = build_policy(args.repo_id, args.dataset_root)
+    print(f"wrote {meta_train(policy, processors, settings, args.output_dir)}")
+
+
+if __name__ == "__main__":
+    main()
