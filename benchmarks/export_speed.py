@@ -57,10 +57,11 @@ def main() -> None:
     parser.add_argument("--tasks", default=DEFAULT_TASKS)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--expert", default="scripted", help="scripted (as measured in the README) or ppo")
     args = parser.parse_args()
     tasks = metaworld_tasks.resolve_tasks(args.tasks)
-    settings = ExportSettings(episodes=args.episodes)
-    print(f"{len(tasks)} tasks x {args.episodes} episodes, scripted expert")
+    settings = ExportSettings(episodes=args.episodes, expert=args.expert)
+    print(f"{len(tasks)} tasks x {args.episodes} episodes, {args.expert} expert")
     # Outside both timings: start the shared forkserver, and import LeRobot's dataset code in this process
     # (the export aggregates here; a one-off import must not be charged to whichever timing runs first).
     import lerobot.datasets.aggregate  # noqa: F401

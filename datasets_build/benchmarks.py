@@ -1,7 +1,9 @@
 """The two benchmarks the exporter knows: what their datasets hold and how their episodes are produced.
 
-``metaworld``: the 50 Meta-World v3 tasks, 39-dim states, 4-dim continuous actions, experts ``scripted``.
-``maze``: the 60 VizDoom mazes, 7-dim states, one discrete action index (int64), experts ``planner``.
+``metaworld``: the 50 Meta-World v3 tasks, 39-dim states, 4-dim continuous actions, experts ``scripted``/``ppo``.
+``maze``: the 60 VizDoom mazes, 7-dim states, one discrete action index (int64), experts ``planner``/``ppo``.
+The exporter's default expert is ``ppo`` for both; the ``teacher`` (scripted or planner) is what a PPO expert
+clones in its warm start.
 """
 
 from collections.abc import Callable
@@ -24,7 +26,7 @@ class Benchmark:
     name: str
     default_repo_id: str
     default_tasks: str
-    default_expert: str
+    teacher: str  # the scripted/planner expert a PPO expert is warm-started from
     fps: int
     robot_type: str
     state_dim: int
@@ -75,7 +77,7 @@ BENCHMARKS = {
         name="metaworld",
         default_repo_id="local/dcrl_metaworld",
         default_tasks="fold1",
-        default_expert="scripted",
+        teacher="scripted",
         fps=80,
         robot_type="sawyer",
         state_dim=metaworld_tasks.FULL_STATE_DIM,
@@ -97,7 +99,7 @@ BENCHMARKS = {
         name="maze",
         default_repo_id="local/dcrl_maze",
         default_tasks="all",
-        default_expert="planner",
+        teacher="planner",
         fps=8,
         robot_type="doom_player",
         state_dim=7,

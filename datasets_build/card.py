@@ -28,7 +28,7 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
     provenance = json.loads((root / PROVENANCE_FILE).read_text())
     info = json.loads((root / "meta" / "info.json").read_text())
     rows = [
-        f"| {task} | {r['description']} | {r['expert']} | {r['kept']} | {r['attempted']} | {r['success_rate']:.0%} |"
+        f"| {task} | {r['description']} | {expert_cell(r)} | {r['kept']} | {r['attempted']} | {r['success_rate']:.0%} |"
         for task, r in provenance["tasks"].items()
     ]
     features = [f"`{name}` {spec['dtype']} {tuple(spec['shape'])}" for name, spec in info["features"].items()]
@@ -40,7 +40,7 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
             f"{provenance['demo_content'].replace('_', '-')}. Totals: {info['total_episodes']} episodes, "
             f"{info['total_frames']} frames, {info['total_tasks']} tasks at {info['fps']} fps.",
             "",
-            "| task | description | expert | kept | attempted | expert success |",
+            "| task | description | expert | kept | attempted | success when exporting |",
             "| --- | --- | --- | --- | --- | --- |",
             *rows,
             "",
@@ -53,7 +53,8 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
             "```",
             "",
             f"Rebuilt with: `{provenance.get('command', 'dcrl-export (command not recorded)')}`; export settings: "
-            f"`{json.dumps(provenance['settings'])}`; per-task records in `{PROVENANCE_FILE}`.",
+            f"`{json.dumps(provenance['settings'])}`; per-task records (with each expert's details, for `ppo` its",
+            f"manifest in lerobot_policy_dcrl's `experts/`) in `{PROVENANCE_FILE}`.",
         ]
     )
     return {
@@ -62,6 +63,16 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
         "citation_bibtex": CITATION,
         "license": LICENSE,
     }
+
+
+def expert_cell(record: dict) -> str:
+    """The expert of a task as the card shows it: a PPO expert with its gate success (and if it is below the
+    gate, so that a reader never mistakes it for an accepted expert)."""
+    details = record.get("expert_details", {})
+    if "gate_success_rate" not in details:
+        return record["expert"]
+    below = "" if details.get("accepted", True) else ", below the gate"
+    return f"{record['expert']} (gate {details['gate_success_rate']:.0%}{below})"
 
 
 def card_tags(root: str | Path) -> list[str]:

@@ -2,8 +2,8 @@
 
 An expert maps a state to an action. Meta-World: ``scripted`` is Meta-World's hand-written
 ``Sawyer...V3Policy`` for the task (39-dim observation -> 4-dim action in [-1, 1]). Mazes: ``planner``
-(``datasets_build.maze_planner``) returns an action index. The PPO experts of a later issue plug in through
-``make_expert``. Demonstrator noise (the paper's suboptimal demonstrators, continuous actions only) is added
+(``datasets_build.maze_planner``) returns an action index. ``ppo`` (both benchmarks) is the committed PPO
+expert of the task (``datasets_build.ppo_experts``). Demonstrator noise (the paper's suboptimal demonstrators, continuous actions only) is added
 here: the executed action is ``clip(expert(s) + N(0, sigma^2 I), -1, 1)``, and that is what gets recorded.
 """
 
@@ -19,6 +19,7 @@ from lerobot_dcrl.envs import metaworld_tasks
 
 class Expert(Protocol):
     kind: str
+    details: dict  # what this expert is, recorded per task in the dataset's provenance and card
 
     def act(self, observation: np.ndarray) -> np.ndarray: ...
 
@@ -31,7 +32,9 @@ class ScriptedMetaworldExpert:
     def __init__(self, task: str):
         import metaworld.policies
 
-        self._policy = getattr(metaworld.policies, metaworld_tasks.expert_policy_class_name(task))()
+        name = metaworld_tasks.expert_policy_class_name(task)
+        self._policy = getattr(metaworld.policies, name)()
+        self.details = {"policy": f"metaworld.policies.{name}"}
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         return np.asarray(self._policy.get_action(observation), dtype=np.float32)

@@ -1,7 +1,8 @@
 """Export expert demonstrations of Meta-World tasks as ONE LeRobot v3 dataset.
 
-    dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/dcrl_metaworld
-    dcrl-export --benchmark maze --tasks all --episodes 10 --expert planner --root data/dcrl_maze
+    dcrl-export --benchmark metaworld --tasks all --episodes 200 --root data/dcrl_metaworld
+    dcrl-export --benchmark maze --tasks all --episodes 200 --root data/dcrl_maze
+    dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/small
 
 Each task (a Meta-World task or a maze) is rolled out by its expert until ``--episodes`` successful episodes are kept (failed episodes
 are dropped by default, ``--keep-failures`` keeps them; at most ``--max-attempts-factor x episodes``
@@ -61,7 +62,7 @@ class ExportSettings:
 
     episodes: int = 10
     benchmark: str = "metaworld"
-    expert: str = "scripted"
+    expert: str = "ppo"
     action_noise_std: float = 0.0
     action_scale: float = 1.0
     action_delay: int = 0
@@ -116,13 +117,15 @@ def collect_task_episodes(
 ) -> dict:
     """Roll out ``task``'s demonstrator; ``on_attempt(episode, kept)`` sees each attempt.
 
-    Returns the counts (attempted, kept, successes) and the return of every kept episode, in order, undiscounted
+    Returns the expert's ``details``, the counts (attempted, kept, successes) and the return of every kept
+    episode, in order, undiscounted
     and discounted with the paper's gamma (0.99). Meta-World's modified reward telescopes, so its undiscounted
     return hardly depends on the path; the discounted return is what a slower (noisier) demonstrator loses.
     """
     env = settings.bench.make_env(task)
     expert = make_expert(settings.expert, task, settings.benchmark)
     counts = {
+        "expert_details": expert.details,
         "attempted": 0,
         "kept": 0,
         "successes": 0,
@@ -477,7 +480,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--episodes", type=int, default=ExportSettings.episodes, help="episodes kept per task"
     )
     parser.add_argument(
-        "--expert", default=None, help="metaworld: scripted (default); maze: planner (default)"
+        "--expert",
+        default=ExportSettings.expert,
+        help="ppo (default: the committed expert of each task, experts/); metaworld: scripted; maze: planner",
     )
     parser.add_argument(
         "--action-noise-std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
@@ -507,7 +512,7 @@ def main(argv: list[str] | None = None) -> None:
     settings = ExportSettings(
         episodes=args.episodes,
         benchmark=bench.name,
-        expert=args.expert or bench.default_expert,
+        expert=args.expert,
         action_noise_std=args.action_noise_std,
         action_scale=args.action_scale,
         action_delay=args.action_delay,

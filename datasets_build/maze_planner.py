@@ -58,6 +58,10 @@ class MazePlannerExpert:
     def __init__(self, task: str, turn_threshold: float = 12.0):
         self.maze = mazes()[task]
         self.turn_threshold = turn_threshold
+        self.details = {
+            "policy": "shortest cell path (breadth-first), turn then move",
+            "turn_threshold": turn_threshold,
+        }
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         position, goal, angle = (

@@ -158,7 +158,7 @@ def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> t
     """States, actions and discounted returns-to-go of the scripted/planner expert's episodes."""
     bench = get_benchmark(benchmark)
     env = bench.make_env(task)
-    expert = make_expert(bench.default_expert, task, benchmark)
+    expert = make_expert(bench.teacher, task, benchmark)
     encode = expert_input(benchmark, task)
     states, actions, returns = [], [], []
     for i in range(settings.bc_episodes):
@@ -267,6 +267,18 @@ def load_policy(directory: Path):
     return policy.eval()
 
 
+def expert_details(directory: Path) -> dict:
+    """The manifest's facts a dataset records about the expert that demonstrated it."""
+    manifest = json.loads((directory / MANIFEST_FILE).read_text())
+    keys = ("algorithm", "input", "frames", "wall_s", "gate_success_rate", "gate_episodes", "accepted")
+    where = directory.relative_to(REPO_ROOT) if directory.is_relative_to(REPO_ROOT) else directory
+    return {
+        "manifest": str(where / MANIFEST_FILE),
+        "seed": manifest["settings"]["seed"],
+        **{key: manifest[key] for key in keys if key in manifest},
+    }
+
+
 def expert_dir(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
     return root / benchmark / task
 
@@ -292,6 +304,7 @@ class PPOExpert:
             raise FileNotFoundError(
                 f"no PPO expert for {benchmark} task {task!r} at {directory}; train it first"
             )
+        self.details = expert_details(directory)
         self._act = deterministic_actor(load_policy(directory))
         self._encode = expert_input(benchmark, task)
         self._discrete = get_benchmark(benchmark).discrete_actions

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job at SMOKE SCALE (minutes on 2 CPU cores; the numbers it prints say nothing about DCRL's
 # performance): few-shot imitation on fold 1 of the paper's Meta-World folds.
-#   1. export scripted-expert demonstrations of 8 of fold 1's 45 training tasks and 2 of its 5 test tasks;
+#   1. export PPO-expert demonstrations of 8 of fold 1's 45 training tasks and 2 of its 5 test tasks;
 #   2. write the training subset (the 8 training tasks only: no episode of a test task reaches training);
 #   3. lerobot-train --policy.type=dcrl on it (behaviour cloning, the paper's DCBC+MT baseline), briefly;
 #   4. lerobot-dcrl-rl from that checkpoint: two PPO updates on the 8 training tasks (the RL stage);
@@ -19,7 +19,7 @@ STEPS=${STEPS:-300}
 BIN=.venv/bin
 
 echo "== SMOKE-SCALE run: a few minutes of CPU training; success rates here are not the paper's =="
-$BIN/dcrl-export --tasks "$TRAIN_TASKS,$TEST_TASKS" --episodes 10 --expert scripted --root "$OUT/metaworld"
+$BIN/dcrl-export --tasks "$TRAIN_TASKS,$TEST_TASKS" --episodes 10 --root "$OUT/metaworld"
 $BIN/dcrl-export --subset-of "$OUT/metaworld" --tasks "$TRAIN_TASKS" --root "$OUT/metaworld_fold1_train"
 
 CHECKPOINT="$OUT/train/checkpoints/last/pretrained_model"

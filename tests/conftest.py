@@ -14,7 +14,7 @@ EXPORT_EPISODES = 2
 
 @pytest.fixture(scope="session")
 def exported_root(tmp_path_factory):
-    """2 tasks x 2 scripted-expert episodes, exported with two worker processes (the parallel path)."""
+    """2 tasks x 2 episodes of the default (PPO) experts, exported with two worker processes (the parallel path)."""
     root = tmp_path_factory.mktemp("export") / "dcrl_metaworld"
     return export_dataset(EXPORT_TASKS, root, ExportSettings(episodes=EXPORT_EPISODES), workers=2)
 

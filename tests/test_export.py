@@ -8,6 +8,7 @@ import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 import datasets_build.export as export
+from datasets_build.card import expert_cell
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, DemonstrationBank
 from lerobot_dcrl.envs import metaworld_tasks
@@ -49,8 +50,13 @@ def test_provenance_records_expert_counts_and_success_rate(exported_root):
     assert list(provenance["tasks"]) == EXPORT_TASKS
     assert provenance["demo_content"] == "state_action"
     assert provenance["kept_episodes"] == "successful only"
-    for record in provenance["tasks"].values():
-        assert record["expert"] == "scripted"
+    for task, record in provenance["tasks"].items():
+        assert (
+            record["expert"] == "ppo"
+        )  # the default: the committed PPO expert, its manifest's facts recorded
+        details = record["expert_details"]
+        assert details["manifest"] == f"experts/metaworld/{task}/manifest.json"
+        assert details["accepted"] and details["gate_success_rate"] >= 0.9
         assert record["kept"] == EXPORT_EPISODES
         assert record["attempted"] >= record["kept"]
         assert record["success_rate"] == pytest.approx(record["successes"] / record["attempted"])
@@ -163,7 +169,9 @@ def test_dataset_card_describes_the_dataset(exported_root):
     card = (exported_root / "README.md").read_text()
     assert "**metaworld** benchmark" in card and "LeRobotDataset(" in card
     for task in EXPORT_TASKS:
-        assert f"| {task} | {metaworld_tasks.task_description(task)} | scripted | {EXPORT_EPISODES} |" in card
+        gate = json.loads((exported_root / PROVENANCE_FILE).read_text())["tasks"][task]["expert_details"]
+        expert = f"ppo (gate {gate['gate_success_rate']:.0%})"
+        assert f"| {task} | {metaworld_tasks.task_description(task)} | {expert} | {EXPORT_EPISODES} |" in card
     assert "`observation.state` float32 (39,)" in card and "Rebuilt with:" in card
 
 
@@ -225,3 +233,9 @@ def test_domain_shifted_demonstrator_scales_and_delays_actions(tmp_path):
 def test_demonstrator_variants_are_refused_for_discrete_actions():
     with pytest.raises(ValueError, match="demonstrator variants are for continuous actions"):
         ExportSettings(benchmark="maze", expert="planner", action_noise_std=0.3)
+
+
+def test_the_card_marks_an_expert_below_the_gate():
+    below = {"expert": "ppo", "expert_details": {"gate_success_rate": 0.86, "accepted": False}}
+    assert expert_cell(below) == "ppo (gate 86%, below the gate)"
+    assert expert_cell({"expert": "scripted", "expert_details": {"policy": "x"}}) == "scripted"
