@@ -44,9 +44,11 @@ def expert_table(root: Path = EXPERTS_DIR) -> str:
             f"{m['frames']['bc']} | {m['frames']['ppo']} | {m['wall_s'] / 60:.1f} |"
             for m in done
         ]
-        frames = sum(m["frames"]["bc"] + m["frames"]["ppo"] for m in done)
-        hours = sum(m["wall_s"] for m in done) / 3600
-        lines += ["", f"Total: {frames} frames (BC + PPO), {hours:.2f} hours of training (2 CPU cores).", ""]
+        runs = [run for m in done for run in (m, *m.get("attempts", []))]  # discarded retries count too
+        frames = sum(run["frames"]["bc"] + run["frames"]["ppo"] for run in runs)
+        hours = sum(run["wall_s"] for run in runs) / 3600
+        lines += ["", f"Total (every attempt, kept or not): {frames} frames (BC + PPO), {hours:.2f} hours of "
+                  "training (2 CPU cores).", ""]  # fmt: skip
     return "\n".join(lines)
 
 

@@ -28,6 +28,7 @@ class DcrlConfig(PreTrainedConfig):
 
     Demonstrations: training collections hold n ~ Uniform{1..``max_demos``} distinct demonstrations of the
     sample's task (other than the sample's own episode); at evaluation the policy accepts 0..``max_demos``.
+    ``max_demos=0`` is the paper's no-demonstration policy: trained and run without any demonstration.
 
     History: ``full`` (the paper's default) or ``last_k`` (the last ``history_k`` = 4 observations, the
     paper's no-history variant).
@@ -91,8 +92,8 @@ class DcrlConfig(PreTrainedConfig):
             raise ValueError(f"history must be one of {HISTORY_MODES}, got {self.history!r}")
         if self.demo_content not in DEMO_CONTENTS:
             raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
-        if self.max_demos < 1:
-            raise ValueError(f"max_demos must be >= 1, got {self.max_demos}")
+        if self.max_demos < 0:
+            raise ValueError(f"max_demos must be >= 0 (0: the no-demonstration policy), got {self.max_demos}")
         if self.n_obs_steps != 1:
             raise ValueError("dcrl keeps its own history of observations: n_obs_steps must be 1")
 

@@ -41,9 +41,9 @@ def choose_collections(
 ) -> np.ndarray:
     """Per item, ``n ~ Uniform{1..k}`` (``n = k`` if ``fixed_n``) distinct bank rows of its candidates, with
     ``k = min(max_demos, len(candidates))``: (B, max_demos), -1 in unused slots (the paper's collections, for
-    BC samples and RL episodes alike)."""
+    BC samples and RL episodes alike). ``max_demos = 0``: no demonstration (the no-demonstration policy)."""
     chosen = np.full((len(candidates), max_demos), -1, dtype=np.int64)
-    for i, rows in enumerate(candidates):
+    for i, rows in enumerate(candidates if max_demos > 0 else []):
         k = min(max_demos, len(rows))
         n = k if fixed_n else rng.integers(1, k + 1)
         chosen[i, :n] = rows[sample_demonstration_indices(len(rows), n, rng)]
@@ -80,7 +80,7 @@ def _training_batch(
     """Collections of the bank rows ``chosen`` (B, max_demos; -1 unused) and histories of episodes ``rows``
     up to their steps ``frame_index``, with the demonstrator's actions as targets."""
     present = chosen >= 0
-    max_len = int(bank.lengths[np.where(present, chosen, rows[:, None])].max())
+    max_len = int(bank.lengths[np.where(present, chosen, rows[:, None])].max(initial=0))
     collection = bank.collection(chosen, max_len)
 
     history_lengths = frame_index + 1

@@ -10,13 +10,26 @@ threshold.
 - Stopping: at the first step whose batch loss is below ``loss_threshold`` (0.05 for squared error, 0.2 for
   cross-entropy), before that step's update; ``max_steps`` caps a run that never gets there (the paper has no
   cap; the result records whether the threshold was reached).
+
+    python -m lerobot_dcrl.experiments.finetune --policy-path <checkpoint>/pretrained_model \
+        --dataset-root data/fewshot_k3 --task "Reach the goal" --output-dir outputs/finetuned/reach_k3
+
+fine-tunes on all demonstrations of ``--task`` (a task string of the dataset) and writes
+``<output-dir>/pretrained_model`` (what ``--policy.path`` loads) and ``finetune.json`` (losses, steps), both
+renamed into place when complete; an existing result is kept.
 """
 
+import argparse
+import dataclasses
+import json
+import shutil
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from lerobot_dcrl.atomic import replace_directory
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
@@ -76,3 +89,62 @@ def finetune(
         optimizer.step()
     policy.eval()
     return FinetuneResult(losses, reached_threshold=losses[-1] < threshold)
+
+
+RESULT_FILE = "finetune.json"
+
+
+def finetune_checkpoint(
+    policy_path: Path,
+    repo_id: str,
+    dataset_root: Path,
+    task: str,
+    settings: FinetuneSettings,
+    output_dir: Path,
+) -> dict:
+    """Fine-tune the checkpoint at ``policy_path`` on ``task``'s demonstrations; save it with its processors."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_dcrl.rl.checkpoint import save_pretrained_model
+
+    if (output_dir / RESULT_FILE).is_file():
+        return json.loads((output_dir / RESULT_FILE).read_text())
+    policy = DcrlPolicy.from_pretrained(policy_path)
+    processors = make_pre_post_processors(policy.config, pretrained_path=str(policy_path))
+    bank = DemonstrationBank.from_dataset(repo_id, dataset_root, [task])
+    result = finetune(policy, bank, bank.episodes_of(task), settings)
+    summary = {
+        "task": task, "k": len(bank.episodes_of(task)), "updates": result.updates,
+        "reached_threshold": result.reached_threshold, "threshold": loss_threshold(policy, settings),
+        "losses": result.losses, "settings": dataclasses.asdict(settings),
+    }  # fmt: skip
+    staging = output_dir.with_name(f".{output_dir.name}.tmp")
+    shutil.rmtree(staging, ignore_errors=True)
+    save_pretrained_model(staging / "pretrained_model", policy, *processors)
+    (staging / RESULT_FILE).write_text(json.dumps(summary, indent=2))
+    replace_directory(staging, output_dir)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="finetune", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--policy-path", type=Path, required=True)
+    parser.add_argument("--dataset-root", type=Path, required=True)
+    parser.add_argument("--repo-id", default="local/dcrl_metaworld")
+    parser.add_argument("--task", required=True, help="the task string of the demonstrations")
+    parser.add_argument("--output-dir", type=Path, required=True)
+    for field in dataclasses.fields(FinetuneSettings):
+        kind = float if field.name == "loss_threshold" else type(field.default)
+        parser.add_argument(f"--{field.name.replace('_', '-')}", type=kind, default=field.default)
+    args = parser.parse_args(argv)
+    settings = FinetuneSettings(
+        **{f.name: getattr(args, f.name) for f in dataclasses.fields(FinetuneSettings)}
+    )
+    summary = finetune_checkpoint(
+        args.policy_path, args.repo_id, args.dataset_root, args.task, settings, args.output_dir
+    )
+    print(f"{summary['updates']} updates, threshold reached: {summary['reached_threshold']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -135,15 +135,16 @@ def meta_train(policy: DcrlPolicy, processors, settings: ReptileSettings, output
     return checkpoint
 
 
-def build_policy(repo_id: str, root: Path):
-    """A fresh dcrl policy and its processors for the dataset (as lerobot-train builds them)."""
+def build_policy(repo_id: str, root: Path, use_paper_state: bool = True):
+    """A fresh dcrl policy and its processors for the dataset (as lerobot-train builds them; mazes:
+    ``use_paper_state=False``, as ``--policy.use_paper_state=false``)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
     from lerobot_dcrl import DcrlConfig
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    config = DcrlConfig(device="cpu")
+    config = DcrlConfig(device="cpu", use_paper_state=use_paper_state)
     return make_policy(config, ds_meta=meta), make_pre_post_processors(config, dataset_stats=meta.stats)
 
 
@@ -152,13 +153,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--dataset-root", type=Path, required=True)
     parser.add_argument("--repo-id", default="local/dcrl_metaworld")
     parser.add_argument("--output-dir", type=Path, required=True)
+    parser.add_argument(
+        "--use-paper-state", type=lambda v: v.lower() == "true", default=True, help="false for mazes"
+    )
     for field in dataclasses.fields(ReptileSettings):
         parser.add_argument(
             f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default
         )
     args = parser.parse_args(argv)
     settings = ReptileSettings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(ReptileSettings)})
-    policy, processors = build_policy(args.repo_id, args.dataset_root)
+    policy, processors = build_policy(args.repo_id, args.dataset_root, args.use_paper_state)
     print(f"wrote {meta_train(policy, processors, settings, args.output_dir)}")
 
 

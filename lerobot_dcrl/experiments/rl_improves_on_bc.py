@@ -17,15 +17,13 @@ Every stage is skipped when its output exists, so a killed run resumes.
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-BIN = Path(sys.executable).parent
+from lerobot_dcrl.experiments.stages import BIN, run
+
 REPO_ID = "local/dcrl_rl_proof"
 METRICS = ("success", "return", "discounted_return")
 
@@ -44,17 +42,6 @@ class ProofSettings:
     n_envs: int = 2
     eval_episodes: int = 20
     eval_n_demos: int = 3
-
-
-def run(command: list, log: Path) -> None:
-    """Run a stage, its output in ``log``; a failure shows the log's end."""
-    with open(log, "w") as f:
-        env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-        result = subprocess.run(command, stdout=f, stderr=subprocess.STDOUT, env=env)
-    if result.returncode != 0:
-        raise RuntimeError(
-            f"{command[0]} failed (exit {result.returncode}); see {log}:\n{log.read_text()[-3000:]}"
-        )
 
 
 def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:

@@ -50,6 +50,15 @@ class MultiHeadAttention(nn.Module):
     def forward(self, queries: Tensor, context: Tensor, mask: Tensor) -> Tensor:
         return self.attend(queries, *self.keys_values(context), mask)
 
+    @torch.no_grad()
+    def weights(self, queries: Tensor, context: Tensor, mask: Tensor) -> Tensor:
+        """The attention weights (N, heads, Lq, Lk) that ``forward`` applies (for analysis: the fused kernel
+        of ``forward`` never materializes them)."""
+        q = self.split_heads(self.query(queries))
+        k = self.split_heads(self.key(context))
+        scores = (q @ k.transpose(-1, -2)) / math.sqrt(self.head_dim)
+        return scores.masked_fill(~mask.unsqueeze(1), float("-inf")).softmax(dim=-1)
+
 
 class FeedForward(nn.Sequential):
     def __init__(self, hidden_dim: int, feedforward_dim: int, dropout: float = 0.0):

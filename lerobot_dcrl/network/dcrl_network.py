@@ -67,12 +67,17 @@ class DcrlNetwork(nn.Module):
 
     def encode(self, demos: Tensor, demo_lengths: Tensor) -> DemonstrationMemory:
         """Encode a collection ``demos`` (B, n, T, demo_dim), ``demo_lengths`` (B, n) (0 = no demonstration)."""
+        return self.decoder.memory(*self.embed_demonstrations(demos, demo_lengths))
+
+    def embed_demonstrations(self, demos: Tensor, demo_lengths: Tensor) -> tuple[Tensor, Tensor]:
+        """The axial encoder's output (B, n, T, H) for a collection, and its valid steps (B, n, T): the
+        learned embedding of the demonstrations (the paper's t-SNE figures average it over n and T)."""
         self._check_last_dim(demos, self.config.demo_dim, "demonstration")
         demos, demo_lengths = _with_zero_demonstration_where_empty(demos, demo_lengths.long())
         valid = lengths_to_mask(demo_lengths, demos.shape[2])
         steps = torch.arange(demos.shape[2], device=demos.device)
         x = self.demo_embedding(demos) + sinusoidal_positions(steps, self.config.hidden_dim)
-        return self.decoder.memory(self.encoder(x, valid), valid)
+        return self.encoder(x, valid), valid
 
     def decode(
         self, memory: DemonstrationMemory, history: Tensor, cache: HistoryCache | None = None

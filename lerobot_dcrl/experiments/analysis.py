@@ -1,0 +1,107 @@
+"""What a trained dcrl policy does with demonstrations: embeddings for t-SNE (the paper's Figures 6, 21 and 22)
+and the attention its encoder pays to each demonstration step (Figure 26).
+
+- Time-averaged demonstrations: a collection's raw steps (state, action) averaged over its demonstrations and
+  their valid time steps.
+- Embeddings: the axial encoder's output (``DcrlNetwork.embed_demonstrations``, hidden_dim features per step)
+  averaged the same way, for the trained policy (learned) and for an untrained one of the same configuration
+  (random: the same architecture and normalization with freshly initialized weights).
+- Attention received by a step: in the first temporal and the first cross-demonstration encoder layer, the
+  attention weights on that step summed over heads and over the (valid) steps attending to it. (The paper sums
+  "the self-attention outputs over the heads"; attention weights are our reading of it.)
+"""
+
+import copy
+
+import numpy as np
+import torch
+
+from lerobot_dcrl.demos.collection import DemonstrationCollection
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.network.dcrl_network import DcrlNetwork
+
+
+def sample_collections(
+    bank: DemonstrationBank, tasks: list[str], per_task: int, n: int, max_len: int, seed: int = 0
+) -> tuple[list[str], list[DemonstrationCollection]]:
+    """``per_task`` collections of up to ``n`` demonstrations of each task string; (task of each, collections)."""
+    rng = np.random.default_rng(seed)
+    labels, collections = [], []
+    for task in tasks:
+        for _ in range(per_task):
+            labels.append(task)
+            collections.append(bank.sample(task, min(n, bank.n_available(task)), rng, max_len))
+    return labels, collections
+
+
+def _tensors(collection: DemonstrationCollection) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.from_numpy(collection.demos)[None].float(), torch.from_numpy(collection.lengths)[None].long()
+
+
+def _valid_mean(values: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Mean over the valid steps of (n, T, d) values."""
+    valid = np.arange(values.shape[1])[None, :] < lengths[:, None]
+    return values[valid].mean(axis=0)
+
+
+def time_averaged_demonstrations(collections: list[DemonstrationCollection]) -> np.ndarray:
+    return np.stack([_valid_mean(c.demos, c.lengths) for c in collections])
+
+
+@torch.no_grad()
+def embeddings(policy: DcrlPolicy, collections: list[DemonstrationCollection]) -> np.ndarray:
+    """(len(collections), hidden_dim): each collection's encoder output averaged over demonstrations and time."""
+    rows = []
+    for collection in collections:
+        demos, lengths = _tensors(collection)
+        encoded, _ = policy.network.embed_demonstrations(policy.prepare_demos(demos, lengths), lengths)
+        rows.append(_valid_mean(encoded[0].numpy(), collection.lengths))
+    return np.stack(rows)
+
+
+def untrained_twin(policy: DcrlPolicy, seed: int = 0) -> DcrlPolicy:
+    """The same policy (configuration, normalization) with freshly initialized network weights."""
+    twin = copy.deepcopy(policy)
+    torch.manual_seed(seed)
+    twin.network = DcrlNetwork(policy.network.config).eval()
+    return twin
+
+
+def tsne(points: np.ndarray, seed: int = 0) -> np.ndarray:
+    """2-D t-SNE of (N, d) points (scikit-learn; perplexity capped for small N)."""
+    from sklearn.manifold import TSNE
+
+    perplexity = float(min(30, max(2, (len(points) - 1) // 3)))
+    return TSNE(n_components=2, perplexity=perplexity, init="pca", random_state=seed).fit_transform(points)
+
+
+@torch.no_grad()
+def attention_received(policy: DcrlPolicy, collection: DemonstrationCollection) -> dict[str, np.ndarray]:
+    """Per layer kind (``temporal``, ``cross_demonstration``): an (n, T) array, the attention each step of each
+    demonstration receives in the first encoder layer of that kind (zero past each demonstration's end)."""
+    layers = {"temporal": "time", "cross_demonstration": "demos"}
+    captured: dict[str, tuple] = {}
+    handles = []
+    for name, axis in layers.items():
+        layer = next(layer for layer in policy.network.encoder.layers if layer.axis == axis)
+        attention = layer.block.attention
+
+        def hook(module, args, output, name=name):
+            captured[name] = (module, args)
+
+        handles.append(attention.register_forward_hook(hook))
+    try:
+        embeddings(policy, [collection])
+    finally:
+        for handle in handles:
+            handle.remove()
+    n, steps = collection.lengths.shape[0], collection.demos.shape[1]
+    valid = np.arange(steps)[None, :] < collection.lengths[:, None]  # (n, T)
+    received = {}
+    for name, (module, (queries, context, mask)) in captured.items():
+        weights = module.weights(queries, context, mask).sum(dim=1)  # (N, Lq, Lk), summed over heads
+        sequences_valid = torch.from_numpy(valid if layers[name] == "time" else valid.T)
+        per_key = (weights * sequences_valid.unsqueeze(-1)).sum(dim=1).numpy()  # summed over valid queries
+        received[name] = (per_key if layers[name] == "time" else per_key.T)[:n, :steps] * valid
+    return received

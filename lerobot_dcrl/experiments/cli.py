@@ -1,0 +1,70 @@
+"""``dcrl-experiment``: run the paper's experiments at a scale, and write their report.
+
+    dcrl-experiment run few_shot --benchmark metaworld --fold 3 --scale cpu
+    dcrl-experiment run all --benchmark maze --scale smoke
+    dcrl-experiment report --work-dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
+        --out reports/cpu
+
+``run`` works in ``<work-root>/<benchmark>[_fold<k>]_<scale>`` (default work root ``outputs/experiments``);
+every stage there is cached, so rerunning the same command resumes a killed run and reruns nothing done.
+Experiments: few_shot, finetuning, n_train_tasks, suboptimal, domain_shift, dropout, no_demonstration,
+no_history, state_only (``all``: every one the benchmark has, few-shot first).
+"""
+
+import argparse
+from pathlib import Path
+
+from lerobot_dcrl.experiments.scales import SCALES, get_scale
+from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY, Setting, run_experiment
+
+N_FOLDS = 10
+
+
+def setting_for(benchmark: str, fold: int | None, scale: str, work_root: Path, device: str) -> Setting:
+    if benchmark == "metaworld":
+        if fold is None or not 1 <= fold <= N_FOLDS:
+            raise ValueError(f"Meta-World experiments need --fold 1..{N_FOLDS}, got {fold}")
+    elif fold is not None:
+        raise ValueError("--fold is for Meta-World; the mazes have one split (MAP01-50 / MAP51-60)")
+    name = f"{benchmark}{'' if fold is None else f'_fold{fold}'}_{scale}"
+    return Setting(benchmark, fold, get_scale(scale), work_root / name, device)
+
+
+def experiments_for(name: str, benchmark: str) -> list[str]:
+    if name != "all":
+        return [name]
+    return [e for e in EXPERIMENTS if benchmark == "metaworld" or e not in METAWORLD_ONLY]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dcrl-experiment", description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run (or resume) experiments")
+    run.add_argument("experiment", choices=[*EXPERIMENTS, "all"])
+    run.add_argument("--benchmark", choices=["metaworld", "maze"], default="metaworld")
+    run.add_argument(
+        "--fold", type=int, default=None, help="Meta-World fold 1..10 (its 5 tasks are the test set)"
+    )
+    run.add_argument("--scale", choices=sorted(SCALES), default="smoke")
+    run.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
+    run.add_argument("--device", default="cpu", help="torch device of the behaviour-cloning stages")
+    report = commands.add_parser("report", help="write the Markdown report with its figures")
+    report.add_argument("--work-dir", type=Path, nargs="+", required=True, help="settings' work directories")
+    report.add_argument("--out", type=Path, required=True)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    if args.command == "report":
+        from lerobot_dcrl.experiments.report import write_report
+
+        print(f"wrote {write_report(args.work_dir, args.out)}")
+        return
+    setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device)
+    for name in experiments_for(args.experiment, args.benchmark):
+        print(f"[{setting.label}] {name}: wrote {run_experiment(name, setting)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

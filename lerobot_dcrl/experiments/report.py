@@ -1,0 +1,445 @@
+"""The experiment report: Markdown tables and PNG figures from the results of ``dcrl-experiment run``.
+
+    dcrl-experiment report --work-dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
+        --out reports/cpu
+
+For each setting (benchmark split at a scale): per-task bars of success and discounted return for each method
+and number of demonstrations (the paper's Figures 2, 3, 7, 8, 19, 20), the same after fine-tuning, the mean
+over tasks against n, the suboptimal-demonstrator curve (Figure 12: DCRL's return against the
+demonstrators'), dropout, number of training tasks and the ablations, t-SNE of time-averaged demonstrations
+and of random and learned embeddings (Figures 6, 21, 22), and on the mazes the encoder's attention drawn on
+the maze (Figure 26). Then the comparison with the figures the paper states.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_dcrl.experiments.protocol import METRICS
+
+PAPER_ROWS = [
+    # (what, paper's figure, how to read ours: experiment, method, n, benchmark, statistic)
+    ("Meta-World few-shot, 1 demonstration: success (DCRL)", "48%", ("few_shot", "dcrl", "1", "metaworld", "mean")),
+    ("Meta-World fine-tuned, 5 demonstrations: success (DCRL)", "90%",
+     ("finetuning", "dcrl", "5", "metaworld", "mean")),
+    ("Meta-World no-demonstration policy: success", "45%",
+     ("no_demonstration", "no_demonstration", "0", "metaworld", "mean")),
+    ("Navigation no-demonstration policy: success", "71%",
+     ("no_demonstration", "no_demonstration", "0", "maze", "mean")),
+    ("Meta-World, 66% demonstration dropout: lowest success over n = 1..5 (DCRL)", "above 40%",
+     ("dropout", "0.66", None, "metaworld", "min")),
+]  # fmt: skip
+
+
+# -- reading results ------------------------------------------------------------------------------------------
+def load_results(work: Path) -> dict[str, dict]:
+    """Experiment name -> its results file, for one setting's work directory."""
+    files = sorted((work / "results").glob("*.json"))
+    if not files:
+        raise FileNotFoundError(
+            f"no results under {work / 'results'}: run `dcrl-experiment run ... --work-dir`"
+        )
+    return {f.stem: json.loads(f.read_text()) for f in files}
+
+
+def setting_id(results: dict[str, dict]) -> str:
+    first = next(iter(results.values()))
+    fold = f"_fold{first['fold']}" if first["fold"] is not None else ""
+    return f"{first['benchmark']}{fold}_{first['scale']['name']}"
+
+
+def per_n(entry: dict) -> dict[str, dict]:
+    return entry["protocol"]["per_n"]
+
+
+def overall(entry: dict, n: str, metric: str = "success") -> float:
+    return per_n(entry)[n]["across_tasks"][metric]["mean_of_means"]
+
+
+def frames_used(entry: dict) -> int:
+    frames = entry.get("frames", {})
+    return int(frames.get("bc_samples", 0) + frames.get("rl_frames", 0))
+
+
+def reference_curves(results: dict[str, dict]) -> dict[str, dict]:
+    """Label -> result entry, for the curves over n: the few-shot methods, ablations and variants."""
+    curves = dict(results.get("few_shot", {}).get("results", {}))
+    for name in ("no_history", "state_only"):
+        curves.update(results.get(name, {}).get("results", {}))
+    for p, entry in results.get("dropout", {}).get("results", {}).items():
+        curves[f"dcrl, {float(p):.0%} dropout"] = entry
+    if "domain_shift" in results:
+        curves["dcrl, domain-shifted demonstrations"] = results["domain_shift"]["results"]["shifted"]
+    return curves
+
+
+# -- figures ------------------------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n") -> Path:
+    """Per task, bars of each method's mean success and discounted return, one column per n; a method
+    evaluated at n = 0 only (the no-demonstration policy) appears in every column."""
+    plt = _pyplot()
+    ns = sorted({n for e in entries.values() for n in per_n(e) if n != "0"} or {"0"}, key=int)
+    tasks = list(dict.fromkeys(t for e in entries.values() for p in per_n(e).values() for t in p["per_task"]))
+    fig, axes = plt.subplots(2, len(ns), figsize=(max(4.0, 0.5 * len(tasks) * len(entries)) * len(ns), 7),
+                             squeeze=False)  # fmt: skip
+    width = 0.8 / len(entries)
+    x = np.arange(len(tasks))
+    for column, n in enumerate(ns):
+        for row, metric in enumerate(("success", "discounted_return")):
+            ax = axes[row][column]
+            for i, (method, entry) in enumerate(entries.items()):
+                summary = per_n(entry).get(n if list(per_n(entry)) != ["0"] else "0", {}).get("per_task", {})
+                means = [summary[t][metric]["mean"] if t in summary else np.nan for t in tasks]
+                stds = [summary[t][metric]["std"] if t in summary else 0.0 for t in tasks]
+                ax.bar(
+                    x + (i - (len(entries) - 1) / 2) * width, means, width, yerr=stds, label=method, capsize=2
+                )
+            ax.set_xticks(x, tasks, rotation=60, ha="right", fontsize=7)
+            ax.set_title(f"{n_label} = {n}")
+            ax.set_ylabel(metric.replace("_", " "))
+            if metric == "success":
+                ax.set_ylim(0, 1.05)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str = "success") -> Path:
+    """Mean over tasks of ``metric`` against the number of demonstrations, one line per entry; an entry
+    evaluated at a single n (the no-demonstration policy, n = 0) is a horizontal line."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    all_ns = sorted({int(n) for e in entries.values() for n in per_n(e) if n != "0"})
+    for label, entry in entries.items():
+        ns = sorted(per_n(entry), key=int)
+        if ns == ["0"]:
+            ax.axhline(overall(entry, "0", metric), linestyle="--", color="grey", label=label)
+            continue
+        ax.errorbar([int(n) for n in ns], [overall(entry, n, metric) for n in ns],
+                    yerr=[per_n(entry)[n]["across_tasks"][metric]["mean_of_stds"] for n in ns],
+                    marker="o", capsize=3, label=label)  # fmt: skip
+    ax.set_xticks(all_ns or [0])
+    ax.set_xlabel("demonstrations n")
+    ax.set_ylabel(f"{metric.replace('_', ' ')} (mean over tasks; bars: mean of std)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
+    """DCRL's discounted return against its demonstrators', one point per sigma (Figure 12)."""
+    plt = _pyplot()
+    points = sigma_points(results)
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    xs, ys = [p[1] for p in points], [p[2] for p in points]
+    ax.plot(xs, ys, marker="o")
+    for sigma, x, y in points:
+        ax.annotate(f"sigma={sigma:g}", (x, y), fontsize=8)
+    low, high = min(xs + ys), max(xs + ys)
+    ax.plot([low, high], [low, high], color="grey", linestyle=":", label="equal to the demonstrators")
+    ax.set_xlabel("demonstrators' discounted return (mean over test tasks)")
+    ax.set_ylabel("DCRL's discounted return (largest n)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def sigma_points(results: dict[str, dict]) -> list[tuple[float, float, float]]:
+    """(sigma, demonstrators' mean discounted return, DCRL's) on the test tasks; sigma 0 from few-shot."""
+    entries = dict(results["suboptimal"]["results"])
+    if "few_shot" in results:
+        entries["0.0"] = {**results["few_shot"]["results"]["dcrl"], "demonstrators": None}
+    points = []
+    for sigma, entry in sorted(entries.items(), key=lambda item: float(item[0])):
+        n = max(per_n(entry), key=int)
+        demonstrators = entry["demonstrators"]
+        if demonstrators is None:
+            demonstrators = clean_demonstrators(results)
+        x = float(np.mean([d["discounted_return"] for d in demonstrators.values()]))
+        points.append((float(sigma), x, overall(entry, n, "discounted_return")))
+    return points
+
+
+def clean_demonstrators(results: dict[str, dict]) -> dict:
+    """The noise-free experts' figures on the test tasks (from the few-shot experiment's dataset)."""
+    from lerobot_dcrl.experiments.suite import demonstrator_figures
+
+    few = results["few_shot"]
+    return demonstrator_figures(Path(few["work"]) / "data" / "plain", few["test_tasks"])
+
+
+def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path:
+    plt = _pyplot()
+    entries = dict(results["n_train_tasks"]["results"])
+    if "few_shot" in results:
+        entries[str(len(results["few_shot"]["train_tasks"]))] = results["few_shot"]["results"]["dcrl"]
+    counts = sorted(entries, key=int)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for n in sorted({n for e in entries.values() for n in per_n(e)}, key=int):
+        ax.plot(
+            [int(c) for c in counts], [overall(entries[c], n) for c in counts], marker="o", label=f"n = {n}"
+        )
+    ax.set_xlabel("training tasks")
+    ax.set_ylabel("success (mean over test tasks)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def tsne_figure(work: Path, results: dict[str, dict], png: Path, title: str) -> Path | None:
+    """t-SNE of the test tasks' time-averaged demonstration collections and of the random and learned
+    embeddings of the same collections, coloured by task."""
+    from lerobot_dcrl.demos.dataset import DemonstrationBank
+    from lerobot_dcrl.experiments import analysis
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    few = results.get("few_shot")
+    checkpoint = work / "train" / "dcrl" / "checkpoints" / "last" / "pretrained_model"
+    if few is None or not checkpoint.is_dir():
+        return None
+    plt = _pyplot()
+    policy = DcrlPolicy.from_pretrained(checkpoint).eval()
+    task_strings = [_task_string(few["benchmark"], t) for t in few["test_tasks"]]
+    bank = DemonstrationBank.from_dataset(_repo_id(few["benchmark"]), work / "data" / "plain", task_strings)
+    per_task = 20 if few["scale"]["name"] != "smoke" else 4
+    labels, collections = analysis.sample_collections(
+        bank, task_strings, per_task, max(few["scale"]["n_demos"]), policy.config.demo_max_len
+    )
+    panels = {
+        "time-averaged demonstrations": analysis.time_averaged_demonstrations(collections),
+        "random embedding": analysis.embeddings(analysis.untrained_twin(policy), collections),
+        "learned embedding (DCRL)": analysis.embeddings(policy, collections),
+    }
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5))
+    names = list(dict.fromkeys(labels))
+    colours = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
+    for ax, (name, points) in zip(axes, panels.items(), strict=True):
+        xy = analysis.tsne(points)
+        for i, task in enumerate(names):
+            chosen = np.array([label == task for label in labels])
+            ax.scatter(xy[chosen, 0], xy[chosen, 1], s=12, color=colours(i % colours.N),
+                       label=few["test_tasks"][i])  # fmt: skip
+        ax.set_title(name)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[0].legend(fontsize=6)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def attention_figure(work: Path, results: dict[str, dict], png: Path, title: str) -> Path | None:
+    """Navigation: the attention each demonstration step receives in the first temporal and the first
+    cross-demonstration encoder layer, drawn on the maze of the first test task (Figure 26)."""
+    from lerobot_dcrl.demos.dataset import DemonstrationBank
+    from lerobot_dcrl.envs.maze.generator import mazes
+    from lerobot_dcrl.envs.maze.render import draw_maze
+    from lerobot_dcrl.experiments import analysis
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    few = results.get("few_shot")
+    checkpoint = work / "train" / "dcrl" / "checkpoints" / "last" / "pretrained_model"
+    if few is None or few["benchmark"] != "maze" or not checkpoint.is_dir():
+        return None
+    plt = _pyplot()
+    policy = DcrlPolicy.from_pretrained(checkpoint).eval()
+    task = few["test_tasks"][0]
+    task_string = _task_string("maze", task)
+    bank = DemonstrationBank.from_dataset(_repo_id("maze"), work / "data" / "plain", [task_string])
+    _, (collection,) = analysis.sample_collections(
+        bank, [task_string], 1, min(3, bank.n_available(task_string)), policy.config.demo_max_len
+    )
+    received = analysis.attention_received(policy, collection)
+    demos = [collection.demos[i, :length] for i, length in enumerate(collection.lengths)]
+    goal = tuple(demos[0][0, 4:6])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))
+    for ax, (name, weights) in zip(axes, received.items(), strict=True):
+        image = draw_maze(mazes()[task], size=384, goal=goal, demonstrations=demos,
+                          weights=[w[:length] for w, length in zip(weights, collection.lengths, strict=True)])  # fmt: skip
+        ax.imshow(image)
+        ax.set_title(f"first {name.replace('_', '-')} layer")
+        ax.axis("off")
+    fig.suptitle(f"{title}: {task}, {collection.n} demonstrations")
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
+def _task_string(benchmark: str, task: str) -> str:
+    from datasets_build.benchmarks import get_benchmark
+
+    return get_benchmark(benchmark).task_description(task)
+
+
+def _repo_id(benchmark: str) -> str:
+    from lerobot_dcrl.experiments.stages import BENCHMARK_ARGS
+
+    return BENCHMARK_ARGS[benchmark].repo_id
+
+
+# -- tables ---------------------------------------------------------------------------------------------------
+def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
+    """Per entry and n: mean of means (mean of standard deviations) over tasks of each metric, frames used."""
+    lines = [f"| method | {n_label} | " + " | ".join(m.replace("_", " ") for m in METRICS) + " | frames |",
+             "|" + " --- |" * (len(METRICS) + 3)]  # fmt: skip
+    for label, entry in entries.items():
+        for n in sorted(per_n(entry), key=int):
+            across = per_n(entry)[n]["across_tasks"]
+            cells = [f"{across[m]['mean_of_means']:.3f} ({across[m]['mean_of_stds']:.3f})" for m in METRICS]
+            lines.append(f"| {label} | {n} | " + " | ".join(cells) + f" | {frames_used(entry):,} |")
+    return "\n".join(lines)
+
+
+def ours(settings: dict[str, dict[str, dict]], key: tuple) -> tuple[str, str, str]:
+    """(our figure, scales, frames) for a comparison row, averaged over the settings that ran it."""
+    experiment, method, n, benchmark, statistic = key
+    values, scales, frames = [], set(), set()
+    for results in settings.values():
+        entry = results.get(experiment, {}).get("results", {}).get(method)
+        if entry is None or results[experiment]["benchmark"] != benchmark:
+            continue
+        available = per_n(entry)
+        if statistic == "min":
+            values.append(min(overall(entry, m) for m in available))
+        elif n in available:
+            values.append(overall(entry, n))
+        else:
+            continue
+        scales.add(results[experiment]["scale"]["name"])
+        frames.add(f"{frames_used(entry):,}")
+    if not values:
+        return "not run", "-", "-"
+    return (
+        f"{np.mean(values):.0%} ({len(values)} setting(s))",
+        ", ".join(sorted(scales)),
+        ", ".join(sorted(frames)),
+    )
+
+
+def comparison_table(settings: dict[str, dict[str, dict]]) -> str:
+    lines = [
+        "| result | paper | ours | scale | frames (BC samples + RL frames) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for what, paper, key in PAPER_ROWS:
+        lines.append(f"| {what} | {paper} | " + " | ".join(ours(settings, key)) + " |")
+    return "\n".join(lines)
+
+
+# -- the report -----------------------------------------------------------------------------------------------
+def setting_section(work: Path, results: dict[str, dict], figures: Path) -> list[str]:
+    sid = setting_id(results)
+    label = sid.replace("_", " ")
+    lines = [f"## {label}", ""]
+    first = next(iter(results.values()))
+    lines += [f"Training tasks ({len(first['train_tasks'])}): {', '.join(first['train_tasks'])}.",
+              f"Test tasks ({len(first['test_tasks'])}): {', '.join(first['test_tasks'])}.",
+              f"Scale `{first['scale']['name']}`: `{json.dumps(first['scale'])}`.", ""]  # fmt: skip
+    pictures: list[tuple[str, Path | None]] = []
+    curves = reference_curves(results)
+    if "few_shot" in results:
+        methods = dict(results["few_shot"]["results"])
+        methods.update(results.get("no_demonstration", {}).get("results", {}))
+        lines += ["### Few-shot imitation", "", summary_table(methods), ""]
+        pictures.append(
+            ("few-shot, per task", task_bars(methods, figures / f"{sid}_few_shot_tasks.png", label))
+        )
+    if "no_demonstration" in results:
+        curves.update(results["no_demonstration"]["results"])
+    if curves:
+        pictures.append(
+            ("mean over tasks against n", curves_over_n(curves, figures / f"{sid}_over_n.png", label))
+        )
+    for name, heading in (
+        ("no_history", "No history (last 4 observations)"),
+        ("state_only", "State-only demonstrations"),
+    ):
+        if name in results:
+            lines += [f"### {heading}", "", summary_table(results[name]["results"]), ""]
+    if "finetuning" in results:
+        tuned = results["finetuning"]["results"]
+        lines += ["### Few-shot imitation with fine-tuning (k demonstrations of the test task)", "",
+                  summary_table(tuned, "k"), ""]  # fmt: skip
+        pictures.append(
+            ("fine-tuned, per task", task_bars(tuned, figures / f"{sid}_finetuning_tasks.png", label, "k"))
+        )
+    if "dropout" in results:
+        lines += ["### Demonstration dropout", "", summary_table(
+            {f"{float(p):.0%} dropout": e for p, e in results["dropout"]["results"].items()}), ""]  # fmt: skip
+    if "domain_shift" in results:
+        lines += [
+            "### Domain-shifted demonstrations",
+            "",
+            summary_table(results["domain_shift"]["results"]),
+            "",
+        ]
+    if "suboptimal" in results:
+        rows = "\n".join(f"| {s:g} | {x:.3f} | {y:.3f} |" for s, x, y in sigma_points(results))
+        lines += ["### Suboptimal demonstrators", "", "| sigma | demonstrators' discounted return | DCRL's |",
+                  "| --- | --- | --- |", rows, ""]  # fmt: skip
+        pictures.append(
+            ("suboptimal demonstrators", sigma_curve(results, figures / f"{sid}_sigma.png", label))
+        )
+    if "n_train_tasks" in results:
+        lines += [
+            "### Number of training tasks",
+            "",
+            summary_table(results["n_train_tasks"]["results"], "n"),
+            "",
+        ]
+        pictures.append(
+            ("training tasks", n_train_tasks_curve(results, figures / f"{sid}_n_train_tasks.png", label))
+        )
+    pictures.append(("t-SNE", tsne_figure(work, results, figures / f"{sid}_tsne.png", label)))
+    pictures.append(("attention", attention_figure(work, results, figures / f"{sid}_attention.png", label)))
+    lines += ["### Figures", ""]
+    lines += [f"![{caption}](figures/{path.name})" for caption, path in pictures if path is not None]
+    return [*lines, ""]
+
+
+def write_report(works: list[Path], out: Path) -> Path:
+    """``out/report.md`` and ``out/figures/*.png`` for the given settings' work directories."""
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    settings = {}
+    for work in works:
+        results = load_results(work)
+        for entry in results.values():
+            entry["work"] = str(work)
+        settings[setting_id(results)] = results
+    lines = ["# DCRL experiments", "",
+             "Generated by `dcrl-experiment report`. Success and returns come from LeRobot's eval loop",
+             "(`lerobot_dcrl.experiments.protocol`); in tables, each cell is the mean over test tasks of the",
+             "per-task means (in brackets, the mean of the per-task standard deviations); the discounted return",
+             "uses gamma 0.99. Frames: behaviour-cloning samples (steps x batch) plus RL environment frames.", "",
+             "## Against the paper", "", comparison_table(settings), ""]  # fmt: skip
+    for work, results in zip(works, settings.values(), strict=True):
+        lines += setting_section(work, results, figures)
+    report = out / "report.md"
+    report.write_text("\n".join(lines))
+    return report

@@ -1,0 +1,78 @@
+"""The three scales every experiment runs at: budgets of each stage, task counts and the swept values.
+
+- ``smoke``: minutes on 2 cores, what the tests run; numbers mean nothing, they show the pipeline works
+  (episodes are cut to 30 steps, one or two training and one test task, a few updates of each stage).
+- ``cpu``: a few hours on 2 cores per experiment and split (reduced budgets, documented here and in the
+  report); every stage caches and resumes, so a run can be spread over several sittings.
+- ``paper``: the paper's budgets (about 250 million RL frames per benchmark with 45-50 training
+  environments, Table 2-4 settings, 300 evaluation episodes); for a GPU machine (``--device``), not run here.
+
+The values a sweep leaves out at a scale are taken from the few-shot experiment (sigma 0, all training
+tasks, no dropout, the normal demonstrator), so a figure always has its reference point.
+"""
+
+from dataclasses import dataclass
+
+from lerobot_dcrl.experiments.stages import BCBudget, EvalBudget, ReptileBudget, RLBudget
+
+
+@dataclass(frozen=True)
+class Scale:
+    name: str
+    train_tasks: int | None  # how many of the split's training tasks (None: all)
+    test_tasks: int | None  # how many of its test tasks (None: all)
+    episodes: int  # demonstrations exported per task
+    bc: BCBudget
+    rl: RLBudget
+    reptile: ReptileBudget
+    evaluation: EvalBudget
+    n_demos: tuple[int, ...]  # demonstrations per collection at test time
+    finetune_ks: tuple[int, ...]  # demonstrations of the test task fine-tuned on
+    finetune_max_steps: int
+    sigmas: tuple[float, ...]  # demonstrator noise (0 is the few-shot experiment's)
+    train_task_counts: tuple[int, ...]  # Meta-World training tasks (all is the few-shot experiment's)
+    dropouts: tuple[float, ...]  # fraction of demonstration steps removed at test time (0 is few-shot's)
+    action_scale: float = 0.5  # the domain-shifted demonstrator (see datasets_build.experts)
+    action_delay: int = 3
+    episode_length: int | None = None  # RL and evaluation episodes (None: the benchmark's, 500 / 300 steps)
+
+    @property
+    def env_options(self) -> tuple[str, ...]:
+        return () if self.episode_length is None else (f"--env.episode_length={self.episode_length}",)
+
+
+SCALES = {
+    "smoke": Scale(
+        name="smoke", train_tasks=2, test_tasks=1, episodes=3,
+        bc=BCBudget(steps=4, batch_size=4, save_freq=4),
+        rl=RLBudget(frames=64, n_envs=2, steps_per_env=32, lr=1e-4, value_warmup_updates=0, async_envs=False),
+        reptile=ReptileBudget(outer_updates=2, inner_updates=2, batch_size=4, save_every=2),
+        evaluation=EvalBudget(episodes=2, batch_size=2),
+        n_demos=(1, 2), finetune_ks=(1,), finetune_max_steps=3,
+        sigmas=(1.0,), train_task_counts=(1,), dropouts=(0.66,), episode_length=30,
+    ),
+    "cpu": Scale(
+        name="cpu", train_tasks=None, test_tasks=None, episodes=20,
+        bc=BCBudget(steps=1500, batch_size=32, save_freq=250),
+        rl=RLBudget(frames=100_000, n_envs=2, steps_per_env=1024, lr=1e-4, value_warmup_updates=2),
+        reptile=ReptileBudget(outer_updates=40, inner_updates=25, batch_size=32, save_every=10),
+        evaluation=EvalBudget(episodes=20, batch_size=4),
+        n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 3, 5), finetune_max_steps=200,
+        sigmas=(0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66),
+    ),
+    "paper": Scale(
+        name="paper", train_tasks=None, test_tasks=None, episodes=200,
+        bc=BCBudget(steps=100_000, batch_size=256, save_freq=10_000),
+        rl=RLBudget(frames=250_000_000, n_envs=48, steps_per_env=1024, lr=3e-4, value_warmup_updates=2),
+        reptile=ReptileBudget(outer_updates=1000, inner_updates=250, batch_size=256, save_every=50),
+        evaluation=EvalBudget(episodes=300, batch_size=10),
+        n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 2, 3, 4, 5), finetune_max_steps=10_000,
+        sigmas=(0.1, 0.2, 0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66),
+    ),
+}  # fmt: skip
+
+
+def get_scale(name: str) -> Scale:
+    if name not in SCALES:
+        raise ValueError(f"unknown scale {name!r}; use one of {sorted(SCALES)}")
+    return SCALES[name]

@@ -1,0 +1,206 @@
+"""The stages every experiment is built from: each runs one of the project's real command-line tools
+(``dcrl-export``, ``lerobot-train``, ``lerobot-dcrl-rl``, REPTILE, fine-tuning, the evaluation protocol) in a
+subprocess, its log beside its output, and is skipped when its output is complete. A killed experiment thus
+resumes at the stage it was in, and that stage resumes where its tool can (export parts, RL and REPTILE
+checkpoints, the protocol's per-task results, ``lerobot-train`` from its last checkpoint).
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+PRETRAINED = "pretrained_model"
+
+
+def run(command: list, log: Path) -> None:
+    """Run a stage's tool, its output in ``log``; a failure shows the log's end."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "a") as f:
+        env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+        result = subprocess.run([str(c) for c in command], stdout=f, stderr=subprocess.STDOUT, env=env)
+    if result.returncode != 0:
+        raise RuntimeError(
+            f"{Path(command[0]).name} failed (exit {result.returncode}); see {log}:\n{log.read_text()[-3000:]}"
+        )
+
+
+def python_module(module: str) -> list:
+    return [sys.executable, "-m", module]
+
+
+@dataclass(frozen=True)
+class BenchmarkArgs:
+    """What differs between the benchmarks on the tools' command lines."""
+
+    name: str
+    repo_id: str
+    env: tuple[str, ...]
+    policy: tuple[str, ...]
+
+    @property
+    def use_paper_state(self) -> bool:
+        return "--policy.use_paper_state=false" not in self.policy
+
+
+BENCHMARK_ARGS = {
+    "metaworld": BenchmarkArgs(
+        "metaworld", "local/dcrl_metaworld", ("--env.type=dcrl_metaworld", "--env.render_frames=false"), ()
+    ),
+    "maze": BenchmarkArgs(
+        "maze", "local/dcrl_maze", ("--env.type=dcrl_maze",), ("--policy.use_paper_state=false",)
+    ),
+}
+
+
+# -- datasets -----------------------------------------------------------------------------------------------
+def export(bench: BenchmarkArgs, tasks: list[str], episodes: int, root: Path, *options: str) -> Path:
+    """``dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
+    if not (root / "meta" / "dcrl_provenance.json").is_file():
+        run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
+             f"--episodes={episodes}", f"--root={root}", f"--repo-id={bench.repo_id}", *options],
+            root.with_name(root.name + ".log"))  # fmt: skip
+    return root
+
+
+def subset(bench: BenchmarkArgs, source: Path, tasks: list[str], root: Path) -> Path:
+    """The episodes of ``tasks`` only (a fold's training set), from ``source``'s parts."""
+    if not (root / "meta" / "dcrl_provenance.json").is_file():
+        run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
+             f"--tasks={','.join(tasks)}", f"--root={root}", f"--repo-id={bench.repo_id}"],
+            root.with_name(root.name + ".log"))  # fmt: skip
+    return root
+
+
+# -- training -----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BCBudget:
+    steps: int
+    batch_size: int
+    save_freq: int
+
+
+def behaviour_cloning(
+    bench: BenchmarkArgs, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str
+) -> Path:
+    """DCBC+MT: ``lerobot-train --policy.type=dcrl`` on ``dataset`` (resumed from its last checkpoint)."""
+    checkpoint = out / "checkpoints" / "last" / PRETRAINED
+    done = out / "done"
+    if done.is_file():
+        return checkpoint
+    if (checkpoint / "train_config.json").is_file():
+        command = [
+            BIN / "lerobot-train",
+            f"--config_path={checkpoint / 'train_config.json'}",
+            "--resume=true",
+        ]
+    else:
+        shutil.rmtree(out, ignore_errors=True)  # lerobot-train refuses an existing output dir
+        command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
+                   *bench.policy, *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={dataset}",
+                   f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
+                   "--env_eval_freq=0", "--wandb.enable=false", f"--save_freq={budget.save_freq}",
+                   f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
+    run(command, out.with_name(out.name + ".log"))
+    done.write_text("")
+    return checkpoint
+
+
+@dataclass(frozen=True)
+class RLBudget:
+    frames: int
+    n_envs: int
+    steps_per_env: int
+    lr: float
+    value_warmup_updates: int
+    async_envs: bool = True  # environment worker processes (off for tiny runs: their start-up dominates)
+
+
+def reinforcement_learning(
+    bench: BenchmarkArgs, start: Path, dataset: Path, tasks: list[str], out: Path, budget: RLBudget,
+    *options: str,
+) -> Path:  # fmt: skip
+    """DCRL: ``lerobot-dcrl-rl`` (PPO) from the checkpoint ``start`` on ``tasks``, demonstrations from
+    ``dataset``; resumed from its newest checkpoint."""
+    done = out / "done"
+    if not done.is_file():
+        first = ["--resume=true"] if (out / "checkpoints").is_dir() else [f"--policy.path={start}"]
+        log_std = [] if bench.name == "maze" else ["--ppo.initial_log_std=-1.0"]
+        run([BIN / "lerobot-dcrl-rl", *first, *bench.env, f"--env.task={','.join(tasks)}",
+             f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
+             f"--total_frames={budget.frames}", f"--ppo.steps_per_env={budget.steps_per_env}",
+             f"--ppo.lr={budget.lr}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
+             f"--use_async_envs={str(budget.async_envs).lower()}", "--eval_freq=0", *options,
+             f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip
+        done.write_text("")
+    return out / "checkpoints" / "last" / PRETRAINED
+
+
+@dataclass(frozen=True)
+class ReptileBudget:
+    outer_updates: int
+    inner_updates: int
+    batch_size: int
+    save_every: int
+
+
+def reptile(bench: BenchmarkArgs, dataset: Path, out: Path, budget: ReptileBudget) -> Path:
+    """DCBC+REPTILE (Table 4's rates; budgets from the scale); resumes from its newest checkpoint."""
+    done = out / "done"
+    if not done.is_file():
+        run([*python_module("lerobot_dcrl.experiments.reptile"), f"--dataset-root={dataset}",
+             f"--repo-id={bench.repo_id}", f"--output-dir={out}", f"--outer-updates={budget.outer_updates}",
+             f"--inner-updates={budget.inner_updates}", f"--batch-size={budget.batch_size}",
+             f"--save-every={budget.save_every}", f"--use-paper-state={str(bench.use_paper_state).lower()}"],
+            out.with_name(out.name + ".log"))  # fmt: skip
+        done.write_text("")
+    checkpoints = sorted(p for p in (out / "checkpoints").iterdir() if p.name.isdigit())
+    return checkpoints[-1] / PRETRAINED
+
+
+def finetune(
+    bench: BenchmarkArgs,
+    start: Path,
+    dataset: Path,
+    task_string: str,
+    out: Path,
+    batch_size: int,
+    max_steps: int,
+) -> Path:
+    """Few-shot fine-tuning (supplementary 3.3) on the demonstrations of one task in ``dataset``."""
+    if not (out / "finetune.json").is_file():
+        run([*python_module("lerobot_dcrl.experiments.finetune"), f"--policy-path={start}",
+             f"--dataset-root={dataset}", f"--repo-id={bench.repo_id}", f"--task={task_string}",
+             f"--output-dir={out}", f"--batch-size={batch_size}", f"--max-steps={max_steps}"],
+            out.with_name(out.name + ".log"))  # fmt: skip
+    return out / PRETRAINED
+
+
+# -- evaluation ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EvalBudget:
+    episodes: int
+    batch_size: int
+
+
+def protocol(
+    bench: BenchmarkArgs, policy: Path, demos: Path | None, tasks: list[str], n_demos: list[int], out: Path,
+    budget: EvalBudget, *options: str,
+) -> dict:  # fmt: skip
+    """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns ``protocol.json``."""
+    results = out / "protocol.json"
+    complete = results.is_file() and all(
+        len(json.loads(results.read_text())["per_n"].get(str(n), {}).get("per_task", {})) == len(tasks)
+        for n in n_demos
+    )
+    if not complete:
+        demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
+        run([*python_module("lerobot_dcrl.experiments.protocol"), f"--policy.path={policy}", *bench.env,
+             f"--env.task={','.join(tasks)}", *demo_args, f"--n_demos={json.dumps(n_demos)}",
+             f"--n_episodes={budget.episodes}", f"--batch_size={budget.batch_size}", *options,
+             f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip
+    return json.loads(results.read_text())

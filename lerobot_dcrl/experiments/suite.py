@@ -1,0 +1,308 @@
+"""The paper's experiments, each a function of a ``Setting`` (benchmark split at a scale) built from cached
+stages (``lerobot_dcrl.experiments.stages``). Each writes ``<work>/results/<experiment>.json``: per method
+or swept value, the evaluation protocol's results (supplementary 3.2) and the frames its training used.
+
+Methods (names as in the paper): ``dcbc_mt`` (behaviour cloning, ``lerobot-train``), ``dcrl`` (the RL stage,
+PPO from the ``dcbc_mt`` checkpoint: our route at reduced budgets; the paper trains DCRL by RL alone),
+``dcbc_reptile`` (REPTILE meta-training, Table 4), ``no_demonstration`` (BC and RL with no demonstration).
+"""
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.protocol import across_tasks
+from lerobot_dcrl.experiments.scales import Scale
+
+FOLD_SEED = 0  # which training tasks the number-of-training-tasks experiment keeps
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One benchmark split (a Meta-World fold, or the mazes' MAP01-50 / MAP51-60) at one scale."""
+
+    benchmark: str
+    fold: int | None
+    scale: Scale
+    work: Path  # this setting's directory: every stage's output lives under it
+    device: str = "cpu"
+
+    @property
+    def bench(self) -> stages.BenchmarkArgs:
+        return stages.BENCHMARK_ARGS[self.benchmark]
+
+    @property
+    def label(self) -> str:
+        fold = f" fold {self.fold}" if self.fold is not None else ""
+        return f"{self.benchmark}{fold}, {self.scale.name} scale"
+
+    def _split(self) -> tuple[list[str], list[str]]:
+        from datasets_build.benchmarks import get_benchmark
+
+        resolve = get_benchmark(self.benchmark).resolve_tasks
+        if self.benchmark == "metaworld":
+            train, test = resolve(f"fold{self.fold}-train"), resolve(f"fold{self.fold}")
+        else:
+            train, test = resolve("train"), resolve("test")
+        return train[: self.scale.train_tasks], test[: self.scale.test_tasks]
+
+    @property
+    def train_tasks(self) -> list[str]:
+        return self._split()[0]
+
+    @property
+    def test_tasks(self) -> list[str]:
+        return self._split()[1]
+
+    def task_string(self, task: str) -> str:
+        from datasets_build.benchmarks import get_benchmark
+
+        return get_benchmark(self.benchmark).task_description(task)
+
+    # -- cached building blocks ---------------------------------------------------------------------------
+    def demos(self, variant: str = "plain", *options: str, tasks: list[str] | None = None) -> Path:
+        """Demonstrations of the training and test tasks (or ``tasks``) by the PPO experts."""
+        tasks = tasks or [*self.train_tasks, *self.test_tasks]
+        return stages.export(self.bench, tasks, self.scale.episodes, self.work / "data" / variant, *options)
+
+    def train_demos(self, variant: str = "plain", *options: str, tasks: list[str] | None = None) -> Path:
+        """The training tasks' episodes only (no test-task demonstration is ever trained on)."""
+        name = variant if tasks is None else f"{variant}_{len(tasks)}tasks"
+        source = self.demos(variant, *options)
+        return stages.subset(
+            self.bench, source, tasks or self.train_tasks, self.work / "data" / f"{name}_train"
+        )
+
+    def bc(self, name: str, dataset: Path, *policy_options: str) -> Path:
+        out = self.work / "train" / name
+        return stages.behaviour_cloning(self.bench, dataset, out, self.scale.bc, self.device, *policy_options)
+
+    def rl(self, name: str, start: Path, dataset: Path, tasks: list[str], *options: str) -> Path:
+        out = self.work / "train" / name
+        return stages.reinforcement_learning(
+            self.bench, start, dataset, tasks, out, self.scale.rl, *self.scale.env_options, *options
+        )
+
+    def evaluate(
+        self, name: str, policy: Path, demos: Path | None, n_demos=None, tasks=None, *options: str
+    ) -> dict:
+        n_demos = list(n_demos if n_demos is not None else self.scale.n_demos)
+        out = self.work / "eval" / name
+        return stages.protocol(
+            self.bench,
+            policy,
+            demos,
+            tasks or self.test_tasks,
+            n_demos,
+            out,
+            self.scale.evaluation,
+            *self.scale.env_options,
+            *options,
+        )
+
+    def rl_frames(self, name: str) -> int:
+        rows = (self.work / "train" / name / "metrics.jsonl").read_text().splitlines()
+        return json.loads(rows[-1])["frames"]
+
+    def bc_samples(self) -> int:
+        return self.scale.bc.steps * self.scale.bc.batch_size
+
+    def dcrl(
+        self, name: str, dataset: Path, *policy_options: str, rl_options: tuple = ()
+    ) -> tuple[Path, dict]:
+        """BC then RL on ``dataset``'s training tasks; the RL checkpoint and the frames of both."""
+        bc = self.bc(f"{name}_bc", dataset, *policy_options)
+        rl = self.rl(name, bc, dataset, self._tasks_of(dataset), *rl_options)
+        return rl, {"bc_samples": self.bc_samples(), "rl_frames": self.rl_frames(name)}
+
+    def _tasks_of(self, dataset: Path) -> list[str]:
+        return list(json.loads((dataset / "meta" / "dcrl_provenance.json").read_text())["tasks"])
+
+
+# -- the experiments ------------------------------------------------------------------------------------------
+def few_shot_methods(s: Setting) -> dict[str, tuple[Path, dict]]:
+    """The trained few-shot methods: method -> (checkpoint, frames its training used)."""
+    train = s.train_demos()
+    reptile = s.scale.reptile
+    checkpoint = stages.reptile(s.bench, train, s.work / "train" / "dcbc_reptile", reptile)
+    return {
+        "dcrl": s.dcrl("dcrl", train),
+        "dcbc_mt": (s.bc("dcrl_bc", train), {"bc_samples": s.bc_samples()}),
+        "dcbc_reptile": (
+            checkpoint,
+            {"bc_samples": reptile.outer_updates * reptile.inner_updates * reptile.batch_size},
+        ),
+    }
+
+
+def few_shot(s: Setting) -> dict:
+    """Few-shot imitation (paper section 4.2): each method on the test tasks with n = 1..5 demonstrations."""
+    return {
+        method: {"protocol": s.evaluate(f"few_shot/{method}", path, s.demos()), "frames": frames}
+        for method, (path, frames) in few_shot_methods(s).items()
+    }
+
+
+def no_demonstration(s: Setting) -> dict:
+    """The no-demonstration policy (sections 4.7 and C): trained and evaluated with no demonstration."""
+    policy, frames = s.dcrl(
+        "no_demonstration", s.train_demos(), "--policy.max_demos=0", rl_options=("--max_demos=0",)
+    )
+    return {
+        "no_demonstration": {"protocol": s.evaluate("no_demonstration", policy, None, [0]), "frames": frames}
+    }
+
+
+def no_history(s: Setting) -> dict:
+    """The policy that sees only its last 4 observations instead of its whole history (section 4.8)."""
+    policy, frames = s.dcrl("no_history", s.train_demos(), "--policy.history=last_k", "--policy.history_k=4")
+    return {"no_history": {"protocol": s.evaluate("no_history", policy, s.demos()), "frames": frames}}
+
+
+def state_only(s: Setting) -> dict:
+    """Demonstrations of states only, no actions (section 4.9), in training and at test time."""
+    data, train = s.demos("state_only", "--state-only"), s.train_demos("state_only", "--state-only")
+    policy, frames = s.dcrl("state_only", train)
+    return {"state_only": {"protocol": s.evaluate("state_only", policy, data), "frames": frames}}
+
+
+def dropout(s: Setting) -> dict:
+    """Demonstration dropout at test time (section 4.6): the few-shot DCRL policy, a fraction of each
+    demonstration's steps removed; 0 is the few-shot experiment's."""
+    policy, frames = s.dcrl("dcrl", s.train_demos())
+    return {
+        str(p): {
+            "protocol": s.evaluate(f"dropout/{p}", policy, s.demos(), None, None, f"--env.demo_dropout={p}"),
+            "frames": frames,
+        }
+        for p in s.scale.dropouts
+    }
+
+
+def domain_shift(s: Setting) -> dict:
+    """Demonstrations from a domain-shifted demonstrator at test time (section 4.4's other robot; here the
+    Meta-World task with scaled and delayed actions, failures kept): the few-shot DCRL policy."""
+    policy, frames = s.dcrl("dcrl", s.train_demos())
+    options = (
+        f"--action-scale={s.scale.action_scale}",
+        f"--action-delay={s.scale.action_delay}",
+        "--keep-failures",
+    )
+    shifted = s.demos("shifted", *options, tasks=s.test_tasks)
+    return {
+        "shifted": {
+            "protocol": s.evaluate("domain_shift", policy, shifted),
+            "frames": frames,
+            "demonstrators": demonstrator_figures(shifted),
+        }
+    }
+
+
+def suboptimal(s: Setting) -> dict:
+    """Suboptimal demonstrators (section 4.5): Gaussian action noise sigma in training and test
+    demonstrations (failures kept); DCRL's return against the demonstrators'."""
+    results = {}
+    for sigma in s.scale.sigmas:
+        options = (f"--action-noise-std={sigma}", "--keep-failures")
+        variant = f"sigma{sigma}"
+        policy, frames = s.dcrl(variant, s.train_demos(variant, *options))
+        data = s.demos(variant, *options)
+        results[str(sigma)] = {
+            "protocol": s.evaluate(variant, policy, data),
+            "frames": frames,
+            "demonstrators": demonstrator_figures(data, s.test_tasks),
+        }
+    return results
+
+
+def n_train_tasks(s: Setting) -> dict:
+    """Number of training tasks (Meta-World, section 4.3): DCRL trained on a random subset of the fold's."""
+    rng = np.random.default_rng(FOLD_SEED)
+    results = {}
+    for count in s.scale.train_task_counts:
+        tasks = sorted(rng.choice(s.train_tasks, size=min(count, len(s.train_tasks)), replace=False).tolist())
+        policy, frames = s.dcrl(f"tasks{count}", s.train_demos(tasks=tasks))
+        results[str(count)] = {"protocol": s.evaluate(f"tasks{count}", policy, s.demos()), "frames": frames}
+    return results
+
+
+def finetuning(s: Setting) -> dict:
+    """Few-shot imitation with fine-tuning (supplementary 3.3): each few-shot method fine-tuned on the k
+    demonstrations of each test task, then evaluated on that task with those k."""
+    results = {}
+    for method, (start, frames) in few_shot_methods(s).items():
+        per_k = {}
+        for k in s.scale.finetune_ks:
+            demos = stages.export(s.bench, s.test_tasks, k, s.work / "data" / f"fewshot_k{k}")
+            per_task, updates = {}, {}
+            for task in s.test_tasks:
+                out = s.work / "finetune" / method / f"k{k}" / task
+                tuned = stages.finetune(
+                    s.bench,
+                    start,
+                    demos,
+                    s.task_string(task),
+                    out,
+                    s.scale.bc.batch_size,
+                    s.scale.finetune_max_steps,
+                )
+                done = s.evaluate(f"finetune/{method}/k{k}/{task}", tuned, demos, [k], [task])
+                per_task[task] = done["per_n"][str(k)]["per_task"][task]
+                updates[task] = json.loads((out / "finetune.json").read_text())["updates"]
+            per_k[str(k)] = {"per_task": per_task, "across_tasks": across_tasks(per_task), "updates": updates}
+        results[method] = {
+            "protocol": {"per_n": per_k},
+            "frames": frames,
+        }  # + the fine-tuning updates per task
+    return results
+
+
+def demonstrator_figures(dataset: Path, tasks: list[str] | None = None) -> dict:
+    """Per task, the demonstrators' success rate and mean (discounted) return, from the dataset's provenance."""
+    records = json.loads((dataset / "meta" / "dcrl_provenance.json").read_text())["tasks"]
+    return {
+        task: {
+            "success": r["successes"] / r["attempted"],
+            "return": float(np.mean(r["episode_returns"])),
+            "discounted_return": float(np.mean(r["episode_discounted_returns"])),
+        }
+        for task, r in records.items()
+        if tasks is None or task in tasks
+    }
+
+
+EXPERIMENTS: dict[str, Callable[[Setting], dict]] = {
+    "few_shot": few_shot,
+    "finetuning": finetuning,
+    "n_train_tasks": n_train_tasks,
+    "suboptimal": suboptimal,
+    "domain_shift": domain_shift,
+    "dropout": dropout,
+    "no_demonstration": no_demonstration,
+    "no_history": no_history,
+    "state_only": state_only,
+}
+METAWORLD_ONLY = ("n_train_tasks", "domain_shift", "suboptimal")  # continuous-action demonstrator variants
+
+
+def run_experiment(name: str, s: Setting) -> Path:
+    """Run (or resume) one experiment; writes and returns ``<work>/results/<name>.json``."""
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; use one of {sorted(EXPERIMENTS)}")
+    if s.benchmark != "metaworld" and name in METAWORLD_ONLY:
+        raise ValueError(
+            f"the {name} experiment is for Meta-World (demonstrator variants need continuous actions)"
+        )
+    results = {
+        "experiment": name, "benchmark": s.benchmark, "fold": s.fold, "scale": asdict(s.scale),
+        "train_tasks": s.train_tasks, "test_tasks": s.test_tasks, "results": EXPERIMENTS[name](s),
+    }  # fmt: skip
+    path = s.work / "results" / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.with_suffix(".tmp").write_text(json.dumps(results, indent=2))
+    path.with_suffix(".tmp").replace(path)
+    return path

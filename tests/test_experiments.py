@@ -1,0 +1,151 @@
+"""The paper's experiments at the smoke scale, through the real `dcrl-experiment` command (real exports,
+lerobot-train, lerobot-dcrl-rl, REPTILE, fine-tuning and LeRobot's eval loop), and the report built on them."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_dcrl.experiments import analysis
+from lerobot_dcrl.experiments.cli import main as experiment_main
+from lerobot_dcrl.experiments.cli import setting_for
+from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY
+from tests.cli import BIN, run_cli
+
+METAWORLD = "metaworld_fold1_smoke"
+MAZE = "maze_smoke"
+
+
+@pytest.fixture(scope="module")
+def work_root(tmp_path_factory):
+    """Every experiment on Meta-World fold 1, and the mazes' few-shot and no-demonstration ones (smoke)."""
+    root = tmp_path_factory.mktemp("experiments")
+    run_cli([BIN / "dcrl-experiment", "run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke",
+             f"--work-root={root}"], timeout=1200)  # fmt: skip
+    for experiment in ("few_shot", "no_demonstration"):
+        run_cli([BIN / "dcrl-experiment", "run", experiment, "--benchmark=maze", "--scale=smoke",
+                 f"--work-root={root}"], timeout=900)  # fmt: skip
+    return root
+
+
+def _results(root, setting: str, experiment: str) -> dict:
+    return json.loads((root / setting / "results" / f"{experiment}.json").read_text())
+
+
+def test_every_experiment_writes_protocol_results_for_its_test_tasks(work_root):
+    for experiment in EXPERIMENTS:
+        results = _results(work_root, METAWORLD, experiment)
+        assert results["test_tasks"] == ["reach-v3"] and len(results["train_tasks"]) == 2
+        for entry in results["results"].values():
+            for n, summary in entry["protocol"]["per_n"].items():
+                assert set(summary["per_task"]) == {"reach-v3"}, (experiment, n)
+                success = summary["across_tasks"]["success"]["mean_of_means"]
+                assert 0.0 <= success <= 1.0
+    few = _results(work_root, METAWORLD, "few_shot")["results"]
+    assert set(few) == {"dcrl", "dcbc_mt", "dcbc_reptile"}
+    assert all(set(entry["protocol"]["per_n"]) == {"1", "2"} for entry in few.values())
+    assert few["dcrl"]["frames"]["rl_frames"] >= 64  # the RL stage ran its budget
+    no_demo = _results(work_root, MAZE, "no_demonstration")["results"]["no_demonstration"]
+    assert set(no_demo["protocol"]["per_n"]) == {"0"}
+
+
+def test_the_no_demonstration_policy_is_trained_without_demonstrations(work_root):
+    for name in ("no_demonstration_bc", "no_demonstration"):
+        config = (
+            work_root
+            / METAWORLD
+            / "train"
+            / name
+            / "checkpoints"
+            / "last"
+            / "pretrained_model"
+            / "config.json"
+        )
+        assert json.loads(config.read_text())["max_demos"] == 0
+
+
+def test_finetuning_stops_under_its_threshold_or_at_its_cap(work_root):
+    for finetuned in (work_root / METAWORLD / "finetune").glob("*/k1/reach-v3/finetune.json"):
+        record = json.loads(finetuned.read_text())
+        assert record["k"] == 1 and record["threshold"] == 0.05
+        losses = record["losses"]
+        assert all(loss >= record["threshold"] for loss in losses[:-1])
+        assert record["reached_threshold"] == (losses[-1] < record["threshold"])
+        assert record["updates"] == len(losses) - record["reached_threshold"] <= 3
+
+
+def test_variants_change_what_the_policy_sees(work_root):
+    shifted = _results(work_root, METAWORLD, "domain_shift")["results"]["shifted"]
+    noisy = _results(work_root, METAWORLD, "suboptimal")["results"]["1.0"]
+    assert set(shifted["demonstrators"]) == set(noisy["demonstrators"]) == {"reach-v3"}
+    provenance = json.loads(
+        (work_root / METAWORLD / "data" / "shifted" / "meta" / "dcrl_provenance.json").read_text()
+    )
+    assert provenance["settings"]["action_scale"] == 0.5 and provenance["settings"]["action_delay"] == 3
+    state_only = json.loads(
+        (work_root / METAWORLD / "data" / "state_only" / "meta" / "dcrl_provenance.json").read_text()
+    )
+    assert state_only["demo_content"] == "state"
+
+
+def test_a_rerun_reruns_nothing(work_root):
+    logs = {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")}
+    experiment_main(
+        ["run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke", f"--work-root={work_root}"]
+    )
+    assert {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")} == logs
+
+
+def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_path):
+    out = tmp_path / "report"
+    experiment_main(
+        ["report", "--work-dir", str(work_root / METAWORLD), str(work_root / MAZE), "--out", str(out)]
+    )
+    text = (out / "report.md").read_text()
+    figures = ["few_shot_tasks", "over_n", "finetuning_tasks", "sigma", "n_train_tasks", "tsne"]
+    expected = [f"{METAWORLD}_{name}.png" for name in figures]
+    expected += [f"{MAZE}_{name}.png" for name in ("few_shot_tasks", "over_n", "tsne", "attention")]
+    for name in expected:
+        assert (out / "figures" / name).stat().st_size > 5000, name
+        assert f"(figures/{name})" in text
+    assert "| Meta-World few-shot, 1 demonstration: success (DCRL) | 48% |" in text
+    row = next(line for line in text.splitlines() if line.startswith("| Navigation no-demonstration policy"))
+    assert "| 71% |" in row and "(1 setting(s)) | smoke |" in row  # our figure, from the maze run
+    for heading in ("Few-shot imitation", "fine-tuning", "Demonstration dropout", "Domain-shifted",
+                    "Suboptimal demonstrators", "Number of training tasks", "No history", "State-only"):  # fmt: skip
+        assert heading in text
+
+
+def test_attention_received_sums_to_the_attending_steps(work_root):
+    """Each query's weights sum to one, so a demonstration's steps receive, over a temporal layer's heads,
+    heads x its length in all; at each time step, the demonstrations receive heads x those still running."""
+    from lerobot_dcrl.demos.dataset import DemonstrationBank
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    checkpoint = work_root / MAZE / "train" / "dcrl" / "checkpoints" / "last" / "pretrained_model"
+    policy = DcrlPolicy.from_pretrained(checkpoint).eval()
+    bank = DemonstrationBank.from_dataset("local/dcrl_maze", work_root / MAZE / "data" / "plain")
+    _, (collection,) = analysis.sample_collections(bank, bank.tasks[:1], 1, 3, policy.config.demo_max_len)
+    received = analysis.attention_received(policy, collection)
+    heads = policy.config.n_heads
+    lengths = collection.lengths
+    np.testing.assert_allclose(received["temporal"].sum(axis=1), heads * lengths, rtol=1e-4)
+    running = (np.arange(collection.demos.shape[1])[None, :] < lengths[:, None]).sum(axis=0)
+    np.testing.assert_allclose(received["cross_demonstration"].sum(axis=0), heads * running, rtol=1e-4)
+    assert not received["temporal"][:, lengths.max() :].any()
+    learned = analysis.embeddings(policy, [collection])
+    assert learned.shape == (1, policy.config.hidden_dim)
+    assert not np.allclose(learned, analysis.embeddings(analysis.untrained_twin(policy), [collection]))
+    assert torch.equal(torch.from_numpy(learned), torch.from_numpy(analysis.embeddings(policy, [collection])))
+
+
+def test_bad_settings_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match=r"need --fold 1\.\.10"):
+        setting_for("metaworld", None, "smoke", tmp_path, "cpu")
+    with pytest.raises(ValueError, match="unknown scale 'huge'"):
+        setting_for("maze", None, "huge", tmp_path, "cpu")
+    with pytest.raises(ValueError, match="is for Meta-World"):
+        experiment_main(["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work-root={tmp_path}"])
+    with pytest.raises(FileNotFoundError, match="no results under"):
+        experiment_main(["report", "--work-dir", str(tmp_path), "--out", str(tmp_path / "r")])
