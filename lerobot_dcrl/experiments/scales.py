@@ -53,10 +53,10 @@ SCALES = {
     ),
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=20,
-        bc=BCBudget(steps=1500, batch_size=32, save_freq=250),
+        bc=BCBudget(steps=1000, batch_size=32, save_freq=250),
         rl=RLBudget(frames=100_000, n_envs=2, steps_per_env=1024, lr=1e-4, value_warmup_updates=2),
-        reptile=ReptileBudget(outer_updates=40, inner_updates=25, batch_size=32, save_every=10),
-        evaluation=EvalBudget(episodes=20, batch_size=4),
+        reptile=ReptileBudget(outer_updates=20, inner_updates=25, batch_size=32, save_every=5),
+        evaluation=EvalBudget(episodes=10, batch_size=5),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 3, 5), finetune_max_steps=200,
         sigmas=(0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66),
     ),
