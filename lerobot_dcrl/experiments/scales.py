@@ -53,7 +53,7 @@ SCALES = {
     ),
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=20,
-        bc=BCBudget(steps=1000, batch_size=32, save_freq=250),
+        bc=BCBudget(steps=400, batch_size=32, save_freq=100),
         rl=RLBudget(frames=100_000, n_envs=2, steps_per_env=1024, lr=1e-4, value_warmup_updates=2),
         reptile=ReptileBudget(outer_updates=20, inner_updates=25, batch_size=32, save_every=5),
         evaluation=EvalBudget(episodes=10, batch_size=5),
