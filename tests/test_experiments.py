@@ -110,6 +110,11 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
         assert (out / "figures" / name).stat().st_size > 5000, name
         assert f"(figures/{name})" in text
     assert "| Meta-World few-shot, 1 demonstration: success (DCRL) | 48% |" in text
+    tuned = _results(work_root, METAWORLD, "finetuning")["results"]
+    assert set(tuned) == {"dcrl", "dcbc_mt", "dcbc_reptile"}  # the smoke scale fine-tunes every method
+    for method, entry in tuned.items():
+        updates = entry["protocol"]["per_n"]["1"]["updates"]["reach-v3"]
+        assert f"- {method}, k = 1: reach-v3 {updates}" in text
     row = next(line for line in text.splitlines() if line.startswith("| Navigation no-demonstration policy"))
     assert "| 71% |" in row and "(1 setting(s)) | smoke |" in row  # our figure, from the maze run
     for heading in ("Few-shot imitation", "fine-tuning", "Demonstration dropout", "Domain-shifted",

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from lerobot_dcrl.atomic import replace_directory
 from lerobot_dcrl.demos.dataset import DemonstrationBank
@@ -75,6 +76,7 @@ def finetune(
     optimizer = torch.optim.AdamW(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     policy.train()
     losses: list[float] = []
+    bar = tqdm(total=settings.max_steps, desc="fine-tuning", unit="step")
     while len(losses) < settings.max_steps:
         batch = sample_finetuning_batch(bank, demo_rows, settings.batch_size, rng)
         per_sample, _ = policy.behaviour_cloning_loss(batch)
@@ -82,11 +84,14 @@ def finetune(
         if not torch.isfinite(loss):
             raise FloatingPointError(f"the fine-tuning loss is {loss.item()} after {len(losses)} updates")
         losses.append(loss.item())
+        bar.update()
+        bar.set_postfix(loss=f"{loss.item():.3f}", threshold=threshold)
         if loss.item() < threshold:
             break
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+    bar.close()
     policy.eval()
     return FinetuneResult(losses, reached_threshold=losses[-1] < threshold)
 

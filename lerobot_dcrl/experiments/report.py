@@ -315,6 +315,18 @@ def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
     return "\n".join(lines)
 
 
+def finetuning_budget(finetuning: dict) -> str:
+    """What the fine-tuning ran with: its methods, ks and update cap, and per task the updates it took."""
+    scale = finetuning["scale"]
+    lines = [f"Fine-tuned at most {scale['finetune_max_steps']} updates (stopping at the loss threshold); "
+             "updates per test task:", ""]  # fmt: skip
+    for method, entry in finetuning["results"].items():
+        for k, at_k in sorted(per_n(entry).items(), key=lambda item: int(item[0])):
+            updates = ", ".join(f"{task} {n}" for task, n in at_k["updates"].items())
+            lines.append(f"- {method}, k = {k}: {updates}")
+    return "\n".join(lines)
+
+
 def ours(settings: dict[str, dict[str, dict]], key: tuple) -> tuple[str, str, str]:
     """(our figure, scales, frames) for a comparison row, averaged over the settings that ran it."""
     experiment, method, n, benchmark, statistic = key
@@ -384,7 +396,7 @@ def setting_section(work: Path, results: dict[str, dict], figures: Path) -> list
     if "finetuning" in results:
         tuned = results["finetuning"]["results"]
         lines += ["### Few-shot imitation with fine-tuning (k demonstrations of the test task)", "",
-                  summary_table(tuned, "k"), ""]  # fmt: skip
+                  finetuning_budget(results["finetuning"]), "", summary_table(tuned, "k"), ""]  # fmt: skip
         pictures.append(
             ("fine-tuned, per task", task_bars(tuned, figures / f"{sid}_finetuning_tasks.png", label, "k"))
         )

@@ -35,6 +35,7 @@ class Scale:
     action_scale: float = 0.5  # the domain-shifted demonstrator (see datasets_build.experts)
     action_delay: int = 3
     episode_length: int | None = None  # RL and evaluation episodes (None: the benchmark's, 500 / 300 steps)
+    finetune_methods: tuple[str, ...] = ("dcrl", "dcbc_mt", "dcbc_reptile")  # few-shot methods fine-tuned
 
     @property
     def env_options(self) -> tuple[str, ...]:
@@ -57,7 +58,7 @@ SCALES = {
         rl=RLBudget(frames=100_000, n_envs=2, steps_per_env=1024, lr=1e-4, value_warmup_updates=2),
         reptile=ReptileBudget(outer_updates=20, inner_updates=25, batch_size=32, save_every=5),
         evaluation=EvalBudget(episodes=10, batch_size=5),
-        n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 3, 5), finetune_max_steps=200,
+        n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 5), finetune_max_steps=100, finetune_methods=("dcrl",),
         sigmas=(0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66),
     ),
     "paper": Scale(

@@ -231,10 +231,12 @@ def n_train_tasks(s: Setting) -> dict:
 
 
 def finetuning(s: Setting) -> dict:
-    """Few-shot imitation with fine-tuning (supplementary 3.3): each few-shot method fine-tuned on the k
-    demonstrations of each test task, then evaluated on that task with those k."""
+    """Few-shot imitation with fine-tuning (supplementary 3.3): each of the scale's ``finetune_methods``
+    fine-tuned on the k demonstrations of each test task, then evaluated on that task with those k."""
     results = {}
-    for method, (start, frames) in few_shot_methods(s).items():
+    methods = few_shot_methods(s)
+    for method in s.scale.finetune_methods:
+        start, frames = methods[method]
         per_k = {}
         for k in s.scale.finetune_ks:
             demos = stages.export(s.bench, s.test_tasks, k, s.work / "data" / f"fewshot_k{k}")
