@@ -15,6 +15,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM
 
 HISTORY_MODES = ("full", "last_k")
+BATCH_LAYOUTS = ("packed", "padded")
 DEMO_CONTENTS = ("state_action", "state")
 
 
@@ -43,6 +44,13 @@ class DcrlConfig(PreTrainedConfig):
     inside the policy and evaluation demonstrations arrive raw from the env: one function normalizes both.
     Actions (already in [-1, 1]) are not normalized, so action log-probabilities are in env units.
 
+    Batch layout (how a training batch is computed, not what it computes): ``packed`` (the default) runs the
+    network on the batch's real demonstration and history steps only, with attention over sequences bucketed
+    by length (``lerobot_dcrl.network.ragged``); ``padded`` pads every collection to ``max_demos`` slots of the
+    batch's longest demonstration and every history to the longest one (the reference: same loss and
+    gradients, several times slower on expert episodes of uneven length). Last-k histories always use
+    ``padded``.
+
     Optimizer (Table 3): AdamW, lr 1e-4, weight decay 1e-2, no gradient clipping; the paper's batch size is
     256 (``--batch_size=256``).
     """
@@ -66,6 +74,7 @@ class DcrlConfig(PreTrainedConfig):
     history_k: int = 4
     use_paper_state: bool = True
     min_state_std: float = 0.01
+    batch_layout: str = "packed"
 
     # Actions: continuous (Gaussian head) or discrete (categorical head over n_discrete_actions).
     discrete_actions: bool = False
@@ -90,6 +99,8 @@ class DcrlConfig(PreTrainedConfig):
         super().__post_init__()
         if self.history not in HISTORY_MODES:
             raise ValueError(f"history must be one of {HISTORY_MODES}, got {self.history!r}")
+        if self.batch_layout not in BATCH_LAYOUTS:
+            raise ValueError(f"batch_layout must be one of {BATCH_LAYOUTS}, got {self.batch_layout!r}")
         if self.demo_content not in DEMO_CONTENTS:
             raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
         if self.max_demos < 0:

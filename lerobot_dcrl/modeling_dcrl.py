@@ -14,6 +14,10 @@ by one step.
 RL (``lerobot_dcrl.rl``): rollouts call ``start_episodes`` and ``sample_action`` (the same encoding and
 history cache as evaluation); updates call ``evaluate_actions`` (log-probabilities, entropies and values of
 whole episodes, with gradients) and, for the optional imitation term, ``behaviour_cloning_loss``.
+
+Every training computation (behaviour cloning, fine-tuning, REPTILE, PPO updates) takes a packed
+``TrainingBatch`` (only real steps) and runs in the configured ``batch_layout``: ``packed`` (real steps only,
+``lerobot_dcrl.network.ragged``) or ``padded`` (the reference).
 """
 
 import time
@@ -33,6 +37,7 @@ from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network.attention import lengths_to_mask
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
 from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache
+from lerobot_dcrl.network.ragged import PackedLayout
 
 OBS_DEMOS = "observation.demos"
 OBS_DEMO_LENGTHS = "observation.demo_lengths"
@@ -110,13 +115,16 @@ class DcrlPolicy(PreTrainedPolicy):
         std = self.state_std.clamp_min(self.config.min_state_std)
         return ((states - self.state_mean) / std)[..., self.state_indices]
 
+    def prepare_demo_steps(self, steps: Tensor) -> Tensor:
+        """Raw demonstration steps (…, raw_demo_dim) -> network demonstration steps (…, demo_dim)."""
+        actions = steps[..., self.state_dim :]
+        if self.config.discrete_actions and actions.shape[-1]:  # action index -> one-hot
+            actions = F.one_hot(actions[..., 0].long(), self.config.n_discrete_actions).to(steps.dtype)
+        return torch.cat([self.prepare_states(steps[..., : self.state_dim]), actions], -1)
+
     def prepare_demos(self, demos: Tensor, lengths: Tensor) -> Tensor:
         """Raw demonstrations (B, n, T, raw_demo_dim) -> network demonstration steps, zero past each length."""
-        actions = demos[..., self.state_dim :]
-        if self.config.discrete_actions and actions.shape[-1]:  # action index -> one-hot
-            actions = F.one_hot(actions[..., 0].long(), self.config.n_discrete_actions).to(demos.dtype)
-        steps = torch.cat([self.prepare_states(demos[..., : self.state_dim]), actions], -1)
-        return steps * lengths_to_mask(lengths, demos.shape[2]).unsqueeze(-1)
+        return self.prepare_demo_steps(demos) * lengths_to_mask(lengths, demos.shape[2]).unsqueeze(-1)
 
     def check_demos(self, demos: Tensor, lengths: Tensor) -> None:
         """Clear errors for demonstrations the policy cannot take."""
@@ -135,6 +143,21 @@ class DcrlPolicy(PreTrainedPolicy):
             )
         if not torch.isfinite(demos).all():
             raise ValueError(f"{OBS_DEMOS} contains NaN or inf")
+
+    def check_sample(self, sample: TrainingBatch) -> None:
+        """Clear errors for a packed training sample the policy cannot take."""
+        if len(sample.demo_steps) and sample.demo_steps.shape[-1] != self.raw_demo_dim:
+            raise ValueError(
+                f"demonstration steps have {sample.demo_steps.shape[-1]} features, expected {self.raw_demo_dim} "
+                f"({self.config.demo_content} demonstrations of {self.state_dim}-dim states)"
+            )
+        n_demos = int((sample.demo_lengths > 0).sum(1).max(initial=0))
+        if n_demos > self.config.max_demos:
+            raise ValueError(f"got {n_demos} demonstrations, more than max_demos={self.config.max_demos}")
+        if len(sample.history_lengths) == 0 or (sample.history_lengths < 1).any():
+            raise ValueError("every history needs at least one step")
+        if not np.isfinite(sample.demo_steps).all():
+            raise ValueError("the demonstrations contain NaN or inf")
 
     def check_states(self, states: Tensor) -> None:
         if states.shape[-1] != self.state_dim:
@@ -187,30 +210,51 @@ class DcrlPolicy(PreTrainedPolicy):
         info["demo_prep_s"] = prep_s  # drawing collections and histories from the bank (see benchmarks/)
         return loss, info
 
+    def sample_features(self, sample: TrainingBatch) -> Tensor:
+        """Decoder features (N_h, H) of every history step of a packed sample, in (sample, time) order, with
+        gradients; computed in the configured ``batch_layout`` (both give the same features)."""
+        self.check_sample(sample)
+        device = self.state_mean.device
+        if self.config.batch_layout == "padded" or self.config.history_window is not None:
+            padded = sample.padded()
+            demos, demo_lengths, history, history_lengths = (
+                torch.from_numpy(x).to(device)
+                for x in (padded.demos, padded.demo_lengths, padded.history, padded.history_lengths)
+            )
+            features = self.network(
+                self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
+            )
+            return features[lengths_to_mask(history_lengths, history.shape[1])]
+        demo_steps, demo_lengths, history, history_lengths = (
+            torch.from_numpy(x).to(device)
+            for x in (sample.demo_steps, sample.demo_lengths, sample.history, sample.history_lengths)
+        )
+        layout = PackedLayout.build(demo_lengths, history_lengths)
+        return self.network.forward_packed(
+            self.prepare_demo_steps(demo_steps), self.prepare_states(history), layout
+        )
+
+    def _sample_actions(self, sample: TrainingBatch) -> Tensor:
+        """The sample's actions, flat: (N_h, A), or (N_h,) indices when discrete."""
+        actions = torch.from_numpy(sample.actions).to(self.state_mean.device)
+        return actions.reshape(-1).long() if self.config.discrete_actions else actions
+
+    def per_sample_mean(self, per_step: Tensor, history_lengths: np.ndarray) -> Tensor:
+        """Mean over each sample's history steps of a flat per-step quantity (N_h,) -> (B,)."""
+        lengths = torch.from_numpy(history_lengths).to(per_step.device)
+        sample = torch.repeat_interleave(torch.arange(len(lengths), device=per_step.device), lengths)
+        return per_step.new_zeros(len(lengths)).index_add(0, sample, per_step) / lengths
+
     def behaviour_cloning_loss(self, sample: TrainingBatch) -> tuple[Tensor, dict]:
         """Per-sample loss (B,) of a training sample (collections, histories and the demonstrator's actions),
         averaged over every step of each history; also used as the RL stage's optional imitation term."""
-        demos, demo_lengths, history, actions, history_lengths = (
-            torch.from_numpy(x).to(self.state_mean.device)
-            for x in (
-                sample.demos,
-                sample.demo_lengths,
-                sample.history,
-                sample.actions,
-                sample.history_lengths,
-            )
-        )
-        features = self.network(
-            self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
-        )
-        targets = actions.squeeze(-1) if self.config.discrete_actions else actions
-        per_step = self.network.action_head.behaviour_cloning_loss(features, targets)
-        valid = lengths_to_mask(history_lengths, history.shape[1])
-        per_sample = (per_step * valid).sum(1) / valid.sum(1)
+        features = self.sample_features(sample)
+        per_step = self.network.action_head.behaviour_cloning_loss(features, self._sample_actions(sample))
+        per_sample = self.per_sample_mean(per_step, sample.history_lengths)
         info = {
             "bc_loss": per_sample.mean().item(),
-            "n_demos": (demo_lengths > 0).sum(1).float().mean().item(),
-            "history_len": history_lengths.float().mean().item(),
+            "n_demos": float((sample.demo_lengths > 0).sum(1).mean()),
+            "history_len": float(sample.history_lengths.mean()),
         }
         return per_sample, info
 
@@ -246,17 +290,14 @@ class DcrlPolicy(PreTrainedPolicy):
         action = self.network.action_head.mode(features) if deterministic else distribution.sample()
         return action, distribution.log_prob(action), self.network.value(features)
 
-    def evaluate_actions(
-        self, demos: Tensor, demo_lengths: Tensor, history: Tensor, actions: Tensor
-    ) -> tuple[Tensor, Tensor, Tensor]:
-        """Log-probability, entropy and value at every step of raw histories (B, t, state_dim), with gradients.
-
-        ``actions`` (B, t, A) (or (B, t) action indices when discrete) are those taken at each step.
-        """
-        self.check_demos(demos, demo_lengths)
-        self.check_states(history)
-        features = self.network(
-            self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
-        )
+    def evaluate_actions(self, sample: TrainingBatch) -> tuple[Tensor, Tensor, Tensor]:
+        """Log-probability, entropy and value (each (N_h,), flat in (episode, time) order) of the actions taken
+        at every step of a packed sample of whole episodes (``sample.actions``: (N_h, A), or (N_h,) indices
+        when discrete; raw states in ``sample.history``), with gradients: the PPO update's forward."""
+        features = self.sample_features(sample)
         distribution = self.network.action_head.distribution(features)
-        return distribution.log_prob(actions), distribution.entropy(), self.network.value(features)
+        return (
+            distribution.log_prob(self._sample_actions(sample)),
+            distribution.entropy(),
+            self.network.value(features),
+        )

@@ -13,7 +13,7 @@ from lerobot.processor import PolicyProcessorPipeline
 from datasets_build.export import DEFAULT_REPO_ID, subset_dataset
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import sample_training_batch
+from lerobot_dcrl.demos.training import TrainingBatch, sample_training_batch
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 
@@ -167,11 +167,22 @@ def test_paper_state_needs_metaworld_observations():
         )
 
 
+def _packed(demos, lengths, states, actions) -> TrainingBatch:
+    """Padded (B, n, T, d) demonstrations and (B, t, ...) whole histories as a packed sample."""
+    valid = torch.arange(demos.shape[2]) < lengths.unsqueeze(-1)
+    history_lengths = np.full(states.shape[0], states.shape[1])
+    return TrainingBatch(
+        demos[valid].numpy(), lengths.numpy(), states.flatten(0, 1).numpy(), actions.flatten(0, 1).numpy(),
+        history_lengths,
+    )
+
+
 def test_evaluate_actions_gives_log_prob_entropy_value_with_gradients():
     policy = _policy()
     demos, lengths, states = _episode_inputs()
-    log_prob, entropy, value = policy.evaluate_actions(demos, lengths, states, torch.rand(2, 12, 4) * 2 - 1)
-    assert log_prob.shape == entropy.shape == value.shape == (2, 12)
+    sample = _packed(demos, lengths, states, torch.rand(2, 12, 4) * 2 - 1)
+    log_prob, entropy, value = policy.evaluate_actions(sample)
+    assert log_prob.shape == entropy.shape == value.shape == (2 * 12,)
     (log_prob.sum() + value.sum()).backward()
     assert policy.network.demo_embedding.weight.grad.abs().sum() > 0
 
@@ -187,7 +198,7 @@ def test_training_samples_follow_the_papers_protocol(exported_root):
     bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
     episodes = np.repeat(bank.episode_index, 5)
     frames = np.minimum(np.tile(np.arange(5) * 7, len(bank.episode_index)), np.repeat(bank.lengths, 5) - 1)
-    batch = sample_training_batch(bank, episodes, frames, max_demos=5, rng=np.random.default_rng(0))
+    batch = sample_training_batch(bank, episodes, frames, max_demos=5, rng=np.random.default_rng(0)).padded()
     rows = bank.rows_of_episodes(episodes)
     for i, row in enumerate(rows):
         used = batch.demo_lengths[i] > 0

@@ -22,8 +22,8 @@ from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
 from lerobot_dcrl.rl.envs import MultiTaskEnv, make_training_envs, tasks_of_sub_env
 from lerobot_dcrl.rl.ppo import generalized_advantages, ppo_losses
-from lerobot_dcrl.rl.rollout import collect_round
-from lerobot_dcrl.rl.trainer import make_rl_policy, pad_episodes
+from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
+from lerobot_dcrl.rl.trainer import make_rl_policy, pack_episodes
 from tests.cli import BIN, lerobot_eval, lerobot_train, run_cli
 
 
@@ -87,7 +87,10 @@ def test_log_probs_and_entropy_match_torch_distributions(rl_policy, exported_roo
     demos, lengths = (torch.from_numpy(x)[None] for x in (collection.demos, collection.lengths))
     history = torch.from_numpy(bank.states[:6])[None]
     actions = torch.randn(1, 6, 4)
-    log_prob, entropy, _ = rl_policy.evaluate_actions(demos, lengths, history, actions)
+    episode = RolloutEpisode("reach-v3", collection.demos, collection.lengths, bank.states[:6], actions[0].numpy(),
+                             *np.zeros((3, 6), np.float32), 0.0, False)  # fmt: skip
+    sample, _ = pack_episodes([episode], [episode.rewards], [episode.rewards])
+    log_prob, entropy, _ = (x.view(1, 6) for x in rl_policy.evaluate_actions(sample))
     network = rl_policy.network
     features = network(rl_policy.prepare_demos(demos, lengths), lengths, rl_policy.prepare_states(history))
     std = network.action_head.log_std.exp()
@@ -130,14 +133,15 @@ def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_roo
     assert all(e.length == 25 and e.last_value != 0.0 for e in episodes)  # truncated: bootstrapped
     for e in episodes:
         assert 1 <= len(e.demo_lengths) <= 2 and description_of[e.task] in bank.tasks
-    demos, demo_lengths, history, actions, old_log_probs, *_, valid = pad_episodes(
-        episodes, [e.rewards for e in episodes], [e.rewards for e in episodes]
-    )
-    with torch.no_grad():
-        log_probs, _, values = rl_policy.evaluate_actions(demos, demo_lengths, history, actions)
-    torch.testing.assert_close(log_probs[valid], old_log_probs[valid], atol=1e-4, rtol=1e-4)
-    torch.testing.assert_close(values[valid], torch.from_numpy(np.concatenate([e.values for e in episodes])),
-                               atol=1e-4, rtol=1e-4)  # fmt: skip
+    sample, (old_log_probs, *_) = pack_episodes(episodes, [e.rewards for e in episodes], [e.rewards for e in episodes])
+    for layout in ("packed", "padded"):
+        rl_policy.config.batch_layout = layout
+        with torch.no_grad():
+            log_probs, _, values = rl_policy.evaluate_actions(sample)
+        torch.testing.assert_close(log_probs, old_log_probs, atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(values, torch.from_numpy(np.concatenate([e.values for e in episodes])),
+                                   atol=1e-4, rtol=1e-4)  # fmt: skip
+    rl_policy.config.batch_layout = "packed"
 
 
 # -- the trainer, end to end --------------------------------------------------------------------------------

@@ -125,6 +125,12 @@ class DemonstrationBank:
     def n_available(self, task: str) -> int:
         return len(self.episodes_of(task)) if task in self.tasks else 0
 
+    def steps(self, frames: np.ndarray) -> np.ndarray:
+        """Demonstration steps (…, dim) of frame rows (…): the state, then the action unless state-only."""
+        if self.demo_content == "state":
+            return self.states[frames]
+        return np.concatenate([self.states[frames], self.actions[frames]], axis=-1)
+
     def collection(self, episodes: np.ndarray, max_len: int) -> DemonstrationCollection:
         """Episodes (…, n) (table rows; -1 = no demonstration) as a padded collection (…, n, max_len, dim)."""
         present = episodes >= 0
@@ -134,9 +140,7 @@ class DemonstrationBank:
             raise ValueError(f"a demonstration has {lengths.max()} steps, more than max_len={max_len}")
         steps = np.arange(max_len)
         frame = self.starts[rows][..., None] + np.minimum(steps, np.maximum(lengths[..., None] - 1, 0))
-        vectors = self.states[frame]
-        if self.demo_content != "state":
-            vectors = np.concatenate([vectors, self.actions[frame]], axis=-1)
+        vectors = self.steps(frame)
         vectors[steps >= lengths[..., None]] = 0.0
         return DemonstrationCollection(vectors.astype(np.float32, copy=False), lengths.astype(np.int64))
 

@@ -22,11 +22,60 @@ from lerobot_dcrl.demos.dataset import DemonstrationBank
 
 @dataclass
 class TrainingBatch:
+    """B training samples, packed: only real steps are stored (the network's packed layout reads them as they
+    are; ``padded`` gives the padded arrays of the reference layout).
+
+    Sample ``b``'s collection is ``demo_lengths[b]`` (0 for unused slots); its demonstrations' steps follow
+    one another in ``demo_steps``, samples in order. Its history is ``history_lengths[b]`` steps of
+    ``history``, with the demonstrator's action at each of them in ``actions``.
+    """
+
+    demo_steps: np.ndarray  # (sum of demo_lengths, dim) float32
+    demo_lengths: np.ndarray  # (B, max_demos) int64, 0 for unused slots
+    history: np.ndarray  # (sum of history_lengths, state_dim) float32
+    actions: np.ndarray  # (sum of history_lengths, action_dim) float32, or (…,) int64 indices
+    history_lengths: np.ndarray  # (B,) int64, >= 1
+
+    @property
+    def size(self) -> int:
+        return len(self.history_lengths)
+
+    def padded(self) -> "PaddedTrainingBatch":
+        """The same samples padded: collections to (B, max_demos, T_max, dim) with T_max the longest
+        demonstration, histories to the longest history; zeros past every length."""
+        max_len = int(self.demo_lengths.max(initial=0))
+        demos = _pad_spans(self.demo_steps, self.demo_lengths.flatten(), max_len)
+        steps = int(self.history_lengths.max())
+        return PaddedTrainingBatch(
+            demos.reshape(*self.demo_lengths.shape, max_len, self.demo_steps.shape[-1]),
+            self.demo_lengths,
+            _pad_spans(self.history, self.history_lengths, steps),
+            _pad_spans(self.actions, self.history_lengths, steps),
+            self.history_lengths,
+        )
+
+
+@dataclass
+class PaddedTrainingBatch:
     demos: np.ndarray  # (B, max_demos, T, dim), zero past each length
     demo_lengths: np.ndarray  # (B, max_demos), 0 for unused slots
     history: np.ndarray  # (B, t, state_dim), zero past each length
     actions: np.ndarray  # (B, t, action_dim): the demonstrator's action at each history step
     history_lengths: np.ndarray  # (B,)
+
+
+def span_rows(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Concatenated row ranges ``starts[i] : starts[i] + lengths[i]`` (flat int64)."""
+    lengths = lengths.astype(np.int64)
+    offsets = np.cumsum(lengths) - lengths
+    return np.arange(lengths.sum()) - np.repeat(offsets - starts.astype(np.int64), lengths)
+
+
+def _pad_spans(flat: np.ndarray, lengths: np.ndarray, width: int) -> np.ndarray:
+    """Consecutive spans of ``flat`` (sum of lengths, …) -> (len(lengths), width, …), zeros past each span."""
+    out = np.zeros((len(lengths), width, *flat.shape[1:]), dtype=flat.dtype)
+    out[np.arange(width) < lengths[:, None]] = flat
+    return out
 
 
 def check_trainable(bank: DemonstrationBank) -> None:
@@ -80,13 +129,11 @@ def _training_batch(
     """Collections of the bank rows ``chosen`` (B, max_demos; -1 unused) and histories of episodes ``rows``
     up to their steps ``frame_index``, with the demonstrator's actions as targets."""
     present = chosen >= 0
-    max_len = int(bank.lengths[np.where(present, chosen, rows[:, None])].max(initial=0))
-    collection = bank.collection(chosen, max_len)
-
-    history_lengths = frame_index + 1
-    steps = np.arange(history_lengths.max())
-    frames = bank.starts[rows, None] + np.minimum(steps, frame_index[:, None])
-    valid = steps < history_lengths[:, None]
-    history = np.where(valid[..., None], bank.states[frames], 0.0).astype(np.float32)
-    actions = np.where(valid[..., None], bank.actions[frames], 0.0).astype(np.float32)
-    return TrainingBatch(collection.demos, collection.lengths, history, actions, history_lengths)
+    demo_lengths = np.where(present, bank.lengths[np.where(present, chosen, 0)], 0).astype(np.int64)
+    demo_frames = span_rows(bank.starts[chosen[present]], demo_lengths[present])
+    history_lengths = (frame_index + 1).astype(np.int64)
+    history_frames = span_rows(bank.starts[rows], history_lengths)
+    return TrainingBatch(
+        bank.steps(demo_frames), demo_lengths, bank.states[history_frames], bank.actions[history_frames],
+        history_lengths,
+    )  # fmt: skip

@@ -8,10 +8,16 @@ valid output.
 """
 
 import math
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
+
+from lerobot_dcrl.network.ragged import rows_to_slots, slots_to_rows
+
+if TYPE_CHECKING:
+    from lerobot_dcrl.network.ragged import AttentionBuckets
 
 
 class MultiHeadAttention(nn.Module):
@@ -50,6 +56,48 @@ class MultiHeadAttention(nn.Module):
     def forward(self, queries: Tensor, context: Tensor, mask: Tensor) -> Tensor:
         return self.attend(queries, *self.keys_values(context), mask)
 
+    # -- the packed layout (``lerobot_dcrl.network.ragged``): flat steps, attention per bucket of sequences --
+    def keys_values_packed(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Per-head keys and values of flat steps ``x`` (N, H), each (N, heads, head_dim)."""
+        shape = (self.n_heads, self.head_dim)
+        return self.key(x).unflatten(-1, shape), self.value(x).unflatten(-1, shape)
+
+    def _attend_buckets(self, q: Tensor, keys: Tensor, values: Tensor, buckets: "AttentionBuckets") -> Tensor:
+        """Per-head query, key and value slots (slots, heads, head_dim), bucket after bucket -> output slots."""
+        dropout = self.dropout if self.training else 0.0
+        query_slots = q.split([b.groups * b.query_width for b in buckets.buckets])
+        key_slots, value_slots = (
+            z.split([b.groups * b.key_width for b in buckets.buckets]) for z in (keys, values)
+        )
+        outputs = []
+        for b, q_b, k_b, v_b in zip(buckets.buckets, query_slots, key_slots, value_slots, strict=True):
+            y = F.scaled_dot_product_attention(
+                *(z.view(b.groups, -1, self.n_heads, self.head_dim).transpose(1, 2) for z in (q_b, k_b, v_b)),
+                attn_mask=b.mask,
+                dropout_p=dropout,
+            )  # (G, heads, Lq, head_dim)
+            outputs.append(y.transpose(1, 2).flatten(0, 1))
+        return torch.cat(outputs)
+
+    def self_attend_packed(self, x: Tensor, buckets: "AttentionBuckets") -> Tensor:
+        """Self-attention of flat steps ``x`` (N, H) within the sequences of ``buckets`` (queries and keys the
+        same slots); returns (N, H), each step's output as in the padded layout."""
+        slots = rows_to_slots(x, buckets.query_index, buckets.query_slot)  # (slots, H)
+        shape = (self.n_heads, self.head_dim)
+        q, k, v = (linear(slots).unflatten(-1, shape) for linear in (self.query, self.key, self.value))
+        y = slots_to_rows(self._attend_buckets(q, k, v, buckets), buckets.query_slot)
+        return self.out(y.flatten(-2))
+
+    def attend_packed(
+        self, queries: Tensor, keys: Tensor, values: Tensor, buckets: "AttentionBuckets"
+    ) -> Tensor:
+        """Flat ``queries`` (Nq, H) attend flat per-head ``keys``/``values`` (Nk, heads, head_dim) within the
+        sequences of ``buckets``; returns (Nq, H), each query's output as in the padded layout."""
+        q = rows_to_slots(queries, buckets.query_index, buckets.query_slot)
+        q = self.query(q).unflatten(-1, (self.n_heads, self.head_dim))
+        y = self._attend_buckets(q, keys[buckets.key_index], values[buckets.key_index], buckets)
+        return self.out(slots_to_rows(y, buckets.query_slot).flatten(-2))
+
     @torch.no_grad()
     def weights(self, queries: Tensor, context: Tensor, mask: Tensor) -> Tensor:
         """The attention weights (N, heads, Lq, Lk) that ``forward`` applies (for analysis: the fused kernel
@@ -64,7 +112,7 @@ class FeedForward(nn.Sequential):
     def __init__(self, hidden_dim: int, feedforward_dim: int, dropout: float = 0.0):
         super().__init__(
             nn.Linear(hidden_dim, feedforward_dim),
-            nn.ReLU(),
+            nn.ReLU(inplace=True),  # no second (N, feedforward_dim) activation: the step is memory-bound
             nn.Dropout(dropout),
             nn.Linear(feedforward_dim, hidden_dim),
         )

@@ -18,6 +18,7 @@ from lerobot_dcrl.network.attention import lengths_to_mask, sinusoidal_positions
 from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache, HistoryDecoder
 from lerobot_dcrl.network.encoder import DemonstrationEncoder
 from lerobot_dcrl.network.heads import CategoricalActionHead, GaussianActionHead, mlp
+from lerobot_dcrl.network.ragged import PackedLayout
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,20 @@ class DcrlNetwork(nn.Module):
     def forward(self, demos: Tensor, demo_lengths: Tensor, history: Tensor) -> Tensor:
         """Features of every history step, from one pass: (B, t, H)."""
         return self.decode(self.encode(demos, demo_lengths), history)[0]
+
+    def forward_packed(self, demo_steps: Tensor, history: Tensor, layout: PackedLayout) -> Tensor:
+        """Features (N_h, H) of every step of a packed batch (``lerobot_dcrl.network.ragged``): the real
+        demonstration steps (N, demo_dim) in (sample, demonstration, time) order, the history steps (N_h,
+        observation_dim) in (sample, time) order. Equal to ``forward`` on the same batch padded."""
+        self._check_last_dim(demo_steps, self.config.demo_dim, "demonstration")
+        self._check_last_dim(history, self.config.observation_dim, "history")
+        steps = torch.cat([demo_steps, demo_steps.new_zeros(1, demo_steps.shape[-1])])[layout.demo_source]
+        h = self.config.hidden_dim
+        encoded = self.encoder.forward_packed(
+            self.demo_embedding(steps) + sinusoidal_positions(layout.demo_positions, h), layout
+        )
+        x = self.history_embedding(history) + sinusoidal_positions(layout.history_positions, h)
+        return self.decoder.forward_packed(x, encoded, layout)
 
     def value(self, features: Tensor) -> Tensor:
         return self.value_head(features).squeeze(-1)

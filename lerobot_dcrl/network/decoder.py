@@ -17,6 +17,7 @@ import torch
 from torch import Tensor, nn
 
 from lerobot_dcrl.network.attention import FeedForward, MultiHeadAttention, attention_mask_or_self
+from lerobot_dcrl.network.ragged import PackedLayout
 
 
 @dataclass
@@ -79,6 +80,13 @@ class DecoderLayer(nn.Module):
         flat = self.norm3(flat + self.dropout(self.feedforward(flat)))
         return flat.view(batch, streams, steps, hidden), (keys, values)
 
+    def forward_packed(self, x: Tensor, memory: tuple[Tensor, Tensor], layout: PackedLayout) -> Tensor:
+        """The same layer on the flat history steps (N_h, H) of a packed batch (full history only);
+        ``memory``: flat per-head keys/values of the encoded demonstration steps (N_d, heads, head_dim)."""
+        x = self.norm1(x + self.dropout(self.self_attention.self_attend_packed(x, layout.self_attention)))
+        x = self.norm2(x + self.dropout(self.cross_attention.attend_packed(x, *memory, layout.memory)))
+        return self.norm3(x + self.dropout(self.feedforward(x)))
+
 
 class HistoryDecoder(nn.Module):
     def __init__(
@@ -112,6 +120,15 @@ class HistoryDecoder(nn.Module):
         if self.window is None:
             return self._decode_full(x, positions, memory, cache)
         return self._decode_windows(x, positions, memory, cache)
+
+    def forward_packed(self, x: Tensor, encoded: Tensor, layout: PackedLayout) -> Tensor:
+        """Decode the flat embedded history steps (N_h, H) of a packed batch against its flat encoded
+        demonstration steps (N_d, H); full history only (the last-k windows use the padded layout)."""
+        if self.window is not None:
+            raise ValueError("the packed layout decodes full histories; last-k histories use the padded one")
+        for layer in self.layers:
+            x = layer.forward_packed(x, layer.cross_attention.keys_values_packed(encoded), layout)
+        return x
 
     def _run_layers(
         self, x: Tensor, self_mask: Tensor, memory: DemonstrationMemory, past: list | None

@@ -12,6 +12,7 @@ from typing import Literal
 from torch import Tensor, nn
 
 from lerobot_dcrl.network.attention import FeedForward, MultiHeadAttention, attention_mask_or_self
+from lerobot_dcrl.network.ragged import AttentionBuckets, PackedLayout
 
 Axis = Literal["time", "demos"]
 
@@ -31,6 +32,14 @@ class EncoderBlock(nn.Module):
         """``x`` (N, L, H); ``valid`` (N, L) True for real steps. Returns (N, L, H)."""
         mask = attention_mask_or_self(valid.unsqueeze(1).expand(-1, x.shape[1], -1))
         x = self.norm1(x + self.dropout(self.attention(x, x, mask)))
+        return self.norm2(x + self.dropout(self.feedforward(x)))
+
+    def forward_packed(self, x: Tensor, buckets: AttentionBuckets) -> Tensor:
+        """The same layer on flat steps ``x`` (N, H), attending within the sequences of ``buckets``."""
+        attention = self.attention
+        x = self.norm1(
+            x + self.dropout(attention.attend_packed(x, *attention.keys_values_packed(x), buckets))
+        )
         return self.norm2(x + self.dropout(self.feedforward(x)))
 
 
@@ -53,6 +62,10 @@ class AxialEncoderLayer(nn.Module):
         if self.axis == "demos":
             y, valid = y.transpose(1, 2), valid.transpose(1, 2)
         return y.masked_fill(~valid.unsqueeze(-1), 0.0)
+
+    def forward_packed(self, x: Tensor, layout: PackedLayout) -> Tensor:
+        """Flat demonstration steps (N_d, H) of a packed batch -> (N_d, H)."""
+        return self.block.forward_packed(x, layout.temporal if self.axis == "time" else layout.cross_demo)
 
 
 class DemonstrationEncoder(nn.Module):
@@ -79,4 +92,9 @@ class DemonstrationEncoder(nn.Module):
         x = x.masked_fill(~valid.unsqueeze(-1), 0.0)
         for layer in self.layers:
             x = layer(x, valid)
+        return x
+
+    def forward_packed(self, x: Tensor, layout: PackedLayout) -> Tensor:
+        for layer in self.layers:
+            x = layer.forward_packed(x, layout)
         return x

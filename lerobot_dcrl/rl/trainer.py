@@ -6,7 +6,7 @@ tasks, each episode given a fresh collection of demonstrations of its task. Read
     setup       policy (a dcrl checkpoint or from scratch), processors, demonstration bank, training envs,
                 AdamW with linear learning-rate annealing, resume from the newest checkpoint
     per update  rollout rounds (``lerobot_dcrl.rl.rollout``) until steps_per_env * n_envs frames,
-                GAE per episode, ``epochs`` passes of PPO over minibatches of whole episodes,
+                GAE per episode, ``epochs`` passes of PPO over minibatches of whole episodes (packed: only real steps),
                 optional behaviour-cloning term, value-head warm-up for the first updates,
                 a log line and metrics.jsonl row, a checkpoint, every eval_freq updates LeRobot's eval loop
                 on the held-out tasks
@@ -30,7 +30,7 @@ from lerobot.configs import PreTrainedConfig, parser
 from tqdm import tqdm
 
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import check_trainable, sample_training_batch
+from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
@@ -130,27 +130,28 @@ def minibatch_groups(lengths: np.ndarray, n_groups: int, rng: np.random.Generato
     return [g for g in groups if g]
 
 
-def pad_episodes(episodes: list[RolloutEpisode], advantages: list[np.ndarray], returns: list[np.ndarray]):
-    """A minibatch of whole episodes as padded tensors: demos (B, n, T_d, d), demo lengths (B, n), history
-    (B, T, s), actions, old log-probs, advantages, returns (B, T) and the valid-step mask (B, T)."""
-    batch, steps = len(episodes), max(e.length for e in episodes)
-    n = max(len(e.demo_lengths) for e in episodes)
-    demo_steps = max((e.demos.shape[1] for e in episodes), default=0)
-    first = episodes[0]
-    demos = np.zeros((batch, n, demo_steps, first.demos.shape[-1]), np.float32)
-    demo_lengths = np.zeros((batch, n), np.int64)
-    history = np.zeros((batch, steps, first.states.shape[-1]), np.float32)
-    actions = np.zeros((batch, steps, *first.actions.shape[1:]), first.actions.dtype)
-    per_step = np.zeros((4, batch, steps), np.float32)  # old log-probs, advantages, returns, valid
-    for b, (e, a, r) in enumerate(zip(episodes, advantages, returns, strict=True)):
-        demos[b, : e.demos.shape[0], : e.demos.shape[1]] = e.demos
+def pack_episodes(
+    episodes: list[RolloutEpisode], advantages: list[np.ndarray], returns: list[np.ndarray]
+) -> tuple[TrainingBatch, list[torch.Tensor]]:
+    """A minibatch of whole episodes as a packed sample (collections, histories, the actions taken) and the
+    flat per-step old log-probs, advantages and returns (N,), in the sample's (episode, time) order."""
+    dim = episodes[0].demos.shape[-1]
+    slots = max(len(e.demo_lengths) for e in episodes)
+    demo_lengths = np.zeros((len(episodes), slots), np.int64)
+    demo_steps = [np.zeros((0, dim), np.float32)]
+    for b, e in enumerate(episodes):
         demo_lengths[b, : len(e.demo_lengths)] = e.demo_lengths
-        history[b, : e.length] = e.states
-        actions[b, : e.length] = e.actions
-        per_step[:3, b, : e.length] = e.log_probs, a, r
-        per_step[3, b, : e.length] = 1.0
-    tensors = [torch.from_numpy(x) for x in (demos, demo_lengths, history, actions, *per_step)]
-    return [*tensors[:-1], tensors[-1].bool()]
+        demo_steps += [demo[:length] for demo, length in zip(e.demos, e.demo_lengths, strict=True)]
+    sample = TrainingBatch(
+        np.concatenate(demo_steps), demo_lengths, np.concatenate([e.states for e in episodes]),
+        np.concatenate([e.actions for e in episodes]), np.array([e.length for e in episodes], np.int64),
+    )  # fmt: skip
+    per_step = [
+        np.concatenate([e.log_probs for e in episodes]),
+        np.concatenate(advantages),
+        np.concatenate(returns),
+    ]
+    return sample, [torch.from_numpy(x.astype(np.float32)) for x in per_step]
 
 
 def behaviour_cloning_term(policy: DcrlPolicy, bank: DemonstrationBank, size: int, rng) -> torch.Tensor:
@@ -187,12 +188,12 @@ def ppo_update(
     stats: dict[str, list[float]] = {}
     for _ in range(ppo.epochs):
         for group in minibatch_groups(lengths, n_groups, rng)[:n_groups]:
-            demos, demo_lengths, history, actions, old_log_probs, adv, ret, valid = (
-                t.to(accelerator.device)
-                for t in pad_episodes([episodes[i] for i in group], [advantages[i] for i in group],
-                                      [returns[i] for i in group])
-            )  # fmt: skip
-            log_probs, entropy, values = policy.evaluate_actions(demos, demo_lengths, history, actions)
+            sample, per_step = pack_episodes(
+                [episodes[i] for i in group], [advantages[i] for i in group], [returns[i] for i in group]
+            )
+            old_log_probs, adv, ret = (t.to(accelerator.device) for t in per_step)
+            log_probs, entropy, values = policy.evaluate_actions(sample)
+            valid = torch.ones_like(adv, dtype=torch.bool)
             losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip)
             if warm_up_value:
                 loss = ppo.value_coef * losses.value
