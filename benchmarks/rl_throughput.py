@@ -1,14 +1,15 @@
 """Throughput of the RL stage against the simulator alone, in one run, on the same worker processes.
 
-(a) raw env steps per second: the RL stage's training envs (``lerobot_dcrl.rl.envs``, ``--n-envs`` worker
-    processes, multi-task sub-envs) stepped with random actions;
+(a) raw env steps per second: the RL stage's training envs (``lerobot_dcrl.rl.envs``: ``--n-envs`` multi-task
+    sub-envs in ``--n-workers`` processes) stepped with random actions, whole synchronous episodes;
 (b) env frames per second of the full RL training loop (``lerobot_dcrl.rl.trainer.train``: rollout rounds
-    with the policy acting through its cached demonstration encoding, plus PPO updates), with n = 5
-    demonstrations per episode and the full history.
-Prints (b)/(a) (target >= 0.3 on Meta-World on CPU) and the split of the loop's wall time between rollouts
-and updates. A scripted-expert dataset of the tasks is exported to a scratch directory unless --root is given.
+    with the policy acting for all sub-envs in one batched call per step through its cached demonstration
+    encoding, plus PPO updates), with n = 5 demonstrations per episode and the full history.
+Prints the split of the loop's wall time (rollouts = policy inference + env steps, PPO updates) and, as its
+last line, ``rl loop/raw X.XX (same run)`` (target >= 0.6 on Meta-World with 2 worker processes on 2 cores).
+A scripted-expert dataset of the tasks is exported to a scratch directory unless --root is given.
 
-    .venv/bin/python benchmarks/rl_throughput.py [--n-envs 2] [--updates 3] [--root DATASET]
+    .venv/bin/python benchmarks/rl_throughput.py [--n-envs 16] [--n-workers 2] [--updates 3] [--root DATASET]
 """
 
 import argparse
@@ -30,9 +31,9 @@ from lerobot_dcrl.rl.trainer import METRICS_FILE, train
 TASKS = ["reach-v3", "push-v3", "drawer-close-v3"]
 
 
-def raw_steps_per_second(env_cfg: DcrlMetaworldEnvConfig, n_envs: int, steps: int) -> float:
+def raw_steps_per_second(env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers: int, steps: int) -> float:
     """Random actions in the training envs, whole synchronous episodes as the RL loop runs them."""
-    envs = make_training_envs(TASKS, env_cfg.env_factory(n_demos=0), n_envs)
+    envs = make_training_envs(TASKS, env_cfg.env_factory(n_demos=0), n_envs, n_workers=n_workers)
     envs.reset(seed=list(range(n_envs)), options={NEW_ROLLOUT_OPTION: True})  # workers started, envs built
     done, start, round_index = 0, time.perf_counter(), 1
     while done < steps:
@@ -48,28 +49,29 @@ def raw_steps_per_second(env_cfg: DcrlMetaworldEnvConfig, n_envs: int, steps: in
     return done / elapsed
 
 
-def rl_loop(env_cfg: DcrlMetaworldEnvConfig, n_envs: int, updates: int, output_dir: Path) -> dict[str, float]:
+def rl_loop(
+    env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers: int, updates: int, output_dir: Path
+) -> dict[str, float]:
     """Frames per second of ``train`` (first update excluded: worker start-up and env construction)."""
     ppo = PPOConfig()
     cfg = RLTrainConfig(
-        env=env_cfg, policy=DcrlConfig(device="cpu"), ppo=ppo, n_envs=n_envs, max_demos=5, fixed_n_demos=True,
-        total_frames=(updates + 1) * ppo.steps_per_env * n_envs, output_dir=output_dir, save_freq=1000,
+        env=env_cfg, policy=DcrlConfig(device="cpu"), ppo=ppo, n_envs=n_envs, n_workers=n_workers, max_demos=5,
+        fixed_n_demos=True, total_frames=(updates + 1) * ppo.steps_per_env * n_envs, output_dir=output_dir,
+        save_freq=1000,
     )  # fmt: skip
     train(cfg)
     rows = [json.loads(line) for line in (output_dir / METRICS_FILE).read_text().splitlines()][1:]
-    frames = sum(r["update_frames"] for r in rows)
-    rollout_s, update_s = sum(r["rollout_s"] for r in rows), sum(r["update_s"] for r in rows)
-    return {
-        "fps": frames / (rollout_s + update_s),
-        "rollout_s": rollout_s,
-        "update_s": update_s,
-        "frames": frames,
+    totals = {
+        key: sum(r[key] for r in rows)
+        for key in ("update_frames", "rollout_s", "update_s", "inference_s", "env_s")
     }
+    return {"fps": totals["update_frames"] / (totals["rollout_s"] + totals["update_s"]), **totals}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n-envs", type=int, default=2, help="worker processes (default: the 2 cores)")
+    parser.add_argument("--n-envs", type=int, default=16, help="sub-envs, acted for in one batched call")
+    parser.add_argument("--n-workers", type=int, default=2, help="worker processes (default: the 2 cores)")
     parser.add_argument("--updates", type=int, default=3, help="timed PPO updates (after one warm-up)")
     parser.add_argument("--root", type=Path, default=None)
     args = parser.parse_args()
@@ -78,21 +80,25 @@ def main() -> None:
         env_cfg = DcrlMetaworldEnvConfig(
             task=",".join(TASKS), demo_repo_id=DEFAULT_REPO_ID, demo_root=str(root), render_frames=False
         )
-        loop = rl_loop(env_cfg, args.n_envs, args.updates, Path(scratch) / "rl")
-        raw = raw_steps_per_second(env_cfg, args.n_envs, steps=int(loop["frames"]))
+        loop = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl")
+        raw = raw_steps_per_second(env_cfg, args.n_envs, args.n_workers, steps=int(loop["update_frames"]))
     total_s = loop["rollout_s"] + loop["update_s"]
+    other_s = loop["rollout_s"] - loop["inference_s"] - loop["env_s"]
     print(
-        f"Meta-World {', '.join(TASKS)}; {args.n_envs} worker processes; n = 5 demonstrations, full history"
+        f"Meta-World {', '.join(TASKS)}; {args.n_envs} sub-envs in {args.n_workers} worker processes; "
+        f"n = 5 demonstrations, full history; {args.updates} timed PPO updates"
     )
-    print(f"  (a) raw env steps/s, random actions:   {raw:8.1f}")
+    print(f"  (a) raw env steps/s, random actions:        {raw:8.1f}")
     print(
-        f"  (b) RL loop env frames/s (rollouts + PPO): {loop['fps']:8.1f}  over {loop['frames']:.0f} frames"
+        f"  (b) RL loop env frames/s (rollouts + PPO):   {loop['fps']:8.1f}  over {loop['update_frames']:.0f} frames"
     )
-    print(f"  (b)/(a) = {loop['fps'] / raw:.3f}  (target >= 0.3)")
     print(
-        f"  RL loop wall time: rollouts {loop['rollout_s']:.1f} s ({100 * loop['rollout_s'] / total_s:.0f}%), "
-        f"PPO updates {loop['update_s']:.1f} s ({100 * loop['update_s'] / total_s:.0f}%)"
+        f"  RL loop wall time {total_s:.1f} s: policy inference {loop['inference_s']:.1f} s "
+        f"({100 * loop['inference_s'] / total_s:.0f}%), env steps {loop['env_s']:.1f} s "
+        f"({100 * loop['env_s'] / total_s:.0f}%), other rollout {other_s:.1f} s, PPO updates "
+        f"{loop['update_s']:.1f} s ({100 * loop['update_s'] / total_s:.0f}%)"
     )
+    print(f"rl loop/raw {loop['fps'] / raw:.2f} (same run)")
 
 
 if __name__ == "__main__":

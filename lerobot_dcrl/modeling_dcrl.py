@@ -272,6 +272,20 @@ class DcrlPolicy(PreTrainedPolicy):
         self._memory = self.network.encode(self.prepare_demos(demos, demo_lengths), demo_lengths)
         self._history_cache = None
 
+    def keep_episodes(self, keep: Tensor) -> None:
+        """Go on with the episodes ``keep`` (a (B,) mask over the current batch) only: RL rollouts drop the
+        episodes that ended, so the policy computes for running ones alone."""
+        memory, cache = self._memory, self._history_cache
+        self._memory = DemonstrationMemory(
+            [(k[keep], v[keep]) for k, v in memory.keys_values], memory.valid[keep]
+        )
+        if cache is not None:
+            self._history_cache = HistoryCache(
+                cache.positions,
+                [(k[keep], v[keep]) for k, v in cache.keys_values],
+                None if cache.recent is None else cache.recent[keep],
+            )
+
     def _next_step_features(self, states: Tensor) -> Tensor:
         """Decoder features (B, H) of the episodes' next states (B, state_dim), extending the cached history."""
         self.check_states(states)

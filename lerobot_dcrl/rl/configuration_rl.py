@@ -69,13 +69,20 @@ class RLTrainConfig:
     ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated every ``eval_freq`` updates and at the end through
     LeRobot's own eval loop, with ``eval_n_demos`` demonstrations from ``--env.demo_root``. A checkpoint
     (``checkpoints/last``) is written after every update; every ``save_freq``-th is kept.
-    ``--resume=true`` continues from the newest checkpoint in ``--output_dir``."""
+    ``--resume=true`` continues from the newest checkpoint in ``--output_dir``.
+
+    ``n_envs`` sub-envs run one episode each per rollout round and the policy acts for all of them in one
+    batched call per step; ``n_workers`` processes step them (None: one per sub-env), each its consecutive
+    share. On a few cores, more sub-envs than workers (e.g. ``--n_envs=16 --n_workers=2`` on 2 cores) keeps
+    the simulators busy: the policy's per-step cost is mostly fixed. The episodes do not depend on
+    ``n_workers``. ``n_envs`` also sets the update's size (``ppo.steps_per_env * n_envs`` frames)."""
 
     env: EnvConfig
     policy: PreTrainedConfig | None = None
     ppo: PPOConfig = field(default_factory=PPOConfig)
     eval: EvalConfig = field(default_factory=lambda: EvalConfig(n_episodes=10, batch_size=5))
     n_envs: int = 4
+    n_workers: int | None = None
     use_async_envs: bool = True
     max_demos: int = MAX_DEMOS
     fixed_n_demos: bool = False
@@ -126,6 +133,8 @@ class RLTrainConfig:
             )
         if self.n_envs < 1 or self.total_frames < 1:
             raise ValueError(f"n_envs and total_frames must be >= 1, got {self.n_envs}, {self.total_frames}")
+        if self.n_workers is not None and not 1 <= self.n_workers <= self.n_envs:
+            raise ValueError(f"n_workers must be between 1 and n_envs={self.n_envs}, got {self.n_workers}")
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:

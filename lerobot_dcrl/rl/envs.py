@@ -7,14 +7,23 @@ RNG; its task envs are built on first use and kept. Every sub-env freezes after 
 policy's batched demonstration encoding and history cache (the ones evaluation uses) serve the whole round.
 The training envs carry no demonstrations: the trainer draws each episode's collection from the same bank it
 checks, in the main process, instead of shipping (5, 500, 43) arrays from every worker at every step.
+
+Several sub-envs per worker process (``WorkerGroupVectorEnv``): the policy's per-step cost is mostly fixed
+overhead, so acting for 8-16 episodes in one batched call costs little more than for 2; each worker steps its
+consecutive share of the sub-envs one after the other. Sub-env ``i`` is the same env with the same seeds
+however the sub-envs are spread over processes, so the episodes do not depend on ``n_workers``.
 """
 
+import contextlib
+import multiprocessing
+import traceback
 from collections.abc import Callable
 from functools import partial
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector.utils import CloudpickleWrapper, batch_space
 
 
 class MultiTaskEnv(gym.Env):
@@ -62,19 +71,146 @@ def tasks_of_sub_env(tasks: list[str], index: int, n_envs: int) -> list[str]:
 
 
 def make_training_envs(
-    tasks: list[str], make_env: Callable[..., gym.Env], n_envs: int, use_async: bool = True
+    tasks: list[str],
+    make_env: Callable[..., gym.Env],
+    n_envs: int,
+    use_async: bool = True,
+    n_workers: int | None = None,
 ) -> gym.vector.VectorEnv:
-    """``n_envs`` multi-task sub-envs, in worker processes (forkserver) unless ``use_async`` is False."""
+    """``n_envs`` multi-task sub-envs, spread over ``n_workers`` processes (forkserver; None: one per sub-env),
+    or all in this process if ``use_async`` is False."""
     from lerobot.envs.utils import freeze_after_episode_end
 
     factories = [
         freeze_after_episode_end(partial(MultiTaskEnv, tasks_of_sub_env(tasks, i, n_envs), make_env))
         for i in range(n_envs)
     ]
-    mode = gym.vector.AutoresetMode.NEXT_STEP
-    if use_async and n_envs > 1:
-        return gym.vector.AsyncVectorEnv(factories, context="forkserver", autoreset_mode=mode)
-    return gym.vector.SyncVectorEnv(factories, autoreset_mode=mode)
+    n_workers = n_envs if n_workers is None else n_workers
+    if not 1 <= n_workers <= n_envs:
+        raise ValueError(f"n_workers must be between 1 and n_envs={n_envs}, got {n_workers}")
+    if use_async and n_workers > 1:
+        return WorkerGroupVectorEnv(factories, n_workers)
+    return gym.vector.SyncVectorEnv(factories, autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
+
+
+def _worker(pipe, factories: CloudpickleWrapper) -> None:
+    """A worker process: its sub-envs as a SyncVectorEnv, driven by (command, payload) messages."""
+    envs = None
+    try:
+        envs = gym.vector.SyncVectorEnv(factories.fn, autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
+        pipe.send(("ok", (envs.single_observation_space, envs.single_action_space, envs.metadata)))
+        while True:
+            command, payload = pipe.recv()
+            if command == "reset":
+                pipe.send(("ok", envs.reset(**payload)))
+            elif command == "step":
+                pipe.send(("ok", envs.step(payload)))
+            elif command == "close":
+                break
+    except (KeyboardInterrupt, EOFError):
+        pass
+    except Exception:  # report to the main process, which raises it
+        pipe.send(("error", traceback.format_exc()))
+    finally:
+        if envs is not None:
+            envs.close()
+        pipe.close()
+
+
+def _concatenate(parts: list) -> Any:
+    """Per-worker batches (arrays or dicts of them) -> one batch, in sub-env order."""
+    if isinstance(parts[0], dict):
+        return {key: _concatenate([p[key] for p in parts]) for key in parts[0]}
+    return np.concatenate(parts)
+
+
+def _merge_infos(infos: list[dict], sizes: list[int]) -> dict:
+    """Vector-env info dicts (``key`` arrays with ``_key`` masks) of each worker -> one, in sub-env order; a key
+    some workers lack gets their rows masked out."""
+    merged = {}
+    for key in dict.fromkeys(k for info in infos for k in info):
+        if key.startswith("_"):
+            continue
+        template = next(info[key] for info in infos if key in info)
+        if isinstance(template, dict):
+            merged[key] = _merge_infos([info.get(key, {}) for info in infos], sizes)
+            continue
+        values = [
+            info[key] if key in info else np.zeros(size, dtype=template.dtype)
+            for info, size in zip(infos, sizes, strict=True)
+        ]
+        masks = [
+            info.get(f"_{key}", np.zeros(size, bool)) if key in info else np.zeros(size, bool)
+            for info, size in zip(infos, sizes, strict=True)
+        ]
+        merged[key], merged[f"_{key}"] = np.concatenate(values), np.concatenate(masks)
+    return merged
+
+
+class WorkerGroupVectorEnv(gym.vector.VectorEnv):
+    """``len(factories)`` sub-envs in ``n_workers`` processes, each stepping its consecutive share of them
+    (see the module docstring). Steps and resets are synchronous, like gymnasium's AsyncVectorEnv."""
+
+    def __init__(self, factories: list[Callable[[], gym.Env]], n_workers: int):
+        super().__init__()
+        self.num_envs = len(factories)
+        shares = np.array_split(np.arange(self.num_envs), n_workers)
+        self.sizes = [len(share) for share in shares]
+        context = multiprocessing.get_context("forkserver")
+        self._pipes, self._processes = [], []
+        for share in shares:
+            parent, child = context.Pipe()
+            process = context.Process(
+                target=_worker, args=(child, CloudpickleWrapper([factories[i] for i in share])), daemon=True
+            )
+            process.start()
+            child.close()
+            self._pipes.append(parent)
+            self._processes.append(process)
+        spaces = self._receive()[0]
+        self.single_observation_space, self.single_action_space, self.metadata = spaces
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {**self.metadata, "autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def _receive(self) -> list:
+        replies = [pipe.recv() for pipe in self._pipes]
+        errors = [payload for status, payload in replies if status == "error"]
+        if errors:
+            self.close()
+            raise RuntimeError(f"a training-env worker failed:\n{errors[0]}")
+        return [payload for _, payload in replies]
+
+    def reset(self, *, seed: list[int] | None = None, options: dict | None = None):
+        seeds = [None] * self.num_envs if seed is None else list(seed)
+        start = 0
+        for pipe, size in zip(self._pipes, self.sizes, strict=True):
+            pipe.send(("reset", {"seed": seeds[start : start + size], "options": options}))
+            start += size
+        observations, infos = zip(*self._receive(), strict=True)
+        return _concatenate(list(observations)), _merge_infos(list(infos), self.sizes)
+
+    def step(self, actions):
+        start = 0
+        for pipe, size in zip(self._pipes, self.sizes, strict=True):
+            pipe.send(("step", actions[start : start + size]))
+            start += size
+        observations, rewards, terminated, truncated, infos = zip(*self._receive(), strict=True)
+        return (
+            _concatenate(list(observations)), np.concatenate(rewards), np.concatenate(terminated),
+            np.concatenate(truncated), _merge_infos(list(infos), self.sizes),
+        )  # fmt: skip
+
+    def close_extras(self, **kwargs) -> None:
+        for pipe, process in zip(self._pipes, self._processes, strict=True):
+            if process.is_alive():
+                with contextlib.suppress(BrokenPipeError, OSError):
+                    pipe.send(("close", None))
+            process.join(timeout=5)
+            if process.is_alive():
+                process.terminate()
+            pipe.close()
+        self._pipes, self._processes = [], []
 
 
 def episode_tasks(info: dict, n_envs: int) -> list[str]:

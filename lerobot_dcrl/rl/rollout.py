@@ -4,11 +4,12 @@ A round resets every sub-env (each draws its task), draws each episode a fresh c
 Uniform{1..max_demos}`` (or exactly ``max_demos``) demonstrations of its task from the bank (none when ``max_demos`` is 0: the
 no-demonstration policy), encodes the collections once (``DcrlPolicy.start_episodes``) and then samples
 actions step by step through the history decoder's key/value cache (``DcrlPolicy.sample_action``), exactly
-the path ``select_action`` takes in ``lerobot-eval``. A sub-env whose episode ends is frozen; its further
-steps are ignored. Truncated episodes (time limit) are bootstrapped with the critic's value of the state
+the path ``select_action`` takes in ``lerobot-eval``. A sub-env whose episode ends is frozen and dropped from
+the policy's batch (``DcrlPolicy.keep_episodes``), so the policy computes for running episodes only. Truncated episodes (time limit) are bootstrapped with the critic's value of the state
 they stopped in, read from the policy's next decoding step for that sub-env (same history, same position).
 """
 
+import time
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -71,55 +72,94 @@ def collect_round(
     rng: np.random.Generator,
     fixed_n: bool = False,
     deterministic: bool = False,
+    timing: dict[str, float] | None = None,
 ) -> list[RolloutEpisode]:
     """Run one episode in every sub-env of ``envs``; ``description_of`` maps task names to the dataset's
-    task strings; ``deterministic``: act with the policy's mode (evaluation) instead of sampling."""
+    task strings; ``deterministic``: act with the policy's mode (evaluation) instead of sampling; ``timing``:
+    adds the seconds spent in the policy (``inference_s``) and in the envs (``env_s``)."""
+    timing = {} if timing is None else timing
+    timing.setdefault("inference_s", 0.0)
+    timing.setdefault("env_s", 0.0)
+    clock = time.perf_counter()
     n_envs = envs.num_envs
     observation, info = envs.reset(seed=seeds, options={NEW_ROLLOUT_OPTION: True})
+    timing["env_s"] += time.perf_counter() - clock
+    clock = time.perf_counter()
     tasks = episode_tasks(info, n_envs)
     demos, demo_lengths = draw_collections(bank, [description_of[t] for t in tasks], max_demos, rng, fixed_n)
     device = policy.state_mean.device
     policy.start_episodes(torch.from_numpy(demos).to(device), torch.from_numpy(demo_lengths).to(device))
     discrete = policy.config.discrete_actions
-    steps: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("states", "actions", "log_probs", "values", "rewards")
-    }
+    steps: list[dict[str, list]] = [{k: [] for k in STEP_FIELDS} for _ in range(n_envs)]
+    in_batch = np.arange(n_envs)  # the sub-envs whose episodes the policy's batch holds, in order
     active = np.ones(n_envs, dtype=bool)
-    lengths = np.zeros(n_envs, dtype=np.int64)
     success = np.zeros(n_envs, dtype=bool)
     last_value = np.zeros(n_envs, dtype=np.float32)
     needs_bootstrap = np.zeros(n_envs, dtype=bool)
+    env_actions = None
     while True:
-        states = np.asarray(observation["agent_pos"], dtype=np.float32)
+        in_batch = _keep(policy, in_batch, active | needs_bootstrap)
+        states = np.asarray(observation["agent_pos"], dtype=np.float32)[in_batch]
         action, log_prob, value = (
             x.cpu() for x in policy.sample_action(torch.from_numpy(states).to(device), deterministic)
         )
-        last_value[needs_bootstrap] = value.numpy()[needs_bootstrap]
+        bootstrapped = needs_bootstrap[in_batch]
+        last_value[in_batch[bootstrapped]] = value.numpy()[bootstrapped]
         needs_bootstrap[:] = False
-        if not active.any():
+        running = active[in_batch]
+        if not running.any():
+            timing["inference_s"] += time.perf_counter() - clock
             break
-        observation, reward, terminated, truncated, info = envs.step(_env_actions(action, discrete))
-        for key, x in zip(
-            steps, (states, action.numpy(), log_prob.numpy(), value.numpy(), reward), strict=True
-        ):
-            steps[key].append(np.asarray(x))
-        lengths += active
-        success |= active & np.asarray(info["is_success"], dtype=bool)
-        needs_bootstrap = active & truncated & ~terminated
-        active &= ~(terminated | truncated)
-    per_step = {k: np.stack(v, axis=1) for k, v in steps.items()}  # (n_envs, T_max, ...)
+        if not running.all():  # the bootstrapped episodes are done
+            in_batch, action, log_prob, value = (
+                in_batch[running],
+                action[running],
+                log_prob[running],
+                value[running],
+            )
+            policy.keep_episodes(torch.from_numpy(running).to(device))
+        executed = _env_actions(action, discrete)
+        if env_actions is None:  # frozen sub-envs ignore their actions
+            env_actions = np.zeros((n_envs, *executed.shape[1:]), executed.dtype)
+        env_actions[in_batch] = executed
+        timing["inference_s"] += time.perf_counter() - clock
+        clock = time.perf_counter()
+        observation, reward, terminated, truncated, info = envs.step(env_actions)
+        timing["env_s"] += time.perf_counter() - clock
+        clock = time.perf_counter()
+        for row, env in enumerate(in_batch):
+            for key, x in zip(
+                STEP_FIELDS, (states, action.numpy(), log_prob.numpy(), value.numpy()), strict=False
+            ):
+                steps[env][key].append(x[row])
+            steps[env]["rewards"].append(reward[env])
+        success[in_batch] |= np.asarray(info["is_success"], dtype=bool)[in_batch]
+        needs_bootstrap[in_batch] = (truncated & ~terminated)[in_batch]
+        active[in_batch] &= ~(terminated | truncated)[in_batch]
     return [
         RolloutEpisode(
             task=tasks[i],
             demos=demos[i, : int((demo_lengths[i] > 0).sum()), : int(demo_lengths[i].max(initial=0))],
             demo_lengths=demo_lengths[i, demo_lengths[i] > 0],
-            states=per_step["states"][i, : lengths[i]],
-            actions=per_step["actions"][i, : lengths[i]],
-            log_probs=per_step["log_probs"][i, : lengths[i]].astype(np.float32),
-            values=per_step["values"][i, : lengths[i]].astype(np.float32),
-            rewards=per_step["rewards"][i, : lengths[i]].astype(np.float32),
+            states=np.stack(steps[i]["states"]),
+            actions=np.stack(steps[i]["actions"]),
+            log_probs=np.asarray(steps[i]["log_probs"], np.float32),
+            values=np.asarray(steps[i]["values"], np.float32),
+            rewards=np.asarray(steps[i]["rewards"], np.float32),
             last_value=float(last_value[i]),
             success=bool(success[i]),
         )
         for i in range(n_envs)
     ]
+
+
+STEP_FIELDS = ("states", "actions", "log_probs", "values", "rewards")
+
+
+def _keep(policy: DcrlPolicy, in_batch: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Drop from the policy's batch the sub-envs no longer ``wanted``; returns the sub-envs it keeps."""
+    keep = wanted[in_batch]
+    if keep.all():
+        return in_batch
+    policy.keep_episodes(torch.from_numpy(keep).to(policy.state_mean.device))
+    return in_batch[keep]

@@ -17,9 +17,11 @@ processes before each optimizer step (``check_replicas_agree`` verifies the weig
 process logs, evaluates and writes checkpoints.
 """
 
+import contextlib
 import dataclasses
 import json
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -103,9 +105,30 @@ def anneal_learning_rate(optimizer: torch.optim.Optimizer, cfg: RLTrainConfig, f
     return lr
 
 
+@contextlib.contextmanager
+def rollout_threads(cfg: RLTrainConfig):
+    """While the env workers step, the policy's small batched inference gets the cores they leave (at least
+    one thread); the PPO update, with the workers idle, gets them all back."""
+    threads = torch.get_num_threads()
+    workers = (cfg.n_workers or cfg.n_envs) if cfg.use_async_envs and cfg.n_envs > 1 else 0
+    torch.set_num_threads(max(1, min(threads, (os.cpu_count() or 1) - workers)))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 # -- one update ---------------------------------------------------------------------------------------------
 def collect_update(
-    cfg: RLTrainConfig, envs, policy, bank, description_of, rng, state: dict, accelerator: Accelerator
+    cfg: RLTrainConfig,
+    envs,
+    policy,
+    bank,
+    description_of,
+    rng,
+    state: dict,
+    accelerator: Accelerator,
+    timing: dict[str, float] | None = None,
 ) -> list[RolloutEpisode]:
     """Rollout rounds until the update's frames are reached (each round's seeds are new, on every process)."""
     episodes: list[RolloutEpisode] = []
@@ -113,7 +136,7 @@ def collect_update(
         first = (state["rounds"] * accelerator.num_processes + accelerator.process_index) * envs.num_envs
         seeds = [cfg.seed + TRAIN_SEED_OFFSET + first + i for i in range(envs.num_envs)]
         episodes += collect_round(
-            envs, policy, bank, description_of, cfg.max_demos, seeds, rng, cfg.fixed_n_demos
+            envs, policy, bank, description_of, cfg.max_demos, seeds, rng, cfg.fixed_n_demos, timing=timing
         )
         state["rounds"] += 1
     return episodes
@@ -314,7 +337,9 @@ def train(cfg: RLTrainConfig) -> Path:
         policy.network.action_head.log_std.data.fill_(cfg.ppo.initial_log_std)
     Path(cfg.output_dir).mkdir(parents=True, exist_ok=True)
     description_of = {t: cfg.env.task_description(t) for t in tasks}
-    envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=0), cfg.n_envs, cfg.use_async_envs)
+    envs = make_training_envs(
+        tasks, cfg.env.env_factory(n_demos=0), cfg.n_envs, cfg.use_async_envs, cfg.n_workers
+    )
     bar = tqdm(total=cfg.total_frames, initial=state["frames"], unit="frame", desc="dcrl rl",
                disable=not accelerator.is_main_process)  # fmt: skip
     checkpoint = resume_from
@@ -323,7 +348,11 @@ def train(cfg: RLTrainConfig) -> Path:
             lr = anneal_learning_rate(optimizer, cfg, state["frames"])
             start = time.perf_counter()
             policy.eval()  # no dropout while acting
-            episodes = collect_update(cfg, envs, policy, bank, description_of, rng, state, accelerator)
+            timing: dict[str, float] = {}
+            with rollout_threads(cfg):
+                episodes = collect_update(
+                    cfg, envs, policy, bank, description_of, rng, state, accelerator, timing
+                )
             policy.train()
             rollout_s = time.perf_counter() - start
             warm_up = state["update"] < cfg.ppo.value_warmup_updates
@@ -338,6 +367,7 @@ def train(cfg: RLTrainConfig) -> Path:
                 "update": state["update"], "frames": state["frames"], "update_frames": frames, **episode_metrics(episodes, cfg.ppo.gamma),
                 **losses, "lr": lr, "warm_up_value": warm_up,
                 "rollout_s": round(rollout_s, 2), "update_s": round(update_s, 2),
+                "inference_s": round(timing["inference_s"], 2), "env_s": round(timing["env_s"], 2),
                 "fps": round(frames / (rollout_s + update_s), 1),
             }  # fmt: skip
             if accelerator.is_main_process:
