@@ -17,7 +17,9 @@ DISCRETE = {"state": 7, "action": 1, "discrete": True}
 def _policy(kind: dict) -> DcrlPolicy:
     torch.manual_seed(0)
     features = {
-        "input_features": {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(kind["state"],))},
+        "input_features": {
+            "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(kind["state"],))
+        },
         "output_features": {"action": PolicyFeature(type=FeatureType.ACTION, shape=(kind["action"],))},
     }
     config = make_policy_config(
@@ -52,13 +54,17 @@ def _loss_and_gradients(policy: DcrlPolicy, sample: TrainingBatch, layout: str):
     policy.zero_grad()
     per_sample, _ = policy.behaviour_cloning_loss(sample)
     per_sample.mean().backward()
-    return per_sample.detach(), {name: p.grad.clone() for name, p in policy.named_parameters() if p.grad is not None}
+    return per_sample.detach(), {
+        name: p.grad.clone() for name, p in policy.named_parameters() if p.grad is not None
+    }
 
 
 @pytest.mark.parametrize("kind", [CONTINUOUS, DISCRETE], ids=["continuous", "discrete"])
 def test_packed_loss_and_gradients_equal_the_padded_ones(kind):
     policy = _policy(kind)
-    sample = _sample(kind, n_per_sample=[0, 1, 2, 3, 4, 5, 5, 1], history_lengths=[1, 7, 33, 2, 12, 40, 5, 19])
+    sample = _sample(
+        kind, n_per_sample=[0, 1, 2, 3, 4, 5, 5, 1], history_lengths=[1, 7, 33, 2, 12, 40, 5, 19]
+    )
     packed_loss, packed_grads = _loss_and_gradients(policy, sample, "packed")
     padded_loss, padded_grads = _loss_and_gradients(policy, sample, "padded")
     torch.testing.assert_close(packed_loss, padded_loss, atol=1e-5, rtol=1e-5)
@@ -71,7 +77,11 @@ def test_a_batch_without_any_demonstration_is_the_no_demonstration_policy():
     policy = _policy(CONTINUOUS)
     sample = _sample(CONTINUOUS, n_per_sample=[0, 0, 0], history_lengths=[3, 9, 1])
     empty = TrainingBatch(
-        sample.demo_steps[:0], sample.demo_lengths[:, :0], sample.history, sample.actions, sample.history_lengths
+        sample.demo_steps[:0],
+        sample.demo_lengths[:, :0],
+        sample.history,
+        sample.actions,
+        sample.history_lengths,
     )
     for layout in ("packed", "padded"):
         policy.config.batch_layout = layout

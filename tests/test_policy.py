@@ -172,7 +172,10 @@ def _packed(demos, lengths, states, actions) -> TrainingBatch:
     valid = torch.arange(demos.shape[2]) < lengths.unsqueeze(-1)
     history_lengths = np.full(states.shape[0], states.shape[1])
     return TrainingBatch(
-        demos[valid].numpy(), lengths.numpy(), states.flatten(0, 1).numpy(), actions.flatten(0, 1).numpy(),
+        demos[valid].numpy(),
+        lengths.numpy(),
+        states.flatten(0, 1).numpy(),
+        actions.flatten(0, 1).numpy(),
         history_lengths,
     )
 

@@ -133,7 +133,9 @@ def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_roo
     assert all(e.length == 25 and e.last_value != 0.0 for e in episodes)  # truncated: bootstrapped
     for e in episodes:
         assert 1 <= len(e.demo_lengths) <= 2 and description_of[e.task] in bank.tasks
-    sample, (old_log_probs, *_) = pack_episodes(episodes, [e.rewards for e in episodes], [e.rewards for e in episodes])
+    sample, (old_log_probs, *_) = pack_episodes(
+        episodes, [e.rewards for e in episodes], [e.rewards for e in episodes]
+    )
     for layout in ("packed", "padded"):
         rl_policy.config.batch_layout = layout
         with torch.no_grad():
@@ -142,6 +144,32 @@ def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_roo
         torch.testing.assert_close(values, torch.from_numpy(np.concatenate([e.values for e in episodes])),
                                    atol=1e-4, rtol=1e-4)  # fmt: skip
     rl_policy.config.batch_layout = "packed"
+
+
+def test_several_sub_envs_per_worker_give_the_same_episodes(rl_policy, exported_root):
+    """Sub-env i is the same env with the same seeds however the sub-envs are spread over worker processes,
+    and the policy acts for all of them in one batched call: 4 sub-envs in 2 processes, in 4, and in this one."""
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    cfg = rl_config(exported_root, policy=DcrlConfig(device="cpu"))
+    tasks = ["reach-v3", "push-v3"]
+    description_of = {t: cfg.env.task_description(t) for t in tasks}
+    runs = []
+    for n_workers, use_async in ((2, True), (4, True), (1, False)):
+        envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=0), 4, use_async, n_workers)
+        torch.manual_seed(0)
+        runs.append(
+            collect_round(envs, rl_policy, bank, description_of, 2, [7, 8, 9, 10], np.random.default_rng(3))
+        )
+        envs.close()
+    assert len({e.task for e in runs[0]}) == 2
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other, strict=True):
+            assert a.task == b.task and a.length == b.length and a.success == b.success
+            np.testing.assert_array_equal(a.states, b.states)
+            np.testing.assert_array_equal(a.actions, b.actions)
+            np.testing.assert_array_equal(a.rewards, b.rewards)
+    with pytest.raises(ValueError, match="n_workers must be between 1 and n_envs=4"):
+        make_training_envs(tasks, cfg.env.env_factory(n_demos=0), 4, True, 5)
 
 
 # -- the trainer, end to end --------------------------------------------------------------------------------
@@ -181,8 +209,8 @@ def _optimizer_steps(checkpoint) -> float:
 
 def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
     out = tmp_path / "rl"
-    args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--use_async_envs=false",
-                  "--n_envs=1", "--ppo.steps_per_env=60", "--total_frames=6000")  # fmt: skip
+    args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2",
+                  "--ppo.steps_per_env=15", "--total_frames=6000")  # fmt: skip
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while not (out / "checkpoints" / "000001").is_dir() and time.time() < deadline and process.poll() is None:
