@@ -38,7 +38,7 @@ def test_finetuning_samples_use_only_the_k_demonstrations(bank):
     first = batch.history_lengths[0]
     (row,) = [r for r in k_rows if bank.lengths[r] == first][:1]
     np.testing.assert_array_equal(
-        batch.actions[0, :first], bank.actions[bank.starts[row] : bank.starts[row] + first]
+        batch.actions[:first], bank.actions[bank.starts[row] : bank.starts[row] + first]
     )
 
 

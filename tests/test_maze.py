@@ -11,6 +11,8 @@ from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
 from lerobot_dcrl.envs.maze import generator
 from lerobot_dcrl.envs.maze.maze_env import (
     GOAL_BONUS,
+    GOAL_RADIUS,
+    PLAYER_RADIUS,
     WALL_PENALTY,
     DcrlMazeEnv,
     navigation_reward,
@@ -135,3 +137,33 @@ def test_a_metaworld_dataset_is_refused_for_mazes(exported_root):
 
 def test_maze_task_strings_are_distinct():
     assert len({task_description(m) for m in generator.map_names()}) == 60
+
+
+def test_each_maze_draws_its_own_starts_and_solved_starts_come_at_the_geometric_rate():
+    """The seed is mixed with the maze: the same seed gives other starts and goals in other mazes (the free
+    space is the same square in every maze), the same (seed, maze) the same episode, and episodes that start
+    within the goal radius are as rare as independent uniform draws make them, not shared by every maze."""
+    seeds = range(400)
+    solved: dict[str, set[int]] = {}
+    first: dict[str, np.ndarray] = {}
+    for task in ("MAP01", "MAP02"):
+        env = DcrlMazeEnv(task)
+        for seed in seeds:
+            observation, info = env.reset(seed=seed)
+            if seed == 0:
+                first[task] = observation["agent_pos"]
+            if info["is_success"]:
+                solved.setdefault(task, set()).add(seed)
+        np.testing.assert_array_equal(env.reset(seed=0)[0]["agent_pos"], first[task])
+        env.close()
+    assert not np.allclose(first["MAP01"][:2], first["MAP02"][:2])
+    rng, maze = np.random.default_rng(0), generator.mazes()["MAP01"]
+    clearance = PLAYER_RADIUS + 1.0
+    draws = [
+        np.linalg.norm(maze.sample_free_point(rng, clearance + 1.0) - maze.sample_free_point(rng, clearance))
+        for _ in range(4000)
+    ]
+    rate = float(np.mean(np.array(draws) < GOAL_RADIUS))  # about 2%
+    for task in ("MAP01", "MAP02"):
+        assert abs(len(solved.get(task, ())) / len(seeds) - rate) < 0.03
+    assert len(solved.get("MAP01", set()) & solved.get("MAP02", set())) <= 2  # independent, not shared

@@ -113,3 +113,18 @@ def test_no_gl_library_means_blank_frames_and_a_warning(monkeypatch, caplog):
     env.reset(seed=0)
     assert env.render().shape == (16, 16, 3) and not env.render().any()
     env.close()
+
+
+def test_the_same_seed_seeds_each_task_differently():
+    """Meta-World's object and goal draws come from a seed mixed with the task, so seed s is not the same
+    relative place of every task's ranges; the same (task, seed) is the same episode."""
+    from lerobot_dcrl.envs.seeding import task_rng, task_seed
+
+    seeds = {task: [task_seed(s, task) for s in range(50)] for task in ("reach-v3", "push-v3")}
+    assert not set(seeds["reach-v3"]) & set(seeds["push-v3"])
+    assert seeds["reach-v3"] == [task_seed(s, "reach-v3") for s in range(50)]
+    assert (
+        task_rng(3, "reach-v3").random()
+        == task_rng(3, "reach-v3").random()
+        != task_rng(3, "push-v3").random()
+    )

@@ -28,6 +28,7 @@ from gymnasium import spaces
 from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.rendering import configure_headless_gl, gl_available
+from lerobot_dcrl.envs.seeding import task_rng, task_seed
 
 logger = logging.getLogger(__name__)
 
@@ -121,8 +122,9 @@ class DcrlMetaworldEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
         self._ensure_env()
-        if seed is not None:
-            self._env.seed(seed)
+        if seed is not None:  # every (task, seed) its own object and goal positions and demonstrations
+            self.np_random = task_rng(seed, self.task)
+            self._env.seed(task_seed(seed, self.task))
         raw, _ = self._env.reset()
         self._elapsed = 0
         self._previous_original_reward = initial_original_reward(self._env, raw)

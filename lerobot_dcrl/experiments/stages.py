@@ -118,6 +118,7 @@ class RLBudget:
     lr: float
     value_warmup_updates: int
     async_envs: bool = True  # environment worker processes (off for tiny runs: their start-up dominates)
+    n_workers: int | None = None  # worker processes stepping the n_envs sub-envs (None: one per sub-env)
 
 
 def reinforcement_learning(
@@ -135,6 +136,7 @@ def reinforcement_learning(
              f"--total_frames={budget.frames}", f"--ppo.steps_per_env={budget.steps_per_env}",
              f"--ppo.lr={budget.lr}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
              f"--use_async_envs={str(budget.async_envs).lower()}", "--eval_freq=0", *options,
+             *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
              f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip
         done.write_text("")
     return out / "checkpoints" / "last" / PRETRAINED

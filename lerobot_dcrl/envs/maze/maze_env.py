@@ -26,6 +26,7 @@ from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs.maze.generator import SIZE, check_map, mazes
 from lerobot_dcrl.envs.maze.render import draw_maze
 from lerobot_dcrl.envs.maze.wad import build_wad, cache_dir
+from lerobot_dcrl.envs.seeding import task_rng
 
 ACTIONS = ("forward", "backward", "turn_left", "turn_right")
 STATE_DIM = 7
@@ -131,6 +132,8 @@ class DcrlMazeEnv(gym.Env):
     # -- gymnasium API ----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
+        if seed is not None:  # every (maze, seed) its own start, goal and demonstrations
+            self.np_random = task_rng(seed, self.task)
         clearance = PLAYER_RADIUS + 1.0
         start = np.round(self.maze.sample_free_point(self.np_random, clearance + 1.0))  # warp takes integers
         goal = self.maze.sample_free_point(self.np_random, clearance)
