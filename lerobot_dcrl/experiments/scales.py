@@ -3,7 +3,22 @@
 - ``smoke``: minutes on 2 cores, what the tests run; numbers mean nothing, they show the pipeline works
   (episodes are cut to 30 steps, one or two training and one test task, a few updates of each stage).
 - ``cpu``: a few hours on 2 cores per experiment and split (reduced budgets, documented here and in the
-  report); every stage caches and resumes, so a run can be spread over several sittings.
+  report); every stage caches and resumes, so a run can be spread over several sittings. Since the packed
+  batch layout and the batched RL rollouts (2026-12-16: BC 5.1x the samples/s at batch 256, 3x at batch 32;
+  the RL loop 1.8x the frames/s, ``benchmarks/``) each stage spends about the wall time it spent before on a
+  larger budget:
+
+  ==========  =====================================  ================  ========================
+  stage       cpu budget                             paper's           fraction of the paper's
+  ==========  =====================================  ================  ========================
+  BC          800 steps x 256 = 204,800 samples      100k x 256        0.8% (was 0.05%)
+  RL          180,000 frames, 16 sub-envs, 2 workers 250 M frames      0.072% (was 0.04%)
+  REPTILE     60 x 25 x 32 = 48,000 samples          1000 x 250 x 256  0.075% (was 0.025%)
+  ==========  =====================================  ================  ========================
+
+  Measured wall times of the stages before: BC 400 x 32 at 4-9 s a step, RL 100k frames at ~260 frames/s
+  (2 sub-envs), REPTILE 20 x 25 x 32 at ~1.2 s a step; now about 3.2 s a step at batch 256, ~470 frames/s and
+  ~0.4 s a step.
 - ``paper``: the paper's budgets (about 250 million RL frames per benchmark with 45-50 training
   environments, Table 2-4 settings, 300 evaluation episodes); for a GPU machine (``--device``), not run here.
 
@@ -54,9 +69,9 @@ SCALES = {
     ),
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=20,
-        bc=BCBudget(steps=400, batch_size=32, save_freq=100),
-        rl=RLBudget(frames=100_000, n_envs=2, steps_per_env=1024, lr=1e-4, value_warmup_updates=2),
-        reptile=ReptileBudget(outer_updates=20, inner_updates=25, batch_size=32, save_every=5),
+        bc=BCBudget(steps=800, batch_size=256, save_freq=200),
+        rl=RLBudget(frames=180_000, n_envs=16, steps_per_env=1024, lr=1e-4, value_warmup_updates=2, n_workers=2),
+        reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 5), finetune_max_steps=100, finetune_methods=("dcrl",),
         sigmas=(0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66),

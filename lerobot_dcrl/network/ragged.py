@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 BUCKET_SLACK = 0.25  # a bucket is closed before its padded attention work exceeds (1 + slack) x its real work
-QUERY_CHUNK = 128  # history steps per chunk of the cross-attention to the demonstrations
+QUERY_CHUNK = 512  # history steps per chunk of the cross-attention to the demonstrations (long RL episodes)
 
 
 @dataclass
