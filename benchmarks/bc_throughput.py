@@ -154,7 +154,8 @@ def main() -> None:
     peak = matmul_flops_per_s(rows)
     episodes = len(bank.lengths)
     print(
-        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({torch.get_num_threads()} threads), fold 1's "
+        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({logs['packed']['torch_threads']:.0f} torch threads "
+        f"in lerobot-train, {os.cpu_count()} cores), fold 1's "
         f"{len(bank.tasks)} training tasks, {episodes} PPO-expert episodes (mean {bank.lengths.mean():.0f} steps, "
         f"max {bank.lengths.max()}); average of the last {args.steps // 2} of {args.steps} steps:"
     )

@@ -208,6 +208,7 @@ class DcrlPolicy(PreTrainedPolicy):
         per_sample, info = self.behaviour_cloning_loss(sample)
         loss = per_sample.mean() if reduction == "mean" else per_sample
         info["demo_prep_s"] = prep_s  # drawing collections and histories from the bank (see benchmarks/)
+        info["torch_threads"] = torch.get_num_threads()  # intra-op threads the step ran on (see benchmarks/)
         return loss, info
 
     def sample_features(self, sample: TrainingBatch) -> Tensor:
