@@ -22,14 +22,26 @@ def test_episode_metrics_stop_at_the_first_done():
     np.testing.assert_allclose(metrics["discounted_return"], [1.0 + 0.5 * 2.0, 0.5 + 0.25 + 0.125])
     np.testing.assert_allclose(metrics["return"], [3.0, 1.5])
     np.testing.assert_array_equal(metrics["success"], [1.0, 0.0])
+    np.testing.assert_array_equal(metrics["solved_at_first_step"], [0.0, 0.0])
+    data["success"][1, 0] = True  # a start within the goal radius: solved at the first step, the floor
+    np.testing.assert_array_equal(episode_metrics(data, gamma=0.5)["solved_at_first_step"], [0.0, 1.0])
 
 
 def test_per_task_and_across_task_statistics():
-    a = task_summary({"success": [1, 0, 1, 0], "discounted_return": [2, 4, 2, 4], "return": [1, 1, 1, 1]})
-    b = task_summary({"success": [1, 1, 1, 1], "discounted_return": [0, 0, 6, 6], "return": [3, 3, 3, 3]})
-    assert a["success"] == {"mean": 0.5, "std": 0.5} and a["discounted_return"] == {"mean": 3.0, "std": 1.0}
+    floor = [0, 0, 0, 0]
+    a = task_summary({"success": [1, 0, 1, 0], "discounted_return": [2, 4, 2, 4], "return": [1, 1, 1, 1],
+                      "solved_at_first_step": [1, 0, 0, 0]})  # fmt: skip
+    b = task_summary({"success": [1, 1, 1, 1], "discounted_return": [0, 0, 6, 6], "return": [3, 3, 3, 3],
+                      "solved_at_first_step": floor})  # fmt: skip
+    assert a["success"]["mean"] == 0.5 and a["success"]["std"] == 0.5 and a["episodes"] == 4
+    assert a["discounted_return"] == {"mean": 3.0, "std": 1.0}
+    low, high = a["success"]["ci95"]  # Wilson, 2 of 4: about [0.15, 0.85]
+    assert low == pytest.approx(0.150, abs=1e-3) and high == pytest.approx(0.850, abs=1e-3)
     overall = across_tasks({"a": a, "b": b})
-    assert overall["success"] == {"mean_of_means": 0.75, "mean_of_stds": 0.25}
+    success = overall["success"]
+    assert success["mean_of_means"] == 0.75 and success["mean_of_stds"] == 0.25 and overall["episodes"] == 8
+    assert success["ci95"][0] < 0.75 < success["ci95"][1]  # pooled: 6 of 8
+    assert overall["solved_at_first_step"]["mean_of_means"] == 0.125
     assert overall["discounted_return"] == {"mean_of_means": 3.0, "mean_of_stds": 2.0}
     assert overall["return"] == {"mean_of_means": 2.0, "mean_of_stds": 0.0}
 
@@ -50,7 +62,9 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
     assert sorted(results["per_n"]) == ["1", "2"] and "| 2 |" in printed
     for per_n in results["per_n"].values():
         assert sorted(per_n["per_task"]) == ["MAP01", "MAP51"]
-        assert set(per_n["across_tasks"]) == {"success", "discounted_return", "return"}
+        assert set(per_n["across_tasks"]) == {"success", "discounted_return", "return", "solved_at_first_step",
+                                              "episodes"}  # fmt: skip
+        assert len(per_n["across_tasks"]["success"]["ci95"]) == 2
 
     info = lerobot_eval(
         maze_checkpoint, tmp_path / "eval", *env_args, "--env.n_demos=2", "--env.render_size=32"

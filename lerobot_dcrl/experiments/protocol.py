@@ -34,7 +34,7 @@ from tqdm import tqdm
 import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with draccus)
 
 RESULTS_FILE = "protocol.json"
-METRICS = ("success", "discounted_return", "return")
+METRICS = ("success", "discounted_return", "return", "solved_at_first_step")
 
 
 @dataclass
@@ -85,27 +85,50 @@ def episode_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
     steps = np.arange(reward.shape[1])
     last = np.where(done.any(axis=1), done.argmax(axis=1), reward.shape[1] - 1)
     mask = steps[None, :] <= last[:, None]
+    success = rollout_data["success"].numpy().astype(bool)
     return {
-        "success": (rollout_data["success"].numpy().astype(bool) & mask).any(axis=1).astype(float),
+        "success": (success & mask).any(axis=1).astype(float),
         "discounted_return": (reward * mask * gamma**steps).sum(axis=1),
         "return": (reward * mask).sum(axis=1),
+        # the floor: episodes that succeed at their first step (a maze start within the goal radius), which
+        # any policy gets (supplementary 5.1.2: starts and goals are uniform, so some are close)
+        "solved_at_first_step": success[:, 0].astype(float),
     }
 
 
+def success_interval(successes: int, episodes: int) -> list[float]:
+    """The 95% Wilson score interval of a success rate (scipy's binomial test)."""
+    from scipy.stats import binomtest
+
+    interval = binomtest(int(successes), int(episodes)).proportion_ci(0.95, method="wilson")
+    return [float(interval.low), float(interval.high)]
+
+
 def task_summary(episodes: dict[str, list[float]]) -> dict[str, dict[str, float]]:
-    """Metric -> mean and standard deviation over one task's episodes."""
-    return {m: {"mean": float(np.mean(episodes[m])), "std": float(np.std(episodes[m]))} for m in METRICS}
+    """Metric -> mean and standard deviation over one task's episodes; success also its 95% interval."""
+    summary = {m: {"mean": float(np.mean(episodes[m])), "std": float(np.std(episodes[m]))} for m in METRICS}
+    n = len(episodes["success"])
+    summary["success"]["ci95"] = success_interval(round(sum(episodes["success"])), n)
+    summary["episodes"] = n
+    return summary
 
 
 def across_tasks(per_task: dict[str, dict]) -> dict[str, dict[str, float]]:
-    """Metric -> the mean of the per-task means and the mean of the per-task standard deviations."""
-    return {
+    """Metric -> the mean of the per-task means and the mean of the per-task standard deviations; success
+    also the 95% Wilson interval of all the tasks' episodes pooled (with equal episodes per task, the pooled
+    rate is the mean of the means)."""
+    result = {
         m: {
             "mean_of_means": float(np.mean([summary[m]["mean"] for summary in per_task.values()])),
             "mean_of_stds": float(np.mean([summary[m]["std"] for summary in per_task.values()])),
         }
         for m in METRICS
     }
+    episodes = sum(summary["episodes"] for summary in per_task.values())
+    successes = sum(round(summary["success"]["mean"] * summary["episodes"]) for summary in per_task.values())
+    result["success"]["ci95"] = success_interval(successes, episodes)
+    result["episodes"] = episodes
+    return result
 
 
 # -- the run ------------------------------------------------------------------------------------------------
@@ -173,12 +196,18 @@ def _write_json(path: Path, content: dict) -> None:
 
 
 def format_table(results: dict) -> str:
-    """Markdown: per n, the mean of means (mean of standard deviations) of each metric over tasks."""
-    lines = ["| n | " + " | ".join(METRICS) + " | tasks |", "|" + " --- |" * (len(METRICS) + 2)]
+    """Markdown: per n, the mean of means (mean of standard deviations) of each metric over tasks, the 95%
+    interval of success, and the episodes."""
+    lines = ["| n | " + " | ".join(METRICS) + " | success 95% CI | tasks | episodes |",
+             "|" + " --- |" * (len(METRICS) + 4)]  # fmt: skip
     for n, per_n in sorted(results["per_n"].items(), key=lambda item: int(item[0])):
-        cells = [f"{per_n['across_tasks'][m]['mean_of_means']:.3f} ({per_n['across_tasks'][m]['mean_of_stds']:.3f})"
-                 for m in METRICS]  # fmt: skip
-        lines.append(f"| {n} | " + " | ".join(cells) + f" | {len(per_n['per_task'])} |")
+        across = per_n["across_tasks"]
+        cells = [f"{across[m]['mean_of_means']:.3f} ({across[m]['mean_of_stds']:.3f})" for m in METRICS]
+        low, high = across["success"]["ci95"]
+        lines.append(
+            f"| {n} | " + " | ".join(cells) + f" | [{low:.3f}, {high:.3f}] | {len(per_n['per_task'])} | "
+            f"{across['episodes']} |"
+        )
     return "\n".join(lines)
 
 

@@ -304,14 +304,23 @@ def _repo_id(benchmark: str) -> str:
 
 # -- tables ---------------------------------------------------------------------------------------------------
 def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
-    """Per entry and n: mean of means (mean of standard deviations) over tasks of each metric, frames used."""
-    lines = [f"| method | {n_label} | " + " | ".join(m.replace("_", " ") for m in METRICS) + " | frames |",
-             "|" + " --- |" * (len(METRICS) + 3)]  # fmt: skip
+    """Per entry and n: mean of means (mean of standard deviations) over tasks of each metric, the 95%
+    interval of success, the episodes behind it, frames used. ``solved at first step`` is the floor: episodes
+    any policy succeeds in (a start within the goal radius)."""
+    lines = [f"| method | {n_label} | " + " | ".join(m.replace("_", " ") for m in METRICS)
+             + " | success 95% CI | episodes | frames |", "|" + " --- |" * (len(METRICS) + 5)]  # fmt: skip
     for label, entry in entries.items():
         for n in sorted(per_n(entry), key=int):
             across = per_n(entry)[n]["across_tasks"]
-            cells = [f"{across[m]['mean_of_means']:.3f} ({across[m]['mean_of_stds']:.3f})" for m in METRICS]
-            lines.append(f"| {label} | {n} | " + " | ".join(cells) + f" | {frames_used(entry):,} |")
+            cells = [
+                f"{across[m]['mean_of_means']:.3f} ({across[m]['mean_of_stds']:.3f})" if m in across else "-"
+                for m in METRICS
+            ]
+            low, high = across["success"].get("ci95", (float("nan"), float("nan")))
+            lines.append(
+                f"| {label} | {n} | " + " | ".join(cells) + f" | [{low:.3f}, {high:.3f}] | "
+                f"{across.get('episodes', '-')} | {frames_used(entry):,} |"
+            )
     return "\n".join(lines)
 
 
