@@ -42,7 +42,10 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     ``task``: comma-separated task names, LeRobot difficulty groups, ``all``, ``fold<k>``, ``fold<k>-train``.
     ``n_demos`` (0-5) demonstrations of the current task are sampled from the LeRobot dataset
     ``demo_repo_id`` at ``demo_root`` at every reset; ``demo_dropout`` removes that fraction of each one's steps
-    (the paper's demonstration-dropout test, e.g. 0.33 or 0.66; 0 by default). ``render_frames=False`` makes ``render()`` return
+    (the paper's demonstration-dropout test, e.g. 0.33 or 0.66; 0 by default). ``demo_task_shift=s`` (not 0)
+    gives the env of the i-th task of ``task`` demonstrations of the (i + s)-th (cyclically): demonstrations of
+    another task of the same split, the control that shows whether a policy reads the task from them.
+    ``render_frames=False`` makes ``render()`` return
     black frames: lerobot-eval records videos of up to 10 episodes per task, and software (OSMesa)
     rendering costs ~150 ms a frame.
     """
@@ -55,6 +58,7 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     demo_root: str | None = None
     demo_max_len: int = 500
     demo_dropout: float = 0.0
+    demo_task_shift: int = 0
     render_frames: bool = True
     render_size: int = 256
     features: dict[str, PolicyFeature] = field(
@@ -65,6 +69,7 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     def __post_init__(self):
         metaworld_tasks.resolve_task_groups(self.task)  # unknown names and bad folds fail here, clearly
         check_n_demos(self.n_demos, self.demo_root)
+        demo_task_of(self)
 
     @property
     def gym_kwargs(self) -> dict:
@@ -92,7 +97,8 @@ class DcrlMazeEnvConfig(EnvConfig):
     """The navigation benchmark: 60 VizDoom mazes (MAP01-50 train, MAP51-60 test), 7-dim states, 4 actions.
 
     ``task``: comma-separated maps (``MAP51``), ``train``, ``test`` or ``all``. Demonstrations as for
-    ``dcrl_metaworld`` (``n_demos`` 0-5 from ``demo_root``). ``render()`` draws the maze from above.
+    ``dcrl_metaworld`` (``n_demos`` 0-5 from ``demo_root``; ``demo_task_shift``: another maze's). ``render()``
+    draws the maze from above.
     """
 
     task: str = "test"
@@ -104,6 +110,7 @@ class DcrlMazeEnvConfig(EnvConfig):
     demo_root: str | None = None
     demo_max_len: int = 300
     demo_dropout: float = 0.0
+    demo_task_shift: int = 0
     render_size: int = 256
     features: dict[str, PolicyFeature] = field(default_factory=lambda: _features(1, 7))
     features_map: dict[str, str] = field(default_factory=_features_map)
@@ -111,6 +118,7 @@ class DcrlMazeEnvConfig(EnvConfig):
     def __post_init__(self):
         maze_generator.resolve_map_groups(self.task)
         check_n_demos(self.n_demos, self.demo_root)
+        demo_task_of(self)
 
     @property
     def gym_kwargs(self) -> dict:
@@ -157,11 +165,36 @@ def check_n_demos(n_demos: int, demo_root: str | None) -> None:
         raise ValueError("n_demos > 0 needs a demonstration dataset: pass --env.demo_root=<dataset dir>")
 
 
+def demo_task_of(config) -> dict[str, str]:
+    """Each task of ``config.task`` -> the task its demonstrations come from: itself, or with
+    ``demo_task_shift=s`` the task s places further in the split (the `other` control)."""
+    tasks = task_names(config)
+    shift = config.demo_task_shift
+    if shift == 0:
+        return {t: t for t in tasks}
+    if len(tasks) < 2:
+        raise ValueError(
+            f"demo_task_shift={shift} draws demonstrations of another task of the split, but {config.task!r} "
+            "has one task only"
+        )
+    if shift % len(tasks) == 0:
+        raise ValueError(f"demo_task_shift={shift} is a multiple of the split's {len(tasks)} tasks: no shift")
+    return {t: tasks[(i + shift) % len(tasks)] for i, t in enumerate(tasks)}
+
+
 def create_task_envs(config, n_envs: int, use_async_envs: bool) -> VectorEnvs:
     """What ``lerobot-eval`` asks of an env type: a vector env per task of ``config.task``."""
     groups = config.task_groups()
-    check_demonstrations(task_names(config), config, config.n_demos)
-    return build_vector_envs(groups, config.env_factory(), n_envs, use_async_envs)
+    demo_tasks = demo_task_of(config)
+    check_demonstrations(list(dict.fromkeys(demo_tasks.values())), config, config.n_demos)
+    make_env = config.env_factory()
+    if config.demo_task_shift:
+        make_env = partial(_with_demo_task, make_env, demo_tasks)
+    return build_vector_envs(groups, make_env, n_envs, use_async_envs)
+
+
+def _with_demo_task(make_env: Callable[..., gym.Env], demo_tasks: dict[str, str], task: str) -> gym.Env:
+    return make_env(task=task, demo_task=demo_tasks[task])
 
 
 def task_names(config) -> list[str]:

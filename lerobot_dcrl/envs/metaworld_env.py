@@ -81,6 +81,7 @@ class DcrlMetaworldEnv(gym.Env):
         demo_root: str | None = None,
         demo_max_len: int = MAX_EPISODE_STEPS,
         demo_dropout: float = 0.0,
+        demo_task: str | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         render_frames: bool = True,
         render_size: int = 256,
@@ -93,9 +94,11 @@ class DcrlMetaworldEnv(gym.Env):
         self.task_description = metaworld_tasks.task_description(task)
         self.render_mode = "rgb_array"
         self._max_episode_steps = max_episode_steps
+        demo_task = task if demo_task is None else demo_task  # another task's: the `other` control
+        metaworld_tasks.check_task(demo_task)
         self.demonstrations = DemonstrationSource(
-            task, self.task_description, n_demos, demo_repo_id, demo_root, demo_max_len,
-            metaworld_tasks.FULL_STATE_DIM, demo_dropout,
+            demo_task, metaworld_tasks.task_description(demo_task), n_demos, demo_repo_id, demo_root,
+            demo_max_len, metaworld_tasks.FULL_STATE_DIM, demo_dropout,
         )  # fmt: skip
         configure_headless_gl()
         self._render_frames = render_frames and gl_available()

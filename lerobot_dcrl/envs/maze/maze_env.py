@@ -94,6 +94,7 @@ class DcrlMazeEnv(gym.Env):
         demo_root: str | None = None,
         demo_max_len: int = MAX_EPISODE_STEPS,
         demo_dropout: float = 0.0,
+        demo_task: str | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         tics_per_action: int = TICS_PER_ACTION,
         render_size: int = 256,
@@ -106,16 +107,12 @@ class DcrlMazeEnv(gym.Env):
         self._max_episode_steps = max_episode_steps
         self.tics_per_action = tics_per_action
         self.render_size = render_size
+        demo_task = task if demo_task is None else demo_task  # another maze's: the `other` control
+        check_map(demo_task)
         self.demonstrations = DemonstrationSource(
-            task,
-            self.task_description,
-            n_demos,
-            demo_repo_id,
-            demo_root,
-            demo_max_len,
-            STATE_DIM,
+            demo_task, task_description(demo_task), n_demos, demo_repo_id, demo_root, demo_max_len, STATE_DIM,
             demo_dropout,
-        )
+        )  # fmt: skip
         low = np.array([0, 0, -np.inf, -np.inf, 0, 0, 0], dtype=np.float32)
         high = np.array([SIZE, SIZE, np.inf, np.inf, SIZE, SIZE, 360], dtype=np.float32)
         self.observation_space = spaces.Dict(
