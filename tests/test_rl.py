@@ -210,7 +210,7 @@ def _optimizer_steps(checkpoint) -> float:
 def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
     out = tmp_path / "rl"
     args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2",
-                  "--ppo.steps_per_env=15", "--total_frames=6000")  # fmt: skip
+                  "--ppo.steps_per_env=15", "--ppo.normalize_rewards=true", "--total_frames=6000")  # fmt: skip
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while not (out / "checkpoints" / "000001").is_dir() and time.time() < deadline and process.poll() is None:
@@ -229,6 +229,7 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
     run_cli([*args[:-1], f"--total_frames={target}", "--resume=true"])
     state = json.loads((out / "checkpoints" / "last" / "training_state" / "rl_state.json").read_text())
     assert state["update"] == killed_at + 1 and state["frames"] >= target
+    assert state["return_stats"]["count"] > 1  # the reward scaling's statistics continue too
     assert _optimizer_steps(out / "checkpoints" / "last") == 2 * (killed_at + 1)  # Adam's state continued
     rows = [json.loads(line)["update"] for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert rows == list(range(1, killed_at + 2))
@@ -276,6 +277,24 @@ def test_evaluation_is_deterministic_and_reports_discounted_returns(rl_policy, e
         "episode_length",
     }
     assert first["reach-v3"]["episode_length"] <= 25
+
+
+def test_reward_scaling_leaves_the_env_rewards_in_their_units():
+    """The losses see rewards divided by the running std of the discounted return (SB3's VecNormalize); the
+    episodes' own rewards, which the logged returns sum, are not touched."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    from lerobot_dcrl.rl.ppo import scale_rewards
+
+    episodes = [np.array([-20.0, -20.0, 0.0, 100.0]), np.array([0.0, -20.0])]
+    originals = [e.copy() for e in episodes]
+    stats = RunningMeanStd()
+    scaled = scale_rewards(episodes, stats, gamma=0.5)
+    returns = np.array([-20.0, -30.0, -15.0, 92.5, 0.0, -20.0])  # G_t = 0.5 G_(t-1) + r_t per episode
+    assert stats.var == pytest.approx(np.var(returns), rel=1e-3)
+    for e, o, s in zip(episodes, originals, scaled, strict=True):
+        np.testing.assert_array_equal(e, o)
+        np.testing.assert_allclose(s, np.clip(o / np.sqrt(stats.var + 1e-8), -10, 10), rtol=1e-6)
 
 
 def test_advantages_are_normalized_over_the_whole_update():

@@ -32,7 +32,10 @@ class PPOConfig:
     (0 reproduces the paper). ``value_warmup_updates``: first updates that train the value head alone (use
     it when starting from a BC checkpoint, whose critic is untrained, so that random advantages do not move
     a good policy). ``initial_log_std``: reset the Gaussian policy's log standard deviation at the start
-    (a BC checkpoint never trained it; None keeps it).
+    (a BC checkpoint never trained it; None keeps it). ``normalize_rewards``: scale the rewards the losses see
+    by the running standard deviation of the discounted return (stable-baselines3's ``VecNormalize``; the
+    paper does not say; the env's rewards and the logged returns keep the env's units): the mazes' +100 goal
+    and -20 a step near walls otherwise reach a critic that shares its trunk with the policy unscaled.
     """
 
     clip: float = 0.2
@@ -52,6 +55,7 @@ class PPOConfig:
     bc_batch_size: int = 32
     value_warmup_updates: int = 0
     initial_log_std: float | None = None
+    normalize_rewards: bool = False
 
     def __post_init__(self):
         for name in ("epochs", "steps_per_env", "batch_size", "bc_batch_size"):

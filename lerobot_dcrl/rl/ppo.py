@@ -27,6 +27,25 @@ def generalized_advantages(
     return advantages.astype(np.float32)
 
 
+def scale_rewards(
+    rewards: list[np.ndarray], return_stats, gamma: float, clip: float = 10.0, epsilon: float = 1e-8
+) -> list[np.ndarray]:
+    """Rewards for the PPO losses, divided by the running standard deviation of the discounted return, as
+    stable-baselines3's ``VecNormalize`` scales them (its ``RunningMeanStd`` is ``return_stats``, updated here
+    with the update's returns ``G_t = gamma G_(t-1) + r_t`` from each episode's start; clipped to +-``clip``).
+    The env's rewards and every logged return stay in the env's units; only advantages and value targets see
+    the scaled ones, so a reward of +100 and penalties of -20 a step reach the critic at unit scale."""
+    for episode in rewards:
+        returns = np.zeros(len(episode))
+        running = 0.0
+        for t, r in enumerate(episode):
+            running = gamma * running + float(r)
+            returns[t] = running
+        return_stats.update(returns)
+    scale = 1.0 / np.sqrt(float(return_stats.var) + epsilon)
+    return [np.clip(episode * scale, -clip, clip).astype(np.float32) for episode in rewards]
+
+
 def masked_mean(x: Tensor, valid: Tensor) -> Tensor:
     return (x * valid).sum() / valid.sum().clamp_min(1)
 

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from accelerate import Accelerator
 from lerobot.configs import PreTrainedConfig, parser
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tqdm import tqdm
 
 from lerobot_dcrl.demos.dataset import DemonstrationBank
@@ -39,7 +40,7 @@ from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state,
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
 from lerobot_dcrl.rl.evaluation import discounted_return
-from lerobot_dcrl.rl.ppo import generalized_advantages, normalize_advantages, ppo_losses
+from lerobot_dcrl.rl.ppo import generalized_advantages, normalize_advantages, ppo_losses, scale_rewards
 from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
 
 TRAIN_SEED_OFFSET = 1_000_000  # training episodes never reuse lerobot-eval's seeds (cfg.seed + i)
@@ -195,11 +196,17 @@ def ppo_update(
     rng: np.random.Generator,
     warm_up_value: bool,
     accelerator: Accelerator,
+    return_stats=None,
 ) -> dict[str, float]:
-    """``epochs`` passes of PPO over the update's episodes; returns the mean losses and diagnostics."""
+    """``epochs`` passes of PPO over the update's episodes; returns the mean losses and diagnostics.
+    ``return_stats``: the running return statistics that scale the rewards (``ppo.normalize_rewards``)."""
     ppo = cfg.ppo
+    rewards = [e.rewards for e in episodes]
+    if return_stats is not None:
+        rewards = scale_rewards(rewards, return_stats, ppo.gamma)
     advantages = [
-        generalized_advantages(e.rewards, e.values, e.last_value, ppo.gamma, ppo.gae_lambda) for e in episodes
+        generalized_advantages(r, e.values, e.last_value, ppo.gamma, ppo.gae_lambda)
+        for r, e in zip(rewards, episodes, strict=True)
     ]
     returns = [a + e.values for a, e in zip(advantages, episodes, strict=True)]
     if ppo.normalize_advantages:
@@ -329,9 +336,15 @@ def train(cfg: RLTrainConfig) -> Path:
     preprocessor, postprocessor = make_processors(cfg)
     optimizer = make_optimizer(policy, cfg)
     state = {"update": 0, "frames": 0, "rounds": 0, "wall_s": 0.0}
+    return_stats = RunningMeanStd() if cfg.ppo.normalize_rewards else None
     if resume_from is not None:
         state = load_checkpoint_state(resume_from, optimizer)
         rng.bit_generator.state = state.pop("rng")
+        saved_stats = state.pop("return_stats", None)
+        if return_stats is not None and saved_stats is not None:
+            return_stats.mean, return_stats.var, return_stats.count = (
+                np.float64(saved_stats[k]) for k in ("mean", "var", "count")
+            )
         append_metrics(cfg.output_dir, {}, keep_up_to=state["update"])
     elif cfg.ppo.initial_log_std is not None and not policy.config.discrete_actions:
         policy.network.action_head.log_std.data.fill_(cfg.ppo.initial_log_std)
@@ -356,7 +369,9 @@ def train(cfg: RLTrainConfig) -> Path:
             policy.train()
             rollout_s = time.perf_counter() - start
             warm_up = state["update"] < cfg.ppo.value_warmup_updates
-            losses = ppo_update(cfg, policy, optimizer, episodes, bank, rng, warm_up, accelerator)
+            losses = ppo_update(
+                cfg, policy, optimizer, episodes, bank, rng, warm_up, accelerator, return_stats
+            )
             check_replicas_agree(policy, accelerator)
             update_s = time.perf_counter() - start - rollout_s
             frames = sum(e.length for e in episodes)
@@ -378,10 +393,14 @@ def train(cfg: RLTrainConfig) -> Path:
                 ):
                     row.update(evaluate_held_out(cfg, policy, preprocessor, postprocessor))
                 append_metrics(cfg.output_dir, row)
+                saved = {**state, "rng": rng.bit_generator.state}
+                if return_stats is not None:
+                    saved["return_stats"] = {
+                        k: float(getattr(return_stats, k)) for k in ("mean", "var", "count")
+                    }
                 checkpoint = save_checkpoint(
-                    cfg, state["update"], {**state, "rng": rng.bit_generator.state},
-                    policy, optimizer, preprocessor, postprocessor,
-                )  # fmt: skip
+                    cfg, state["update"], saved, policy, optimizer, preprocessor, postprocessor
+                )
                 bar.update(state["frames"] - bar.n)
                 bar.set_postfix(
                     ret=f"{row['return']:.1f}", success=f"{row['success']:.0%}", kl=f"{row['approx_kl']:.3f}"
