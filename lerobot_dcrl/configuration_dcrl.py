@@ -12,10 +12,10 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_dcrl.behaviour_cloning import BATCH_LAYOUTS
 from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM
 
 HISTORY_MODES = ("full", "last_k")
-BATCH_LAYOUTS = ("packed", "padded")
 DEMO_CONTENTS = ("state_action", "state")
 
 

@@ -28,16 +28,14 @@ import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
-from torch.nn import functional as F  # noqa: N812
 
+from lerobot_dcrl.behaviour_cloning import DcrlInputs, behaviour_cloning_loss, sample_actions, sample_features
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
 from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
-from lerobot_dcrl.network.attention import lengths_to_mask
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
 from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache
-from lerobot_dcrl.network.ragged import PackedLayout
 
 OBS_DEMOS = "observation.demos"
 OBS_DEMO_LENGTHS = "observation.demo_lengths"
@@ -62,21 +60,18 @@ class DcrlPolicy(PreTrainedPolicy):
         if dataset_meta is not None:
             self.bank = DemonstrationBank.from_dataset(dataset_meta.repo_id, dataset_meta.root)
             check_trainable(self.bank)
-        self.register_buffer("state_indices", self._state_indices(), persistent=False)
-        self.register_buffer("state_mean", torch.zeros(self.state_dim))
-        self.register_buffer("state_std", torch.ones(self.state_dim))
+        self.inputs = DcrlInputs(
+            self.state_dim, self._state_indices(), self.action_dim, config.discrete_actions,
+            config.n_discrete_actions, config.demo_content, config.min_state_std,
+        )  # fmt: skip
         if dataset_stats is not None and OBS_STATE in dataset_stats:
-            self.state_mean.copy_(
-                torch.as_tensor(np.asarray(dataset_stats[OBS_STATE]["mean"]), dtype=torch.float32)
+            self.inputs.set_state_statistics(
+                dataset_stats[OBS_STATE]["mean"], dataset_stats[OBS_STATE]["std"]
             )
-            self.state_std.copy_(
-                torch.as_tensor(np.asarray(dataset_stats[OBS_STATE]["std"]), dtype=torch.float32)
-            )
-        observation_dim = len(self.state_indices)
         self.network = DcrlNetwork(
             DcrlNetworkConfig(
-                demo_dim=observation_dim + self._network_demo_action_dim(),
-                observation_dim=observation_dim,
+                demo_dim=self.inputs.demo_dim,
+                observation_dim=self.inputs.observation_dim,
                 action_dim=config.n_discrete_actions if config.discrete_actions else self.action_dim,
                 discrete_actions=config.discrete_actions,
                 hidden_dim=config.hidden_dim,
@@ -95,36 +90,27 @@ class DcrlPolicy(PreTrainedPolicy):
         self.reset()
 
     # -- inputs -----------------------------------------------------------------------------------------
-    def _state_indices(self) -> Tensor:
-        indices = PAPER_STATE_INDICES if self.config.use_paper_state else range(self.state_dim)
-        return torch.tensor(list(indices), dtype=torch.long)
+    def _state_indices(self) -> list[int]:
+        return list(PAPER_STATE_INDICES if self.config.use_paper_state else range(self.state_dim))
 
-    def _network_demo_action_dim(self) -> int:
-        """Action features per demonstration step inside the network (discrete actions are one-hot)."""
-        if self.config.demo_content == "state":
-            return 0
-        return self.config.n_discrete_actions if self.config.discrete_actions else self.action_dim
+    @property
+    def state_mean(self) -> Tensor:
+        return self.inputs.state_mean
+
+    @property
+    def state_std(self) -> Tensor:
+        return self.inputs.state_std
 
     @property
     def raw_demo_dim(self) -> int:
         """Per-step size of the demonstrations the policy takes in (full state, plus action)."""
-        return self.state_dim + (0 if self.config.demo_content == "state" else self.action_dim)
+        return self.inputs.raw_demo_dim
 
     def prepare_states(self, states: Tensor) -> Tensor:
-        """Raw states (…, state_dim) -> standardized, selected network observations (…, observation_dim)."""
-        std = self.state_std.clamp_min(self.config.min_state_std)
-        return ((states - self.state_mean) / std)[..., self.state_indices]
-
-    def prepare_demo_steps(self, steps: Tensor) -> Tensor:
-        """Raw demonstration steps (…, raw_demo_dim) -> network demonstration steps (…, demo_dim)."""
-        actions = steps[..., self.state_dim :]
-        if self.config.discrete_actions and actions.shape[-1]:  # action index -> one-hot
-            actions = F.one_hot(actions[..., 0].long(), self.config.n_discrete_actions).to(steps.dtype)
-        return torch.cat([self.prepare_states(steps[..., : self.state_dim]), actions], -1)
+        return self.inputs.prepare_states(states)
 
     def prepare_demos(self, demos: Tensor, lengths: Tensor) -> Tensor:
-        """Raw demonstrations (B, n, T, raw_demo_dim) -> network demonstration steps, zero past each length."""
-        return self.prepare_demo_steps(demos) * lengths_to_mask(lengths, demos.shape[2]).unsqueeze(-1)
+        return self.inputs.prepare_demos(demos, lengths)
 
     def check_demos(self, demos: Tensor, lengths: Tensor) -> None:
         """Clear errors for demonstrations the policy cannot take."""
@@ -215,43 +201,13 @@ class DcrlPolicy(PreTrainedPolicy):
         """Decoder features (N_h, H) of every history step of a packed sample, in (sample, time) order, with
         gradients; computed in the configured ``batch_layout`` (both give the same features)."""
         self.check_sample(sample)
-        device = self.state_mean.device
-        if self.config.batch_layout == "padded" or self.config.history_window is not None:
-            padded = sample.padded()
-            demos, demo_lengths, history, history_lengths = (
-                torch.from_numpy(x).to(device)
-                for x in (padded.demos, padded.demo_lengths, padded.history, padded.history_lengths)
-            )
-            features = self.network(
-                self.prepare_demos(demos, demo_lengths), demo_lengths, self.prepare_states(history)
-            )
-            return features[lengths_to_mask(history_lengths, history.shape[1])]
-        demo_steps, demo_lengths, history, history_lengths = (
-            torch.from_numpy(x).to(device)
-            for x in (sample.demo_steps, sample.demo_lengths, sample.history, sample.history_lengths)
-        )
-        layout = PackedLayout.build(demo_lengths, history_lengths)
-        return self.network.forward_packed(
-            self.prepare_demo_steps(demo_steps), self.prepare_states(history), layout
-        )
-
-    def _sample_actions(self, sample: TrainingBatch) -> Tensor:
-        """The sample's actions, flat: (N_h, A), or (N_h,) indices when discrete."""
-        actions = torch.from_numpy(sample.actions).to(self.state_mean.device)
-        return actions.reshape(-1).long() if self.config.discrete_actions else actions
-
-    def per_sample_mean(self, per_step: Tensor, history_lengths: np.ndarray) -> Tensor:
-        """Mean over each sample's history steps of a flat per-step quantity (N_h,) -> (B,)."""
-        lengths = torch.from_numpy(history_lengths).to(per_step.device)
-        sample = torch.repeat_interleave(torch.arange(len(lengths), device=per_step.device), lengths)
-        return per_step.new_zeros(len(lengths)).index_add(0, sample, per_step) / lengths
+        return sample_features(self.network, self.inputs, sample, self.config.batch_layout)
 
     def behaviour_cloning_loss(self, sample: TrainingBatch) -> tuple[Tensor, dict]:
         """Per-sample loss (B,) of a training sample (collections, histories and the demonstrator's actions),
         averaged over every step of each history; also used as the RL stage's optional imitation term."""
-        features = self.sample_features(sample)
-        per_step = self.network.action_head.behaviour_cloning_loss(features, self._sample_actions(sample))
-        per_sample = self.per_sample_mean(per_step, sample.history_lengths)
+        self.check_sample(sample)
+        per_sample = behaviour_cloning_loss(self.network, self.inputs, sample, self.config.batch_layout)
         info = {
             "bc_loss": per_sample.mean().item(),
             "n_demos": float((sample.demo_lengths > 0).sum(1).mean()),
@@ -312,7 +268,7 @@ class DcrlPolicy(PreTrainedPolicy):
         features = self.sample_features(sample)
         distribution = self.network.action_head.distribution(features)
         return (
-            distribution.log_prob(self._sample_actions(sample)),
+            distribution.log_prob(sample_actions(self.inputs, sample)),
             distribution.entropy(),
             self.network.value(features),
         )

@@ -1,0 +1,139 @@
+"""A GPU path for the paper's behaviour-cloning budget, for GPU machines that carry nothing but PyTorch.
+
+Such a machine may have no LeRobot, Meta-World, MuJoCo or gymnasium and reach no package registry, with room
+for a few tens of MB of files. So the three steps are split by what they need:
+
+    1. pack (here, with LeRobot)          a LeRobot demonstration dataset -> one compact safetensors file:
+                                          states and actions in float16, the episode table, the state
+                                          statistics and the task list (fold 1's 45 training tasks x 200
+                                          PPO episodes: ~50 MB)
+    2. scripts/gpu_train_dcbc.py (GPU)    DCBC+MT at batch 256 on ``cuda`` for a wall time, with the
+                                          project's plain-PyTorch network (``lerobot_dcrl.network``), its
+                                          collection sampler (``lerobot_dcrl.demos.training``) and loss
+                                          (``lerobot_dcrl.behaviour_cloning``), the packed layout; writes
+                                          the weights and a training log
+    3. checkpoint (here, with LeRobot)    those weights + the dataset -> a ``dcrl`` checkpoint that
+                                          ``lerobot-eval --policy.path`` loads
+
+    python -m lerobot_dcrl.experiments.gpu_path pack --dataset-root data/mw_fold1_train --out demos.safetensors
+    python scripts/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run    # on the GPU
+    python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset-root data/mw_fold1_train \
+        --out pretrained/dcbc_mt_gpu
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+PACKED_FORMAT = "dcrl-packed-demonstrations-v1"
+WEIGHTS_FILE = "weights.safetensors"
+RUN_FILE = "run.json"
+LOG_FILE = "train_log.jsonl"
+SIZE_LIMIT_BYTES = 60 * 2**20  # what travels to a GPU machine: keep a margin under 64 MiB
+
+
+def pack(dataset_root: Path, out: Path, repo_id: str | None = None) -> Path:
+    """Write the dataset's demonstrations (every episode) as one safetensors file (float16 steps)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from safetensors.numpy import save_file
+
+    from lerobot_dcrl.demos.dataset import DemonstrationBank, check_dataset_root
+
+    root = check_dataset_root(dataset_root)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    repo_id = repo_id or info.get("repo_id") or "local/dcrl_metaworld"
+    bank = DemonstrationBank.from_dataset(repo_id, root)
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    stats = meta.stats["observation.state"]
+    tensors = {
+        "states": bank.states.astype(np.float16),
+        "actions": bank.actions.astype(np.float16),
+        "starts": bank.starts,
+        "lengths": bank.lengths,
+        "episode_index": bank.episode_index,
+        "task_ids": bank.task_ids,
+        "state_mean": np.asarray(stats["mean"], np.float32).reshape(-1),
+        "state_std": np.asarray(stats["std"], np.float32).reshape(-1),
+    }
+    if np.abs(bank.states).max() > np.finfo(np.float16).max:
+        raise ValueError(f"{root}: states exceed float16's range; they cannot be packed")
+    discrete = meta.features["action"]["dtype"].startswith("int")
+    metadata = {
+        "format": PACKED_FORMAT, "tasks": json.dumps(bank.tasks), "demo_content": bank.demo_content,
+        "discrete_actions": json.dumps(discrete), "repo_id": repo_id, "dataset_root": str(root),
+    }  # fmt: skip
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = out.with_name(out.name + ".tmp")
+    save_file(tensors, staging, metadata=metadata)
+    staging.replace(out)
+    size = out.stat().st_size
+    if size > SIZE_LIMIT_BYTES:
+        print(f"warning: {out} is {size / 2**20:.1f} MiB, more than a GPU machine takes along (~60 MiB)")
+    print(f"packed {len(bank.lengths)} episodes ({len(bank.states):,} frames, {len(bank.tasks)} tasks) into {out} "
+          f"({size / 2**20:.1f} MiB)")  # fmt: skip
+    return out
+
+
+def checkpoint(weights: Path, dataset_root: Path, out: Path, repo_id: str | None = None) -> Path:
+    """A ``dcrl`` checkpoint (config, weights, processors, a card) from a GPU run's weights and its dataset."""
+    import torch
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+    from safetensors.torch import load_file
+
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+    from lerobot_dcrl.demos.dataset import check_dataset_root
+    from lerobot_dcrl.rl.checkpoint import save_pretrained_model
+
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out} already holds files; choose another --out")
+    root = check_dataset_root(dataset_root)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    repo_id = repo_id or info.get("repo_id") or "local/dcrl_metaworld"
+    run = json.loads((Path(weights) / RUN_FILE).read_text())
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    config = DcrlConfig(device="cpu", use_paper_state=run["use_paper_state"])
+    policy = make_policy(config, ds_meta=meta)
+    state = load_file(Path(weights) / WEIGHTS_FILE)
+    missing, unexpected = policy.load_state_dict(state, strict=False)
+    if unexpected or [k for k in missing if not k.startswith("inputs.state_indices")]:
+        raise ValueError(f"the weights do not fit a dcrl policy: missing {missing}, unexpected {unexpected}")
+    with torch.no_grad():
+        policy.inputs.set_state_statistics(state["inputs.state_mean"], state["inputs.state_std"])
+    preprocessor, postprocessor = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
+    save_pretrained_model(out, policy, preprocessor, postprocessor)
+    (out / "gpu_run.json").write_text(json.dumps(run, indent=2))
+    print(
+        f"wrote the dcrl checkpoint {out} ({run['steps']} steps, {run['samples']:,} samples on {run['device']})"
+    )
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    p = commands.add_parser("pack", help="a LeRobot demonstration dataset -> one safetensors file")
+    p.add_argument("--dataset-root", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--repo-id", default=None)
+    c = commands.add_parser("checkpoint", help="a GPU run's weights -> a dcrl checkpoint")
+    c.add_argument("--weights", type=Path, required=True, help="the GPU run's output directory")
+    c.add_argument("--dataset-root", type=Path, required=True, help="the dataset that was packed")
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--repo-id", default=None)
+    args = parser.parse_args()
+    try:
+        if args.command == "pack":
+            pack(args.dataset_root, args.out, args.repo_id)
+        else:
+            checkpoint(args.weights, args.dataset_root, args.out, args.repo_id)
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
+        parser.exit(2, f"error: {error}\n")
+
+
+if __name__ == "__main__":
+    main()
