@@ -154,3 +154,32 @@ def test_bad_settings_are_clear_errors(tmp_path):
         experiment_main(["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work-root={tmp_path}"])
     with pytest.raises(FileNotFoundError, match="no results under"):
         experiment_main(["report", "--work-dir", str(tmp_path), "--out", str(tmp_path / "r")])
+
+
+def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
+    """The demonstration conditions on the few-shot checkpoints (cached: only evaluations run here)."""
+    from lerobot_dcrl.experiments import demos_matter
+
+    results = tmp_path / "demos_matter"
+    demos_matter.main(["--scale=smoke", "--fold=1", f"--work-root={work_root}", f"--results={results}"])
+    report = json.loads(results.with_suffix(".json").read_text())
+    keys = {"benchmark", "policy", "split", "demos", "n", "episodes", "success", "success_ci95", "return",
+            "discounted_return"}  # fmt: skip
+    assert all(keys <= set(row) for row in report["rows"]) and len(report["commit"]) == 40
+    conditions = {(r["benchmark"], r["policy"], r["split"], r["demos"]) for r in report["rows"]}
+    assert ("maze", "dcrl", "train", "other") in conditions and (
+        "maze",
+        "no_demo",
+        "test",
+        "none",
+    ) in conditions
+    assert ("metaworld", "dcbc_mt", "train", "own") in conditions
+    assert not any(r["policy"] == "no_demo" and r["demos"] != "none" for r in report["rows"])
+    assert {r["n"] for r in report["rows"] if r["demos"] == "own"} == {1, 2}  # the smoke scale's n
+    assert all(r["episodes"] >= 2 and r["success_ci95"][0] <= r["success"] <= r["success_ci95"][1]
+               for r in report["rows"])  # fmt: skip
+    markdown = results.with_suffix(".md").read_text()
+    assert (
+        "| maze | dcrl | train | other | 3 |" in markdown and "not measured" in markdown
+    )  # a 1-maze test split
+    assert results.with_suffix(".png").stat().st_size > 10_000

@@ -11,6 +11,7 @@
   ==========  =====================================  ================  ========================
   stage       cpu budget                             paper's           fraction of the paper's
   ==========  =====================================  ================  ========================
+  export      100 PPO-expert episodes per task       200 per task      (demos_matter needs 100)
   BC          800 steps x 256 = 204,800 samples      100k x 256        0.8% (was 0.05%)
   RL          180,000 frames, 16 sub-envs, 2 workers 250 M frames      0.072% (was 0.04%)
   REPTILE     60 x 25 x 32 = 48,000 samples          1000 x 250 x 256  0.075% (was 0.025%)
@@ -51,6 +52,7 @@ class Scale:
     action_delay: int = 3
     episode_length: int | None = None  # RL and evaluation episodes (None: the benchmark's, 500 / 300 steps)
     finetune_methods: tuple[str, ...] = ("dcrl", "dcbc_mt", "dcbc_reptile")  # few-shot methods fine-tuned
+    condition_episodes: int = 200  # demos_matter: episodes per (checkpoint, split, condition, n), at least
 
     @property
     def env_options(self) -> tuple[str, ...]:
@@ -65,10 +67,10 @@ SCALES = {
         reptile=ReptileBudget(outer_updates=2, inner_updates=2, batch_size=4, save_every=2),
         evaluation=EvalBudget(episodes=2, batch_size=2),
         n_demos=(1, 2), finetune_ks=(1,), finetune_max_steps=3,
-        sigmas=(1.0,), train_task_counts=(1,), dropouts=(0.66,), episode_length=30,
+        sigmas=(1.0,), train_task_counts=(1,), dropouts=(0.66,), episode_length=30, condition_episodes=2,
     ),
     "cpu": Scale(
-        name="cpu", train_tasks=None, test_tasks=None, episodes=20,
+        name="cpu", train_tasks=None, test_tasks=None, episodes=100,
         bc=BCBudget(steps=800, batch_size=256, save_freq=200),
         rl=RLBudget(frames=180_000, n_envs=16, steps_per_env=1024, lr=1e-4, value_warmup_updates=2, n_workers=2),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
@@ -83,7 +85,7 @@ SCALES = {
         reptile=ReptileBudget(outer_updates=1000, inner_updates=250, batch_size=256, save_every=50),
         evaluation=EvalBudget(episodes=300, batch_size=10),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 2, 3, 4, 5), finetune_max_steps=10_000,
-        sigmas=(0.1, 0.2, 0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66),
+        sigmas=(0.1, 0.2, 0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66), condition_episodes=300,
     ),
 }  # fmt: skip
 

@@ -1,0 +1,232 @@
+"""Do the policies read the task from their demonstrations? The few-shot checkpoints under demonstration conditions.
+
+For each checkpoint of a benchmark split (the few-shot experiment's, trained by its cached stages, so the two
+share them):
+
+    mazes       dcbc_mt (``lerobot-train`` on MAP01-50), dcrl (``lerobot-dcrl-rl`` from it) and the
+                no-demonstration policy (BC then RL with no demonstration, the same budgets; section 5.5),
+                on (a) the training mazes with fresh seeds and (b) the test mazes MAP51-60
+    Meta-World  dcbc_mt of fold k's few-shot experiment, on fold k's training tasks with fresh seeds (in
+                distribution: the 39-dim state partly names the task through its objects)
+
+and demonstration conditions ``none`` (n = 0), ``own`` (n = 1..5 demonstrations of the task played) and
+``other`` (n = 3 demonstrations of another task of the same split: ``--env.demo_task_shift=1``); the
+no-demonstration policy with ``none`` only. ``other`` is the control that matters: a policy trained with
+demonstrations and shown none is off its training distribution, so beating ``none`` alone proves little;
+beating ``other`` shows that the policy reads the task from the demonstrations.
+
+Every evaluation is the protocol (LeRobot's eval loop, seeds 1000 + i, episodes spread evenly over the split's
+tasks, at least the scale's ``condition_episodes`` per condition), cached per (checkpoint, split, condition).
+
+    python -m lerobot_dcrl.experiments.demos_matter --scale cpu --fold 1 --results results/demos_matter
+
+Writes ``<results>.json`` (``{"rows": [...], "budgets": {...}, "commit": ...}``, one row per benchmark, policy,
+split, condition and n), ``<results>.md`` (the table, the floor and the paper's claims checked) and
+``<results>.png``.
+"""
+
+import argparse
+import json
+import math
+import subprocess
+from dataclasses import asdict, replace
+from pathlib import Path
+
+from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.suite import Setting
+from lerobot_dcrl.experiments.suite import no_demonstration as train_no_demonstration
+
+OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
+
+
+def condition_budget(s: Setting, tasks: list[str]) -> stages.EvalBudget:
+    """Episodes per task so that a condition has at least the scale's ``condition_episodes`` in all."""
+    per_task = max(1, math.ceil(s.scale.condition_episodes / len(tasks)))
+    return replace(s.scale.evaluation, episodes=per_task)
+
+
+def evaluate_conditions(
+    s: Setting, policy_name: str, checkpoint: Path, split: str, tasks: list[str], with_demos: bool
+) -> list[dict]:
+    """Rows of one checkpoint on one split: ``none`` (+ ``own`` n = 1..5 and ``other`` n = 3 if ``with_demos``)."""
+    budget = condition_budget(s, tasks)
+    out = s.work / "eval" / "demos_matter" / policy_name / split
+    own = [0, *s.scale.n_demos] if with_demos else [0]
+    other_n = min(OTHER_N, max(s.scale.n_demos))
+    results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, own, out / "own",
+                              budget, *s.scale.env_options)  # fmt: skip
+    rows = [_row(s, policy_name, split, "none" if n == 0 else "own", n, results) for n in own]
+    if with_demos and len(tasks) > 1:  # `other` needs another task in the split
+        other = stages.protocol(s.bench, checkpoint, s.demos(), tasks, [other_n], out / "other", budget,
+                                *s.scale.env_options, "--env.demo_task_shift=1")  # fmt: skip
+        rows.append(_row(s, policy_name, split, "other", other_n, other))
+    return rows
+
+
+def _row(s: Setting, policy: str, split: str, demos: str, n: int, results: dict) -> dict:
+    across = results["per_n"][str(n)]["across_tasks"]
+    return {
+        "benchmark": s.benchmark, "policy": policy, "split": split, "demos": demos, "n": n,
+        "episodes": across["episodes"], "success": across["success"]["mean_of_means"],
+        "success_ci95": across["success"]["ci95"], "return": across["return"]["mean_of_means"],
+        "discounted_return": across["discounted_return"]["mean_of_means"],
+        "solved_at_first_step": across["solved_at_first_step"]["mean_of_means"],
+    }  # fmt: skip
+
+
+def benchmark_rows(s: Setting) -> list[dict]:
+    """Train what is missing (the few-shot experiment's stages) and evaluate every condition."""
+    train = s.train_demos()
+    dcbc_mt = s.bc("dcrl_bc", train)  # the few-shot experiment's stages (the same names: cached once)
+    rows = evaluate_conditions(s, "dcbc_mt", dcbc_mt, "train", s.train_tasks, True)
+    if s.benchmark == "metaworld":
+        return rows
+    rows += evaluate_conditions(s, "dcbc_mt", dcbc_mt, "test", s.test_tasks, True)
+    dcrl, _ = s.dcrl("dcrl", train)
+    for split, tasks in (("train", s.train_tasks), ("test", s.test_tasks)):
+        rows += evaluate_conditions(s, "dcrl", dcrl, split, tasks, True)
+    no_demo_checkpoint = s.work / "train" / "no_demonstration" / "checkpoints" / "last" / "pretrained_model"
+    if not no_demo_checkpoint.is_dir():
+        train_no_demonstration(s)
+    for split, tasks in (("train", s.train_tasks), ("test", s.test_tasks)):
+        rows += evaluate_conditions(s, "no_demo", no_demo_checkpoint, split, tasks, False)
+    return rows
+
+
+def budgets(s: Setting) -> dict:
+    return {
+        "scale": s.scale.name, "episodes_per_task": s.scale.episodes, "bc": asdict(s.scale.bc),
+        "rl": asdict(s.scale.rl), "condition_episodes": s.scale.condition_episodes,
+        "paper_fraction": {"bc_samples": s.bc_samples() / (100_000 * 256), "rl_frames": s.scale.rl.frames / 250e6},
+    }  # fmt: skip
+
+
+def git_commit() -> str:
+    result = subprocess.run(
+        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent
+    )
+    return result.stdout.strip() if result.returncode == 0 else "unknown"
+
+
+# -- the claims, the table, the figure ----------------------------------------------------------------------
+def _find(rows: list[dict], **keys) -> dict | None:
+    return next((r for r in rows if all(r[k] == v for k, v in keys.items())), None)
+
+
+def _above(a: dict | None, b: dict | None) -> bool | None:
+    """a's success beats b's with non-overlapping 95% intervals (None: a condition is missing)."""
+    if a is None or b is None:
+        return None
+    return a["success_ci95"][0] > b["success_ci95"][1]
+
+
+def claims(rows: list[dict]) -> list[tuple[str, bool | None]]:
+    """The paper's qualitative claims (supplementary 5.2.1 and 5.5) and whether these rows meet them."""
+    maze = [r for r in rows if r["benchmark"] == "maze"]
+    own = lambda policy, split, n: _find(maze, policy=policy, split=split, demos="own", n=n)  # noqa: E731
+    cond = lambda policy, split, demos: _find(maze, policy=policy, split=split, demos=demos)  # noqa: E731
+    result = []
+    for policy in ("dcbc_mt", "dcrl"):
+        a = own(policy, "train", 3)
+        result.append((f"{policy}, training mazes: own n=3 beats none and other",
+                       None if a is None else bool(_above(a, cond(policy, "train", "none"))
+                                                   and _above(a, cond(policy, "train", "other")))))  # fmt: skip
+        best = [own(policy, "test", n) for n in (3, 4, 5)]
+        result.append((f"{policy}, test mazes: own with some n >= 3 beats other",
+                       None if None in best else any(_above(b, cond(policy, "test", "other")) for b in best)))  # fmt: skip
+        curve = [own(policy, "test", n) for n in (1, 2, 3, 4, 5)]
+        result.append((f"{policy}, test mazes: success does not fall as n rises 1 -> 5",
+                       None if None in curve else curve[-1]["success"] >= curve[0]["success"]))  # fmt: skip
+    result.append(("dcrl own n=5 beats the no-demonstration policy on the test mazes",
+                   _above(own("dcrl", "test", 5), cond("no_demo", "test", "none"))))  # fmt: skip
+    dcrl, bc = own("dcrl", "test", 5), own("dcbc_mt", "test", 5)
+    result.append(("dcrl is at least as good as dcbc_mt on the test mazes (n=5)",
+                   None if dcrl is None or bc is None else dcrl["success"] >= bc["success"]))  # fmt: skip
+    return result
+
+
+def markdown(report: dict) -> str:
+    lines = ["# Do the policies read the task from their demonstrations?", "",
+             f"Code: commit `{report['commit']}`. Budgets: " + json.dumps(report["budgets"]), "",
+             "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
+             "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
+             "goal radius), which any policy gets. `other`: 3 demonstrations of another task of the split.", "",
+             "| benchmark | policy | split | demos | n | episodes | success | 95% CI | floor | return | discounted return |",
+             "|" + " --- |" * 11]  # fmt: skip
+    for r in report["rows"]:
+        low, high = r["success_ci95"]
+        lines.append(f"| {r['benchmark']} | {r['policy']} | {r['split']} | {r['demos']} | {r['n']} | {r['episodes']} | "
+                     f"{r['success']:.3f} | [{low:.3f}, {high:.3f}] | {r['solved_at_first_step']:.3f} | "
+                     f"{r['return']:.2f} | {r['discounted_return']:.2f} |")  # fmt: skip
+    lines += ["", "## The paper's claims", "", "| claim | met |", "| --- | --- |"]
+    for claim, met in claims(report["rows"]):
+        lines.append(f"| {claim} | {'not measured' if met is None else ('yes' if met else 'no')} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(rows: list[dict], png: Path) -> Path:
+    """Success (95% interval) against n for every (benchmark, policy, split); none and other as markers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = sorted({(r["benchmark"], r["split"]) for r in rows})
+    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4), squeeze=False)
+    for ax, (benchmark, split) in zip(axes[0], groups, strict=True):
+        for policy in dict.fromkeys(r["policy"] for r in rows if r["benchmark"] == benchmark):
+            mine = [
+                r for r in rows if (r["benchmark"], r["split"], r["policy"]) == (benchmark, split, policy)
+            ]
+            own = sorted((r for r in mine if r["demos"] == "own"), key=lambda r: r["n"])
+            if own:
+                ax.errorbar([r["n"] for r in own], [r["success"] for r in own], fmt="-o", capsize=3, label=f"{policy} own",
+                            yerr=[[r["success"] - r["success_ci95"][0] for r in own],
+                                  [r["success_ci95"][1] - r["success"] for r in own]])  # fmt: skip
+            for demos, marker in (("none", "s"), ("other", "x")):
+                for r in (r for r in mine if r["demos"] == demos):
+                    ax.errorbar([r["n"]], [r["success"]], fmt=marker, capsize=3, label=f"{policy} {demos}",
+                                yerr=[[r["success"] - r["success_ci95"][0]], [r["success_ci95"][1] - r["success"]]])  # fmt: skip
+        floor = [
+            r["solved_at_first_step"] for r in rows if (r["benchmark"], r["split"]) == (benchmark, split)
+        ]
+        ax.axhline(max(floor), color="grey", linestyle=":", label="floor (solved at step 0)")
+        ax.set(title=f"{benchmark}, {split} tasks", xlabel="demonstrations n", ylabel="success", ylim=(0, 1))
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
+
+
+def write_results(settings: list[Setting], results: Path) -> dict:
+    rows = [row for s in settings for row in benchmark_rows(s)]
+    report = {"rows": rows, "budgets": {s.benchmark: budgets(s) for s in settings}, "commit": git_commit()}
+    results.parent.mkdir(parents=True, exist_ok=True)
+    results.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    results.with_suffix(".md").write_text(markdown(report))
+    figure(rows, results.with_suffix(".png"))
+    return report
+
+
+def main(argv: list[str] | None = None) -> None:
+    from lerobot_dcrl.experiments.cli import setting_for
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scale", default="cpu")
+    parser.add_argument("--fold", type=int, default=1, help="the Meta-World fold (in-distribution check)")
+    parser.add_argument("--benchmarks", default="maze,metaworld")
+    parser.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
+    parser.add_argument("--results", type=Path, default=Path("results/demos_matter"))
+    args = parser.parse_args(argv)
+    settings = [
+        setting_for(b, args.fold if b == "metaworld" else None, args.scale, args.work_root, "cpu")
+        for b in args.benchmarks.split(",")
+    ]
+    report = write_results(settings, args.results)
+    print(markdown(report))
+
+
+if __name__ == "__main__":
+    main()
