@@ -416,6 +416,10 @@ def subset_dataset(
     with the 45 training tasks of fold 3 and no episode of its five test tasks. Nothing is rolled out again.
     """
     source = check_dataset_root(source).resolve()
+    target = Path(root).resolve()
+    if target == source or source in target.parents:
+        raise ValueError(f"--root {root} is {'the source dataset' if target == source else 'inside the source dataset'} "
+                         f"{source}: the subset would replace it; choose a --root outside it")  # fmt: skip
     provenance = json.loads((source / PROVENANCE_FILE).read_text())
     missing = [t for t in tasks if t not in provenance["tasks"]]
     if missing:

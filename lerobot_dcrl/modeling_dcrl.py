@@ -41,6 +41,20 @@ OBS_DEMOS = "observation.demos"
 OBS_DEMO_LENGTHS = "observation.demo_lengths"
 
 
+def check_demo_lengths(lengths: Tensor, max_len: int | None) -> None:
+    """Demonstration lengths must be whole numbers of steps in 0..T (0: an unused slot)."""
+    if lengths.is_floating_point() and not torch.equal(lengths, lengths.round()):
+        raise ValueError(
+            f"{OBS_DEMO_LENGTHS} must be whole numbers of steps, got {lengths.flatten()[:8].tolist()}"
+        )
+    if (lengths < 0).any():
+        raise ValueError(f"{OBS_DEMO_LENGTHS} must be >= 0, got {lengths.min().item()}")
+    if max_len is not None and (lengths > max_len).any():
+        raise ValueError(
+            f"{OBS_DEMO_LENGTHS} of up to {lengths.max().item()} steps, but the demonstrations hold {max_len}"
+        )
+
+
 class DcrlPolicy(PreTrainedPolicy):
     config_class = DcrlConfig
     name = "dcrl"
@@ -129,6 +143,7 @@ class DcrlPolicy(PreTrainedPolicy):
             )
         if not torch.isfinite(demos).all():
             raise ValueError(f"{OBS_DEMOS} contains NaN or inf")
+        check_demo_lengths(lengths, demos.shape[2])
 
     def check_sample(self, sample: TrainingBatch) -> None:
         """Clear errors for a packed training sample the policy cannot take."""
@@ -136,6 +151,12 @@ class DcrlPolicy(PreTrainedPolicy):
             raise ValueError(
                 f"demonstration steps have {sample.demo_steps.shape[-1]} features, expected {self.raw_demo_dim} "
                 f"({self.config.demo_content} demonstrations of {self.state_dim}-dim states)"
+            )
+        check_demo_lengths(torch.from_numpy(sample.demo_lengths), None)
+        if int(sample.demo_lengths.sum()) != len(sample.demo_steps):
+            raise ValueError(
+                f"the demonstration lengths sum to {int(sample.demo_lengths.sum())}, but there are "
+                f"{len(sample.demo_steps)} demonstration steps"
             )
         n_demos = int((sample.demo_lengths > 0).sum(1).max(initial=0))
         if n_demos > self.config.max_demos:
@@ -158,6 +179,7 @@ class DcrlPolicy(PreTrainedPolicy):
             return states.new_zeros(states.shape[0], 0, 0, self.raw_demo_dim), states.new_zeros(
                 states.shape[0], 0
             )
+        check_demo_lengths(batch[OBS_DEMO_LENGTHS], None)  # before rounding to integers hides a fraction
         return batch[OBS_DEMOS], batch[OBS_DEMO_LENGTHS].long()
 
     # -- LeRobot policy API -----------------------------------------------------------------------------

@@ -239,3 +239,14 @@ def test_the_card_marks_an_expert_below_the_gate():
     below = {"expert": "ppo", "expert_details": {"gate_success_rate": 0.86, "accepted": False}}
     assert expert_cell(below) == "ppo (gate 86%, below the gate)"
     assert expert_cell({"expert": "scripted", "expert_details": {"policy": "x"}}) == "scripted"
+
+
+def test_a_subset_never_replaces_its_source(exported_root):
+    """``--subset-of X --root X`` (or a root inside X) is refused before anything is written."""
+    from datasets_build.export import subset_dataset
+
+    before = sorted(p.relative_to(exported_root) for p in exported_root.rglob("*"))
+    for root in (exported_root, exported_root / "inner"):
+        with pytest.raises(ValueError, match="would replace it; choose a --root outside it"):
+            subset_dataset(exported_root, ["reach-v3"], root)
+    assert sorted(p.relative_to(exported_root) for p in exported_root.rglob("*")) == before

@@ -143,6 +143,12 @@ def test_without_demonstrations_the_policy_acts_as_the_no_demonstration_policy()
             {"observation.demos": torch.randn(2, 6, 20, 43), "observation.demo_lengths": torch.ones(2, 6)},
             "6 demonstrations, more than max_demos=5",
         ),
+        ({"observation.demo_lengths": torch.tensor([[4, -4, 2], [3, 3, 3]])}, "must be >= 0, got -4"),
+        ({"observation.demo_lengths": torch.tensor([[4.5, 2, 2], [3, 3, 3]])}, "whole numbers of steps"),
+        (
+            {"observation.demo_lengths": torch.tensor([[21, 2, 2], [3, 3, 3]])},
+            "up to 21 steps, but the demonstrations hold 20",
+        ),
     ],
 )
 def test_bad_inputs_are_clear_errors(change, message):

@@ -253,6 +253,22 @@ def test_another_policy_type_is_refused(exported_root, tmp_path):
     assert result.returncode != 0 and "trains a dcrl policy" in result.stderr
 
 
+def test_a_torn_last_metrics_line_does_not_stop_a_resume(tmp_path):
+    """A kill while metrics.jsonl is being written leaves half a line; resuming drops it (and redone updates)."""
+    from lerobot_dcrl.rl.trainer import METRICS_FILE, append_metrics
+
+    rows = [json.dumps({"update": u, "return": 1.0}) for u in (1, 2, 3)]
+    (tmp_path / METRICS_FILE).write_text("\n".join(rows) + '\n{"update": 4, "ret')
+    append_metrics(tmp_path, {}, keep_up_to=2)
+    assert [json.loads(line)["update"] for line in (tmp_path / METRICS_FILE).read_text().splitlines()] == [
+        1,
+        2,
+    ]
+    (tmp_path / METRICS_FILE).write_text('{"upd\n' + rows[0] + "\n")
+    with pytest.raises(ValueError, match="line 1 is not JSON"):
+        append_metrics(tmp_path, {}, keep_up_to=2)
+
+
 def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "metrics.jsonl").write_text("")

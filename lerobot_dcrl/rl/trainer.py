@@ -315,7 +315,19 @@ def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -
     """Append a row to metrics.jsonl (``keep_up_to``: first drop rows of updates a resumed run redoes)."""
     path = Path(output_dir) / METRICS_FILE
     if keep_up_to is not None and path.is_file():
-        rows = [line for line in path.read_text().splitlines() if json.loads(line)["update"] <= keep_up_to]
+        lines = path.read_text().splitlines()
+        rows = []
+        for i, line in enumerate(lines):
+            try:
+                update = json.loads(line)["update"]
+            except json.JSONDecodeError:
+                if i == len(lines) - 1:  # a kill during the last write: the checkpoint is what counts
+                    continue
+                raise ValueError(
+                    f"{path}: line {i + 1} is not JSON (only a torn last line is expected)"
+                ) from None
+            if update <= keep_up_to:
+                rows.append(line)
         path.write_text("".join(f"{line}\n" for line in rows))
     if row:
         with open(path, "a") as f:
