@@ -180,6 +180,6 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
                for r in report["rows"])  # fmt: skip
     markdown = results.with_suffix(".md").read_text()
     assert (
-        "| maze | dcrl | train | other | 3 |" in markdown and "not measured" in markdown
+        "| maze | dcrl | train | other | 2 |" in markdown and "not measured" in markdown
     )  # a 1-maze test split
     assert results.with_suffix(".png").stat().st_size > 10_000

@@ -54,11 +54,11 @@ def evaluate_conditions(
     own = [0, *s.scale.n_demos] if with_demos else [0]
     other_n = min(OTHER_N, max(s.scale.n_demos))
     results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, own, out / "own",
-                              budget, *s.scale.env_options)  # fmt: skip
+                              budget, *s.scale.env_options, in_process=True)  # fmt: skip
     rows = [_row(s, policy_name, split, "none" if n == 0 else "own", n, results) for n in own]
     if with_demos and len(tasks) > 1:  # `other` needs another task in the split
         other = stages.protocol(s.bench, checkpoint, s.demos(), tasks, [other_n], out / "other", budget,
-                                *s.scale.env_options, "--env.demo_task_shift=1")  # fmt: skip
+                                *s.scale.env_options, "--env.demo_task_shift=1", in_process=True)  # fmt: skip
         rows.append(_row(s, policy_name, split, "other", other_n, other))
     return rows
 

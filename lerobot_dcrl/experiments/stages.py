@@ -191,9 +191,10 @@ class EvalBudget:
 
 def protocol(
     bench: BenchmarkArgs, policy: Path, demos: Path | None, tasks: list[str], n_demos: list[int], out: Path,
-    budget: EvalBudget, *options: str,
+    budget: EvalBudget, *options: str, in_process: bool = False,
 ) -> dict:  # fmt: skip
-    """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns ``protocol.json``."""
+    """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns ``protocol.json``.
+    ``in_process``: run it in this process (no second LeRobot start-up, ~10 s; for many short evaluations)."""
     results = out / "protocol.json"
     complete = results.is_file() and all(
         len(json.loads(results.read_text())["per_n"].get(str(n), {}).get("per_task", {})) == len(tasks)
@@ -201,8 +202,19 @@ def protocol(
     )
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
-        run([*python_module("lerobot_dcrl.experiments.protocol"), f"--policy.path={policy}", *bench.env,
-             f"--env.task={','.join(tasks)}", *demo_args, f"--n_demos={json.dumps(n_demos)}",
-             f"--n_episodes={budget.episodes}", f"--batch_size={budget.batch_size}", *options,
-             f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip
+        args = [f"--policy.path={policy}", *bench.env, f"--env.task={','.join(tasks)}", *demo_args,
+                f"--n_demos={json.dumps(n_demos)}", f"--n_episodes={budget.episodes}",
+                f"--batch_size={budget.batch_size}", *options, f"--output_dir={out}"]  # fmt: skip
+        if in_process:
+            from lerobot_dcrl.experiments.protocol import protocol_main
+
+            argv, sys.argv = sys.argv, ["protocol", *[str(a) for a in args]]
+            try:
+                protocol_main()
+            finally:
+                sys.argv = argv
+        else:
+            run(
+                [*python_module("lerobot_dcrl.experiments.protocol"), *args], out.with_name(out.name + ".log")
+            )
     return json.loads(results.read_text())
