@@ -35,7 +35,7 @@ import torch
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import TrainingBatch, sample_training_batch
+from lerobot_dcrl.demos.training import TrainingBatch, sample_training_batch, uniform_frames
 from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES, fold_train_tasks
 from lerobot_dcrl.network.ragged import PackedLayout
 
@@ -68,15 +68,10 @@ def train_log(root: Path, layout: str, steps: int, batch_size: int, scratch: Pat
 def draw_batches(bank: DemonstrationBank, batch_size: int, count: int) -> list[TrainingBatch]:
     """Batches as lerobot-train draws them: frames uniform over the dataset, then the policy's sampler."""
     rng = np.random.default_rng(0)
-    frame_episode = np.repeat(np.arange(len(bank.lengths)), bank.lengths)
-    batches = []
-    for _ in range(count):
-        rows = frame_episode[rng.integers(len(frame_episode), size=batch_size)]
-        frames = rng.integers(bank.lengths[rows])
-        batches.append(
-            sample_training_batch(bank, bank.episode_index[rows], frames, DcrlConfig.max_demos, rng)
-        )
-    return batches
+    return [
+        sample_training_batch(bank, *uniform_frames(bank, batch_size, rng), DcrlConfig.max_demos, rng)
+        for _ in range(count)
+    ]
 
 
 def real_step_shares(batch: TrainingBatch) -> dict[str, float]:

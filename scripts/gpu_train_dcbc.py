@@ -102,15 +102,13 @@ def main() -> None:
     optimizer = torch.optim.AdamW(network.parameters(), lr=args.lr, weight_decay=args.weight_decay)
 
     args.out.mkdir(parents=True, exist_ok=True)
-    frame_episode = np.repeat(np.arange(len(bank.lengths)), bank.lengths)
     log = open(args.out / "train_log.jsonl", "w")  # noqa: SIM115
     start, step, losses = time.perf_counter(), 0, []
     while time.perf_counter() - start < 60 * args.minutes and (
         args.max_steps is None or step < args.max_steps
     ):
-        rows = frame_episode[rng.integers(len(frame_episode), size=args.batch_size)]
-        frames = rng.integers(bank.lengths[rows])
-        sample = training.sample_training_batch(bank, bank.episode_index[rows], frames, args.max_demos, rng)
+        episodes, frames = training.uniform_frames(bank, args.batch_size, rng)
+        sample = training.sample_training_batch(bank, episodes, frames, args.max_demos, rng)
         loss = behaviour_cloning.behaviour_cloning_loss(network, inputs, sample, "packed").mean()
         optimizer.zero_grad()
         loss.backward()

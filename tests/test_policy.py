@@ -273,3 +273,16 @@ def test_forward_and_select_action_do_not_mutate_their_inputs(exported_root):
     for inputs, originals in ((batch, before), (observation, observation_before)):
         for key, value in originals.items():
             torch.testing.assert_close(inputs[key], value, rtol=0, atol=0)
+
+
+def test_uniform_frames_are_uniform_over_frames_not_episodes(exported_root):
+    """The sampler the GPU path, the RL stage's imitation term and the benchmark share draws frames as
+    lerobot-train does: a long episode is drawn in proportion to its length."""
+    from lerobot_dcrl.demos.training import uniform_frames
+
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    episodes, frames = uniform_frames(bank, 20_000, np.random.default_rng(0))
+    rows = bank.rows_of_episodes(episodes)
+    assert (frames >= 0).all() and (frames < bank.lengths[rows]).all()
+    share = np.bincount(rows, minlength=len(bank.lengths)) / len(rows)
+    np.testing.assert_allclose(share, bank.lengths / bank.lengths.sum(), atol=0.02)

@@ -113,6 +113,17 @@ def sample_training_batch(
     return _training_batch(bank, chosen, rows, frame_index)
 
 
+def uniform_frames(
+    bank: DemonstrationBank, size: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """``size`` frames drawn uniformly over all of the bank's frames, as ``lerobot-train``'s shuffled sampler
+    draws them: their dataset episode indices and steps within the episode."""
+    rows = np.searchsorted(
+        np.cumsum(bank.lengths), rng.integers(int(bank.lengths.sum()), size=size), side="right"
+    )
+    return bank.episode_index[rows], rng.integers(bank.lengths[rows])
+
+
 def sample_finetuning_batch(
     bank: DemonstrationBank, demo_rows: np.ndarray, batch_size: int, rng: np.random.Generator
 ) -> TrainingBatch:

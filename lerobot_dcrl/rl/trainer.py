@@ -33,7 +33,7 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tqdm import tqdm
 
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
+from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch, uniform_frames
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
@@ -181,9 +181,8 @@ def pack_episodes(
 def behaviour_cloning_term(policy: DcrlPolicy, bank: DemonstrationBank, size: int, rng) -> torch.Tensor:
     """The imitation term: BC loss of ``size`` random frames of the dataset, sampled as ``lerobot-train``
     samples them (collections of other demonstrations, the frame's own history)."""
-    rows = rng.integers(len(bank.lengths), size=size)
-    frames = rng.integers(bank.lengths[rows])
-    sample = sample_training_batch(bank, bank.episode_index[rows], frames, policy.config.max_demos, rng)
+    episodes, frames = uniform_frames(bank, size, rng)
+    sample = sample_training_batch(bank, episodes, frames, policy.config.max_demos, rng)
     return policy.behaviour_cloning_loss(sample)[0].mean()
 
 
