@@ -130,7 +130,9 @@ def reinforcement_learning(
     done = out / "done"
     if not done.is_file():
         first = ["--resume=true"] if (out / "checkpoints").is_dir() else [f"--policy.path={start}"]
-        log_std = [] if bench.name == "maze" else ["--ppo.initial_log_std=-1.0"]
+        # mazes: rewards scaled for the losses (unscaled, the +100 goal and -20 a step near walls wreck the shared
+        # critic and the policy with it: results/maze_reward_scaling.md); Meta-World: BC never trained the log-std
+        log_std = ["--ppo.normalize_rewards=true"] if bench.name == "maze" else ["--ppo.initial_log_std=-1.0"]
         run([BIN / "lerobot-dcrl-rl", *first, *bench.env, f"--env.task={','.join(tasks)}",
              f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
              f"--total_frames={budget.frames}", f"--ppo.steps_per_env={budget.steps_per_env}",

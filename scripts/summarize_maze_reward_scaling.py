@@ -1,0 +1,84 @@
+"""Summarize scripts/maze_reward_scaling.sh: the maze RL stage from one BC checkpoint with and without reward
+scaling (``--ppo.normalize_rewards``), per update (training success and return of the sampled policy, value
+loss, entropy) and evaluated by the protocol on 10 training mazes with 3 of their own demonstrations.
+
+    .venv/bin/python scripts/summarize_maze_reward_scaling.py outputs/maze_rl results/maze_reward_scaling
+"""
+
+import json
+import sys
+from pathlib import Path
+
+RUNS = {
+    "bc": "BC checkpoint (start)",
+    "rl_norm_true": "RL, rewards scaled",
+    "rl_norm_false": "RL, rewards as the env pays them",
+}
+
+
+def main() -> None:
+    work, out = Path(sys.argv[1]), Path(sys.argv[2])
+    curves = {
+        name: [json.loads(line) for line in (work / name / "metrics.jsonl").read_text().splitlines()]
+        for name in RUNS
+        if name != "bc"
+    }
+    evaluations = {}
+    for name in RUNS:
+        across = json.loads((work / f"eval_{name}" / "protocol.json").read_text())["per_n"]["3"][
+            "across_tasks"
+        ]
+        evaluations[name] = {
+            "success": across["success"]["mean_of_means"], "success_ci95": across["success"]["ci95"],
+            "return": across["return"]["mean_of_means"], "discounted_return": across["discounted_return"]["mean_of_means"],
+            "solved_at_first_step": across["solved_at_first_step"]["mean_of_means"], "episodes": across["episodes"],
+        }  # fmt: skip
+    lines = ["# Maze RL from a BC checkpoint: reward scaling", "",
+             "Training mazes MAP01-50 (20 PPO-expert episodes each), BC 400 x 256 (`lerobot-train`), then "
+             "`lerobot-dcrl-rl` for 120k frames (16 sub-envs, 2 workers, lr 1e-4, 2 value warm-up updates), with "
+             "and without `--ppo.normalize_rewards`. Evaluation: the protocol (LeRobot's eval loop, seeds 1000+) "
+             "on MAP01, 05, ..., 45 with 3 of the maze's own demonstrations, deterministic actions.", "",
+             "| checkpoint | episodes | success | 95% CI | floor (solved at step 0) | return | discounted return |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for name, label in RUNS.items():
+        e = evaluations[name]
+        lines.append(f"| {label} | {e['episodes']} | {e['success']:.3f} | [{e['success_ci95'][0]:.3f}, "
+                     f"{e['success_ci95'][1]:.3f}] | {e['solved_at_first_step']:.3f} | {e['return']:.1f} | "
+                     f"{e['discounted_return']:.1f} |")  # fmt: skip
+    lines += ["", "Per update (the sampled policy on its training episodes):", "",
+              "| run | update | frames | success | return | value loss | entropy |", "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for name, rows in curves.items():
+        for r in rows:
+            lines.append(f"| {RUNS[name]} | {r['update']} | {r['frames']} | {r['success']:.2f} | {r['return']:.1f} | "
+                         f"{r['value_loss']:.3g} | {r['entropy']:.3f} |")  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    out.with_suffix(".json").write_text(json.dumps({"evaluation": evaluations, "curves": curves}, indent=2))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for name, rows in curves.items():
+        axes[0].plot([r["frames"] for r in rows], [r["success"] for r in rows], "-o", label=RUNS[name])
+    axes[0].axhline(
+        evaluations["bc"]["success"], color="grey", linestyle="--", label="BC checkpoint (evaluation)"
+    )
+    axes[0].set(xlabel="RL frames", ylabel="training success (sampled policy)", ylim=(0, 1))
+    axes[0].legend(fontsize=8)
+    names = list(RUNS)
+    values = [evaluations[n]["success"] for n in names]
+    errors = [[v - evaluations[n]["success_ci95"][0] for n, v in zip(names, values, strict=True)],
+              [evaluations[n]["success_ci95"][1] - v for n, v in zip(names, values, strict=True)]]  # fmt: skip
+    axes[1].bar(range(3), values, yerr=errors, capsize=4, color=["grey", "tab:blue", "tab:orange"])
+    axes[1].set_xticks(range(3), [RUNS[n] for n in names], fontsize=7)
+    axes[1].set(ylabel="success, 10 training mazes, n = 3 (95% CI)", ylim=(0, 1))
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=120)
+    print("\n".join(lines[:12]))
+
+
+if __name__ == "__main__":
+    main()
