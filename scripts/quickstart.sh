@@ -7,7 +7,10 @@
 #   4. lerobot-dcrl-rl from that checkpoint: two PPO updates on the 8 training tasks (the RL stage);
 #   5. lerobot-eval on the 2 held-out test tasks with 1 and with 3 demonstrations of each (BC), and with 3
 #      for the RL checkpoint;
-#   6. print a table: task, demonstrations, success rate, return.
+#   6. print a table: task, demonstrations, success rate, return;
+#   7. the COMMITTED pretrained maze checkpoint (pretrained/dcrl_maze_cpu, trained at a small cpu budget, see
+#      its README) on the 10 held-out mazes MAP51-60 with no demonstration and with 3 of the maze's own, to
+#      show what the demonstrations do for a policy trained with them.
 # Re-running reuses what exists (delete outputs/quickstart to start over).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -52,3 +55,13 @@ done
 
 echo "== SMOKE-SCALE results (held-out fold-1 tasks, $STEPS training steps) =="
 $BIN/python -m lerobot_dcrl.experiments.eval_table 1="$OUT/eval_1demo" 3="$OUT/eval_3demo" rl:3="$OUT/eval_rl_3demo"
+
+echo "== PRETRAINED maze checkpoint (pretrained/dcrl_maze_cpu; not the smoke run above) on held-out mazes =="
+$BIN/dcrl-export --benchmark maze --tasks test --episodes 5 --root "$OUT/maze_test"
+for N in 0 3; do
+    rm -rf "$OUT/eval_maze_${N}demo"
+    $BIN/lerobot-eval --policy.path=pretrained/dcrl_maze_cpu --env.type=dcrl_maze --env.task=test \
+        --env.n_demos="$N" --env.demo_repo_id=local/dcrl_maze --env.demo_root="$OUT/maze_test" --env.render_size=32 \
+        --eval.n_episodes=10 --eval.batch_size=10 --output_dir="$OUT/eval_maze_${N}demo"
+done
+$BIN/python -m lerobot_dcrl.experiments.eval_table pretrained:0="$OUT/eval_maze_0demo" pretrained:3="$OUT/eval_maze_3demo"

@@ -1,6 +1,7 @@
 """As a new user would: lerobot-train --policy.type=dcrl, then lerobot-eval on dcrl_metaworld (real CLIs)."""
 
 import json
+from pathlib import Path
 
 from datasets_build.export import DEFAULT_REPO_ID
 from tests.cli import lerobot_eval, lerobot_train
@@ -36,3 +37,17 @@ def test_maze_lerobot_train_then_lerobot_eval(maze_root, tmp_path):
     (task,) = info["per_task"]
     assert task["task_group"] == "MAP51" and len(task["metrics"]["successes"]) == 2
     assert (tmp_path / "eval" / "videos" / "MAP51_0" / "eval_episode_0.mp4").is_file()
+
+
+def test_the_committed_pretrained_maze_checkpoint_loads_and_acts(maze_root, tmp_path):
+    """``pretrained/dcrl_maze_cpu`` (what the quickstart evaluates) runs under lerobot-eval, with and without
+    demonstrations of the held-out maze."""
+    checkpoint = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
+    assert (checkpoint / "README.md").is_file() and json.loads((checkpoint / "config.json").read_text())[
+        "type"
+    ] == "dcrl"
+    for n in (0, 1):
+        info = lerobot_eval(checkpoint, tmp_path / f"eval{n}", "--env.type=dcrl_maze", "--env.task=MAP51",
+                            f"--env.n_demos={n}", "--env.demo_repo_id=local/dcrl_maze", f"--env.demo_root={maze_root}",
+                            "--env.episode_length=20", "--env.render_size=32")  # fmt: skip
+        assert info["overall"]["n_episodes"] == 2

@@ -32,8 +32,16 @@ def rows(label: str, eval_dir: Path) -> list[tuple[str, str, float, float, int]]
 
 
 def format_table(all_rows: list[tuple[str, str, float, float, int]]) -> str:
+    """Per task and label, then per label over its tasks (success and return weighted by episodes)."""
     lines = [f"{'task':<24} {'demos':>5} {'success':>8} {'return':>8} {'episodes':>8}"]
     lines += [f"{t:<24} {d:>5} {s:>7.0f}% {r:>8.3f} {n:>8}" for t, d, s, r, n in sorted(all_rows)]
+    for label in dict.fromkeys(d for _, d, _, _, _ in all_rows):
+        mine = [(s, r, n) for _, d, s, r, n in all_rows if d == label]
+        if len(mine) > 1:
+            episodes = sum(n for _, _, n in mine)
+            success = sum(s * n for s, _, n in mine) / episodes
+            mean_return = sum(r * n for _, r, n in mine) / episodes
+            lines.append(f"{'all tasks':<24} {label:>5} {success:>7.0f}% {mean_return:>8.3f} {episodes:>8}")
     return "\n".join(lines)
 
 
