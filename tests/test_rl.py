@@ -8,6 +8,7 @@ import signal
 import subprocess
 import time
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -333,3 +334,40 @@ def test_data_parallel_processes_share_updates(exported_root, tmp_path):
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["update"] for r in rows] == [1, 2]
     assert [r["frames"] for r in rows] == [2 * rows[0]["update_frames"], 4 * rows[0]["update_frames"]]
+
+
+class _TerminatesAt(gym.Env):
+    """A stand-in task that succeeds (terminates) at a set step: checks the rollout's bookkeeping when episodes
+    end by termination at different steps, or all at once (no simulator needed for that)."""
+
+    def __init__(self, task: str):
+        self.end = int(task)
+        self._max_episode_steps = 50
+        self.observation_space = gym.spaces.Dict({"agent_pos": gym.spaces.Box(-1, 1, (39,), np.float32)})
+        self.action_space = gym.spaces.Box(-1, 1, (4,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return {"agent_pos": np.zeros(39, np.float32)}, {"is_success": False}
+
+    def step(self, action):
+        self.t += 1
+        done = self.t >= self.end
+        return {"agent_pos": np.full(39, self.t / 50, np.float32)}, 1.0, done, False, {"is_success": done}
+
+
+@pytest.mark.parametrize("ends", [["3", "7"], ["4", "4"]], ids=["one after the other", "all at once"])
+def test_rounds_whose_episodes_all_terminate(rl_policy, exported_root, ends):
+    """Terminated episodes leave the policy's batch, without a bootstrap step; a round in which the last
+    episodes terminate together ends cleanly."""
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    envs = make_training_envs(ends, _TerminatesAt, 2, use_async=False)
+    description = bank.tasks[0]
+    episodes = collect_round(
+        envs, rl_policy, bank, dict.fromkeys(ends, description), 1, [0, 1], np.random.default_rng(0)
+    )
+    envs.close()
+    lengths = {e.task: e.length for e in episodes}
+    assert lengths == {t: int(t) for t in ends} and all(e.success and e.last_value == 0.0 for e in episodes)
+    assert all(e.states.shape == (e.length, 39) and e.rewards.sum() == e.length for e in episodes)

@@ -99,6 +99,9 @@ def collect_round(
     env_actions = None
     while True:
         in_batch = _keep(policy, in_batch, active | needs_bootstrap)
+        if len(in_batch) == 0:  # every episode terminated (none left to bootstrap)
+            timing["inference_s"] += time.perf_counter() - clock
+            break
         states = np.asarray(observation["agent_pos"], dtype=np.float32)[in_batch]
         action, log_prob, value = (
             x.cpu() for x in policy.sample_action(torch.from_numpy(states).to(device), deterministic)
@@ -159,7 +162,7 @@ STEP_FIELDS = ("states", "actions", "log_probs", "values", "rewards")
 def _keep(policy: DcrlPolicy, in_batch: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     """Drop from the policy's batch the sub-envs no longer ``wanted``; returns the sub-envs it keeps."""
     keep = wanted[in_batch]
-    if keep.all():
-        return in_batch
+    if keep.all() or not keep.any():  # all kept, or the round is over
+        return in_batch[keep]
     policy.keep_episodes(torch.from_numpy(keep).to(policy.state_mean.device))
     return in_batch[keep]
