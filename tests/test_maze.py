@@ -167,3 +167,16 @@ def test_each_maze_draws_its_own_starts_and_solved_starts_come_at_the_geometric_
     for task in ("MAP01", "MAP02"):
         assert abs(len(solved.get(task, ())) / len(seeds) - rate) < 0.03
     assert len(solved.get("MAP01", set()) & solved.get("MAP02", set())) <= 2  # independent, not shared
+
+
+def test_a_fresh_vizdoom_config_creates_nothing_in_the_working_directory(tmp_path, monkeypatch):
+    """VizDoom creates ``./_vizdoom`` when it generates its config; the seeded one points into the cache."""
+    from lerobot_dcrl.envs.maze.maze_env import make_doom_game
+
+    cache, cwd = tmp_path / "cache", tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.setenv("DCRL_CACHE_DIR", str(cache))
+    monkeypatch.chdir(cwd)
+    make_doom_game("MAP01").close()
+    assert list(cwd.iterdir()) == []
+    assert "./_vizdoom" not in (cache / "_vizdoom.ini").read_text()  # the engine kept the seeded paths

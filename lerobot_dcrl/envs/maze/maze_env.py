@@ -25,7 +25,7 @@ from gymnasium import spaces
 from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs.maze.generator import SIZE, check_map, mazes
 from lerobot_dcrl.envs.maze.render import draw_maze
-from lerobot_dcrl.envs.maze.wad import build_wad, cache_dir
+from lerobot_dcrl.envs.maze.wad import build_wad, doom_config
 from lerobot_dcrl.envs.seeding import task_rng
 
 ACTIONS = ("forward", "backward", "turn_left", "turn_right")
@@ -62,7 +62,7 @@ def make_doom_game(task: str) -> Any:
     game = vzd.DoomGame()
     game.set_doom_game_path(os.path.join(os.path.dirname(vzd.__file__), "freedoom2.wad"))
     game.set_doom_scenario_path(str(build_wad()))
-    game.set_doom_config_path(str(cache_dir() / "_vizdoom.ini"))  # not the current directory
+    game.set_doom_config_path(str(doom_config()))  # nothing in the current directory
     game.set_doom_map(task)
     game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
     game.set_screen_format(vzd.ScreenFormat.GRAY8)

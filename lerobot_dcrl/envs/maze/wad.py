@@ -5,6 +5,11 @@ as impassable two-sided lines, and a player start (the env moves the player at e
 the BSP nodes itself when it loads a map without them. The WAD is not committed: it is built on first use
 into ``$DCRL_CACHE_DIR`` (default ``~/.cache/lerobot_dcrl``), named after a hash of the layouts and of this
 builder, so a changed layout or builder never reuses a stale file.
+
+VizDoom's engine writes its config (``_vizdoom.ini``) where it is told, but when it generates a fresh one it
+points the search and autoexec paths at ``./_vizdoom`` and creates that folder in the current directory.
+``doom_config`` therefore seeds the config in the cache with those paths pointing into the cache, so nothing
+is ever created in the user's working directory.
 """
 
 import hashlib
@@ -74,4 +79,20 @@ def build_wad() -> Path:
         temporary = Path(tmp.name)
     wad.to_file(str(temporary))
     temporary.replace(path)
+    return path
+
+
+def doom_config() -> Path:
+    """The engine's config file in the cache, seeded (atomically) so the engine never creates ``./_vizdoom``."""
+    path = cache_dir() / "_vizdoom.ini"
+    if path.is_file():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    autoexec = path.parent / "autoexec.cfg"
+    sections = ["[IWADSearch.Directories]", "Path=.", "[FileSearch.Directories]", "Path=."]
+    for game in ("Doom", "Heretic", "Hexen", "Strife", "Chex"):
+        sections += [f"[{game}.AutoExec]", f"Path={autoexec}"]
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".ini.tmp", delete=False) as tmp:
+        tmp.write("\n".join(sections) + "\n")
+    Path(tmp.name).replace(path)
     return path
