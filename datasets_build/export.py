@@ -44,7 +44,7 @@ from datasets_build.experts import (
     make_expert,
     rollout_episode,
 )
-from lerobot_dcrl.atomic import replace_directory
+from lerobot_dcrl.atomic import building, exclusive, remove_stale
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].default_repo_id
@@ -203,33 +203,32 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
         return json.loads(record_path.read_text())
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    staging = part_dir.with_name(part_dir.name + ".incomplete")
-    shutil.rmtree(staging, ignore_errors=True)
-    bench = settings.bench
-    dataset = LeRobotDataset.create(
-        f"parts/{task}", fps=bench.fps, features=bench.features, root=staging, robot_type=bench.robot_type,
-        use_videos=False,
-    )  # fmt: skip
-    description = bench.task_description(task)
+    remove_stale(part_dir)  # a killed export's staging of this part (marked, ours)
+    with building(part_dir) as staging:
+        bench = settings.bench
+        dataset = LeRobotDataset.create(
+            f"parts/{task}", fps=bench.fps, features=bench.features, root=staging, robot_type=bench.robot_type,
+            use_videos=False,
+        )  # fmt: skip
+        description = bench.task_description(task)
 
-    def on_attempt(episode: Episode, keep: bool) -> None:
-        if keep:
-            write_episode(dataset, episode, description)
-        if progress is not None:
-            progress.put((task, int(keep)))
+        def on_attempt(episode: Episode, keep: bool) -> None:
+            if keep:
+                write_episode(dataset, episode, description)
+            if progress is not None:
+                progress.put((task, int(keep)))
 
-    with skip_noop_image_embedding():
-        counts = collect_task_episodes(task, settings, on_attempt)
-    dataset.finalize()
-    record = {
-        "task": task,
-        "description": description,
-        "expert": settings.expert,
-        **counts,
-        "success_rate": counts["successes"] / counts["attempted"],
-    }
-    (staging / PART_RECORD_FILE).write_text(json.dumps(record, indent=2))
-    staging.rename(part_dir)
+        with skip_noop_image_embedding():
+            counts = collect_task_episodes(task, settings, on_attempt)
+        dataset.finalize()
+        record = {
+            "task": task,
+            "description": description,
+            "expert": settings.expert,
+            **counts,
+            "success_rate": counts["successes"] / counts["attempted"],
+        }
+        (staging / PART_RECORD_FILE).write_text(json.dumps(record, indent=2))
     return record
 
 
@@ -373,34 +372,45 @@ def export_dataset(
     if not tasks:
         raise ValueError("no tasks to export")
     root = Path(root).resolve()
-    if _is_complete(root, tasks, settings):
-        return root
+    with exclusive(lock_file_for(root), f"the dataset root {root}"):
+        if _is_complete(root, tasks, settings):
+            return root
+        _check_replaceable(root)
+        parts_dir = parts_dir or parts_dir_for(root)
+        _check_parts_settings(parts_dir, settings)
+        records = _run_parts(tasks, settings, parts_dir, workers or os.cpu_count() or 1)
+        empty = [t for t in tasks if records[t]["kept"] == 0]
+        if empty:
+            raise RuntimeError(
+                f"no episode kept for task(s) {empty}: the expert never succeeded (see {parts_dir})"
+            )
+        remove_stale(root)
+        with building(root) as staging:
+            aggregate_datasets(
+                repo_ids=[f"parts/{t}" for t in tasks],
+                aggr_repo_id=repo_id,
+                roots=[parts_dir / t for t in tasks],
+                aggr_root=staging,
+            )
+            _finish(staging, _provenance(tasks, records, settings), repo_id, command)
+    return root
+
+
+def lock_file_for(root: Path) -> Path:
+    """The advisory lock of a dataset root: one export or subset writes it at a time."""
+    return root.with_name(root.name + ".lock")
+
+
+def _check_replaceable(root: Path) -> None:
     if root.exists() and not (root / PROVENANCE_FILE).is_file():
         raise FileExistsError(f"{root} exists and was not written by dcrl-export; refusing to replace it")
-    parts_dir = parts_dir or parts_dir_for(root)
-    _check_parts_settings(parts_dir, settings)
-    records = _run_parts(tasks, settings, parts_dir, workers or os.cpu_count() or 1)
-    empty = [t for t in tasks if records[t]["kept"] == 0]
-    if empty:
-        raise RuntimeError(
-            f"no episode kept for task(s) {empty}: the expert never succeeded (see {parts_dir})"
-        )
 
-    staging = root.with_name(root.name + ".incomplete")
-    shutil.rmtree(staging, ignore_errors=True)
-    aggregate_datasets(
-        repo_ids=[f"parts/{t}" for t in tasks],
-        aggr_repo_id=repo_id,
-        roots=[parts_dir / t for t in tasks],
-        aggr_root=staging,
-    )
-    provenance = _provenance(tasks, records, settings)
+
+def _finish(staging: Path, provenance: dict, repo_id: str, command: str | None) -> None:
     if command is not None:
         provenance["command"] = command
     (staging / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
     write_card(staging, repo_id)
-    replace_directory(staging, root)
-    return root
 
 
 def subset_dataset(
@@ -410,11 +420,16 @@ def subset_dataset(
     repo_id: str = DEFAULT_REPO_ID,
     command: str | None = None,
 ) -> Path:
-    """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset, from its parts.
+    """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset.
 
     This is how a fold's training set is made: ``--subset-of data/all --tasks fold3-train`` writes a dataset
-    with the 45 training tasks of fold 3 and no episode of its five test tasks. Nothing is rolled out again.
+    with the 45 training tasks of fold 3 and no episode of its five test tasks. It is built from the source
+    dataset itself with LeRobot's ``delete_episodes`` (the source's ``.parts`` are not needed, and nothing is
+    rolled out again); episodes keep the source's order.
     """
+    from lerobot.datasets.dataset_tools import delete_episodes
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
     source = check_dataset_root(source).resolve()
     target = Path(root).resolve()
     if target == source or source in target.parents:
@@ -425,9 +440,24 @@ def subset_dataset(
     if missing:
         raise ValueError(f"{source} has no episodes of task(s) {missing}; export them there first")
     settings = ExportSettings(**provenance["settings"])
-    return export_dataset(
-        tasks, root, settings, repo_id, workers=1, parts_dir=parts_dir_for(source), command=command
-    )
+    with exclusive(lock_file_for(target), f"the dataset root {target}"):
+        if _is_complete(target, tasks, settings):
+            return target
+        _check_replaceable(target)
+        dataset = LeRobotDataset(repo_id, root=source)
+        wanted = {provenance["tasks"][t]["description"] for t in tasks}
+        episodes = dataset.meta.episodes
+        dropped = [i for i in range(dataset.meta.total_episodes) if episodes[i]["tasks"][0] not in wanted]
+        remove_stale(target)
+        with building(target) as staging:
+            if dropped:
+                delete_episodes(dataset, dropped, output_dir=staging, repo_id=repo_id)
+            else:
+                shutil.copytree(source, staging)
+            records = {t: provenance["tasks"][t] for t in tasks}
+            subset = {**_provenance(tasks, records, settings), "subset_of": str(source)}
+            _finish(staging, subset, repo_id, command)
+    return target
 
 
 def _is_complete(root: Path, tasks: list[str], settings: ExportSettings) -> bool:

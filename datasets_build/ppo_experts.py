@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from datasets_build.benchmarks import Benchmark, get_benchmark
 from datasets_build.experts import make_expert, rollout_episode
-from lerobot_dcrl.atomic import replace_directory
+from lerobot_dcrl.atomic import exclusive, replace_directory
 from lerobot_dcrl.paths import REPO_ROOT
 
 EXPERTS_DIR = REPO_ROOT / "experts"
@@ -406,10 +406,21 @@ def train_expert(
 
     Finished experts are skipped, except that a larger ``ppo_frames`` budget continues the PPO phase of an
     expert the gate rejected (the learning-rate annealing restarts over the added frames). Training happens in
-    ``staging_dir``; the finished expert replaces ``expert_dir`` in one rename.
+    ``staging_dir``; the finished expert replaces ``expert_dir`` in one rename. A second trainer of the same
+    task (and root) refuses at once while this one runs.
     """
+    get_benchmark(benchmark).check_task(task)
+    with exclusive(expert_lock_file(benchmark, task, root), f"the {benchmark} expert of {task!r} in {root}"):
+        return _train_expert(benchmark, task, settings, root)
+
+
+def expert_lock_file(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
+    """The advisory lock of one task's expert (beside its staging directory, ignored by git)."""
+    return staging_dir(benchmark, task, root).with_name(task + ".lock")
+
+
+def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
     bench = get_benchmark(benchmark)
-    bench.check_task(task)
     final, directory = expert_dir(benchmark, task, root), staging_dir(benchmark, task, root)
     in_training = _read_manifest(directory)
     manifest = in_training or _read_manifest(final)
@@ -494,6 +505,11 @@ def retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path = 
     rejected. The attempt trains (resumably) under the staging directory; the one with the higher gate success
     is kept in ``expert_dir``, and the other's figures are recorded in the kept manifest's ``attempts``.
     Accepted experts, missing ones (train them first) and settings already tried are left as they are."""
+    with exclusive(expert_lock_file(benchmark, task, root), f"the {benchmark} expert of {task!r} in {root}"):
+        return _retry_expert(benchmark, task, settings, root)
+
+
+def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
     committed = _read_manifest(expert_dir(benchmark, task, root))
     if committed is None or committed["phase"] != "done" or committed["accepted"]:
         return committed

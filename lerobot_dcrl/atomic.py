@@ -1,15 +1,83 @@
-"""Crash-safe file operations shared by the long jobs (export, expert training): a reader of the target never
-sees a half-written directory."""
+"""Crash-safe file operations shared by the long jobs (export, expert training, RL, REPTILE, fine-tuning).
 
+- A reader of a target never sees a half-written directory: its new content is built in a staging directory
+  beside it and renamed into place (``building``, ``replace_directory``).
+- Nothing the user made is deleted: a job deletes only directories it created itself, which are unique
+  (``tempfile.mkdtemp``) and hold a marker file (``STAGING_MARKER``). A killed job leaves its marked staging
+  directory behind; the next run of the job removes it (``remove_stale``), and nothing else.
+- Two runs of a job on the same output do not interleave: ``exclusive`` takes an advisory lock
+  (``filelock``, an ``fcntl`` lock on Linux) that the OS releases when the process dies, so a crashed run
+  never leaves it stuck; the second run refuses at once.
+"""
+
+import glob
 import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+from filelock import FileLock, Timeout
+
+STAGING_MARKER = ".dcrl-staging"  # in every directory a job creates and may delete
+_KINDS = ("incomplete", "old")  # staging of a new content / trash of the replaced one
+
+
+def _marked_directory(target: Path, kind: str) -> Path:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    directory = Path(tempfile.mkdtemp(prefix=f".{target.name}.{kind}-", dir=target.parent))
+    (directory / STAGING_MARKER).touch()
+    return directory
+
+
+def remove_stale(target: Path) -> list[Path]:
+    """Delete the staging and trash directories that killed jobs left beside ``target`` (marked ones only)."""
+    removed = []
+    for kind in _KINDS:
+        for path in Path(target).parent.glob(f".{glob.escape(Path(target).name)}.{kind}-*"):
+            if (path / STAGING_MARKER).is_file():
+                shutil.rmtree(path)
+                removed.append(path)
+    return removed
 
 
 def replace_directory(new: Path, target: Path) -> None:
-    """Move ``new`` to ``target``, replacing any previous ``target`` (each step is an atomic rename)."""
-    old = target.with_name(target.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
+    """Move ``new`` to ``target``, replacing any previous ``target`` (each step is an atomic rename; the
+    previous content goes to a fresh trash directory, the only thing deleted)."""
+    trash = _marked_directory(target, "old")
     if target.exists():
-        target.rename(old)
+        target.rename(trash / target.name)
     new.rename(target)
-    shutil.rmtree(old, ignore_errors=True)
+    shutil.rmtree(trash)
+
+
+@contextmanager
+def building(target: Path) -> Iterator[Path]:
+    """Yield a path (not existing yet) to build ``target``'s new content at; it replaces ``target`` when the
+    block ends without an exception. The staging directory around it is ours and removed in every case."""
+    target = Path(target)
+    staging = _marked_directory(target, "incomplete")
+    try:
+        yield staging / target.name
+        replace_directory(staging / target.name, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextmanager
+def exclusive(lock_file: Path, what: str) -> Iterator[None]:
+    """Hold the advisory lock ``lock_file`` for the block; if another live process holds it, refuse at once
+    with an error naming ``what`` is busy."""
+    lock_file = Path(lock_file)
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(lock_file)
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise RuntimeError(
+            f"{what} is in use by another running process (it holds {lock_file}); wait for it to end"
+        ) from None
+    try:
+        yield
+    finally:
+        lock.release()

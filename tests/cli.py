@@ -1,5 +1,6 @@
 """Running the project's and LeRobot's command-line tools as a user would (subprocesses, offline)."""
 
+import contextlib
 import json
 import os
 import subprocess
@@ -33,3 +34,18 @@ def lerobot_eval(checkpoint: Path, output_dir: Path, *env_args: str) -> dict:
         "--eval.n_episodes=2", "--eval.batch_size=2", f"--output_dir={output_dir}",
     ])  # fmt: skip
     return json.loads((output_dir / "eval_info.json").read_text())
+
+
+@contextlib.contextmanager
+def lock_held_elsewhere(lock_file: Path):
+    """Another live process holds ``lock_file`` (``lerobot_dcrl.atomic.exclusive``) for the block, as a run in
+    progress does; it is killed at the end, as a crash would."""
+    code = ("import time; from lerobot_dcrl.atomic import exclusive\n"
+            f"with exclusive({str(lock_file)!r}, 'x'):\n print('held', flush=True); time.sleep(600)")  # fmt: skip
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        yield
+    finally:
+        holder.kill()
+        holder.wait()

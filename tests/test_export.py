@@ -12,6 +12,7 @@ from datasets_build.card import expert_cell
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, DemonstrationBank
 from lerobot_dcrl.envs import metaworld_tasks
+from tests.cli import lock_held_elsewhere
 from tests.conftest import EXPORT_EPISODES, EXPORT_TASKS
 
 
@@ -250,3 +251,72 @@ def test_a_subset_never_replaces_its_source(exported_root):
         with pytest.raises(ValueError, match="would replace it; choose a --root outside it"):
             subset_dataset(exported_root, ["reach-v3"], root)
     assert sorted(p.relative_to(exported_root) for p in exported_root.rglob("*")) == before
+
+
+def test_a_subset_is_built_from_the_dataset_without_its_parts(exported_root, tmp_path, monkeypatch):
+    """With the source's ``.parts`` gone, the subset is cut from the dataset (LeRobot's ``delete_episodes``):
+    nothing is rolled out again, no ``.parts`` appears, and its frames are the source's frames of the task."""
+    import shutil
+
+    from datasets_build.export import subset_dataset
+
+    source = tmp_path / "source"
+    shutil.copytree(exported_root, source)
+    monkeypatch.setattr(export, "rollout_episode", lambda *a, **k: pytest.fail("rolled out again"))
+    subset = subset_dataset(source, ["push-v3"], tmp_path / "push")
+    assert not export.parts_dir_for(source).exists() and not export.parts_dir_for(subset).exists()
+    cut, full = (LeRobotDataset(DEFAULT_REPO_ID, root=r) for r in (subset, source))
+    description = metaworld_tasks.task_description("push-v3")
+    assert cut.meta.total_episodes == EXPORT_EPISODES and list(cut.meta.tasks.index) == [description]
+    frames = full.hf_dataset.with_format("numpy")[:]
+    task_rows = np.asarray(frames["task_index"]) == full.meta.tasks.loc[description, "task_index"]
+    np.testing.assert_array_equal(
+        np.stack(cut.hf_dataset.with_format("numpy")[:]["observation.state"]),
+        np.stack(frames["observation.state"])[task_rows],
+    )
+    assert cut[0]["task"] == description
+    provenance = json.loads((subset / PROVENANCE_FILE).read_text())
+    assert list(provenance["tasks"]) == ["push-v3"] and provenance["subset_of"] == str(source.resolve())
+    assert subset_dataset(source, ["push-v3"], tmp_path / "push") == subset  # complete: nothing redone
+
+
+def test_the_exporter_deletes_only_the_staging_it_made(exported_root, tmp_path):
+    """A user's ``R.incomplete/``, ``R.old/`` and an unmarked look-alike survive an export to ``R``; the marked
+    staging a killed export left behind is removed."""
+    import shutil
+
+    from lerobot_dcrl.atomic import STAGING_MARKER
+
+    root = tmp_path / "dcrl_metaworld"
+    shutil.copytree(exported_root, root)
+    shutil.copytree(export.parts_dir_for(exported_root), export.parts_dir_for(root))
+    users = [tmp_path / "dcrl_metaworld.incomplete", tmp_path / "dcrl_metaworld.old",
+             tmp_path / ".dcrl_metaworld.incomplete-mine"]  # fmt: skip
+    for folder in users:
+        folder.mkdir()
+        (folder / "notes.txt").write_text("mine")
+    stale = tmp_path / ".dcrl_metaworld.incomplete-killed"
+    stale.mkdir()
+    (stale / STAGING_MARKER).touch()
+    export_dataset(["push-v3"], root, ExportSettings(episodes=EXPORT_EPISODES), workers=1)
+    assert all((folder / "notes.txt").read_text() == "mine" for folder in users)
+    assert not stale.exists()
+    assert LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.total_episodes == EXPORT_EPISODES
+    leftovers = sorted(p.name for p in tmp_path.iterdir())
+    assert leftovers == sorted(
+        [root.name, root.name + ".parts", root.name + ".lock", *(f.name for f in users)]
+    )
+
+
+def test_a_second_export_to_a_root_in_use_refuses_at_once(tmp_path):
+    """Another live process holds the root's lock: the export refuses without writing; once that process is
+    gone (killed, as a crash would), the lock is free again."""
+    from lerobot_dcrl.atomic import exclusive
+
+    root = tmp_path / "dcrl_metaworld"
+    with lock_held_elsewhere(export.lock_file_for(root)):
+        with pytest.raises(RuntimeError, match=r"dataset root .* is in use by another running process"):
+            export_dataset(["push-v3"], root, ExportSettings(episodes=1), workers=1)
+        assert not root.exists() and not export.parts_dir_for(root).exists()
+    with exclusive(export.lock_file_for(root), "the root"):  # a killed holder leaves no stuck lock
+        pass

@@ -8,6 +8,7 @@ import pytest
 import datasets_build.ppo_experts as ppo
 from datasets_build.benchmarks import get_benchmark
 from datasets_build.ppo_experts import PPOExpert, PPOSettings, evaluate, train_expert
+from tests.cli import lock_held_elsewhere
 
 TINY = PPOSettings(
     update_timesteps=1024, batch_size=256, n_envs=1, bc_episodes=10, bc_epochs=300, value_epochs=100,
@@ -92,6 +93,15 @@ def test_other_settings_on_an_existing_expert_are_refused(reach_expert):
     root, _ = reach_expert
     with pytest.raises(ValueError, match="other settings"):
         train_expert("metaworld", "reach-v3", PPOSettings(), root)
+
+
+def test_a_second_trainer_of_the_same_expert_refuses_at_once(tmp_path):
+    with (
+        lock_held_elsewhere(ppo.expert_lock_file("metaworld", "reach-v3", tmp_path)),
+        pytest.raises(RuntimeError, match=r"metaworld expert of 'reach-v3' .* is in use by another running"),
+    ):
+        train_expert("metaworld", "reach-v3", TINY, tmp_path)
+    assert not ppo.expert_dir("metaworld", "reach-v3", tmp_path).exists()
 
 
 def test_missing_expert_is_a_clear_error(tmp_path):

@@ -25,7 +25,7 @@ from lerobot_dcrl.rl.envs import MultiTaskEnv, make_training_envs, tasks_of_sub_
 from lerobot_dcrl.rl.ppo import generalized_advantages, ppo_losses
 from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
 from lerobot_dcrl.rl.trainer import make_rl_policy, pack_episodes
-from tests.cli import BIN, lerobot_eval, lerobot_train, run_cli
+from tests.cli import BIN, lerobot_eval, lerobot_train, lock_held_elsewhere, run_cli
 
 
 # -- PPO's pieces -------------------------------------------------------------------------------------------
@@ -277,6 +277,16 @@ def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):
 
     with pytest.raises(FileExistsError, match="--resume=true"):
         prepare_run(rl_config(exported_root, policy=DcrlConfig(), output_dir=tmp_path / "out"))
+
+
+def test_a_second_run_in_the_same_output_dir_refuses_at_once(exported_root, tmp_path):
+    from lerobot_dcrl.rl.trainer import run_lock_file, train
+
+    cfg = rl_config(exported_root, policy=DcrlConfig(device="cpu"), output_dir=tmp_path / "out", resume=False)
+    busy = r"--output_dir .*out is in use by another running process"
+    with lock_held_elsewhere(run_lock_file(cfg.output_dir)), pytest.raises(RuntimeError, match=busy):
+        train(cfg)
+    assert [p.name for p in (tmp_path / "out").iterdir()] == [".lock"]  # nothing else was written
 
 
 def test_evaluation_is_deterministic_and_reports_discounted_returns(rl_policy, exported_root):

@@ -22,7 +22,6 @@ renamed into place when complete; an existing result is kept.
 import argparse
 import dataclasses
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +29,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lerobot_dcrl.atomic import replace_directory
+from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
@@ -123,11 +122,10 @@ def finetune_checkpoint(
         "reached_threshold": result.reached_threshold, "threshold": loss_threshold(policy, settings),
         "losses": result.losses, "settings": dataclasses.asdict(settings),
     }  # fmt: skip
-    staging = output_dir.with_name(f".{output_dir.name}.tmp")
-    shutil.rmtree(staging, ignore_errors=True)
-    save_pretrained_model(staging / "pretrained_model", policy, *processors)
-    (staging / RESULT_FILE).write_text(json.dumps(summary, indent=2))
-    replace_directory(staging, output_dir)
+    remove_stale(output_dir)
+    with building(output_dir) as staging:
+        save_pretrained_model(staging / "pretrained_model", policy, *processors)
+        (staging / RESULT_FILE).write_text(json.dumps(summary, indent=2))
     return summary
 
 

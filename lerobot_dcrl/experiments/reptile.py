@@ -17,7 +17,6 @@ loads), each written under a temporary name and renamed; a rerun resumes from th
 import argparse
 import dataclasses
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +24,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lerobot_dcrl.atomic import replace_directory
+from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_training_batch
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
@@ -96,13 +95,12 @@ def latest(output_dir: Path) -> Path | None:
 def save(output_dir: Path, state: dict, policy, processors, settings: ReptileSettings) -> Path:
     """Checkpoint after ``state['outer_update']`` outer updates, atomically."""
     final = output_dir / "checkpoints" / f"{state['outer_update']:06d}"
-    staging = final.with_name(f".{final.name}.tmp")
-    shutil.rmtree(staging, ignore_errors=True)
-    save_pretrained_model(staging / "pretrained_model", policy, *processors)
-    (staging / STATE_FILE).write_text(
-        json.dumps({**state, "settings": dataclasses.asdict(settings)}, indent=2)
-    )
-    replace_directory(staging, final)
+    remove_stale(final)
+    with building(final) as staging:
+        save_pretrained_model(staging / "pretrained_model", policy, *processors)
+        (staging / STATE_FILE).write_text(
+            json.dumps({**state, "settings": dataclasses.asdict(settings)}, indent=2)
+        )
     return final
 
 

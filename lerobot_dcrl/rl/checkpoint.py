@@ -18,6 +18,7 @@ import draccus
 from lerobot.common.train_utils import load_training_state, save_training_state, update_last_checkpoint
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR, TRAINING_STATE_DIR
 
+from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, RLTrainConfig
 
 RL_STATE_FILE = "rl_state.json"
@@ -39,16 +40,15 @@ def save_checkpoint(
 ) -> Path:
     """Write checkpoint ``update`` atomically; ``state`` (JSON) holds the trainer's counters and RNG."""
     root = checkpoints_dir(cfg.output_dir)
-    final, staging = root / f"{update:06d}", root / f".{update:06d}.tmp"
-    shutil.rmtree(staging, ignore_errors=True)
-    pretrained = staging / PRETRAINED_MODEL_DIR
-    save_pretrained_model(pretrained, policy, preprocessor, postprocessor)
-    with open(pretrained / RL_CONFIG_NAME, "w") as f, draccus.config_type("json"):
-        draccus.dump(cfg, f, indent=4)
-    save_training_state(staging, update, optimizer)
-    (staging / TRAINING_STATE_DIR / RL_STATE_FILE).write_text(json.dumps(state, indent=2))
-    shutil.rmtree(final, ignore_errors=True)
-    staging.rename(final)
+    final = root / f"{update:06d}"
+    remove_stale(final)
+    with building(final) as staging:
+        pretrained = staging / PRETRAINED_MODEL_DIR
+        save_pretrained_model(pretrained, policy, preprocessor, postprocessor)
+        with open(pretrained / RL_CONFIG_NAME, "w") as f, draccus.config_type("json"):
+            draccus.dump(cfg, f, indent=4)
+        save_training_state(staging, update, optimizer)
+        (staging / TRAINING_STATE_DIR / RL_STATE_FILE).write_text(json.dumps(state, indent=2))
     update_last_checkpoint(final)
     for old in complete_checkpoints(cfg.output_dir)[:-1]:
         if int(old.name) % cfg.save_freq != 0:

@@ -32,6 +32,7 @@ from lerobot.configs import PreTrainedConfig, parser
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tqdm import tqdm
 
+from lerobot_dcrl.atomic import exclusive
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch, uniform_frames
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
@@ -45,6 +46,7 @@ from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
 
 TRAIN_SEED_OFFSET = 1_000_000  # training episodes never reuse lerobot-eval's seeds (cfg.seed + i)
 METRICS_FILE = "metrics.jsonl"
+RUN_LOCK_FILE = ".lock"  # the advisory lock of a run in its --output_dir
 
 
 # -- setup --------------------------------------------------------------------------------------------------
@@ -305,7 +307,7 @@ def prepare_run(cfg: RLTrainConfig) -> Path | None:
         cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
         cfg.policy.pretrained_path = checkpoint / "pretrained_model"
         return checkpoint
-    if output_dir.exists() and any(output_dir.iterdir()):
+    if output_dir.exists() and any(p.name != RUN_LOCK_FILE for p in output_dir.iterdir()):
         raise FileExistsError(f"{output_dir} already holds a run; pass --resume=true or another --output_dir")
     return None
 
@@ -333,8 +335,21 @@ def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -
             f.write(json.dumps(row) + "\n")
 
 
+def run_lock_file(output_dir: Path) -> Path:
+    """The advisory lock of a run's ``--output_dir``: one ``lerobot-dcrl-rl`` writes it at a time."""
+    return Path(output_dir) / RUN_LOCK_FILE
+
+
 def train(cfg: RLTrainConfig) -> Path:
-    """Run (or resume) the RL stage; returns the last checkpoint."""
+    """Run (or resume) the RL stage; returns the last checkpoint. A second run in the same ``--output_dir``
+    refuses at once while this one runs (the main process holds the lock; accelerate's others do not)."""
+    if int(os.environ.get("RANK", "0")) != 0:
+        return _train(cfg)
+    with exclusive(run_lock_file(cfg.output_dir), f"--output_dir {cfg.output_dir}"):
+        return _train(cfg)
+
+
+def _train(cfg: RLTrainConfig) -> Path:
     resume_from = prepare_run(cfg)
     accelerator = Accelerator(cpu=cfg.policy.device == "cpu")
     torch.manual_seed(cfg.seed)  # the same initial weights in every process
