@@ -173,14 +173,28 @@ class DcrlPolicy(PreTrainedPolicy):
             raise ValueError(f"{OBS_STATE} contains NaN or inf")
 
     def _demos_of(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """The batch's demonstrations, or an empty collection (the no-demonstration policy)."""
+        """The batch's demonstrations; an empty collection if the env sent one (``--env.n_demos=0``) or if the
+        policy takes none. A policy that takes demonstrations refuses a batch with no demonstration key."""
         states = batch[OBS_STATE]
+        empty = (
+            states.new_zeros(states.shape[0], 0, 0, self.raw_demo_dim),
+            states.new_zeros(states.shape[0], 0),
+        )
+        if OBS_DEMO_LENGTHS not in batch:
+            if self.config.max_demos > 0:
+                raise ValueError(
+                    f"this dcrl policy takes demonstrations (max_demos={self.config.max_demos}), but the observation "
+                    f"has no {OBS_DEMO_LENGTHS}: pass --env.n_demos=N with --env.demo_root, or --env.n_demos=0 to "
+                    "evaluate it with none on purpose"
+                )
+            return empty
+        lengths = batch[OBS_DEMO_LENGTHS]
+        check_demo_lengths(lengths, None)  # before rounding to integers hides a fraction
         if OBS_DEMOS not in batch:
-            return states.new_zeros(states.shape[0], 0, 0, self.raw_demo_dim), states.new_zeros(
-                states.shape[0], 0
-            )
-        check_demo_lengths(batch[OBS_DEMO_LENGTHS], None)  # before rounding to integers hides a fraction
-        return batch[OBS_DEMOS], batch[OBS_DEMO_LENGTHS].long()
+            if lengths.any():
+                raise ValueError(f"{OBS_DEMO_LENGTHS} has non-zero lengths but the batch has no {OBS_DEMOS}")
+            return empty  # the explicit empty collection of --env.n_demos=0
+        return batch[OBS_DEMOS], lengths.long()
 
     # -- LeRobot policy API -----------------------------------------------------------------------------
     def get_optim_params(self) -> dict:

@@ -1,10 +1,11 @@
 """As a new user would: lerobot-train --policy.type=dcrl, then lerobot-eval on dcrl_metaworld (real CLIs)."""
 
 import json
+import subprocess
 from pathlib import Path
 
 from datasets_build.export import DEFAULT_REPO_ID
-from tests.cli import lerobot_eval, lerobot_train
+from tests.cli import BIN, lerobot_eval, lerobot_train
 from tests.conftest import MAZE_REPO_ID
 
 
@@ -51,3 +52,15 @@ def test_the_committed_pretrained_maze_checkpoint_loads_and_acts(maze_root, tmp_
                             f"--env.n_demos={n}", "--env.demo_repo_id=local/dcrl_maze", f"--env.demo_root={maze_root}",
                             "--env.episode_length=20", "--env.render_size=32")  # fmt: skip
         assert info["overall"]["n_episodes"] == 2
+    forgot = subprocess.run(
+        [BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_maze", "--env.task=MAP51",
+         "--env.episode_length=20", "--env.render_size=32", "--eval.n_episodes=1", "--eval.batch_size=1",
+         f"--output_dir={tmp_path / 'forgot'}"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert forgot.returncode != 0  # no --env.n_demos: refused, not no-demonstration figures
+    assert (
+        "takes demonstrations (max_demos=5), but the observation has no observation.demo_lengths"
+        in forgot.stderr
+    )
+    assert not (tmp_path / "forgot" / "eval_info.json").exists()

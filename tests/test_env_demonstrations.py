@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from datasets_build.export import DEFAULT_REPO_ID
@@ -52,9 +53,36 @@ def test_demonstrations_are_resampled_per_reset_and_controlled_by_the_seed(expor
     env.close()
 
 
-def test_no_demonstrations_with_n_demos_zero():
-    obs, _ = DcrlMetaworldEnv("reach-v3", render_frames=False).reset(seed=0)
-    assert set(obs) == {"agent_pos"}
+def test_n_demos_unset_sends_no_demonstration_key_and_zero_an_explicit_empty_collection():
+    unset = DcrlMetaworldEnv("reach-v3", render_frames=False)
+    assert set(unset.reset(seed=0)[0]) == {"agent_pos"}
+    zero = DcrlMetaworldEnv("reach-v3", n_demos=0, render_frames=False)
+    check_env(zero, skip_render_check=True)
+    obs, _ = zero.reset(seed=0)
+    assert set(obs) == {"agent_pos", "demo_lengths"} and obs["demo_lengths"].tolist() == [0]
+
+
+def test_a_policy_with_demonstrations_refuses_an_observation_without_them(exported_root):
+    """The forgotten ``--env.n_demos``: an error naming the flag, not no-demonstration actions; an explicit
+    empty collection (``--env.n_demos=0``) is the n = 0 condition and acts."""
+    import torch
+
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    config = DcrlConfig(device="cpu", use_paper_state=False, max_demos=2)
+    config.input_features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(39,))}
+    config.output_features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,))}
+    policy = DcrlPolicy(config).eval()
+    state = torch.zeros(3, 39)
+    with pytest.raises(ValueError, match=r"takes demonstrations \(max_demos=2\).*pass --env.n_demos=N"):
+        policy.select_action({"observation.state": state})
+    policy.reset()
+    action = policy.select_action({"observation.state": state, "observation.demo_lengths": torch.zeros(3, 1)})
+    assert action.shape == (3, 4) and torch.isfinite(action).all()
+    policy.reset()
+    with pytest.raises(ValueError, match=r"non-zero lengths but the batch has no observation\.demos"):
+        policy.select_action({"observation.state": state, "observation.demo_lengths": torch.ones(3, 1)})
 
 
 def test_config_builds_lerobot_vector_envs_per_group_and_task(exported_root):

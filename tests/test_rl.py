@@ -127,7 +127,7 @@ def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_roo
     bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
     cfg = rl_config(exported_root, policy=DcrlConfig(device="cpu"))
     tasks = ["reach-v3", "push-v3"]
-    envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=0), 2, use_async=False)
+    envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=None), 2, use_async=False)
     description_of = {t: cfg.env.task_description(t) for t in tasks}
     episodes = collect_round(envs, rl_policy, bank, description_of, 2, [5, 6], np.random.default_rng(1))
     envs.close()
@@ -156,7 +156,7 @@ def test_several_sub_envs_per_worker_give_the_same_episodes(rl_policy, exported_
     description_of = {t: cfg.env.task_description(t) for t in tasks}
     runs = []
     for n_workers, use_async in ((2, True), (4, True), (1, False)):
-        envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=0), 4, use_async, n_workers)
+        envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=None), 4, use_async, n_workers)
         torch.manual_seed(0)
         runs.append(
             collect_round(envs, rl_policy, bank, description_of, 2, [7, 8, 9, 10], np.random.default_rng(3))
@@ -170,7 +170,7 @@ def test_several_sub_envs_per_worker_give_the_same_episodes(rl_policy, exported_
             np.testing.assert_array_equal(a.actions, b.actions)
             np.testing.assert_array_equal(a.rewards, b.rewards)
     with pytest.raises(ValueError, match="n_workers must be between 1 and n_envs=4"):
-        make_training_envs(tasks, cfg.env.env_factory(n_demos=0), 4, True, 5)
+        make_training_envs(tasks, cfg.env.env_factory(n_demos=None), 4, True, 5)
 
 
 # -- the trainer, end to end --------------------------------------------------------------------------------

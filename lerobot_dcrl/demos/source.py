@@ -6,6 +6,15 @@ the paper's demonstration-dropout test). They are returned as ``demos`` (n_demos
 ``demo_lengths`` (n_demos,) int64, which ``lerobot-eval`` passes on as ``observation.demos`` and
 ``observation.demo_lengths``. The dataset is read lazily (inside vector-env worker processes), and only the
 episodes of the env's task.
+
+``n_demos`` says what the observation carries:
+
+- ``None`` (the envs' default): no demonstration key at all, for policies that take none. A ``dcrl`` policy
+  trained with demonstrations refuses such an observation, so forgetting ``--env.n_demos`` is an error, not
+  no-demonstration figures reported as few-shot ones.
+- ``0``: an explicit empty collection (``demo_lengths`` = [0], no ``demos``), the paper's n = 0 condition,
+  chosen on purpose.
+- ``1..5``: a collection of that many demonstrations.
 """
 
 import numpy as np
@@ -27,35 +36,39 @@ class DemonstrationSource:
         self,
         task: str,
         description: str,
-        n_demos: int,
+        n_demos: int | None,
         repo_id: str | None,
         root: str | None,
         max_len: int,
         state_dim: int,
         dropout: float = 0.0,
     ):
-        if n_demos > 0 and root is None:
+        if n_demos and root is None:
             raise ValueError("n_demos > 0 needs a demonstration dataset (demo_root)")
         if not 0.0 <= dropout < 1.0:
             raise ValueError(f"demo_dropout must be in [0, 1), got {dropout}")
         self.task, self.description, self.n_demos, self.max_len = task, description, n_demos, max_len
         self.dropout = dropout
         self._repo_id, self._root = repo_id, root
-        self.dim = demonstration_dim(root, state_dim) if n_demos > 0 else 0
+        self.dim = demonstration_dim(root, state_dim) if n_demos else 0
         self._bank: DemonstrationBank | None = None
 
     def observation_spaces(self) -> dict[str, spaces.Box]:
-        if self.n_demos == 0:
+        if self.n_demos is None:
             return {}
+        if self.n_demos == 0:
+            return {"demo_lengths": spaces.Box(0, self.max_len, (1,), np.int64)}
         return {
             "demos": spaces.Box(-np.inf, np.inf, (self.n_demos, self.max_len, self.dim), np.float32),
             "demo_lengths": spaces.Box(0, self.max_len, (self.n_demos,), np.int64),
         }
 
     def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """A fresh collection for a new episode (empty when n_demos is 0)."""
-        if self.n_demos == 0:
+        """A fresh collection for a new episode (an explicit empty one when n_demos is 0, none if None)."""
+        if self.n_demos is None:
             return {}
+        if self.n_demos == 0:
+            return {"demo_lengths": np.zeros(1, np.int64)}
         if self._bank is None:
             self._bank = DemonstrationBank.from_dataset(self._repo_id, self._root, tasks=[self.description])
             check_enough_demonstrations(self.task, self._bank.n_available(self.description), self.n_demos)

@@ -41,7 +41,9 @@ class DcrlMetaworldEnvConfig(EnvConfig):
 
     ``task``: comma-separated task names, LeRobot difficulty groups, ``all``, ``fold<k>``, ``fold<k>-train``.
     ``n_demos`` (0-5) demonstrations of the current task are sampled from the LeRobot dataset
-    ``demo_repo_id`` at ``demo_root`` at every reset; ``demo_dropout`` removes that fraction of each one's steps
+    ``demo_repo_id`` at ``demo_root`` at every reset. Left unset, the observation carries no demonstration key,
+    and a ``dcrl`` policy trained with demonstrations refuses it (name ``--env.n_demos``; ``0`` evaluates it
+    with none on purpose, see ``lerobot_dcrl.demos.source``); ``demo_dropout`` removes that fraction of each one's steps
     (the paper's demonstration-dropout test, e.g. 0.33 or 0.66; 0 by default). ``demo_task_shift=s`` (not 0)
     gives the env of the i-th task of ``task`` demonstrations of the (i + s)-th (cyclically): demonstrations of
     another task of the same split, the control that shows whether a policy reads the task from them.
@@ -53,7 +55,7 @@ class DcrlMetaworldEnvConfig(EnvConfig):
     task: str = "fold1"
     fps: int = 80
     episode_length: int = 500
-    n_demos: int = 0
+    n_demos: int | None = None  # None: no demonstration key (a dcrl policy with max_demos > 0 refuses)
     demo_repo_id: str = "local/dcrl_metaworld"
     demo_root: str | None = None
     demo_max_len: int = 500
@@ -105,7 +107,7 @@ class DcrlMazeEnvConfig(EnvConfig):
     fps: int = 8  # 35 Doom tics per second / 4 tics per action
     episode_length: int = 300
     tics_per_action: int = 4
-    n_demos: int = 0
+    n_demos: int | None = None  # None: no demonstration key (a dcrl policy with max_demos > 0 refuses)
     demo_repo_id: str = "local/dcrl_maze"
     demo_root: str | None = None
     demo_max_len: int = 300
@@ -158,7 +160,9 @@ def episode_kwargs(config) -> dict:
     }
 
 
-def check_n_demos(n_demos: int, demo_root: str | None) -> None:
+def check_n_demos(n_demos: int | None, demo_root: str | None) -> None:
+    if n_demos is None:
+        return
     if not 0 <= n_demos <= MAX_DEMOS:
         raise ValueError(f"n_demos must be between 0 and {MAX_DEMOS}, got {n_demos}")
     if n_demos > 0 and not demo_root:
@@ -205,7 +209,7 @@ def task_names(config) -> list[str]:
 def check_demonstrations(tasks: list[str], config, n_demos: int) -> None:
     """Fail before any worker starts if a task has fewer than ``n_demos`` demonstrations in the config's
     dataset (``demo_repo_id`` at ``demo_root``)."""
-    if n_demos == 0:
+    if not n_demos:
         return
     from lerobot_dcrl.demos.dataset import episodes_by_task
     from lerobot_dcrl.demos.source import check_enough_demonstrations

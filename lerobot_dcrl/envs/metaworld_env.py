@@ -5,7 +5,9 @@ Observation (a dict, as LeRobot expects):
   The paper's 13-dim state is ``metaworld_tasks.paper_state(agent_pos)``.
 - when ``n_demos > 0``: ``demos`` (n_demos, demo_max_len, d) float32 and ``demo_lengths`` (n_demos,) int64, a
   collection of distinct demonstrations of the current task sampled at every reset (zero-padded past each
-  length). ``lerobot-eval`` passes them on as ``observation.demos`` and ``observation.demo_lengths``.
+  length). ``lerobot-eval`` passes them on as ``observation.demos`` and ``observation.demo_lengths``. With
+  ``n_demos=0``, ``demo_lengths`` = [0] only (an explicit empty collection); unset, neither key
+  (``lerobot_dcrl.demos.source``).
 
 Reward (supplementary 4.1.3): ``R(s_{t+1}) - R(s_t)``, the change of Meta-World's original reward ``R``.
 The paper sets the reward of the episode's last state to 0; in a gymnasium env no action is taken from the
@@ -76,7 +78,7 @@ class DcrlMetaworldEnv(gym.Env):
     def __init__(
         self,
         task: str,
-        n_demos: int = 0,
+        n_demos: int | None = None,
         demo_repo_id: str | None = None,
         demo_root: str | None = None,
         demo_max_len: int = MAX_EPISODE_STEPS,

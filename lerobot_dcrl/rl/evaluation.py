@@ -39,7 +39,7 @@ def evaluate_tasks(
     results = {}
     rng = np.random.default_rng(seed)
     for task in tasks:
-        envs = make_training_envs([task], env_cfg.env_factory(n_demos=0), n_envs)
+        envs = make_training_envs([task], env_cfg.env_factory(n_demos=None), n_envs)
         description_of = {task: env_cfg.task_description(task)}
         episodes = []
         for first in range(0, n_episodes, n_envs):

@@ -377,7 +377,7 @@ def _train(cfg: RLTrainConfig) -> Path:
     Path(cfg.output_dir).mkdir(parents=True, exist_ok=True)
     description_of = {t: cfg.env.task_description(t) for t in tasks}
     envs = make_training_envs(
-        tasks, cfg.env.env_factory(n_demos=0), cfg.n_envs, cfg.use_async_envs, cfg.n_workers
+        tasks, cfg.env.env_factory(n_demos=None), cfg.n_envs, cfg.use_async_envs, cfg.n_workers
     )
     bar = tqdm(total=cfg.total_frames, initial=state["frames"], unit="frame", desc="dcrl rl",
                disable=not accelerator.is_main_process)  # fmt: skip

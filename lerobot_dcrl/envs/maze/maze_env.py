@@ -89,7 +89,7 @@ class DcrlMazeEnv(gym.Env):
     def __init__(
         self,
         task: str = "MAP01",
-        n_demos: int = 0,
+        n_demos: int | None = None,
         demo_repo_id: str | None = None,
         demo_root: str | None = None,
         demo_max_len: int = MAX_EPISODE_STEPS,
