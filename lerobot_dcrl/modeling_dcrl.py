@@ -282,6 +282,14 @@ class DcrlPolicy(PreTrainedPolicy):
     def _next_step_features(self, states: Tensor) -> Tensor:
         """Decoder features (B, H) of the episodes' next states (B, state_dim), extending the cached history."""
         self.check_states(states)
+        if self._memory is None:
+            raise RuntimeError("no episodes begun: call start_episodes (or reset, then select_action) first")
+        episodes = self._memory.valid.shape[0]
+        if states.shape[0] != episodes:
+            raise ValueError(
+                f"got states of {states.shape[0]} episodes, but the demonstrations are of {episodes} "
+                "(one collection per episode: the batches of states and demonstrations must match)"
+            )
         features, self._history_cache = self.network.decode(
             self._memory, self.prepare_states(states).unsqueeze(1), self._history_cache
         )

@@ -81,6 +81,10 @@ def test_a_policy_with_demonstrations_refuses_an_observation_without_them(export
     action = policy.select_action({"observation.state": state, "observation.demo_lengths": torch.zeros(3, 1)})
     assert action.shape == (3, 4) and torch.isfinite(action).all()
     policy.reset()
+    two = {"observation.demos": torch.zeros(2, 1, 5, 43), "observation.demo_lengths": torch.full((2, 1), 5)}
+    with pytest.raises(ValueError, match="states of 3 episodes, but the demonstrations are of 2"):
+        policy.select_action({"observation.state": state, **two})
+    policy.reset()
     with pytest.raises(ValueError, match=r"non-zero lengths but the batch has no observation\.demos"):
         policy.select_action({"observation.state": state, "observation.demo_lengths": torch.ones(3, 1)})
 
@@ -202,3 +206,9 @@ def test_the_other_condition_on_the_mazes(maze_root):
     own.close(), other.close()
     with pytest.raises(ValueError, match="multiple of the split's 2 tasks"):
         DcrlMazeEnvConfig(task="MAP01,MAP51", n_demos=1, demo_root=str(maze_root), demo_task_shift=2)
+
+
+def test_a_dataset_of_the_other_benchmark_names_the_state_size_not_a_count(maze_root):
+    config = DcrlMetaworldEnvConfig(task="reach-v3", n_demos=1, demo_root=str(maze_root))
+    with pytest.raises(ValueError, match="has 7-dim states, but this benchmark's states are 39-dim"):
+        config.create_envs(n_envs=1)

@@ -211,8 +211,10 @@ def check_demonstrations(tasks: list[str], config, n_demos: int) -> None:
     dataset (``demo_repo_id`` at ``demo_root``)."""
     if not n_demos:
         return
-    from lerobot_dcrl.demos.dataset import episodes_by_task
+    from lerobot_dcrl.demos.dataset import demonstration_dim, episodes_by_task
     from lerobot_dcrl.demos.source import check_enough_demonstrations
+
+    demonstration_dim(config.demo_root, config.features["agent_pos"].shape[0])  # the benchmark's dataset?
 
     by_task = episodes_by_task(config.demo_repo_id, config.demo_root)
     for task in tasks:
