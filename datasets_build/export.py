@@ -45,6 +45,7 @@ from datasets_build.experts import (
     rollout_episode,
 )
 from lerobot_dcrl.atomic import building, exclusive, remove_stale
+from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].default_repo_id
@@ -540,6 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@one_line_errors("dcrl-export")
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     bench = get_benchmark(args.benchmark)

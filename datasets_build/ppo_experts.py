@@ -34,6 +34,7 @@ from tqdm import tqdm
 from datasets_build.benchmarks import Benchmark, get_benchmark
 from datasets_build.experts import make_expert, rollout_episode
 from lerobot_dcrl.atomic import exclusive, replace_directory
+from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.paths import REPO_ROOT
 
 EXPERTS_DIR = REPO_ROOT / "experts"
@@ -533,6 +534,7 @@ def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
     return kept
 
 
+@one_line_errors("dcrl-train-experts")
 def main(argv: list[str] | None = None) -> None:
     import argparse
 

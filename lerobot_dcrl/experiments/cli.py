@@ -14,6 +14,7 @@ no_history, state_only (``all``: every one the benchmark has, few-shot first).
 import argparse
 from pathlib import Path
 
+from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments.scales import SCALES, get_scale
 from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY, Setting, run_experiment
 
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@one_line_errors("dcrl-experiment")
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     if args.command == "report":

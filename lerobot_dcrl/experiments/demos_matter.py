@@ -32,6 +32,7 @@ import subprocess
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.suite import Setting
 from lerobot_dcrl.experiments.suite import no_demonstration as train_no_demonstration
@@ -210,6 +211,7 @@ def write_results(settings: list[Setting], results: Path) -> dict:
     return report
 
 
+@one_line_errors("demos_matter")
 def main(argv: list[str] | None = None) -> None:
     from lerobot_dcrl.experiments.cli import setting_for
 

@@ -32,6 +32,7 @@ from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with draccus)
+from lerobot_dcrl.cli_errors import one_line_errors
 
 RESULTS_FILE = "protocol.json"
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")
@@ -217,6 +218,7 @@ def protocol_main(cfg: ProtocolConfig) -> None:
     print(format_table(run_protocol(cfg)))
 
 
+@one_line_errors("protocol")
 def main() -> None:
     protocol_main()
 

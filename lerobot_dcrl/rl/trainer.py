@@ -33,6 +33,7 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tqdm import tqdm
 
 from lerobot_dcrl.atomic import exclusive
+from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch, uniform_frames
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
@@ -452,6 +453,7 @@ def _train_cli(cfg: RLTrainConfig) -> None:
     train(cfg)
 
 
+@one_line_errors("lerobot-dcrl-rl")
 def main() -> None:
     from lerobot.utils.import_utils import register_third_party_plugins
     from lerobot.utils.utils import init_logging

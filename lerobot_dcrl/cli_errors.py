@@ -1,0 +1,78 @@
+"""Bad input on the command line gets one line and exit code 2, as argparse gives: ``prog: error: <message>``.
+
+The project's own checks raise ``ValueError``, ``FileExistsError``, ``FileNotFoundError`` or ``RuntimeError``
+with a message that names the problem. On the command line that message, not a traceback, is what the user
+should see. An exception counts as such a check when it was raised in this project's code (its innermost
+frame is under ``lerobot_dcrl/`` or ``datasets_build/``), alone or as the cause of another (draccus wraps a
+config's ``__post_init__`` error in a ``ParsingError``). Anything else (a bug, a library's own error) keeps
+its full traceback.
+
+- The project's commands wrap their ``main`` in ``one_line_errors``.
+- LeRobot's commands (``lerobot-train``, ``lerobot-eval``) import the plugin before they parse their
+  arguments; the plugin then installs ``excepthook`` for them, so an error of a ``dcrl`` config or policy
+  reads the same there. Other uncaught exceptions go to the previous hook, unchanged.
+"""
+
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+USER_ERRORS = (ValueError, FileExistsError, FileNotFoundError, RuntimeError)
+_PROJECT_DIRS = tuple(str(Path(__file__).resolve().parent.parent / name) + os.sep for name in ("lerobot_dcrl", "datasets_build"))  # fmt: skip
+
+
+def _raised_here(error: BaseException) -> bool:
+    tb = error.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return os.path.abspath(tb.tb_frame.f_code.co_filename).startswith(_PROJECT_DIRS)
+
+
+def project_error(error: BaseException | None) -> BaseException | None:
+    """The first exception in ``error``'s chain raised by one of this project's input checks (None if none)."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, USER_ERRORS) and _raised_here(error):
+            return error
+        error = error.__cause__ or error.__context__
+    return None
+
+
+def one_line(prog: str, error: BaseException) -> str:
+    message = " ".join(str(error).split()) or type(error).__name__
+    return f"{prog}: error: {message}"
+
+
+@contextmanager
+def one_line_errors(prog: str) -> Iterator[None]:
+    """Turn the project's input errors raised in the block into ``prog: error: ...`` and exit code 2."""
+    try:
+        yield
+    except Exception as error:
+        ours = project_error(error)
+        if ours is None:
+            raise
+        print(one_line(prog, ours), file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def install_excepthook() -> None:
+    """For LeRobot's commands: the project's input errors end the process with one line and exit code 2."""
+    previous = sys.excepthook
+    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "lerobot"
+
+    def hook(kind, error, tb):
+        ours = project_error(error)
+        if ours is None:
+            return previous(kind, error, tb)
+        print(one_line(prog, ours), file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(2)  # an excepthook cannot set the exit code otherwise
+
+    sys.excepthook = hook
