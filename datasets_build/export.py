@@ -44,6 +44,7 @@ from datasets_build.experts import (
     make_expert,
     rollout_episode,
 )
+from datasets_build.processes import die_with_parent
 from lerobot_dcrl.atomic import building, exclusive, remove_stale
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
@@ -237,6 +238,7 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
 # Workers fork from a forkserver that imported LeRobot's dataset code and Meta-World once, instead of each
 # worker importing them again (seconds of CPU per worker on a 2-core machine).
 _WORKER_PRELOAD = [
+    "datasets_build.forkserver_preload",  # first: the forkserver dies with the exporter, even while importing
     "datasets_build.export",
     "lerobot.datasets.lerobot_dataset",
     *sorted({module for bench in BENCHMARKS.values() for module in bench.worker_preload}),
@@ -250,6 +252,7 @@ def _init_worker(progress) -> None:
     import torch
 
     global _worker_progress
+    die_with_parent()
     _worker_progress = progress
     pyarrow.set_cpu_count(1)
     torch.set_num_threads(1)
@@ -373,6 +376,7 @@ def export_dataset(
     if not tasks:
         raise ValueError("no tasks to export")
     root = Path(root).resolve()
+    _check_replaceable(root)  # before the lock: a refused root gets no lock file beside it
     with exclusive(lock_file_for(root), f"the dataset root {root}"):
         if _is_complete(root, tasks, settings):
             return root
@@ -441,6 +445,7 @@ def subset_dataset(
     if missing:
         raise ValueError(f"{source} has no episodes of task(s) {missing}; export them there first")
     settings = ExportSettings(**provenance["settings"])
+    _check_replaceable(target)
     with exclusive(lock_file_for(target), f"the dataset root {target}"):
         if _is_complete(target, tasks, settings):
             return target
