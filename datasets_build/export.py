@@ -412,6 +412,10 @@ def _check_replaceable(root: Path) -> None:
 
 
 def _finish(staging: Path, provenance: dict, repo_id: str, command: str | None) -> None:
+    """Provenance, card, and ``meta/stats.json`` with sorted keys (LeRobot's aggregation orders them by a set,
+    which differs from process to process; sorted, an export is the same bytes however it was interrupted)."""
+    stats = staging / "meta" / "stats.json"
+    stats.write_text(json.dumps(json.loads(stats.read_text()), indent=4, sort_keys=True))
     if command is not None:
         provenance["command"] = command
     (staging / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))

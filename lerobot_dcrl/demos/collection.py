@@ -24,7 +24,7 @@ class DemonstrationCollection:
 def drop_steps(
     collection: DemonstrationCollection, fraction: float, rng: np.random.Generator
 ) -> DemonstrationCollection:
-    """Demonstration dropout (the paper's robustness test, supplementary 4.5): from each demonstration of T steps,
+    """Demonstration dropout (the paper's robustness test, supplementary 4.6): from each demonstration of T steps,
     ``round(fraction * T)`` steps, drawn uniformly without replacement, are removed (at least one step is
     kept); the others keep their order and move up, and the lengths shrink accordingly."""
     if not 0.0 <= fraction < 1.0:

@@ -102,6 +102,7 @@ class Setting:
             self.scale.evaluation,
             *self.scale.env_options,
             *options,
+            in_process=True,  # many short evaluations: no LeRobot start-up for each
         )
 
     def rl_frames(self, name: str) -> int:
@@ -148,7 +149,7 @@ def few_shot(s: Setting) -> dict:
 
 
 def no_demonstration(s: Setting) -> dict:
-    """The no-demonstration policy (sections 4.7 and C): trained and evaluated with no demonstration."""
+    """The no-demonstration policy (sections 4.7 and 5.5): trained and evaluated with no demonstration."""
     policy, frames = s.dcrl(
         "no_demonstration", s.train_demos(), "--policy.max_demos=0", rl_options=("--max_demos=0",)
     )
@@ -164,7 +165,7 @@ def no_history(s: Setting) -> dict:
 
 
 def state_only(s: Setting) -> dict:
-    """Demonstrations of states only, no actions (section 4.9), in training and at test time."""
+    """Demonstrations of states only, no actions (a variant of the main paper; the supplementary has no section on it), in training and at test time."""
     data, train = s.demos("state_only", "--state-only"), s.train_demos("state_only", "--state-only")
     policy, frames = s.dcrl("state_only", train)
     return {"state_only": {"protocol": s.evaluate("state_only", policy, data), "frames": frames}}
@@ -220,7 +221,7 @@ def suboptimal(s: Setting) -> dict:
 
 
 def n_train_tasks(s: Setting) -> dict:
-    """Number of training tasks (Meta-World, section 4.3): DCRL trained on a random subset of the fold's."""
+    """Number of training tasks (Meta-World, section 4.2.2): DCRL trained on a random subset of the fold's."""
     rng = np.random.default_rng(FOLD_SEED)
     results = {}
     for count in s.scale.train_task_counts:

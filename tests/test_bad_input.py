@@ -1,0 +1,82 @@
+"""The bad-input table (docs/bad-input.md) is true: its command-line rows run as written and print their one
+line with exit code 2; every other row names a test that exists."""
+
+import re
+import shlex
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from tests.cli import BIN
+
+REPO = Path(__file__).resolve().parent.parent
+TABLE = REPO / "docs" / "bad-input.md"
+
+
+def _rows() -> list[tuple[str, str, str]]:
+    rows = []
+    for line in TABLE.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[2] not in ("test", "---"):
+            rows.append((cells[0], cells[1], cells[2]))
+    return rows
+
+
+def _substitute(arg: str, places: dict[str, str]) -> str:
+    """``R`` or ``--x=R`` -> the path standing for ``R``."""
+    key, eq, value = arg.rpartition("=")
+    if eq and value in places:
+        return f"{key}={places[value]}"
+    return places.get(arg, arg)
+
+
+def _first_code(cell: str) -> str:
+    return re.search(r"`([^`]*)`", cell).group(1)
+
+
+def test_every_row_names_a_test_that_exists():
+    rows = _rows()
+    assert len(rows) >= 30
+    source = "\n".join(p.read_text() for p in (REPO / "tests").glob("test_*.py"))
+    missing = [test for *_, test in rows if test != "cli" and f"def {test}(" not in source]
+    assert not missing, f"{TABLE.name} names tests that do not exist: {missing}"
+
+
+def test_the_command_line_rows_print_one_line_and_exit_2(tmp_path):
+    (tmp_path / "empty").mkdir()
+    cli = [(_first_code(given), _first_code(seen)) for given, seen, test in _rows() if test == "cli"]
+    assert len(cli) >= 10
+
+    def run(index_row):
+        index, (command, expected) = index_row
+        places = {"R": str(tmp_path / f"out{index}"), "D": str(tmp_path / "empty")}
+        args = [_substitute(a, places) for a in shlex.split(command)]
+        args[0] = str(BIN / args[0])
+        result = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=600)
+        return command, expected.replace(" D ", f" {places['D']} "), result
+
+    with ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(run, enumerate(cli)))
+    for command, expected, result in results:
+        last = result.stderr.strip().splitlines()[-1] if result.stderr.strip() else ""
+        assert result.returncode == 2, f"{command}: rc {result.returncode}\n{result.stderr[-2000:]}"
+        assert "Traceback" not in result.stderr, f"{command} printed a traceback"
+        assert last.startswith(expected.split("...")[0].rstrip()), f"{command}:\n{last}\n!= {expected}"
+    assert not any(p.name.startswith("out") for p in tmp_path.iterdir())  # refused before writing anything
+
+
+@pytest.mark.parametrize("prog", ["dcrl-export"])
+def test_a_bug_keeps_its_traceback(prog, monkeypatch, capsys):
+    """Only the project's own checks become one line: an error raised elsewhere (here, by a library) does not."""
+    from lerobot_dcrl.cli_errors import one_line_errors
+
+    with pytest.raises(ValueError, match="invalid literal"), one_line_errors(prog):
+        int("not a number")
+    with pytest.raises(SystemExit) as stop, one_line_errors(prog):
+        from lerobot_dcrl.envs.configs import check_n_demos
+
+        check_n_demos(9, None)
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == f"{prog}: error: n_demos must be between 0 and 5, got 9\n"

@@ -1,0 +1,121 @@
+"""Kill anywhere: the exporter, ``lerobot-dcrl-rl`` and the expert trainer, SIGKILLed at points spread over
+their run (real processes), then rerun. After every kill the output is absent or loadable, no worker outlives
+its parent, and the finished result is an uninterrupted run's (exports bit for bit)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from datasets_build.export import DEFAULT_REPO_ID, PART_RECORD_FILE
+from tests.cli import BIN
+
+KILL_FRACTIONS = (0.2, 0.35, 0.5, 0.65, 0.8)  # of an uninterrupted run's wall time, from each rerun's start
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}
+
+
+def _run_killed_at(args: list, delay: float, cwd: Path) -> bool:
+    """Start ``args``; SIGKILL it after ``delay`` s if still running (True if it was killed). Its worker
+    processes must be gone within seconds of the kill."""
+    process = subprocess.Popen(args, cwd=cwd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + delay
+    descendants: set[psutil.Process] = set()
+    while time.time() < deadline and process.poll() is None:
+        try:
+            descendants |= set(psutil.Process(process.pid).children(recursive=True))
+        except psutil.NoSuchProcess:
+            break
+        time.sleep(0.1)
+    if process.poll() is not None:
+        assert process.returncode == 0, process.stderr.read().decode()[-3000:]
+        return False
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    _, alive = psutil.wait_procs([d for d in descendants if d.is_running()], timeout=10)
+    assert not [p for p in alive if p.status() != psutil.STATUS_ZOMBIE], f"workers outlived the kill: {alive}"
+    return True
+
+
+def _timed(args: list, cwd: Path) -> float:
+    start = time.perf_counter()
+    result = subprocess.run(args, cwd=cwd, env=ENV, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return time.perf_counter() - start
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
+    args = [BIN / "dcrl-export", "--tasks", "reach-v3,push-v3,button-press-v3", "--episodes", "2", "--root", "data",
+            "--workers", "2"]  # fmt: skip
+    reference, killed = tmp_path / "reference", tmp_path / "killed"
+    reference.mkdir(), killed.mkdir()
+    wall = _timed(args, reference)  # the same relative --root: the same recorded command
+    kills = 0
+    for fraction in KILL_FRACTIONS:
+        kills += _run_killed_at(args, fraction * wall, killed)
+        root = killed / "data"
+        if root.exists():
+            assert LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.total_episodes == 6
+        for part in (killed / "data.parts").glob("*-v3"):  # finished parts only, each a loadable dataset
+            assert (part / PART_RECORD_FILE).is_file()
+            LeRobotDataset(f"parts/{part.name}", root=part)
+    assert kills >= 3, f"only {kills} of the kills landed before the export ended"
+    _timed(args, killed)
+    assert _files(killed / "data") == _files(reference / "data")
+    leftovers = sorted(p.name for p in killed.iterdir())
+    assert leftovers == ["data", "data.lock", "data.parts"]  # no staging left behind
+
+
+def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp_path):
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    out = tmp_path / "rl"
+    args = [BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
+            f"--env.demo_root={exported_root}", "--env.episode_length=20", "--env.render_frames=false",
+            "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2", "--ppo.steps_per_env=10",
+            "--ppo.epochs=1", "--total_frames=1600", "--save_freq=5", f"--output_dir={out}"]  # fmt: skip
+    wall = _timed([*args[:-1], f"--output_dir={tmp_path / 'reference'}"], tmp_path)
+    kills = 0
+    for fraction in KILL_FRACTIONS[:3]:
+        resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
+        kills += _run_killed_at([*args, *resume], fraction * wall, tmp_path)
+        for checkpoint in sorted((out / "checkpoints").glob("[0-9]*")) if out.exists() else []:
+            DcrlPolicy.from_pretrained(checkpoint / "pretrained_model")  # every complete checkpoint loads
+    assert kills >= 2
+    resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
+    _timed([*args, *resume], tmp_path)
+    last = out / "checkpoints" / "last"
+    assert json.loads((last / "training_state" / "rl_state.json").read_text())["frames"] >= 1600
+    DcrlPolicy.from_pretrained(last / "pretrained_model")
+
+
+def test_an_expert_trainer_killed_anywhere_finishes_a_loadable_expert(tmp_path):
+    from datasets_build.ppo_experts import MANIFEST_FILE, expert_dir, load_policy
+
+    fractions = (0.3, 0.6, 0.85)
+    code = (
+        "import sys; from pathlib import Path; import datasets_build.ppo_experts as ppo\n"
+        "from tests.test_ppo_experts import TINY\n"
+        "ppo.train_expert('metaworld', 'reach-v3', TINY, Path(sys.argv[1]))"
+    )
+    repo = Path(__file__).resolve().parent.parent
+    wall = _timed([sys.executable, "-c", code, str(tmp_path / "reference")], repo)
+    final = expert_dir("metaworld", "reach-v3", tmp_path / "killed")
+    kills = 0
+    for fraction in fractions:
+        kills += _run_killed_at([sys.executable, "-c", code, str(tmp_path / "killed")], fraction * wall, repo)
+        if final.exists():  # the finished expert is moved into place whole, or not at all
+            load_policy(final)
+    assert kills >= 2
+    _timed([sys.executable, "-c", code, str(tmp_path / "killed")], repo)
+    assert json.loads((final / MANIFEST_FILE).read_text())["phase"] == "done"
+    load_policy(final)
