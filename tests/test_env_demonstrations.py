@@ -208,6 +208,22 @@ def test_the_other_condition_on_the_mazes(maze_root):
         DcrlMazeEnvConfig(task="MAP01,MAP51", n_demos=1, demo_root=str(maze_root), demo_task_shift=2)
 
 
+def test_evaluate_actions_of_an_empty_history_is_a_clear_error():
+    import numpy as np
+
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+    from lerobot_dcrl.demos.training import TrainingBatch
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    config = DcrlConfig(device="cpu", use_paper_state=False, max_demos=1)
+    config.input_features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(39,))}
+    config.output_features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,))}
+    empty = TrainingBatch(np.zeros((2, 43), np.float32), np.array([[2]]), np.zeros((0, 39), np.float32),
+                          np.zeros((0, 4), np.float32), np.array([0]))  # fmt: skip
+    with pytest.raises(ValueError, match="every history needs at least one step"):
+        DcrlPolicy(config).evaluate_actions(empty)
+
+
 def test_a_dataset_of_the_other_benchmark_names_the_state_size_not_a_count(maze_root):
     config = DcrlMetaworldEnvConfig(task="reach-v3", n_demos=1, demo_root=str(maze_root))
     with pytest.raises(ValueError, match="has 7-dim states, but this benchmark's states are 39-dim"):

@@ -69,6 +69,7 @@ def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
             assert (part / PART_RECORD_FILE).is_file()
             LeRobotDataset(f"parts/{part.name}", root=part)
     assert kills >= 3, f"only {kills} of the kills landed before the export ended"
+    print(f"export: {kills} of {len(KILL_FRACTIONS)} kills landed, every output readable")
     _timed(args, killed)
     assert _files(killed / "data") == _files(reference / "data")
     leftovers = sorted(p.name for p in killed.iterdir())
@@ -91,6 +92,7 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
         for checkpoint in sorted((out / "checkpoints").glob("[0-9]*")) if out.exists() else []:
             DcrlPolicy.from_pretrained(checkpoint / "pretrained_model")  # every complete checkpoint loads
     assert kills >= 2
+    print(f"lerobot-dcrl-rl: {kills} of 3 kills landed, every checkpoint loadable")
     resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
     _timed([*args, *resume], tmp_path)
     last = out / "checkpoints" / "last"
@@ -116,6 +118,7 @@ def test_an_expert_trainer_killed_anywhere_finishes_a_loadable_expert(tmp_path):
         if final.exists():  # the finished expert is moved into place whole, or not at all
             load_policy(final)
     assert kills >= 2
+    print(f"expert trainer: {kills} of {len(fractions)} kills landed, the expert absent or loadable")
     _timed([sys.executable, "-c", code, str(tmp_path / "killed")], repo)
     assert json.loads((final / MANIFEST_FILE).read_text())["phase"] == "done"
     load_policy(final)
