@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from datasets_build.benchmarks import Benchmark, get_benchmark
 from datasets_build.experts import make_expert, rollout_episode
-from lerobot_dcrl.atomic import exclusive, replace_directory
+from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.paths import REPO_ROOT
 
@@ -243,8 +243,7 @@ def save_expert(policy, directory: Path, manifest: dict) -> None:
     weights = {k: v.detach().contiguous() for k, v in policy.state_dict().items()}
     save_file(weights, str(directory / (WEIGHTS_FILE + ".tmp")))
     (directory / (WEIGHTS_FILE + ".tmp")).replace(directory / WEIGHTS_FILE)
-    (directory / (MANIFEST_FILE + ".tmp")).write_text(json.dumps(manifest, indent=2))
-    (directory / (MANIFEST_FILE + ".tmp")).replace(directory / MANIFEST_FILE)
+    write_json(directory / MANIFEST_FILE, manifest)
 
 
 def load_policy(directory: Path):
@@ -526,8 +525,7 @@ def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
     kept["attempts"] = [*committed.pop("attempts", []), _attempt_summary(other)]
     attempt_dir = expert_dir(benchmark, task, attempt_root)
     kept_dir = attempt_dir if better else expert_dir(benchmark, task, root)
-    (kept_dir / (MANIFEST_FILE + ".tmp")).write_text(json.dumps(kept, indent=2))
-    (kept_dir / (MANIFEST_FILE + ".tmp")).replace(kept_dir / MANIFEST_FILE)
+    write_json(kept_dir / MANIFEST_FILE, kept)
     if better:
         replace_directory(attempt_dir, expert_dir(benchmark, task, root))
     shutil.rmtree(attempt_dir, ignore_errors=True)

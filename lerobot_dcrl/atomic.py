@@ -11,6 +11,8 @@
 """
 
 import glob
+import json
+import os
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -21,6 +23,17 @@ from filelock import FileLock, Timeout
 
 STAGING_MARKER = ".dcrl-staging"  # in every directory a job creates and may delete
 _KINDS = ("incomplete", "old")  # staging of a new content / trash of the replaced one
+
+
+def write_json(path: Path, content) -> None:
+    """Write ``content`` as JSON to ``path`` atomically (a reader sees the old file or the new one, whole)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(
+        "w", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False
+    ) as f:
+        json.dump(content, f, indent=2)
+    os.replace(f.name, path)
 
 
 def _marked_directory(target: Path, kind: str) -> Path:

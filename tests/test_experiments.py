@@ -145,15 +145,20 @@ def test_attention_received_sums_to_the_attending_steps(work_root):
     assert torch.equal(torch.from_numpy(learned), torch.from_numpy(analysis.embeddings(policy, [collection])))
 
 
-def test_bad_settings_are_clear_errors(tmp_path):
+def test_bad_settings_are_clear_errors(tmp_path, capsys):
     with pytest.raises(ValueError, match=r"need --fold 1\.\.10"):
         setting_for("metaworld", None, "smoke", tmp_path, "cpu")
     with pytest.raises(ValueError, match="unknown scale 'huge'"):
         setting_for("maze", None, "huge", tmp_path, "cpu")
-    with pytest.raises(ValueError, match="is for Meta-World"):
-        experiment_main(["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work-root={tmp_path}"])
-    with pytest.raises(FileNotFoundError, match="no results under"):
-        experiment_main(["report", "--work-dir", str(tmp_path), "--out", str(tmp_path / "r")])
+    for argv, message in (
+        (["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work-root={tmp_path}"], "is for Meta-World"),
+        (["report", "--work-dir", str(tmp_path), "--out", str(tmp_path / "r")], "no results under"),
+    ):
+        with pytest.raises(SystemExit) as stop:  # the command line: one line, exit code 2
+            experiment_main(argv)
+        assert stop.value.code == 2
+        err = capsys.readouterr().err
+        assert err.startswith("dcrl-experiment: error: ") and message in err and err.count("\n") == 1
 
 
 def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
@@ -183,3 +188,9 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
         "| maze | dcrl | train | other | 2 |" in markdown and "not measured" in markdown
     )  # a 1-maze test split
     assert results.with_suffix(".png").stat().st_size > 10_000
+    partial = tmp_path / "partial"  # a run stopped midway: what the cache holds, nothing trained or evaluated
+    demos_matter.main(
+        ["--scale=smoke", "--fold=1", f"--work-root={work_root}", f"--results={partial}", "--cached-only"]
+    )
+    cached = json.loads(partial.with_suffix(".json").read_text())
+    assert cached["partial"] and cached["rows"] == report["rows"]

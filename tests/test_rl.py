@@ -242,6 +242,15 @@ def test_demonstrations_are_required(exported_root):
         RLTrainConfig(env=DcrlMetaworldEnvConfig(task="reach-v3"), policy=DcrlConfig())
 
 
+def test_the_collection_size_is_the_policys_and_never_above_it(exported_root):
+    assert rl_config(exported_root, policy=DcrlConfig(max_demos=2)).max_demos == 2
+    assert (
+        rl_config(exported_root, policy=DcrlConfig(max_demos=0)).max_demos == 0
+    )  # no-demonstration: one flag
+    with pytest.raises(ValueError, match=r"--max_demos=3 draws .* but the policy takes at most 2"):
+        rl_config(exported_root, policy=DcrlConfig(max_demos=2), max_demos=3)
+
+
 def test_another_policy_type_is_refused(exported_root, tmp_path):
     with pytest.raises(ValueError, match=r"trains a dcrl policy.*'act'"):
         rl_config(exported_root, policy=ACTConfig())

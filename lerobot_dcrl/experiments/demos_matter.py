@@ -94,6 +94,32 @@ def benchmark_rows(s: Setting) -> list[dict]:
     return rows
 
 
+CHECKPOINTS = {
+    "maze": (("dcbc_mt", True), ("dcrl", True), ("no_demo", False)),
+    "metaworld": (("dcbc_mt", True),),
+}
+
+
+def cached_rows(s: Setting) -> list[dict]:
+    """The rows whose evaluations are complete in the cache (every task of the split), in ``benchmark_rows``'
+    order, without training or evaluating anything: what a run stopped midway has measured."""
+    rows = []
+    splits = (("train", s.train_tasks),) if s.benchmark == "metaworld" else (("train", s.train_tasks), ("test", s.test_tasks))  # fmt: skip
+    for policy, with_demos in CHECKPOINTS[s.benchmark]:
+        for split, tasks in splits:
+            out = s.work / "eval" / "demos_matter" / policy / split
+            conditions = [("own", [0, *s.scale.n_demos] if with_demos else [0])]
+            if with_demos and len(tasks) > 1:
+                conditions.append(("other", [min(OTHER_N, max(s.scale.n_demos))]))
+            for kind, ns in conditions:
+                path = out / kind / "protocol.json"
+                results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
+                for n in ns:
+                    if len(results["per_n"].get(str(n), {}).get("per_task", {})) == len(tasks):
+                        rows.append(_row(s, policy, split, "none" if n == 0 else kind, n, results))
+    return rows
+
+
 def budgets(s: Setting) -> dict:
     return {
         "scale": s.scale.name, "episodes_per_task": s.scale.episodes, "bc": asdict(s.scale.bc),
@@ -149,6 +175,8 @@ def claims(rows: list[dict]) -> list[tuple[str, bool | None]]:
 def markdown(report: dict) -> str:
     lines = ["# Do the policies read the task from their demonstrations?", "",
              f"Code: commit `{report['commit']}`. Budgets: " + json.dumps(report["budgets"]), "",
+             *(["**Partial**: the run has not finished; these are the conditions measured so far (the claims "
+                "that need the others read `not measured`).", ""] if report.get("partial") else []),
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
              "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
              "goal radius), which any policy gets. `other`: 3 demonstrations of another task of the split.", "",
@@ -201,9 +229,13 @@ def figure(rows: list[dict], png: Path) -> Path:
     return png
 
 
-def write_results(settings: list[Setting], results: Path) -> dict:
-    rows = [row for s in settings for row in benchmark_rows(s)]
+def write_results(settings: list[Setting], results: Path, cached_only: bool = False) -> dict:
+    """Train and evaluate what is missing, then write the results; ``cached_only``: write what the cache
+    holds so far (a run stopped midway), marked ``"partial": true``."""
+    rows = [row for s in settings for row in (cached_rows(s) if cached_only else benchmark_rows(s))]
     report = {"rows": rows, "budgets": {s.benchmark: budgets(s) for s in settings}, "commit": git_commit()}
+    if cached_only:
+        report["partial"] = True
     results.parent.mkdir(parents=True, exist_ok=True)
     results.with_suffix(".json").write_text(json.dumps(report, indent=2))
     results.with_suffix(".md").write_text(markdown(report))
@@ -221,12 +253,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--benchmarks", default="maze,metaworld")
     parser.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
     parser.add_argument("--results", type=Path, default=Path("results/demos_matter"))
+    parser.add_argument("--cached-only", action="store_true",
+                        help="write what is measured so far (a run stopped midway), training and evaluating nothing")  # fmt: skip
     args = parser.parse_args(argv)
     settings = [
         setting_for(b, args.fold if b == "metaworld" else None, args.scale, args.work_root, "cpu")
         for b in args.benchmarks.split(",")
     ]
-    report = write_results(settings, args.results)
+    report = write_results(settings, args.results, args.cached_only)
     print(markdown(report))
 
 

@@ -32,6 +32,7 @@ from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with draccus)
+from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 
 RESULTS_FILE = "protocol.json"
@@ -182,18 +183,12 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
                     episodes = evaluate_task(cfg, env, policy, processors, env_processors)
                     done["per_task"][task] = task_summary(episodes)
                     done["across_tasks"] = across_tasks(done["per_task"])
-                    _write_json(output, results)
+                    write_json(output, results)
         finally:
             for suite in envs.values():
                 for env in suite.values():
                     env.close()
     return results
-
-
-def _write_json(path: Path, content: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.with_suffix(".tmp").write_text(json.dumps(content, indent=2))
-    path.with_suffix(".tmp").replace(path)
 
 
 def format_table(results: dict) -> str:

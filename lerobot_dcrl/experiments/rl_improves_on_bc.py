@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_dcrl.demos.dataset import read_provenance
 from lerobot_dcrl.experiments.stages import BIN, run
 
 REPO_ID = "local/dcrl_rl_proof"
@@ -99,7 +100,7 @@ def evaluate(s: ProofSettings, paths: dict[str, Path]) -> dict[str, dict]:
 
 def demonstrators(data: Path) -> dict[str, dict[str, float]]:
     """The noisy demonstrators' figures per task, from the dataset's provenance."""
-    tasks = json.loads((data / "meta" / "dcrl_provenance.json").read_text())["tasks"]
+    tasks = read_provenance(data)["tasks"]
     return {
         t: {"success": r["successes"] / r["attempted"], "return": float(np.mean(r["episode_returns"])),
             "discounted_return": float(np.mean(r["episode_discounted_returns"]))}

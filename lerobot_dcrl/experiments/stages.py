@@ -13,6 +13,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
+
 BIN = Path(sys.executable).parent
 PRETRAINED = "pretrained_model"
 
@@ -60,7 +62,7 @@ BENCHMARK_ARGS = {
 # -- datasets -----------------------------------------------------------------------------------------------
 def export(bench: BenchmarkArgs, tasks: list[str], episodes: int, root: Path, *options: str) -> Path:
     """``dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
-    if not (root / "meta" / "dcrl_provenance.json").is_file():
+    if not (root / PROVENANCE_FILE).is_file():
         run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
              f"--episodes={episodes}", f"--root={root}", f"--repo-id={bench.repo_id}", *options],
             root.with_name(root.name + ".log"))  # fmt: skip
@@ -68,8 +70,8 @@ def export(bench: BenchmarkArgs, tasks: list[str], episodes: int, root: Path, *o
 
 
 def subset(bench: BenchmarkArgs, source: Path, tasks: list[str], root: Path) -> Path:
-    """The episodes of ``tasks`` only (a fold's training set), from ``source``'s parts."""
-    if not (root / "meta" / "dcrl_provenance.json").is_file():
+    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``dcrl-export --subset-of``)."""
+    if not (root / PROVENANCE_FILE).is_file():
         run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
              f"--tasks={','.join(tasks)}", f"--root={root}", f"--repo-id={bench.repo_id}"],
             root.with_name(root.name + ".log"))  # fmt: skip

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.demos.dataset import read_provenance
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.protocol import across_tasks
 from lerobot_dcrl.experiments.scales import Scale
@@ -121,7 +123,7 @@ class Setting:
         return rl, {"bc_samples": self.bc_samples(), "rl_frames": self.rl_frames(name)}
 
     def _tasks_of(self, dataset: Path) -> list[str]:
-        return list(json.loads((dataset / "meta" / "dcrl_provenance.json").read_text())["tasks"])
+        return list(read_provenance(dataset)["tasks"])
 
 
 # -- the experiments ------------------------------------------------------------------------------------------
@@ -150,9 +152,7 @@ def few_shot(s: Setting) -> dict:
 
 def no_demonstration(s: Setting) -> dict:
     """The no-demonstration policy (sections 4.7 and 5.5): trained and evaluated with no demonstration."""
-    policy, frames = s.dcrl(
-        "no_demonstration", s.train_demos(), "--policy.max_demos=0", rl_options=("--max_demos=0",)
-    )
+    policy, frames = s.dcrl("no_demonstration", s.train_demos(), "--policy.max_demos=0")
     return {
         "no_demonstration": {"protocol": s.evaluate("no_demonstration", policy, None, [0]), "frames": frames}
     }
@@ -266,7 +266,7 @@ def finetuning(s: Setting) -> dict:
 
 def demonstrator_figures(dataset: Path, tasks: list[str] | None = None) -> dict:
     """Per task, the demonstrators' success rate and mean (discounted) return, from the dataset's provenance."""
-    records = json.loads((dataset / "meta" / "dcrl_provenance.json").read_text())["tasks"]
+    records = read_provenance(dataset)["tasks"]
     return {
         task: {
             "success": r["successes"] / r["attempted"],
@@ -305,7 +305,5 @@ def run_experiment(name: str, s: Setting) -> Path:
         "train_tasks": s.train_tasks, "test_tasks": s.test_tasks, "results": EXPERIMENTS[name](s),
     }  # fmt: skip
     path = s.work / "results" / f"{name}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.with_suffix(".tmp").write_text(json.dumps(results, indent=2))
-    path.with_suffix(".tmp").replace(path)
+    write_json(path, results)
     return path

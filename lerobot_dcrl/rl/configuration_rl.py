@@ -68,8 +68,9 @@ class PPOConfig:
 
 @dataclass
 class RLTrainConfig:
-    """``max_demos``: collections of n ~ Uniform{1..max_demos} demonstrations per episode (0: the
-    no-demonstration policy; ``fixed_n_demos``: always max_demos). ``total_frames``: the run's budget.
+    """``max_demos``: collections of n ~ Uniform{1..max_demos} demonstrations per episode (``fixed_n_demos``:
+    always max_demos); unset, the policy's own ``max_demos`` (0 for the no-demonstration policy), and never
+    more than the policy takes. ``total_frames``: the run's budget.
     ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated every ``eval_freq`` updates and at the end through
     LeRobot's own eval loop, with ``eval_n_demos`` demonstrations from ``--env.demo_root``. A checkpoint
     (``checkpoints/last``) is written after every update; every ``save_freq``-th is kept.
@@ -88,7 +89,7 @@ class RLTrainConfig:
     n_envs: int = 4
     n_workers: int | None = None
     use_async_envs: bool = True
-    max_demos: int = MAX_DEMOS
+    max_demos: int | None = None  # None: the policy's max_demos
     fixed_n_demos: bool = False
     total_frames: int = 200_000
     eval_task: str | None = None
@@ -127,8 +128,7 @@ class RLTrainConfig:
                 f"the RL stage trains a dcrl policy; {self.policy.pretrained_path or '--policy.type'} is a "
                 f"{self.policy.type!r} policy"
             )
-        if not 0 <= self.max_demos <= MAX_DEMOS:
-            raise ValueError(f"max_demos must be between 0 and {MAX_DEMOS}, got {self.max_demos}")
+        self._check_max_demos()
         if not self.env.demo_root:
             raise ValueError(
                 f"--env.type={self.env.type} has no demonstration dataset configured, but the RL stage draws "
@@ -143,3 +143,19 @@ class RLTrainConfig:
     @classmethod
     def __get_path_fields__(cls) -> list[str]:
         return ["policy"]
+
+    def _check_max_demos(self) -> None:
+        """``max_demos`` unset: the policy's. Set: within 0..MAX_DEMOS and not above what the policy takes. A
+        resumed run learns its policy in ``prepare_run``, which checks again."""
+        if self.policy is None:
+            return
+        takes = self.policy.max_demos
+        if self.max_demos is None:
+            self.max_demos = takes
+        if not 0 <= self.max_demos <= MAX_DEMOS:
+            raise ValueError(f"max_demos must be between 0 and {MAX_DEMOS}, got {self.max_demos}")
+        if self.max_demos > takes:
+            raise ValueError(
+                f"--max_demos={self.max_demos} draws collections of up to {self.max_demos} demonstrations, but the "
+                f"policy takes at most {takes} (its max_demos); leave --max_demos unset to use the policy's"
+            )

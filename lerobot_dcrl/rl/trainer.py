@@ -307,6 +307,7 @@ def prepare_run(cfg: RLTrainConfig) -> Path | None:
         checkpoint = latest_checkpoint(output_dir)
         cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
         cfg.policy.pretrained_path = checkpoint / "pretrained_model"
+        cfg.validate()  # now that the policy is known (its max_demos)
         return checkpoint
     if output_dir.exists() and any(p.name != RUN_LOCK_FILE for p in output_dir.iterdir()):
         raise FileExistsError(f"{output_dir} already holds a run; pass --resume=true or another --output_dir")
