@@ -128,9 +128,22 @@ def test_demonstrations_are_encoded_once_per_episode(monkeypatch):
     assert len(calls) == 2
 
 
-def test_without_demonstrations_the_policy_acts_as_the_no_demonstration_policy():
+def test_an_explicit_empty_collection_is_the_n_zero_condition_and_no_key_is_refused():
+    """``--env.n_demos=0`` (``observation.demo_lengths`` = [0]) acts with no demonstration; a batch with no
+    demonstration key at all is refused (a forgotten ``--env.n_demos``)."""
     policy = _policy().eval()
-    assert policy.select_action({"observation.state": torch.randn(3, 39)}).shape == (3, 4)
+    states = torch.randn(3, 39)
+    empty = {"observation.state": states, "observation.demo_lengths": torch.zeros(3, 1)}
+    assert policy.select_action(empty).shape == (3, 4)
+    policy.reset()
+    padded = {
+        **empty,
+        "observation.demos": torch.zeros(3, 1, 4, 43),
+    }  # zero-length slots are no demonstration
+    torch.testing.assert_close(policy.select_action(padded), (policy.reset(), policy.select_action(empty))[1])
+    policy.reset()
+    with pytest.raises(ValueError, match=r"pass --env\.n_demos=N"):
+        policy.select_action({"observation.state": states})
 
 
 @pytest.mark.parametrize(
