@@ -172,6 +172,27 @@ def claims(rows: list[dict]) -> list[tuple[str, bool | None]]:
     return result
 
 
+def _cell(row: dict | None) -> str:
+    if row is None:
+        return ""
+    low, high = row["success_ci95"]
+    return f"{row['success']:.1%} [{low:.1%}, {high:.1%}]"
+
+
+def summary_table(rows: list[dict]) -> list[str]:
+    """One line per (benchmark, policy, split): success (95% interval) under each condition, and the floor."""
+    ns = sorted({r["n"] for r in rows if r["demos"] == "own"})
+    head = ["benchmark", "policy", "split", "floor", "none", *[f"own n={n}" for n in ns], "other n=3"]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for key in dict.fromkeys((r["benchmark"], r["policy"], r["split"]) for r in rows):
+        mine = [r for r in rows if (r["benchmark"], r["policy"], r["split"]) == key]
+        floor = max(r["solved_at_first_step"] for r in mine)
+        own = [_cell(_find(mine, demos="own", n=n)) for n in ns]
+        lines.append("| " + " | ".join([*key, f"{floor:.1%}", _cell(_find(mine, demos="none")), *own,
+                                          _cell(_find(mine, demos="other"))]) + " |")  # fmt: skip
+    return lines
+
+
 def markdown(report: dict) -> str:
     lines = ["# Do the policies read the task from their demonstrations?", "",
              f"Code: commit `{report['commit']}`. Budgets: " + json.dumps(report["budgets"]), "",
@@ -180,6 +201,8 @@ def markdown(report: dict) -> str:
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
              "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
              "goal radius), which any policy gets. `other`: 3 demonstrations of another task of the split.", "",
+             *summary_table(report["rows"]), "",
+             "Every row:", "",
              "| benchmark | policy | split | demos | n | episodes | success | 95% CI | floor | return | discounted return |",
              "|" + " --- |" * 11]  # fmt: skip
     for r in report["rows"]:
