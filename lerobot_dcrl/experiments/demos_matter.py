@@ -46,21 +46,29 @@ def condition_budget(s: Setting, tasks: list[str]) -> stages.EvalBudget:
     return replace(s.scale.evaluation, episodes=per_task)
 
 
+def conditions(s: Setting, tasks: list[str], with_demos: bool) -> list[tuple[str, list[int]]]:
+    """(kind, numbers of demonstrations) evaluated on a split: ``own`` n = 0 (``none``) and 1..5, and ``other``
+    n = 3 where the split has another task; a checkpoint without demonstrations ``none`` only."""
+    if not with_demos:
+        return [("own", [0])]
+    kinds = [("own", [0, *s.scale.n_demos])]
+    if len(tasks) > 1:  # `other` needs another task in the split
+        kinds.append(("other", [min(OTHER_N, max(s.scale.n_demos))]))
+    return kinds
+
+
 def evaluate_conditions(
     s: Setting, policy_name: str, checkpoint: Path, split: str, tasks: list[str], with_demos: bool
 ) -> list[dict]:
-    """Rows of one checkpoint on one split: ``none`` (+ ``own`` n = 1..5 and ``other`` n = 3 if ``with_demos``)."""
+    """Rows of one checkpoint on one split under its ``conditions``."""
     budget = condition_budget(s, tasks)
     out = s.work / "eval" / "demos_matter" / policy_name / split
-    own = [0, *s.scale.n_demos] if with_demos else [0]
-    other_n = min(OTHER_N, max(s.scale.n_demos))
-    results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, own, out / "own",
-                              budget, *s.scale.env_options, in_process=True)  # fmt: skip
-    rows = [_row(s, policy_name, split, "none" if n == 0 else "own", n, results) for n in own]
-    if with_demos and len(tasks) > 1:  # `other` needs another task in the split
-        other = stages.protocol(s.bench, checkpoint, s.demos(), tasks, [other_n], out / "other", budget,
-                                *s.scale.env_options, "--env.demo_task_shift=1", in_process=True)  # fmt: skip
-        rows.append(_row(s, policy_name, split, "other", other_n, other))
+    rows = []
+    for kind, ns in conditions(s, tasks, with_demos):
+        shift = ("--env.demo_task_shift=1",) if kind == "other" else ()
+        results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, ns, out / kind,
+                                  budget, *s.scale.env_options, *shift, in_process=True)  # fmt: skip
+        rows += [_row(s, policy_name, split, "none" if n == 0 else kind, n, results) for n in ns]
     return rows
 
 
@@ -108,10 +116,7 @@ def cached_rows(s: Setting) -> list[dict]:
     for policy, with_demos in CHECKPOINTS[s.benchmark]:
         for split, tasks in splits:
             out = s.work / "eval" / "demos_matter" / policy / split
-            conditions = [("own", [0, *s.scale.n_demos] if with_demos else [0])]
-            if with_demos and len(tasks) > 1:
-                conditions.append(("other", [min(OTHER_N, max(s.scale.n_demos))]))
-            for kind, ns in conditions:
+            for kind, ns in conditions(s, tasks, with_demos):
                 path = out / kind / "protocol.json"
                 results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
                 for n in ns:
