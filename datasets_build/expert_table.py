@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from datasets_build.benchmarks import BENCHMARKS
-from datasets_build.ppo_experts import EXPERTS_DIR, MANIFEST_FILE
+from datasets_build.expert_store import EXPERTS_DIR, MANIFEST_FILE
 
 TABLE_FILE = "README.md"
 
@@ -31,7 +31,7 @@ def expert_table(root: Path = EXPERTS_DIR) -> str:
     ]
     for benchmark in BENCHMARKS:
         done = [m for m in rows if m["benchmark"] == benchmark]
-        total = len(BENCHMARKS[benchmark].resolve_tasks("all"))
+        total = len(BENCHMARKS[benchmark].benchmark.resolve_tasks("all"))
         accepted = sum(m["accepted"] for m in done)
         lines += [
             f"## {benchmark}: {len(done)} of {total} tasks trained, {accepted} accepted",

@@ -3,7 +3,7 @@
 An expert maps a state to an action. Meta-World: ``scripted`` is Meta-World's hand-written
 ``Sawyer...V3Policy`` for the task (39-dim observation -> 4-dim action in [-1, 1]). Mazes: ``planner``
 (``datasets_build.maze_planner``) returns an action index. ``ppo`` (both benchmarks) is the committed PPO
-expert of the task (``datasets_build.ppo_experts``). Demonstrator noise (the paper's suboptimal demonstrators, continuous actions only) is added
+expert of the task (``datasets_build.expert_store``). Demonstrator noise (the paper's suboptimal demonstrators, continuous actions only) is added
 here: the executed action is ``clip(expert(s) + N(0, sigma^2 I), -1, 1)``, and that is what gets recorded.
 """
 
@@ -47,7 +47,7 @@ def _maze_planner(benchmark: str, task: str) -> Expert:
 
 
 def _ppo(benchmark: str, task: str) -> Expert:
-    from datasets_build.ppo_experts import PPOExpert
+    from datasets_build.expert_store import PPOExpert
 
     return PPOExpert(benchmark, task)
 

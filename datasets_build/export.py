@@ -35,7 +35,7 @@ from queue import Empty
 import numpy as np
 from tqdm import tqdm
 
-from datasets_build.benchmarks import BENCHMARKS, Benchmark, get_benchmark
+from datasets_build.benchmarks import BENCHMARKS, Demonstrators, get_benchmark
 from datasets_build.card import card_kwargs, card_tags, write_card
 from datasets_build.experts import (
     DemonstratorVariant,
@@ -49,7 +49,7 @@ from lerobot_dcrl.atomic import building, exclusive, remove_stale
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
 
-DEFAULT_REPO_ID = BENCHMARKS["metaworld"].default_repo_id
+DEFAULT_REPO_ID = BENCHMARKS["metaworld"].benchmark.repo_id
 DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
 DISCOUNT = 0.99  # the paper's gamma, for the discounted returns recorded per episode
 PART_SETTINGS_FILE = "export_settings.json"
@@ -90,7 +90,7 @@ class ExportSettings:
             raise ValueError(
                 f"action_scale must be > 0 and action_delay >= 0, got {self.action_scale}, {self.action_delay}"
             )
-        if benchmark.discrete_actions and not self.variant.is_identity:
+        if benchmark.benchmark.discrete_actions and not self.variant.is_identity:
             raise ValueError(
                 f"demonstrator variants are for continuous actions; {self.benchmark} actions are discrete"
             )
@@ -100,7 +100,7 @@ class ExportSettings:
         return DemonstratorVariant(self.action_noise_std, self.action_scale, self.action_delay)
 
     @property
-    def bench(self) -> Benchmark:
+    def bench(self) -> Demonstrators:
         return get_benchmark(self.benchmark)
 
     @property
@@ -209,10 +209,10 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
     with building(part_dir) as staging:
         bench = settings.bench
         dataset = LeRobotDataset.create(
-            f"parts/{task}", fps=bench.fps, features=bench.features, root=staging, robot_type=bench.robot_type,
+            f"parts/{task}", fps=bench.benchmark.fps, features=bench.features, root=staging, robot_type=bench.benchmark.robot_type,
             use_videos=False,
         )  # fmt: skip
-        description = bench.task_description(task)
+        description = bench.benchmark.task_description(task)
 
         def on_attempt(episode: Episode, keep: bool) -> None:
             if keep:
@@ -241,7 +241,7 @@ _WORKER_PRELOAD = [
     "datasets_build.forkserver_preload",  # first: the forkserver dies with the exporter, even while importing
     "datasets_build.export",
     "lerobot.datasets.lerobot_dataset",
-    *sorted({module for bench in BENCHMARKS.values() for module in bench.worker_preload}),
+    *sorted({module for bench in BENCHMARKS.values() for module in bench.benchmark.simulator_modules}),
 ]
 _worker_progress = None  # the progress queue of this worker process (set by the pool initializer)
 
@@ -372,7 +372,7 @@ def export_dataset(
     from lerobot.datasets.aggregate import aggregate_datasets
 
     for task in tasks:
-        settings.bench.check_task(task)
+        settings.bench.benchmark.check_task(task)
     if not tasks:
         raise ValueError("no tasks to export")
     root = Path(root).resolve()
@@ -566,8 +566,8 @@ def main(argv: list[str] | None = None) -> None:
         seed=args.seed,
         max_attempts_factor=args.max_attempts_factor,
     )
-    tasks = bench.resolve_tasks(args.tasks or bench.default_tasks)
-    repo_id = args.repo_id or bench.default_repo_id
+    tasks = bench.benchmark.resolve_tasks(args.tasks or bench.default_tasks)
+    repo_id = args.repo_id or bench.benchmark.repo_id
     command = shlex.join(["dcrl-export", *(sys.argv[1:] if argv is None else argv)])
     if args.subset_of is not None:
         root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command)

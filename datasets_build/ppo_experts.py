@@ -17,113 +17,46 @@ saved phase or PPO checkpoint there (the optimizer state restarts).
 """
 
 import dataclasses
-import json
 import shutil
 import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
-from torch import nn
 from tqdm import tqdm
 
-from datasets_build.benchmarks import Benchmark, get_benchmark
+from datasets_build.benchmarks import Demonstrators, get_benchmark
+from datasets_build.expert_store import (
+    EXPERTS_DIR,
+    MANIFEST_FILE,
+    STAGING_DIR,
+    WEIGHTS_FILE,
+    PPOSettings,
+    default_settings,
+    deterministic_actor,
+    expert_dir,
+    expert_input,
+    input_name,
+    make_training_env,
+    policy_kwargs,
+    read_manifest,
+    save_expert,
+    staging_dir,
+)
 from datasets_build.experts import make_expert, rollout_episode
 from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.paths import REPO_ROOT
 
-EXPERTS_DIR = REPO_ROOT / "experts"
 GATE_SEED = 200_000  # far from the export (100000+) and lerobot-eval (1000+) seeds
 SELECTION_SEED = 300_000  # model selection during PPO: never the gate's episodes
 BEST_WEIGHTS_FILE = "best_policy.safetensors"  # the selected weights while PPO runs (removed when done)
-WEIGHTS_FILE = "policy.safetensors"
-MANIFEST_FILE = "manifest.json"
-STAGING_DIR = ".staging"  # experts in training, under the experts root (ignored by git)
 
 
-@dataclasses.dataclass(frozen=True)
-class PPOSettings:
-    """Table 5, plus the warm-start phases and the gate."""
-
-    clip_range: float = 0.2
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    update_timesteps: int = 4096  # frames per PPO update, over all envs
-    batch_size: int = 1024
-    n_epochs: int = 6
-    learning_rate: float = 3e-4  # linearly annealed to 0
-    max_grad_norm: float = 0.5
-    ent_coef: float = 1e-3
-    vf_coef: float = 0.5
-    hidden: int = 64  # 3 linear layers: 64, 64, output; tanh
-    n_envs: int = 4
-    bc_episodes: int = 50
-    bc_epochs: int = 1500
-    bc_learning_rate: float = 1e-3
-    value_epochs: int = 500
-    ppo_frames: int = 200_000
-    gate_episodes: int = 100
-    seed: int = 0
-    selection_episodes: int = 20  # model selection during PPO (0: off), on seeds apart from the gate's
-    selection_every: int = 50_000  # PPO frames between selection evaluations
-
-
-# Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (400 planner episodes:
-# about 16k frames, cheap), half the PPO budget (behaviour cloning through the waypoint input already passes the
-# gate: MAP02 100%), model selection on 100 episodes (they are short; on 20, a selected point scored 100% there
-# and 87% at the gate).
-BENCHMARK_SETTINGS: dict[str, dict] = {
-    "metaworld": {},
-    "maze": {"bc_episodes": 400, "ppo_frames": 100_000, "selection_episodes": 100},
-}
-
-
-def default_settings(benchmark: str, **changes) -> PPOSettings:
-    """The settings a benchmark's experts are trained with, with ``changes`` (e.g. the budget) applied."""
-    return PPOSettings(**{**BENCHMARK_SETTINGS[get_benchmark(benchmark).name], **changes})
-
-
-def input_name(bench: Benchmark) -> str:
-    """The name of the benchmark's expert input encoding, recorded in each manifest."""
-    return "state" if bench.expert_input is None else bench.expert_input.__name__
-
-
-def expert_input(benchmark: str, task: str) -> Callable[[np.ndarray], np.ndarray]:
-    """The encoding of one state vector into ``task``'s expert's input (the identity for Meta-World)."""
-    encoder_of = get_benchmark(benchmark).expert_input
-    return encoder_of(task) if encoder_of is not None else np.asarray
-
-
-class ExpertObservation(gym.ObservationWrapper):
-    """What an expert sees: the env's state vector through the benchmark's expert input encoding
-    (``datasets_build.expert_inputs``); demonstrations are not part of an expert's input."""
-
-    def __init__(self, env: gym.Env, benchmark: str, task: str):
-        super().__init__(env)
-        self.encode = expert_input(benchmark, task)
-        dim = len(self.encode(env.observation_space["agent_pos"].sample()))
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float32)
-
-    def observation(self, observation: dict) -> np.ndarray:
-        return self.encode(observation["agent_pos"])
-
-
-def make_training_env(benchmark: str, task: str) -> gym.Env:
-    return ExpertObservation(get_benchmark(benchmark).make_env(task), benchmark, task)
-
-
-def gate_success(bench: Benchmark) -> float:
-    return 0.95 if bench.discrete_actions else 0.9
-
-
-def _policy_kwargs(settings: PPOSettings) -> dict:
-    arch = [settings.hidden, settings.hidden]
-    return {"net_arch": {"pi": arch, "vf": arch}, "activation_fn": nn.Tanh}
+def gate_success(bench: Demonstrators) -> float:
+    return 0.95 if bench.benchmark.discrete_actions else 0.9
 
 
 def make_ppo(benchmark: str, task: str, settings: PPOSettings, n_envs: int | None = None):
@@ -147,7 +80,7 @@ def make_ppo(benchmark: str, task: str, settings: PPOSettings, n_envs: int | Non
         ent_coef=settings.ent_coef,
         vf_coef=settings.vf_coef,
         max_grad_norm=settings.max_grad_norm,
-        policy_kwargs=_policy_kwargs(settings),
+        policy_kwargs=policy_kwargs(settings),
         seed=settings.seed,
         device="cpu",
         verbose=0,
@@ -227,91 +160,6 @@ def evaluate(act, benchmark: str, task: str, episodes: int, seed: int = GATE_SEE
         returns.append(total)
     env.close()
     return float(np.mean(successes)), float(np.mean(returns))
-
-
-def deterministic_actor(policy):
-    def act(observation: np.ndarray) -> np.ndarray:
-        action, _ = policy.predict(observation, deterministic=True)
-        return np.asarray(action)
-
-    return act
-
-
-def save_expert(policy, directory: Path, manifest: dict) -> None:
-    """Weights (safetensors) and manifest (JSON), each written atomically."""
-    directory.mkdir(parents=True, exist_ok=True)
-    weights = {k: v.detach().contiguous() for k, v in policy.state_dict().items()}
-    save_file(weights, str(directory / (WEIGHTS_FILE + ".tmp")))
-    (directory / (WEIGHTS_FILE + ".tmp")).replace(directory / WEIGHTS_FILE)
-    write_json(directory / MANIFEST_FILE, manifest)
-
-
-def load_policy(directory: Path):
-    """Rebuild an expert's stable-baselines3 policy from its manifest and safetensors weights."""
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
-    manifest = json.loads((directory / MANIFEST_FILE).read_text())
-    expected = input_name(get_benchmark(manifest["benchmark"]))
-    if manifest.get("input", "state") != expected:
-        raise ValueError(
-            f"the expert at {directory} sees its state through {manifest.get('input')!r}, not the current "
-            f"{expected!r}; retrain it"
-        )
-    settings = PPOSettings(**manifest["settings"])
-    env = make_training_env(manifest["benchmark"], manifest["task"])
-    policy = ActorCriticPolicy(
-        env.observation_space, env.action_space, lambda _: 0.0, **_policy_kwargs(settings)
-    )
-    env.close()
-    policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
-    return policy.eval()
-
-
-def expert_details(directory: Path) -> dict:
-    """The manifest's facts a dataset records about the expert that demonstrated it."""
-    manifest = json.loads((directory / MANIFEST_FILE).read_text())
-    keys = ("algorithm", "input", "frames", "wall_s", "gate_success_rate", "gate_episodes", "accepted")
-    where = directory.relative_to(REPO_ROOT) if directory.is_relative_to(REPO_ROOT) else directory
-    return {
-        "manifest": str(where / MANIFEST_FILE),
-        "seed": manifest["settings"]["seed"],
-        **{key: manifest[key] for key in keys if key in manifest},
-    }
-
-
-def expert_dir(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
-    return root / benchmark / task
-
-
-def staging_dir(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Path:
-    """Where ``task``'s expert lives while it trains (moved to ``expert_dir`` when done)."""
-    return root / STAGING_DIR / benchmark / task
-
-
-def _read_manifest(directory: Path) -> dict | None:
-    path = directory / MANIFEST_FILE
-    return json.loads(path.read_text()) if path.is_file() else None
-
-
-class PPOExpert:
-    """A committed PPO expert as an exporter expert (``--expert ppo``): deterministic actions."""
-
-    kind = "ppo"
-
-    def __init__(self, benchmark: str, task: str, root: Path = EXPERTS_DIR):
-        directory = expert_dir(benchmark, task, root)
-        if not (directory / MANIFEST_FILE).is_file():
-            raise FileNotFoundError(
-                f"no PPO expert for {benchmark} task {task!r} at {directory}; train it first"
-            )
-        self.details = expert_details(directory)
-        self._act = deterministic_actor(load_policy(directory))
-        self._encode = expert_input(benchmark, task)
-        self._discrete = get_benchmark(benchmark).discrete_actions
-
-    def act(self, observation: np.ndarray) -> np.ndarray:
-        action = self._act(self._encode(observation))
-        return action.reshape(1).astype(np.int64) if self._discrete else action.astype(np.float32)
 
 
 # -- training with phases, checkpoints and the gate ---------------------------------------------------------
@@ -400,7 +248,7 @@ class ModelSelection:
 
 
 def train_expert(
-    benchmark: str, task: str, settings: PPOSettings = PPOSettings(), root: Path = EXPERTS_DIR
+    benchmark: str, task: str, settings: PPOSettings | None = None, root: Path = EXPERTS_DIR
 ) -> dict:
     """Train (or resume) ``task``'s expert through the phases; returns its manifest.
 
@@ -409,7 +257,8 @@ def train_expert(
     ``staging_dir``; the finished expert replaces ``expert_dir`` in one rename. A second trainer of the same
     task (and root) refuses at once while this one runs.
     """
-    get_benchmark(benchmark).check_task(task)
+    get_benchmark(benchmark).benchmark.check_task(task)
+    settings = settings or default_settings(benchmark)
     with exclusive(expert_lock_file(benchmark, task, root), f"the {benchmark} expert of {task!r} in {root}"):
         return _train_expert(benchmark, task, settings, root)
 
@@ -422,8 +271,8 @@ def expert_lock_file(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Pat
 def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
     bench = get_benchmark(benchmark)
     final, directory = expert_dir(benchmark, task, root), staging_dir(benchmark, task, root)
-    in_training = _read_manifest(directory)
-    manifest = in_training or _read_manifest(final)
+    in_training = read_manifest(directory)
+    manifest = in_training or read_manifest(final)
     if manifest is not None:
         if _without_budget(manifest["settings"]) != _without_budget(dataclasses.asdict(settings)):
             raise ValueError(
@@ -510,7 +359,7 @@ def retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path = 
 
 
 def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
-    committed = _read_manifest(expert_dir(benchmark, task, root))
+    committed = read_manifest(expert_dir(benchmark, task, root))
     if committed is None or committed["phase"] != "done" or committed["accepted"]:
         return committed
     tried = [committed, *committed.get("attempts", [])]
@@ -559,7 +408,7 @@ def main(argv: list[str] | None = None) -> None:
     changes = {name: value for name, value in flags.items() if value is not None}
     settings = default_settings(args.benchmark, n_envs=args.n_envs, **changes)
     train = retry_expert if args.retry_rejected else train_expert
-    tasks = bench.resolve_tasks(args.tasks or "all")
+    tasks = bench.benchmark.resolve_tasks(args.tasks or "all")
     bar = tqdm(tasks, desc=f"{args.benchmark} experts", unit="task")
     for task in bar:
         bar.set_postfix_str(task)

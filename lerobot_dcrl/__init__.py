@@ -1,13 +1,17 @@
 """DCRL (Demonstration-Conditioned Reinforcement Learning, Dance et al., ICML 2021) for LeRobot.
 
 Importing this package registers the plugin's LeRobot types: the ``dcrl`` policy and the ``dcrl_metaworld`` and
-``dcrl_maze`` env types.
+``dcrl_maze`` env types; and, for users outside LeRobot, the gymnasium ids ``dcrl/MetaWorld-v0`` and
+``dcrl/Maze-v0`` (``gym.make("dcrl/Maze-v0", task="MAP51", n_demos=3, demo_root=...)``).
 """
 
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
+from lerobot_dcrl.envs.benchmarks import register_gym_envs
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.processor_dcrl import make_dcrl_pre_post_processors
+
+register_gym_envs()
 
 __all__ = [
     "DcrlConfig",

@@ -13,7 +13,9 @@ from lerobot.optim import AdamWConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_dcrl.behaviour_cloning import BATCH_LAYOUTS
+from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM
+from lerobot_dcrl.network.dcrl_network import DcrlArchitecture
 
 HISTORY_MODES = ("full", "last_k")
 DEMO_CONTENTS = ("state_action", "state")
@@ -21,7 +23,7 @@ DEMO_CONTENTS = ("state_action", "state")
 
 @PreTrainedConfig.register_subclass("dcrl")
 @dataclass
-class DcrlConfig(PreTrainedConfig):
+class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     """
     Network (Table 1): ``hidden_dim`` H=64, ``n_heads`` 8, ``feedforward_dim`` 512, ReLU,
     ``n_temporal_layers`` 2 and ``n_cross_demo_layers`` 2 (the axial demonstration encoder),
@@ -55,19 +57,8 @@ class DcrlConfig(PreTrainedConfig):
     256 (``--batch_size=256``).
     """
 
-    # Network (Table 1).
-    hidden_dim: int = 64
-    n_heads: int = 8
-    feedforward_dim: int = 512
-    n_temporal_layers: int = 2
-    n_cross_demo_layers: int = 2
-    n_decoder_layers: int = 2
-    head_hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
-    dropout: float = 0.0
-    init_log_std: float = 0.0
-
     # Demonstrations, history and state.
-    max_demos: int = 5
+    max_demos: int = MAX_DEMOS
     demo_content: str = "state_action"
     demo_max_len: int = 500
     history: str = "full"

@@ -32,13 +32,11 @@ from torch import Tensor
 from lerobot_dcrl.behaviour_cloning import DcrlInputs, behaviour_cloning_loss, sample_actions, sample_features
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
+from lerobot_dcrl.demos.keys import OBS_DEMO_LENGTHS, OBS_DEMOS
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
 from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
 from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache
-
-OBS_DEMOS = "observation.demos"
-OBS_DEMO_LENGTHS = "observation.demo_lengths"
 
 
 def check_demo_lengths(lengths: Tensor, max_len: int | None) -> None:
@@ -88,16 +86,8 @@ class DcrlPolicy(PreTrainedPolicy):
                 observation_dim=self.inputs.observation_dim,
                 action_dim=config.n_discrete_actions if config.discrete_actions else self.action_dim,
                 discrete_actions=config.discrete_actions,
-                hidden_dim=config.hidden_dim,
-                n_heads=config.n_heads,
-                feedforward_dim=config.feedforward_dim,
-                n_temporal_layers=config.n_temporal_layers,
-                n_cross_demo_layers=config.n_cross_demo_layers,
-                n_decoder_layers=config.n_decoder_layers,
-                head_hidden_dims=tuple(config.head_hidden_dims),
                 history_window=config.history_window,
-                dropout=config.dropout,
-                init_log_std=config.init_log_std,
+                **config.architecture(),
             )
         )
         self._rng = np.random.default_rng(torch.initial_seed())

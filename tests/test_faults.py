@@ -101,7 +101,7 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
 
 
 def test_an_expert_trainer_killed_anywhere_finishes_a_loadable_expert(tmp_path):
-    from datasets_build.ppo_experts import MANIFEST_FILE, expert_dir, load_policy
+    from datasets_build.expert_store import MANIFEST_FILE, expert_dir, load_policy
 
     fractions = (0.3, 0.6, 0.85)
     code = (

@@ -5,9 +5,11 @@ import json
 import numpy as np
 import pytest
 
+import datasets_build.expert_store as store
 import datasets_build.ppo_experts as ppo
 from datasets_build.benchmarks import get_benchmark
-from datasets_build.ppo_experts import PPOExpert, PPOSettings, evaluate, train_expert
+from datasets_build.expert_store import PPOExpert, PPOSettings
+from datasets_build.ppo_experts import evaluate, train_expert
 from tests.cli import lock_held_elsewhere
 
 TINY = PPOSettings(
@@ -39,13 +41,13 @@ def test_a_tiny_budget_expert_beats_a_random_policy(reach_expert):
 
 def test_saved_expert_reloads_to_the_same_actions(reach_expert, tmp_path):
     root, _ = reach_expert
-    policy = ppo.load_policy(ppo.expert_dir("metaworld", "reach-v3", root))
-    ppo.save_expert(
+    policy = store.load_policy(store.expert_dir("metaworld", "reach-v3", root))
+    store.save_expert(
         policy,
         tmp_path / "copy",
-        json.loads((ppo.expert_dir("metaworld", "reach-v3", root) / "manifest.json").read_text()),
+        json.loads((store.expert_dir("metaworld", "reach-v3", root) / "manifest.json").read_text()),
     )
-    reloaded = ppo.load_policy(tmp_path / "copy")
+    reloaded = store.load_policy(tmp_path / "copy")
     observations = np.random.default_rng(0).normal(size=(16, 39)).astype(np.float32)
     np.testing.assert_array_equal(
         policy.predict(observations, deterministic=True)[0],
@@ -75,18 +77,18 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
     monkeypatch.setattr(ppo, "evaluate", killed_at_the_gate)  # killed after PPO, during the gate
     with pytest.raises(KeyboardInterrupt):
         train_expert("metaworld", "push-v3", TINY, tmp_path)
-    saved = json.loads((ppo.staging_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
+    saved = json.loads((store.staging_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
     assert saved["phase"] == "ppo" and saved["frames"]["ppo"] == TINY.ppo_frames
-    assert not ppo.expert_dir("metaworld", "push-v3", tmp_path).exists()  # nothing half-trained in place
+    assert not store.expert_dir("metaworld", "push-v3", tmp_path).exists()  # nothing half-trained in place
     monkeypatch.undo()
     monkeypatch.setattr(ppo, "expert_demonstrations", lambda *a: pytest.fail("the warm start was redone"))
     resumed = train_expert("metaworld", "push-v3", TINY, tmp_path)
     assert resumed["phase"] == "done" and "gate_success_rate" in resumed
     assert (
-        json.loads((ppo.expert_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
+        json.loads((store.expert_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
         == resumed
     )
-    assert not ppo.staging_dir("metaworld", "push-v3", tmp_path).exists()
+    assert not store.staging_dir("metaworld", "push-v3", tmp_path).exists()
 
 
 def test_other_settings_on_an_existing_expert_are_refused(reach_expert):
@@ -101,7 +103,7 @@ def test_a_second_trainer_of_the_same_expert_refuses_at_once(tmp_path):
         pytest.raises(RuntimeError, match=r"metaworld expert of 'reach-v3' .* is in use by another running"),
     ):
         train_expert("metaworld", "reach-v3", TINY, tmp_path)
-    assert not ppo.expert_dir("metaworld", "reach-v3", tmp_path).exists()
+    assert not store.expert_dir("metaworld", "reach-v3", tmp_path).exists()
 
 
 def test_missing_expert_is_a_clear_error(tmp_path):
@@ -113,15 +115,15 @@ def test_an_expert_of_another_input_encoding_is_refused(reach_expert, tmp_path):
     import shutil
 
     root, manifest = reach_expert
-    shutil.copytree(ppo.expert_dir("metaworld", "reach-v3", root), tmp_path / "old")
+    shutil.copytree(store.expert_dir("metaworld", "reach-v3", root), tmp_path / "old")
     (tmp_path / "old" / "manifest.json").write_text(json.dumps({**manifest, "input": "an_old_encoding"}))
     with pytest.raises(ValueError, match="'an_old_encoding', not the current 'state'; retrain it"):
-        ppo.load_policy(tmp_path / "old")
+        store.load_policy(tmp_path / "old")
 
 
 def test_every_committed_expert_passes_the_gate_or_is_listed_as_failed():
-    failures = (ppo.EXPERTS_DIR / "FAILURES.md").read_text()
-    manifests = sorted(ppo.EXPERTS_DIR.glob("*/*/manifest.json"))
+    failures = (store.EXPERTS_DIR / "FAILURES.md").read_text()
+    manifests = sorted(store.EXPERTS_DIR.glob("*/*/manifest.json"))
     assert manifests, "no committed expert"
     for path in manifests:
         manifest = json.loads(path.read_text())
@@ -155,7 +157,7 @@ def test_a_larger_budget_continues_a_rejected_expert(reach_expert, tmp_path):
     assert continued["frames"]["bc"] == manifest["frames"]["bc"]  # the warm start was not redone
     assert (
         json.loads(path.read_text()) == continued
-        and not (tmp_path / ppo.STAGING_DIR / "metaworld" / "reach-v3").exists()
+        and not (tmp_path / store.STAGING_DIR / "metaworld" / "reach-v3").exists()
     )
 
 
@@ -220,7 +222,7 @@ def test_a_finished_expert_records_its_model_selection(reach_expert):
 def test_the_committed_expert_table_matches_the_manifests():
     from datasets_build.expert_table import TABLE_FILE, expert_table
 
-    assert (ppo.EXPERTS_DIR / TABLE_FILE).read_text() == expert_table(), (
+    assert (store.EXPERTS_DIR / TABLE_FILE).read_text() == expert_table(), (
         "experts/README.md is stale: run python -m datasets_build.expert_table"
     )
 
@@ -231,7 +233,7 @@ def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, commit
 
     root, manifest = reach_expert
     shutil.copytree(root, tmp_path, dirs_exist_ok=True)
-    final = ppo.expert_dir("metaworld", "reach-v3", tmp_path)
+    final = store.expert_dir("metaworld", "reach-v3", tmp_path)
     rejected = {**manifest, "accepted": False, "gate_success_rate": committed_success}
     (final / "manifest.json").write_text(json.dumps(rejected))
     lower_lr = PPOSettings(**{**TINY.__dict__, "learning_rate": 1e-4})
@@ -245,5 +247,5 @@ def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, commit
     assert (kept["settings"]["learning_rate"] == 1e-4) == (committed_success < 0)
     assert kept["gate_success_rate"] >= other["gate_success_rate"]
     assert committed_success in (kept["gate_success_rate"], other["gate_success_rate"])
-    assert not (tmp_path / ppo.STAGING_DIR / "retries" / "metaworld" / "reach-v3").exists()
+    assert not (tmp_path / store.STAGING_DIR / "retries" / "metaworld" / "reach-v3").exists()
     assert ppo.retry_expert("metaworld", "reach-v3", lower_lr, tmp_path) == kept  # tried: left as it is

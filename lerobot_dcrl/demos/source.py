@@ -22,6 +22,7 @@ from gymnasium import spaces
 
 from lerobot_dcrl.demos.collection import drop_steps
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demonstration_dim
+from lerobot_dcrl.demos.keys import DEMO_LENGTHS, DEMOS
 
 
 def check_enough_demonstrations(task: str, n_available: int, n_demos: int) -> None:
@@ -57,10 +58,10 @@ class DemonstrationSource:
         if self.n_demos is None:
             return {}
         if self.n_demos == 0:
-            return {"demo_lengths": spaces.Box(0, self.max_len, (1,), np.int64)}
+            return {DEMO_LENGTHS: spaces.Box(0, self.max_len, (1,), np.int64)}
         return {
-            "demos": spaces.Box(-np.inf, np.inf, (self.n_demos, self.max_len, self.dim), np.float32),
-            "demo_lengths": spaces.Box(0, self.max_len, (self.n_demos,), np.int64),
+            DEMOS: spaces.Box(-np.inf, np.inf, (self.n_demos, self.max_len, self.dim), np.float32),
+            DEMO_LENGTHS: spaces.Box(0, self.max_len, (self.n_demos,), np.int64),
         }
 
     def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -68,11 +69,11 @@ class DemonstrationSource:
         if self.n_demos is None:
             return {}
         if self.n_demos == 0:
-            return {"demo_lengths": np.zeros(1, np.int64)}
+            return {DEMO_LENGTHS: np.zeros(1, np.int64)}
         if self._bank is None:
             self._bank = DemonstrationBank.from_dataset(self._repo_id, self._root, tasks=[self.description])
             check_enough_demonstrations(self.task, self._bank.n_available(self.description), self.n_demos)
         collection = self._bank.sample(self.description, self.n_demos, rng, self.max_len)
         if self.dropout > 0:
             collection = drop_steps(collection, self.dropout, rng)
-        return {"demos": collection.demos, "demo_lengths": collection.lengths}
+        return {DEMOS: collection.demos, DEMO_LENGTHS: collection.lengths}

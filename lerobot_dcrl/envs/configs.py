@@ -10,23 +10,24 @@ its episode ends (LeRobot's ``FreezeAfterEpisodeEnd``), as LeRobot's own Meta-Wo
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
+from typing import ClassVar
 
 import gymnasium as gym
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_dcrl.envs import metaworld_tasks
-from lerobot_dcrl.envs.maze import generator as maze_generator
+from lerobot_dcrl.demos.keys import MAX_DEMOS
+from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD, Benchmark
 
-MAX_DEMOS = 5  # the paper's collections hold 1 to 5 demonstrations
 VectorEnvs = dict[str, dict[int, gym.vector.VectorEnv]]
 
 
-def _features(action_dim: int, state_dim: int) -> dict[str, PolicyFeature]:
+def _features(benchmark: Benchmark) -> dict[str, PolicyFeature]:
+    """The policy features of a benchmark's env (a discrete action is one index)."""
     return {
-        "action": PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,)),
-        "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(state_dim,)),
+        "action": PolicyFeature(type=FeatureType.ACTION, shape=tuple(benchmark.action_feature["shape"])),
+        "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(benchmark.state_dim,)),
     }
 
 
@@ -34,118 +35,108 @@ def _features_map() -> dict[str, str]:
     return {"action": ACTION, "agent_pos": OBS_STATE}
 
 
-@EnvConfig.register_subclass("dcrl_metaworld")
 @dataclass
-class DcrlMetaworldEnvConfig(EnvConfig):
-    """Meta-World v3, state observations, the paper's modified reward, demonstrations in the observation.
+class DcrlEnvConfig(EnvConfig):
+    """What both env types share: the benchmark's registry entry, demonstrations in the observation, and
+    LeRobot's ``create_envs`` (one vector env per task).
 
-    ``task``: comma-separated task names, LeRobot difficulty groups, ``all``, ``fold<k>``, ``fold<k>-train``.
     ``n_demos`` (0-5) demonstrations of the current task are sampled from the LeRobot dataset
     ``demo_repo_id`` at ``demo_root`` at every reset. Left unset, the observation carries no demonstration key,
     and a ``dcrl`` policy trained with demonstrations refuses it (name ``--env.n_demos``; ``0`` evaluates it
-    with none on purpose, see ``lerobot_dcrl.demos.source``); ``demo_dropout`` removes that fraction of each one's steps
-    (the paper's demonstration-dropout test, e.g. 0.33 or 0.66; 0 by default). ``demo_task_shift=s`` (not 0)
-    gives the env of the i-th task of ``task`` demonstrations of the (i + s)-th (cyclically): demonstrations of
-    another task of the same split, the control that shows whether a policy reads the task from them.
-    ``render_frames=False`` makes ``render()`` return
-    black frames: lerobot-eval records videos of up to 10 episodes per task, and software (OSMesa)
-    rendering costs ~150 ms a frame.
+    with none on purpose, see ``lerobot_dcrl.demos.source``).
     """
 
-    task: str = "fold1"
-    fps: int = 80
-    episode_length: int = 500
-    n_demos: int | None = None  # None: no demonstration key (a dcrl policy with max_demos > 0 refuses)
-    demo_repo_id: str = "local/dcrl_metaworld"
+    benchmark: ClassVar[Benchmark]
+
+    # Demonstrations per collection, 0-5 (None: no demonstration key; a dcrl policy with max_demos > 0 refuses).
+    n_demos: int | None = None
+    # Local folder of the demonstrations' LeRobot dataset (needed when n_demos > 0).
     demo_root: str | None = None
-    demo_max_len: int = 500
+    # Fraction of each demonstration's steps removed at random (the paper's dropout test, e.g. 0.33, 0.66).
     demo_dropout: float = 0.0
+    # Not 0: the env of the i-th task of `task` gets demonstrations of the (i + s)-th (cyclically), another
+    # task of the same split: the control that shows whether a policy reads the task from them.
     demo_task_shift: int = 0
-    render_frames: bool = True
+    # Side of the rendered frames (lerobot-eval's videos), in pixels.
     render_size: int = 256
-    features: dict[str, PolicyFeature] = field(
-        default_factory=lambda: _features(metaworld_tasks.ACTION_DIM, metaworld_tasks.FULL_STATE_DIM)
-    )
     features_map: dict[str, str] = field(default_factory=_features_map)
 
     def __post_init__(self):
-        metaworld_tasks.resolve_task_groups(self.task)  # unknown names and bad folds fail here, clearly
+        self.benchmark.resolve_task_groups(self.task)  # unknown names and bad folds fail here, clearly
         check_n_demos(self.n_demos, self.demo_root)
         demo_task_of(self)
 
     @property
     def gym_kwargs(self) -> dict:
-        return {**episode_kwargs(self), "render_frames": self.render_frames, "render_size": self.render_size}
+        return {**episode_kwargs(self), "render_size": self.render_size}
 
     def task_groups(self) -> dict[str, list[str]]:
-        return metaworld_tasks.resolve_task_groups(self.task)
+        return self.benchmark.resolve_task_groups(self.task)
 
     def task_description(self, task: str) -> str:
-        return metaworld_tasks.task_description(task)
+        return self.benchmark.task_description(task)
 
     def env_factory(self, **overrides) -> Callable[..., gym.Env]:
         """``factory(task=...)`` builds one env of this config (``overrides`` replace its gym kwargs)."""
-        from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
-
-        return partial(DcrlMetaworldEnv, **{**self.gym_kwargs, **overrides})
+        return partial(self.benchmark.make_env, **{**self.gym_kwargs, **overrides})
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
         return create_task_envs(self, n_envs, use_async_envs)
 
 
-@EnvConfig.register_subclass("dcrl_maze")
+@EnvConfig.register_subclass(METAWORLD.env_type)
 @dataclass
-class DcrlMazeEnvConfig(EnvConfig):
-    """The navigation benchmark: 60 VizDoom mazes (MAP01-50 train, MAP51-60 test), 7-dim states, 4 actions.
+class DcrlMetaworldEnvConfig(DcrlEnvConfig):
+    """Meta-World v3, state observations, the paper's modified reward, demonstrations in the observation.
 
-    ``task``: comma-separated maps (``MAP51``), ``train``, ``test`` or ``all``. Demonstrations as for
-    ``dcrl_metaworld`` (``n_demos`` 0-5 from ``demo_root``; ``demo_task_shift``: another maze's). ``render()``
-    draws the maze from above.
+    ``render_frames=False`` makes ``render()`` return black frames: lerobot-eval records videos of up to 10
+    episodes per task, and software (OSMesa) rendering costs ~150 ms a frame.
     """
 
-    task: str = "test"
-    fps: int = 8  # 35 Doom tics per second / 4 tics per action
-    episode_length: int = 300
-    tics_per_action: int = 4
-    n_demos: int | None = None  # None: no demonstration key (a dcrl policy with max_demos > 0 refuses)
-    demo_repo_id: str = "local/dcrl_maze"
-    demo_root: str | None = None
-    demo_max_len: int = 300
-    demo_dropout: float = 0.0
-    demo_task_shift: int = 0
-    render_size: int = 256
-    features: dict[str, PolicyFeature] = field(default_factory=lambda: _features(1, 7))
-    features_map: dict[str, str] = field(default_factory=_features_map)
+    benchmark: ClassVar[Benchmark] = METAWORLD
 
-    def __post_init__(self):
-        maze_generator.resolve_map_groups(self.task)
-        check_n_demos(self.n_demos, self.demo_root)
-        demo_task_of(self)
+    # Comma-separated task names (reach-v3), LeRobot difficulty groups, `all`, `fold<k>` or `fold<k>-train`.
+    task: str = "fold1"
+    fps: int = METAWORLD.fps
+    # Steps of an episode (at most Meta-World's 500).
+    episode_length: int = METAWORLD.episode_length
+    # Repo id of the demonstrations' LeRobot dataset.
+    demo_repo_id: str = METAWORLD.repo_id
+    # Steps of a demonstration the env passes on (longer ones are cut).
+    demo_max_len: int = METAWORLD.episode_length
+    # False: render() returns black frames (software rendering costs ~150 ms a frame).
+    render_frames: bool = True
+    features: dict[str, PolicyFeature] = field(default_factory=lambda: _features(METAWORLD))
 
     @property
     def gym_kwargs(self) -> dict:
-        return {
-            **episode_kwargs(self),
-            "tics_per_action": self.tics_per_action,
-            "render_size": self.render_size,
-        }
+        return {**super().gym_kwargs, "render_frames": self.render_frames}
 
-    def task_groups(self) -> dict[str, list[str]]:
-        return maze_generator.resolve_map_groups(self.task)
 
-    def task_description(self, task: str) -> str:
-        from lerobot_dcrl.envs.maze.maze_env import task_description
+@EnvConfig.register_subclass(MAZE.env_type)
+@dataclass
+class DcrlMazeEnvConfig(DcrlEnvConfig):
+    """The navigation benchmark: 60 VizDoom mazes (MAP01-50 train, MAP51-60 test), 7-dim states, 4 actions.
+    ``render()`` draws the maze from above."""
 
-        return task_description(task)
+    benchmark: ClassVar[Benchmark] = MAZE
 
-    def env_factory(self, **overrides) -> Callable[..., gym.Env]:
-        """``factory(task=...)`` builds one env of this config (``overrides`` replace its gym kwargs)."""
-        from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv
+    # Comma-separated maps (MAP51), `train` (MAP01-50), `test` (MAP51-60) or `all`.
+    task: str = "test"
+    fps: int = MAZE.fps
+    # Steps of an episode (at most 300).
+    episode_length: int = MAZE.episode_length
+    # Doom tics an action lasts (35 tics a second).
+    tics_per_action: int = 4
+    # Repo id of the demonstrations' LeRobot dataset.
+    demo_repo_id: str = MAZE.repo_id
+    # Steps of a demonstration the env passes on (longer ones are cut).
+    demo_max_len: int = MAZE.episode_length
+    features: dict[str, PolicyFeature] = field(default_factory=lambda: _features(MAZE))
 
-        return partial(DcrlMazeEnv, **{**self.gym_kwargs, **overrides})
-
-    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> VectorEnvs:
-        return create_task_envs(self, n_envs, use_async_envs)
+    @property
+    def gym_kwargs(self) -> dict:
+        return {**super().gym_kwargs, "tics_per_action": self.tics_per_action}
 
 
 def episode_kwargs(config) -> dict:

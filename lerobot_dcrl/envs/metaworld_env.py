@@ -29,14 +29,15 @@ from gymnasium import spaces
 
 from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.envs.rendering import configure_headless_gl, gl_available
 from lerobot_dcrl.envs.seeding import task_rng, task_seed
 
 logger = logging.getLogger(__name__)
 
-MAX_EPISODE_STEPS = 500  # Meta-World's max_path_length
+MAX_EPISODE_STEPS = METAWORLD.episode_length
 CAMERA_NAME = "corner2"
-FPS = 80  # Meta-World's control rate: frame_skip 5 x 2.5 ms
+FPS = METAWORLD.fps
 
 
 def make_metaworld_env(task: str, render_size: int | None = None) -> Any:

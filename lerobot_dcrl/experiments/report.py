@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments.protocol import METRICS
 
 PAPER_ROWS = [
@@ -291,15 +292,11 @@ def attention_figure(work: Path, results: dict[str, dict], png: Path, title: str
 
 
 def _task_string(benchmark: str, task: str) -> str:
-    from datasets_build.benchmarks import get_benchmark
-
     return get_benchmark(benchmark).task_description(task)
 
 
 def _repo_id(benchmark: str) -> str:
-    from lerobot_dcrl.experiments.stages import BENCHMARK_ARGS
-
-    return BENCHMARK_ARGS[benchmark].repo_id
+    return get_benchmark(benchmark).repo_id
 
 
 # -- tables ---------------------------------------------------------------------------------------------------

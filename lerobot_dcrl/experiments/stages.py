@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
+from lerobot_dcrl.envs.benchmarks import Benchmark
 
 BIN = Path(sys.executable).parent
 PRETRAINED = "pretrained_model"
@@ -35,32 +36,8 @@ def python_module(module: str) -> list:
     return [sys.executable, "-m", module]
 
 
-@dataclass(frozen=True)
-class BenchmarkArgs:
-    """What differs between the benchmarks on the tools' command lines."""
-
-    name: str
-    repo_id: str
-    env: tuple[str, ...]
-    policy: tuple[str, ...]
-
-    @property
-    def use_paper_state(self) -> bool:
-        return "--policy.use_paper_state=false" not in self.policy
-
-
-BENCHMARK_ARGS = {
-    "metaworld": BenchmarkArgs(
-        "metaworld", "local/dcrl_metaworld", ("--env.type=dcrl_metaworld", "--env.render_frames=false"), ()
-    ),
-    "maze": BenchmarkArgs(
-        "maze", "local/dcrl_maze", ("--env.type=dcrl_maze",), ("--policy.use_paper_state=false",)
-    ),
-}
-
-
 # -- datasets -----------------------------------------------------------------------------------------------
-def export(bench: BenchmarkArgs, tasks: list[str], episodes: int, root: Path, *options: str) -> Path:
+def export(bench: Benchmark, tasks: list[str], episodes: int, root: Path, *options: str) -> Path:
     """``dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
     if not (root / PROVENANCE_FILE).is_file():
         run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
@@ -69,7 +46,7 @@ def export(bench: BenchmarkArgs, tasks: list[str], episodes: int, root: Path, *o
     return root
 
 
-def subset(bench: BenchmarkArgs, source: Path, tasks: list[str], root: Path) -> Path:
+def subset(bench: Benchmark, source: Path, tasks: list[str], root: Path) -> Path:
     """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``dcrl-export --subset-of``)."""
     if not (root / PROVENANCE_FILE).is_file():
         run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
@@ -87,7 +64,7 @@ class BCBudget:
 
 
 def behaviour_cloning(
-    bench: BenchmarkArgs, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str
+    bench: Benchmark, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str
 ) -> Path:
     """DCBC+MT: ``lerobot-train --policy.type=dcrl`` on ``dataset`` (resumed from its last checkpoint)."""
     checkpoint = out / "checkpoints" / "last" / PRETRAINED
@@ -103,7 +80,7 @@ def behaviour_cloning(
     else:
         shutil.rmtree(out, ignore_errors=True)  # lerobot-train refuses an existing output dir
         command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
-                   *bench.policy, *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={dataset}",
+                   *bench.policy_args, *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={dataset}",
                    f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
                    "--env_eval_freq=0", "--wandb.enable=false", f"--save_freq={budget.save_freq}",
                    f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
@@ -124,7 +101,7 @@ class RLBudget:
 
 
 def reinforcement_learning(
-    bench: BenchmarkArgs, start: Path, dataset: Path, tasks: list[str], out: Path, budget: RLBudget,
+    bench: Benchmark, start: Path, dataset: Path, tasks: list[str], out: Path, budget: RLBudget,
     *options: str,
 ) -> Path:  # fmt: skip
     """DCRL: ``lerobot-dcrl-rl`` (PPO) from the checkpoint ``start`` on ``tasks``, demonstrations from
@@ -135,7 +112,7 @@ def reinforcement_learning(
         # mazes: rewards scaled for the losses (unscaled, the +100 goal and -20 a step near walls wreck the shared
         # critic and the policy with it: results/maze_reward_scaling.md); Meta-World: BC never trained the log-std
         log_std = ["--ppo.normalize_rewards=true"] if bench.name == "maze" else ["--ppo.initial_log_std=-1.0"]
-        run([BIN / "lerobot-dcrl-rl", *first, *bench.env, f"--env.task={','.join(tasks)}",
+        run([BIN / "lerobot-dcrl-rl", *first, *bench.env_args, f"--env.task={','.join(tasks)}",
              f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
              f"--total_frames={budget.frames}", f"--ppo.steps_per_env={budget.steps_per_env}",
              f"--ppo.lr={budget.lr}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
@@ -154,14 +131,14 @@ class ReptileBudget:
     save_every: int
 
 
-def reptile(bench: BenchmarkArgs, dataset: Path, out: Path, budget: ReptileBudget) -> Path:
+def reptile(bench: Benchmark, dataset: Path, out: Path, budget: ReptileBudget) -> Path:
     """DCBC+REPTILE (Table 4's rates; budgets from the scale); resumes from its newest checkpoint."""
     done = out / "done"
     if not done.is_file():
         run([*python_module("lerobot_dcrl.experiments.reptile"), f"--dataset-root={dataset}",
              f"--repo-id={bench.repo_id}", f"--output-dir={out}", f"--outer-updates={budget.outer_updates}",
              f"--inner-updates={budget.inner_updates}", f"--batch-size={budget.batch_size}",
-             f"--save-every={budget.save_every}", f"--use-paper-state={str(bench.use_paper_state).lower()}"],
+             f"--save-every={budget.save_every}", f"--use-paper-state={str(bench.uses_paper_state).lower()}"],
             out.with_name(out.name + ".log"))  # fmt: skip
         done.write_text("")
     checkpoints = sorted(p for p in (out / "checkpoints").iterdir() if p.name.isdigit())
@@ -169,7 +146,7 @@ def reptile(bench: BenchmarkArgs, dataset: Path, out: Path, budget: ReptileBudge
 
 
 def finetune(
-    bench: BenchmarkArgs,
+    bench: Benchmark,
     start: Path,
     dataset: Path,
     task_string: str,
@@ -194,7 +171,7 @@ class EvalBudget:
 
 
 def protocol(
-    bench: BenchmarkArgs, policy: Path, demos: Path | None, tasks: list[str], n_demos: list[int], out: Path,
+    bench: Benchmark, policy: Path, demos: Path | None, tasks: list[str], n_demos: list[int], out: Path,
     budget: EvalBudget, *options: str, in_process: bool = False,
 ) -> dict:  # fmt: skip
     """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns ``protocol.json``.
@@ -206,7 +183,7 @@ def protocol(
     )
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
-        args = [f"--policy.path={policy}", *bench.env, f"--env.task={','.join(tasks)}", *demo_args,
+        args = [f"--policy.path={policy}", *bench.env_args, f"--env.task={','.join(tasks)}", *demo_args,
                 f"--n_demos={json.dumps(n_demos)}", f"--n_episodes={budget.episodes}",
                 f"--batch_size={budget.batch_size}", *options, f"--output_dir={out}"]  # fmt: skip
         if in_process:

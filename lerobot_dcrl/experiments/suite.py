@@ -16,6 +16,7 @@ import numpy as np
 
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import read_provenance
+from lerobot_dcrl.envs.benchmarks import Benchmark, get_benchmark
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.protocol import across_tasks
 from lerobot_dcrl.experiments.scales import Scale
@@ -34,8 +35,8 @@ class Setting:
     device: str = "cpu"
 
     @property
-    def bench(self) -> stages.BenchmarkArgs:
-        return stages.BENCHMARK_ARGS[self.benchmark]
+    def bench(self) -> Benchmark:
+        return get_benchmark(self.benchmark)
 
     @property
     def label(self) -> str:
@@ -43,9 +44,7 @@ class Setting:
         return f"{self.benchmark}{fold}, {self.scale.name} scale"
 
     def _split(self) -> tuple[list[str], list[str]]:
-        from datasets_build.benchmarks import get_benchmark
-
-        resolve = get_benchmark(self.benchmark).resolve_tasks
+        resolve = self.bench.resolve_tasks
         if self.benchmark == "metaworld":
             train, test = resolve(f"fold{self.fold}-train"), resolve(f"fold{self.fold}")
         else:
@@ -61,9 +60,7 @@ class Setting:
         return self._split()[1]
 
     def task_string(self, task: str) -> str:
-        from datasets_build.benchmarks import get_benchmark
-
-        return get_benchmark(self.benchmark).task_description(task)
+        return self.bench.task_description(task)
 
     # -- cached building blocks ---------------------------------------------------------------------------
     def demos(self, variant: str = "plain", *options: str, tasks: list[str] | None = None) -> Path:

@@ -9,7 +9,7 @@ step, so the architecture is the same for every n. This module knows nothing of 
 normalization: it takes normalized arrays.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import torch
 from torch import Tensor, nn
@@ -21,22 +21,44 @@ from lerobot_dcrl.network.heads import CategoricalActionHead, GaussianActionHead
 from lerobot_dcrl.network.ragged import PackedLayout
 
 
-@dataclass(frozen=True)
-class DcrlNetworkConfig:
+@dataclass
+class DcrlArchitecture:
+    """The network's hyperparameters (supplementary Table 1). Declared here once: the policy's config
+    (``DcrlConfig``, the ``--policy.*`` flags) inherits them, and ``DcrlNetworkConfig`` adds the input sizes."""
+
+    # Width H of every embedding, attention layer and the memory (Table 1: 64).
+    hidden_dim: int = 64
+    # Attention heads of every attention layer (Table 1: 8).
+    n_heads: int = 8
+    # Width of the feed-forward block of every transformer layer (Table 1: 512, ReLU).
+    feedforward_dim: int = 512
+    # Encoder layers attending over time, within each demonstration (Table 1: 2).
+    n_temporal_layers: int = 2
+    # Encoder layers attending across the demonstrations, at each time step (Table 1: 2).
+    n_cross_demo_layers: int = 2
+    # Decoder layers over the agent's history, each attending to the demonstration memory (Table 1: 2).
+    n_decoder_layers: int = 2
+    # Hidden widths of the policy and value MLPs on the decoder's features (Table 1: 64, 64).
+    head_hidden_dims: list[int] = field(default_factory=lambda: [64, 64])
+    # Dropout of the transformer layers (the paper: none).
+    dropout: float = 0.0
+    # Initial log standard deviation of the Gaussian action head (continuous actions).
+    init_log_std: float = 0.0
+
+    def architecture(self) -> dict:
+        """These hyperparameters as keyword arguments (of ``DcrlNetworkConfig``)."""
+        return {f.name: getattr(self, f.name) for f in fields(DcrlArchitecture)}
+
+
+@dataclass(kw_only=True)
+class DcrlNetworkConfig(DcrlArchitecture):
+    """A network's hyperparameters and its input and output sizes."""
+
     demo_dim: int  # per-step size of a demonstration (state, or state and action)
     observation_dim: int  # per-step size of the agent's history
     action_dim: int  # continuous: action size; discrete: number of actions
     discrete_actions: bool = False
-    hidden_dim: int = 64
-    n_heads: int = 8
-    feedforward_dim: int = 512
-    n_temporal_layers: int = 2
-    n_cross_demo_layers: int = 2
-    n_decoder_layers: int = 2
-    head_hidden_dims: tuple[int, ...] = (64, 64)
     history_window: int | None = None  # None: full history (paper default); k: the last k steps only
-    dropout: float = 0.0
-    init_log_std: float = 0.0
 
 
 class DcrlNetwork(nn.Module):

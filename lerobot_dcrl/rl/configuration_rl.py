@@ -15,7 +15,8 @@ from lerobot.configs import PreTrainedConfig, parser
 from lerobot.configs.default import EvalConfig
 from lerobot.envs.configs import EnvConfig
 
-from lerobot_dcrl.envs.configs import MAX_DEMOS, DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
+from lerobot_dcrl.demos.keys import MAX_DEMOS
+from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
 
 RL_CONFIG_NAME = "rl_config.json"
 

@@ -172,6 +172,12 @@ def check_map(name: str) -> None:
         )
 
 
+def task_description(task: str) -> str:
+    """The dataset's task string of a maze."""
+    check_map(task)
+    return f"Navigate maze {task} to the goal"
+
+
 def resolve_map_groups(spec: str) -> dict[str, list[str]]:
     """Parse a maze spec: comma-separated items, each a map ('MAP51'), 'train' (MAP01-50), 'test' (MAP51-60) or
     'all'; each item is one group."""

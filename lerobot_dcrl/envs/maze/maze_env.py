@@ -23,26 +23,22 @@ import numpy as np
 from gymnasium import spaces
 
 from lerobot_dcrl.demos.source import DemonstrationSource
-from lerobot_dcrl.envs.maze.generator import SIZE, check_map, mazes
+from lerobot_dcrl.envs.benchmarks import MAZE
+from lerobot_dcrl.envs.maze.generator import SIZE, check_map, mazes, task_description
 from lerobot_dcrl.envs.maze.render import draw_maze
 from lerobot_dcrl.envs.maze.wad import build_wad, doom_config
 from lerobot_dcrl.envs.seeding import task_rng
 
 ACTIONS = ("forward", "backward", "turn_left", "turn_right")
-STATE_DIM = 7
+STATE_DIM = MAZE.state_dim
 TICS_PER_ACTION = 4
-MAX_EPISODE_STEPS = 300
+MAX_EPISODE_STEPS = MAZE.episode_length
 DOOM_TICS_PER_SECOND = 35
 PLAYER_RADIUS = 16.0
 GOAL_RADIUS = 64.0
 WALL_PENALTY_DISTANCE = 20.0
 WALL_PENALTY = 20.0
 GOAL_BONUS = 100.0
-
-
-def task_description(task: str) -> str:
-    check_map(task)
-    return f"Navigate maze {task} to the goal"
 
 
 def navigation_reward(distance_before: float, distance_after: float, wall_distance_after: float) -> float:

@@ -1,0 +1,123 @@
+"""The benchmark registry: every fact about the two benchmarks that more than one tool needs, in one place.
+
+``metaworld``: the 50 Meta-World v3 tasks (state observations, 4-dim continuous actions, 500-step episodes
+at 80 Hz: frame_skip 5 x 2.5 ms). ``maze``: the 60 VizDoom mazes (7-dim states, one discrete action index of
+4, 300-step episodes at 8.75 Hz: 35 Doom tics a second, 4 tics an action). Each entry says how its tasks are
+named and resolved (tasks, groups, folds, splits), their descriptions (the dataset's task strings), the env
+that plays them, the LeRobot env type and dataset defaults, and the flags the experiments pass for it.
+
+The env configs (``envs.configs``), the exporter (``datasets_build``) and the experiments read these facts from
+here; what belongs to the demonstrators only (expert kinds, expert inputs, extra dataset columns) stays in
+``datasets_build.benchmarks``. Env classes are named by their gymnasium entry point, so that this module
+imports no simulator.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+
+from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.maze import generator as maze_generator
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    name: str  # "metaworld" | "maze": the exporter's --benchmark, the experiments' names
+    env_type: str  # LeRobot's --env.type
+    gym_id: str  # the gymnasium id (``gym.make("dcrl/Maze-v0", task="MAP51")``)
+    entry_point: str  # "module:Class" of the env
+    repo_id: str  # the default repo id of its demonstration dataset
+    fps: int  # control steps a second (the dataset's fps)
+    episode_length: int  # steps of an episode
+    robot_type: str  # the dataset's robot_type
+    state_dim: int  # observation.state
+    action_feature: dict  # the dataset's action feature (dtype, shape, names)
+    discrete_actions: bool  # the action is one index (int64), not a vector
+    all_tasks: str  # the task spec naming every task ("all")
+    resolve_tasks: Callable[[str], list[str]]  # a task spec ("fold1", "MAP01,MAP02", "test") -> names
+    resolve_task_groups: Callable[[str], dict[str, list[str]]]  # a spec -> LeRobot's {group: tasks}
+    check_task: Callable[[str], None]  # one task name, or a one-line error
+    task_description: Callable[[str], str]  # the dataset's task string of a task
+    uses_paper_state: bool = True  # the paper's 13-dim state selection applies (Meta-World's 39-dim state)
+    env_options: tuple[str, ...] = ()  # what the experiments give `lerobot-eval` and the RL stage on it
+    simulator_modules: tuple[str, ...] = ()  # modules a worker process imports ahead (seconds each)
+
+    @property
+    def env_args(self) -> tuple[str, ...]:
+        """The env flags of the tools (``lerobot-eval``, ``lerobot-dcrl-rl``) on this benchmark."""
+        return (f"--env.type={self.env_type}", *self.env_options)
+
+    @property
+    def policy_args(self) -> tuple[str, ...]:
+        """The policy flags ``lerobot-train --policy.type=dcrl`` needs on this benchmark."""
+        return () if self.uses_paper_state else ("--policy.use_paper_state=false",)
+
+    def make_env(self, task: str, **kwargs) -> gym.Env:
+        """One env of ``task`` (``kwargs``: the env's options, e.g. ``n_demos``, ``demo_root``)."""
+        return gym.envs.registration.load_env_creator(self.entry_point)(task=task, **kwargs)
+
+
+METAWORLD = Benchmark(
+    name="metaworld",
+    env_type="dcrl_metaworld",
+    gym_id="dcrl/MetaWorld-v0",
+    entry_point="lerobot_dcrl.envs.metaworld_env:DcrlMetaworldEnv",
+    repo_id="local/dcrl_metaworld",
+    fps=80,
+    episode_length=500,  # Meta-World's max_path_length
+    robot_type="sawyer",
+    state_dim=metaworld_tasks.FULL_STATE_DIM,
+    action_feature={
+        "dtype": "float32",
+        "shape": (metaworld_tasks.ACTION_DIM,),
+        "names": ["x", "y", "z", "gripper"],
+    },
+    discrete_actions=False,
+    all_tasks="all",
+    resolve_tasks=metaworld_tasks.resolve_tasks,
+    resolve_task_groups=metaworld_tasks.resolve_task_groups,
+    check_task=metaworld_tasks.check_task,
+    task_description=metaworld_tasks.task_description,
+    env_options=("--env.render_frames=false",),  # no frames: software rendering costs ~150 ms each
+    simulator_modules=("metaworld", "metaworld.policies"),
+)
+
+MAZE = Benchmark(
+    name="maze",
+    env_type="dcrl_maze",
+    gym_id="dcrl/Maze-v0",
+    entry_point="lerobot_dcrl.envs.maze.maze_env:DcrlMazeEnv",
+    repo_id="local/dcrl_maze",
+    fps=8,  # 35 Doom tics a second / 4 tics an action, rounded down (LeRobot's fps is an integer)
+    episode_length=300,
+    robot_type="doom_player",
+    state_dim=7,  # position (2), velocity (2), goal (2), orientation
+    action_feature={"dtype": "int64", "shape": (1,), "names": ["action_index"]},
+    discrete_actions=True,
+    all_tasks="all",
+    resolve_tasks=maze_generator.resolve_maps,
+    resolve_task_groups=maze_generator.resolve_map_groups,
+    check_task=maze_generator.check_map,
+    task_description=maze_generator.task_description,
+    uses_paper_state=False,  # the paper's 13-dim state is Meta-World's
+    simulator_modules=("vizdoom",),
+)
+
+BENCHMARKS = {b.name: b for b in (METAWORLD, MAZE)}
+
+
+def get_benchmark(name: str) -> Benchmark:
+    if name not in BENCHMARKS:
+        raise ValueError(f"unknown benchmark {name!r}; available: {sorted(BENCHMARKS)}")
+    return BENCHMARKS[name]
+
+
+def register_gym_envs() -> None:
+    """Register ``dcrl/MetaWorld-v0`` and ``dcrl/Maze-v0`` with gymnasium (task and demonstration options as
+    ``gym.make`` kwargs), for users outside LeRobot. Called when the plugin is imported."""
+    for b in BENCHMARKS.values():
+        if b.gym_id not in gym.registry:
+            gym.register(
+                b.gym_id, entry_point=b.entry_point, max_episode_steps=None, disable_env_checker=True
+            )
