@@ -18,6 +18,7 @@ from torch import nn
 from datasets_build.benchmarks import Demonstrators, get_benchmark
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.paths import REPO_ROOT
+from lerobot_dcrl.returns import DISCOUNT
 
 EXPERTS_DIR = REPO_ROOT / "experts"
 WEIGHTS_FILE = "policy.safetensors"
@@ -30,7 +31,7 @@ class PPOSettings:
     """Table 5, plus the warm-start phases and the gate."""
 
     clip_range: float = 0.2
-    gamma: float = 0.99
+    gamma: float = DISCOUNT
     gae_lambda: float = 0.95
     update_timesteps: int = 4096  # frames per PPO update, over all envs
     batch_size: int = 1024

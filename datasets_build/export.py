@@ -45,13 +45,13 @@ from datasets_build.experts import (
     rollout_episode,
 )
 from datasets_build.processes import die_with_parent
-from lerobot_dcrl.atomic import building, exclusive, remove_stale
+from lerobot_dcrl.atomic import building, exclusive, remove_stale, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
+from lerobot_dcrl.returns import episode_metrics
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].benchmark.repo_id
 DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
-DISCOUNT = 0.99  # the paper's gamma, for the discounted returns recorded per episode
 PART_SETTINGS_FILE = "export_settings.json"
 PART_RECORD_FILE = "part_record.json"
 
@@ -142,18 +142,15 @@ def collect_task_episodes(
             counts["successes"] += int(episode.success)
             counts["kept"] += int(keep)
             if keep:
-                counts["episode_returns"].append(round(float(episode.rewards.sum()), 4))
-                counts["episode_discounted_returns"].append(round(discounted_return(episode.rewards), 4))
+                figures = episode_metrics(episode.rewards, episode.success)
+                counts["episode_returns"].append(round(figures["return"], 4))
+                counts["episode_discounted_returns"].append(round(figures["discounted_return"], 4))
             on_attempt(episode, keep)
             if counts["kept"] == settings.episodes:
                 break
     finally:
         env.close()
     return counts
-
-
-def discounted_return(rewards: np.ndarray, gamma: float = DISCOUNT) -> float:
-    return float(np.sum(rewards * gamma ** np.arange(len(rewards))))
 
 
 def write_episode(dataset, episode: Episode, task_string: str) -> None:
@@ -290,7 +287,7 @@ def _check_parts_settings(parts_dir: Path, settings: ExportSettings) -> None:
             )
     else:
         parts_dir.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(wanted, indent=2))
+        write_json(path, wanted)
 
 
 def _run_parts(tasks: list[str], settings: ExportSettings, parts_dir: Path, workers: int) -> dict[str, dict]:

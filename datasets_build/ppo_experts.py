@@ -49,6 +49,7 @@ from datasets_build.expert_store import (
 from datasets_build.experts import make_expert, rollout_episode
 from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.returns import returns_to_go
 
 GATE_SEED = 200_000  # far from the export (100000+) and lerobot-eval (1000+) seeds
 SELECTION_SEED = 300_000  # model selection during PPO: never the gate's episodes
@@ -99,17 +100,9 @@ def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> t
         episode = rollout_episode(env, expert, seed=settings.seed + i)
         states.append(np.stack([encode(state) for state in episode.states]))
         actions.append(episode.actions)
-        returns.append(_returns_to_go(episode.rewards, settings.gamma))
+        returns.append(returns_to_go(episode.rewards, settings.gamma))
     env.close()
     return np.concatenate(states), np.concatenate(actions), np.concatenate(returns)
-
-
-def _returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    out, running = np.zeros_like(rewards), 0.0
-    for t in range(len(rewards) - 1, -1, -1):
-        running = rewards[t] + gamma * running
-        out[t] = running
-    return out
 
 
 def behaviour_clone(policy, states: np.ndarray, actions: np.ndarray, settings: PPOSettings) -> float:

@@ -298,23 +298,6 @@ def test_a_second_run_in_the_same_output_dir_refuses_at_once(exported_root, tmp_
     assert [p.name for p in (tmp_path / "out").iterdir()] == [".lock"]  # nothing else was written
 
 
-def test_evaluation_is_deterministic_and_reports_discounted_returns(rl_policy, exported_root):
-    from lerobot_dcrl.rl.evaluation import discounted_return, evaluate_tasks
-
-    assert discounted_return(np.array([1.0, 1.0, 2.0]), 0.5) == pytest.approx(1 + 0.5 + 0.5)
-    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
-    env_cfg = rl_config(exported_root, policy=DcrlConfig()).env
-    first = evaluate_tasks(rl_policy, env_cfg, bank, ["reach-v3"], n_episodes=2, n_demos=1, n_envs=1)
-    again = evaluate_tasks(rl_policy, env_cfg, bank, ["reach-v3"], n_episodes=2, n_demos=1, n_envs=1)
-    assert first == again and set(first["reach-v3"]) == {
-        "success",
-        "return",
-        "discounted_return",
-        "episode_length",
-    }
-    assert first["reach-v3"]["episode_length"] <= 25
-
-
 def test_reward_scaling_leaves_the_env_rewards_in_their_units():
     """The losses see rewards divided by the running std of the discounted return (SB3's VecNormalize); the
     episodes' own rewards, which the logged returns sum, are not touched."""

@@ -40,6 +40,20 @@ def read_provenance(root: str | Path) -> dict:
         return json.load(f)
 
 
+def demonstrator_figures(root: str | Path, tasks: list[str] | None = None) -> dict[str, dict[str, float]]:
+    """Per task (all, or ``tasks``), the demonstrators' success rate and mean (discounted) return over the
+    episodes they attempted, from the exporter's provenance record."""
+    return {
+        task: {
+            "success": r["successes"] / r["attempted"],
+            "return": float(np.mean(r["episode_returns"])),
+            "discounted_return": float(np.mean(r["episode_discounted_returns"])),
+        }
+        for task, r in read_provenance(root)["tasks"].items()
+        if tasks is None or task in tasks
+    }
+
+
 def demo_content(root: str | Path) -> str:
     """``state_action`` or ``state``: what each step of the dataset's demonstrations holds."""
     content = read_provenance(root).get("demo_content", "state_action")

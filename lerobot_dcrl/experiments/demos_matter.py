@@ -32,6 +32,7 @@ import subprocess
 from dataclasses import asdict, replace
 from pathlib import Path
 
+from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.suite import Setting
@@ -265,7 +266,7 @@ def write_results(settings: list[Setting], results: Path, cached_only: bool = Fa
     if cached_only:
         report["partial"] = True
     results.parent.mkdir(parents=True, exist_ok=True)
-    results.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    write_json(results.with_suffix(".json"), report)
     results.with_suffix(".md").write_text(markdown(report))
     figure(rows, results.with_suffix(".png"))
     return report

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_dcrl.atomic import write_json
+
 PACKED_FORMAT = "dcrl-packed-demonstrations-v1"
 WEIGHTS_FILE = "weights.safetensors"
 RUN_FILE = "run.json"
@@ -106,7 +108,7 @@ def checkpoint(weights: Path, dataset_root: Path, out: Path, repo_id: str | None
         policy.inputs.set_state_statistics(state["inputs.state_mean"], state["inputs.state_std"])
     preprocessor, postprocessor = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
     save_pretrained_model(out, policy, preprocessor, postprocessor)
-    (out / "gpu_run.json").write_text(json.dumps(run, indent=2))
+    write_json(out / "gpu_run.json", run)
     print(
         f"wrote the dcrl checkpoint {out} ({run['steps']} steps, {run['samples']:,} samples on {run['device']})"
     )

@@ -32,6 +32,7 @@ from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with draccus)
+from lerobot_dcrl import returns
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 
@@ -51,7 +52,7 @@ class ProtocolConfig:
     batch_size: int = 4  # parallel envs per task
     use_async_envs: bool = False
     seed: int = 1000  # lerobot-eval's default start seed
-    gamma: float = 0.99
+    gamma: float = returns.DISCOUNT
     output_dir: Path = Path("outputs/protocol")
 
     def __post_init__(self):
@@ -78,20 +79,21 @@ class ProtocolConfig:
 
 # -- statistics ---------------------------------------------------------------------------------------------
 def episode_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
-    """Per episode of one LeRobot ``rollout`` batch: success, discounted and undiscounted return.
+    """Per episode of one LeRobot ``rollout`` batch: success, discounted and undiscounted return, and whether
+    it succeeded at its first step.
 
     An episode's steps are those up to its first ``done`` (``done`` is cumulative); ``eval_policy`` also counts
     the step after it, where a frozen env pays no reward."""
     reward = rollout_data["reward"].double().numpy()
     done = rollout_data["done"].numpy().astype(bool)
-    steps = np.arange(reward.shape[1])
-    last = np.where(done.any(axis=1), done.argmax(axis=1), reward.shape[1] - 1)
-    mask = steps[None, :] <= last[:, None]
     success = rollout_data["success"].numpy().astype(bool)
+    last = np.where(done.any(axis=1), done.argmax(axis=1), reward.shape[1] - 1)
+    episodes = [
+        returns.episode_metrics(reward[i, : last[i] + 1], success[i, : last[i] + 1].any(), gamma)
+        for i in range(len(reward))
+    ]
     return {
-        "success": (success & mask).any(axis=1).astype(float),
-        "discounted_return": (reward * mask * gamma**steps).sum(axis=1),
-        "return": (reward * mask).sum(axis=1),
+        **{m: np.array([e[m] for e in episodes]) for m in ("success", "discounted_return", "return")},
         # the floor: episodes that succeed at their first step (a maze start within the goal radius), which
         # any policy gets (supplementary 5.1.2: starts and goals are uniform, so some are close)
         "solved_at_first_step": success[:, 0].astype(float),
@@ -161,6 +163,7 @@ def evaluate_task(cfg: ProtocolConfig, env, policy, processors, env_processors) 
 def run_protocol(cfg: ProtocolConfig) -> dict:
     """All (n, task) pairs not yet in ``output_dir/protocol.json``; returns the completed results."""
     from lerobot.envs.factory import make_env
+    from lerobot.envs.utils import close_envs
 
     cfg.validate()
     output = Path(cfg.output_dir) / RESULTS_FILE
@@ -185,9 +188,7 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
                     done["across_tasks"] = across_tasks(done["per_task"])
                     write_json(output, results)
         finally:
-            for suite in envs.values():
-                for env in suite.values():
-                    env.close()
+            close_envs(envs)
     return results
 
 

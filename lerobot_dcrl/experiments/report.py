@@ -182,7 +182,7 @@ def sigma_points(results: dict[str, dict]) -> list[tuple[float, float, float]]:
 
 def clean_demonstrators(results: dict[str, dict]) -> dict:
     """The noise-free experts' figures on the test tasks (from the few-shot experiment's dataset)."""
-    from lerobot_dcrl.experiments.suite import demonstrator_figures
+    from lerobot_dcrl.demos.dataset import demonstrator_figures
 
     few = results["few_shot"]
     return demonstrator_figures(Path(few["work"]) / "data" / "plain", few["test_tasks"])

@@ -5,8 +5,8 @@ of Meta-World training tasks with suboptimal (Gaussian-noise) demonstrations, wi
                          failures kept (the demonstrators' figures are then their true ones)
     2. lerobot-train     dcrl behaviour cloning on them (the imitation pipeline)
     3. lerobot-dcrl-rl   PPO from that checkpoint on the same tasks, ``--frames`` frames
-    4. evaluation        both checkpoints on the same seeded episodes and collections
-                         (``lerobot_dcrl.rl.evaluation``: success, return and the paper's discounted return)
+    4. evaluation        both checkpoints through the evaluation protocol (LeRobot's eval loop) on the same
+                         seeded episodes: success, return and the paper's discounted return
 Prints and writes (``--results``: markdown + PNG) the table per task: demonstrators, BC and RL (the paper's
 section 4.5 claim: DCRL improves on suboptimal demonstrations).
 
@@ -22,7 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.demos.dataset import read_provenance
+from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.demos.dataset import demonstrator_figures
+from lerobot_dcrl.envs.benchmarks import METAWORLD
+from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.stages import BIN, run
 
 REPO_ID = "local/dcrl_rl_proof"
@@ -79,33 +82,19 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
     }
 
 
-def evaluate(s: ProofSettings, paths: dict[str, Path]) -> dict[str, dict]:
-    """Both checkpoints on the same seeded episodes and collections."""
-    from lerobot_dcrl.demos.dataset import DemonstrationBank
-    from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
-    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
-    from lerobot_dcrl.rl.evaluation import evaluate_tasks
-
-    env_cfg = DcrlMetaworldEnvConfig(task=s.tasks, demo_repo_id=REPO_ID, demo_root=str(paths["data"]))
-    bank = DemonstrationBank.from_dataset(REPO_ID, paths["data"])
+def evaluate(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict[str, dict]:
+    """Both checkpoints through the evaluation protocol (LeRobot's eval loop): the same seeded episodes
+    (1000 + i) with ``eval_n_demos`` demonstrations; task -> success, return, discounted return."""
     tasks = s.tasks.split(",")
     results = {}
     for name in ("bc", "rl"):
-        policy = DcrlPolicy.from_pretrained(paths[name])
-        results[name] = evaluate_tasks(
-            policy, env_cfg, bank, tasks, s.eval_episodes, s.eval_n_demos, s.n_envs
-        )
+        protocol = stages.protocol(
+            METAWORLD, paths[name], paths["data"], tasks, [s.eval_n_demos], work / "eval" / name,
+            stages.EvalBudget(episodes=s.eval_episodes, batch_size=s.n_envs), in_process=True,
+        )  # fmt: skip
+        per_task = protocol["per_n"][str(s.eval_n_demos)]["per_task"]
+        results[name] = {t: {m: per_task[t][m]["mean"] for m in METRICS} for t in tasks}
     return results
-
-
-def demonstrators(data: Path) -> dict[str, dict[str, float]]:
-    """The noisy demonstrators' figures per task, from the dataset's provenance."""
-    tasks = read_provenance(data)["tasks"]
-    return {
-        t: {"success": r["successes"] / r["attempted"], "return": float(np.mean(r["episode_returns"])),
-            "discounted_return": float(np.mean(r["episode_discounted_returns"]))}
-        for t, r in tasks.items()
-    }  # fmt: skip
 
 
 def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
@@ -113,7 +102,7 @@ def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
     header = " | ".join(f"{c} {m.replace('_', ' ')}" for c in columns for m in METRICS)
     lines = [
         f"Settings: {json.dumps(asdict(s))}. RL ran {rl_frames} frames. Demonstrators: the committed PPO experts "
-        f"with action noise sigma = {s.noise_std}, every episode kept; BC and RL: deterministic policy, the same "
+        f"with action noise sigma = {s.noise_std}, every episode kept; BC and RL: the evaluation protocol (LeRobot's eval loop), the same "
         f"{s.eval_episodes} seeded episodes per task with {s.eval_n_demos} demonstrations; discounted return "
         "with gamma = 0.99 (the quantity PPO maximises; the modified reward's undiscounted return barely "
         "depends on speed).",
@@ -164,14 +153,17 @@ def main() -> None:
     args = parser.parse_args()
     settings = ProofSettings(**{name: getattr(args, name) for name in ProofSettings.__dataclass_fields__})
     paths = train_stages(settings, args.work_dir)
-    results = {"demonstrators": demonstrators(paths["data"]), **evaluate(settings, paths)}
+    results = {
+        "demonstrators": demonstrator_figures(paths["data"]),
+        **evaluate(settings, paths, args.work_dir),
+    }
     metrics = paths["rl_dir"] / "metrics.jsonl"
     text = table(settings, results, json.loads(metrics.read_text().splitlines()[-1])["frames"])
     print(text)
     if args.results:
         args.results.parent.mkdir(parents=True, exist_ok=True)
         args.results.with_suffix(".md").write_text(f"# RL from a BC checkpoint\n\n{text}")
-        (args.results.parent / f"{args.results.name}.json").write_text(json.dumps(results, indent=2))
+        write_json(args.results.parent / f"{args.results.name}.json", results)
         plot(results, metrics, args.results.with_suffix(".png"))
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_dcrl.atomic import write_json
-from lerobot_dcrl.demos.dataset import read_provenance
+from lerobot_dcrl.demos.dataset import demonstrator_figures, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark, get_benchmark
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.protocol import across_tasks
@@ -259,20 +259,6 @@ def finetuning(s: Setting) -> dict:
             "frames": frames,
         }  # + the fine-tuning updates per task
     return results
-
-
-def demonstrator_figures(dataset: Path, tasks: list[str] | None = None) -> dict:
-    """Per task, the demonstrators' success rate and mean (discounted) return, from the dataset's provenance."""
-    records = read_provenance(dataset)["tasks"]
-    return {
-        task: {
-            "success": r["successes"] / r["attempted"],
-            "return": float(np.mean(r["episode_returns"])),
-            "discounted_return": float(np.mean(r["episode_discounted_returns"])),
-        }
-        for task, r in records.items()
-        if tasks is None or task in tasks
-    }
 
 
 EXPERIMENTS: dict[str, Callable[[Setting], dict]] = {

@@ -17,6 +17,7 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
+from lerobot_dcrl.returns import DISCOUNT
 
 RL_CONFIG_NAME = "rl_config.json"
 
@@ -40,7 +41,7 @@ class PPOConfig:
     """
 
     clip: float = 0.2
-    gamma: float = 0.99
+    gamma: float = DISCOUNT
     gae_lambda: float = 0.95
     epochs: int = 6
     lr: float = 3e-4

@@ -38,10 +38,10 @@ from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch, uniform_frames
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.returns import episode_metrics, mean_metrics
 from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
-from lerobot_dcrl.rl.evaluation import discounted_return
 from lerobot_dcrl.rl.ppo import generalized_advantages, normalize_advantages, ppo_losses, scale_rewards
 from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
 
@@ -263,13 +263,10 @@ def check_replicas_agree(policy: DcrlPolicy, accelerator: Accelerator) -> None:
         raise RuntimeError(f"data-parallel replicas diverged (weight checksums {sums.tolist()})")
 
 
-def episode_metrics(episodes: list[RolloutEpisode], gamma: float) -> dict[str, float]:
-    discount = [discounted_return(e.rewards, gamma) for e in episodes]
+def update_metrics(episodes: list[RolloutEpisode], gamma: float) -> dict[str, float]:
+    """The means over an update's episodes of their figures and of their collection sizes."""
     return {
-        "return": float(np.mean([e.rewards.sum() for e in episodes])),
-        "discounted_return": float(np.mean(discount)),
-        "success": float(np.mean([e.success for e in episodes])),
-        "episode_length": float(np.mean([e.length for e in episodes])),
+        **mean_metrics([episode_metrics(e.rewards, e.success, gamma) for e in episodes]),
         "n_demos": float(np.mean([len(e.demo_lengths) for e in episodes])),
     }
 
@@ -278,6 +275,7 @@ def episode_metrics(episodes: list[RolloutEpisode], gamma: float) -> dict[str, f
 def evaluate_held_out(cfg: RLTrainConfig, policy, preprocessor, postprocessor) -> dict:
     """LeRobot's own eval loop (``eval_policy_all``, as lerobot-train's periodic eval) on ``cfg.eval_task``."""
     from lerobot.envs.factory import make_env, make_env_pre_post_processors
+    from lerobot.envs.utils import close_envs
     from lerobot.scripts.lerobot_eval import eval_policy_all
 
     env_cfg = dataclasses.replace(cfg.env, task=cfg.eval_task, n_demos=cfg.eval_n_demos)
@@ -291,9 +289,7 @@ def evaluate_held_out(cfg: RLTrainConfig, policy, preprocessor, postprocessor) -
                 cfg.eval.n_episodes, start_seed=cfg.seed,
             )  # fmt: skip
     finally:
-        for group in envs.values():
-            for env in group.values():
-                env.close()
+        close_envs(envs)
         policy.train()
     overall = info["overall"]
     return {"eval_success": overall["pc_success"] / 100.0, "eval_return": overall["avg_sum_reward"]}
@@ -407,7 +403,7 @@ def _train(cfg: RLTrainConfig) -> Path:
             state["frames"] += int(accelerator.reduce(torch.tensor(frames), reduction="sum"))
             state["wall_s"] = round(state["wall_s"] + rollout_s + update_s, 2)
             row = {
-                "update": state["update"], "frames": state["frames"], "update_frames": frames, **episode_metrics(episodes, cfg.ppo.gamma),
+                "update": state["update"], "frames": state["frames"], "update_frames": frames, **update_metrics(episodes, cfg.ppo.gamma),
                 **losses, "lr": lr, "warm_up_value": warm_up,
                 "rollout_s": round(rollout_s, 2), "update_s": round(update_s, 2),
                 "inference_s": round(timing["inference_s"], 2), "env_s": round(timing["env_s"], 2),
