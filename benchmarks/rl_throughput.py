@@ -56,7 +56,7 @@ def rl_loop(
     ppo = PPOConfig()
     cfg = RLTrainConfig(
         env=env_cfg, policy=DcrlConfig(device="cpu"), ppo=ppo, n_envs=n_envs, n_workers=n_workers, max_demos=5,
-        fixed_n_demos=True, total_frames=(updates + 1) * ppo.steps_per_env * n_envs, output_dir=output_dir,
+        fixed_n_demos=True, total_frames=(updates + 1) * ppo.n_steps * n_envs, output_dir=output_dir,
         save_freq=1000,
     )  # fmt: skip
     train(cfg)

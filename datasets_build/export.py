@@ -47,7 +47,8 @@ from datasets_build.experts import (
 from datasets_build.processes import die_with_parent
 from lerobot_dcrl.atomic import building, exclusive, remove_stale, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
+from lerobot_dcrl.early_stopping import held_out_episodes
 from lerobot_dcrl.returns import episode_metrics
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].benchmark.repo_id
@@ -425,8 +426,11 @@ def subset_dataset(
     root: str | Path,
     repo_id: str = DEFAULT_REPO_ID,
     command: str | None = None,
+    hold_out_share: float = 0.0,
 ) -> Path:
-    """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset.
+    """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset; with ``hold_out_share``,
+    without the last share of each task's episodes (``lerobot_dcrl.early_stopping.held_out_episodes``: the
+    episodes early stopping validates on, recorded in the subset's provenance as ``held_out``).
 
     This is how a fold's training set is made: ``--subset-of data/all --tasks fold3-train`` writes a dataset
     with the 45 training tasks of fold 3 and no episode of its five test tasks. It is built from the source
@@ -447,14 +451,19 @@ def subset_dataset(
         raise ValueError(f"{source} has no episodes of task(s) {missing}; export them there first")
     settings = ExportSettings(**provenance["settings"])
     _check_replaceable(target)
+    held_out_record = {"share": hold_out_share}
     with exclusive(lock_file_for(target), f"the dataset root {target}"):
-        if _is_complete(target, tasks, settings):
+        if _is_complete(target, tasks, settings, hold_out_share):
             return target
         _check_replaceable(target)
         dataset = LeRobotDataset(repo_id, root=source)
         wanted = {provenance["tasks"][t]["description"] for t in tasks}
         episodes = dataset.meta.episodes
         dropped = [i for i in range(dataset.meta.total_episodes) if episodes[i]["tasks"][0] not in wanted]
+        if hold_out_share:
+            by_task = {d: e for d, e in episodes_by_task(repo_id, source).items() if d in wanted}
+            held_out_record["episodes"] = held_out_episodes(by_task, hold_out_share)
+            dropped = sorted({*dropped, *held_out_record["episodes"]})
         remove_stale(target)
         with building(target) as staging:
             if dropped:
@@ -463,17 +472,25 @@ def subset_dataset(
                 shutil.copytree(source, staging)
             records = {t: provenance["tasks"][t] for t in tasks}
             subset = {**_provenance(tasks, records, settings), "subset_of": str(source)}
+            if hold_out_share:
+                subset["held_out"] = held_out_record
             _finish(staging, subset, repo_id, command)
     return target
 
 
-def _is_complete(root: Path, tasks: list[str], settings: ExportSettings) -> bool:
-    """Whether ``root`` already holds exactly ``tasks`` exported with ``settings``."""
+def _is_complete(root: Path, tasks: list[str], settings: ExportSettings, hold_out_share: float = 0.0) -> bool:
+    """Whether ``root`` already holds exactly ``tasks`` exported with ``settings`` (a subset: without the
+    episodes ``hold_out_share`` holds out)."""
     path = root / PROVENANCE_FILE
     if not path.is_file():
         return False
     stored = json.loads(path.read_text())
-    return stored["settings"] == dataclasses.asdict(settings) and list(stored["tasks"]) == tasks
+    held_out = stored.get("held_out", {}).get("share", 0.0)
+    return (
+        stored["settings"] == dataclasses.asdict(settings)
+        and list(stored["tasks"]) == tasks
+        and held_out == hold_out_share
+    )
 
 
 def summarize(root: str | Path, repo_id: str = DEFAULT_REPO_ID) -> str:
@@ -544,6 +561,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--subset-of", type=Path, default=None, metavar="SOURCE_ROOT",
         help="write only --tasks of this exported dataset (e.g. a fold's training tasks), from its parts",
     )  # fmt: skip
+    parser.add_argument(
+        "--hold-out-share", type=float, default=0.0, metavar="SHARE",
+        help="with --subset-of: leave out the last SHARE of each task's episodes (early stopping's validation set)",
+    )  # fmt: skip
     return parser
 
 
@@ -566,8 +587,12 @@ def main(argv: list[str] | None = None) -> None:
     tasks = bench.benchmark.resolve_tasks(args.tasks or bench.default_tasks)
     repo_id = args.repo_id or bench.benchmark.repo_id
     command = shlex.join(["dcrl-export", *(sys.argv[1:] if argv is None else argv)])
+    if args.hold_out_share and args.subset_of is None:
+        raise ValueError(
+            "--hold-out-share holds episodes out of a subset: give --subset-of=<exported dataset>"
+        )
     if args.subset_of is not None:
-        root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command)
+        root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command, args.hold_out_share)
     else:
         root = export_dataset(tasks, args.root, settings, repo_id, args.workers, command=command)
     print(summarize(root, repo_id))

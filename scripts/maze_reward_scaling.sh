@@ -16,7 +16,7 @@ for norm in true false; do
   start="--policy.path=$W/bc/checkpoints/last/pretrained_model"
   [ -d $out/checkpoints ] && start="--resume=true"
   $B/lerobot-dcrl-rl $start --env.type=dcrl_maze --env.task=train --env.demo_repo_id=local/dcrl_maze --env.demo_root=$W/demos \
-    --n_envs=16 --n_workers=2 --total_frames=120000 --ppo.lr=1e-4 --ppo.value_warmup_updates=2 --ppo.normalize_rewards=$norm \
+    --n_envs=16 --n_workers=2 --total_frames=120000 --ppo.learning_rate=1e-4 --ppo.value_warmup_updates=2 --ppo.normalize_rewards=$norm \
     --eval_freq=0 --output_dir=$out > $out.log 2>&1
   touch $out/done
 done

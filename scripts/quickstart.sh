@@ -39,7 +39,7 @@ if [ ! -f "$RL_CHECKPOINT/model.safetensors" ]; then
     rm -rf "$OUT/rl"
     $BIN/lerobot-dcrl-rl --policy.path="$CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TRAIN_TASKS" \
         --env.demo_root="$OUT/metaworld_fold1_train" --env.render_frames=false --n_envs=2 \
-        --ppo.steps_per_env=1024 --total_frames=4096 --ppo.value_warmup_updates=1 --output_dir="$OUT/rl"
+        --ppo.n_steps=1024 --total_frames=4096 --ppo.value_warmup_updates=1 --output_dir="$OUT/rl"
 fi
 rm -rf "$OUT/eval_rl_3demo"
 $BIN/lerobot-eval --policy.path="$RL_CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TEST_TASKS" \

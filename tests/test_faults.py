@@ -82,8 +82,8 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
     out = tmp_path / "rl"
     args = [BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
             f"--env.demo_root={exported_root}", "--env.episode_length=20", "--env.render_frames=false",
-            "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2", "--ppo.steps_per_env=10",
-            "--ppo.epochs=1", "--total_frames=1600", "--save_freq=5", f"--output_dir={out}"]  # fmt: skip
+            "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2", "--ppo.n_steps=10",
+            "--ppo.n_epochs=1", "--total_frames=1600", "--save_freq=5", f"--output_dir={out}"]  # fmt: skip
     wall = _timed([*args[:-1], f"--output_dir={tmp_path / 'reference'}"], tmp_path)
     kills = 0
     for fraction in KILL_FRACTIONS[:3]:

@@ -178,7 +178,7 @@ def rl_cli(exported_root, output_dir, *extra: str) -> list:
     return [
         BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
         f"--env.demo_root={exported_root}", "--env.episode_length=30", "--env.render_frames=false",
-        "--n_envs=2", "--ppo.steps_per_env=30", "--ppo.epochs=2", f"--output_dir={output_dir}", *extra,
+        "--n_envs=2", "--ppo.n_steps=30", "--ppo.n_epochs=2", f"--output_dir={output_dir}", *extra,
     ]  # fmt: skip
 
 
@@ -211,7 +211,7 @@ def _optimizer_steps(checkpoint) -> float:
 def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
     out = tmp_path / "rl"
     args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2",
-                  "--ppo.steps_per_env=15", "--ppo.normalize_rewards=true", "--total_frames=6000")  # fmt: skip
+                  "--ppo.n_steps=15", "--ppo.normalize_rewards=true", "--total_frames=6000")  # fmt: skip
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while not (out / "checkpoints" / "000001").is_dir() and time.time() < deadline and process.poll() is None:

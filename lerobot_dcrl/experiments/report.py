@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments.protocol import METRICS
 
 PAPER_ROWS = [
@@ -85,6 +84,16 @@ def _pyplot():
     return plt
 
 
+def _save(fig, png: Path) -> Path:
+    """Lay out, write (90 dpi) and close a figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+    return png
+
+
 def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n") -> Path:
     """Per task, bars of each method's mean success and discounted return, one column per n; a method
     evaluated at n = 0 only (the no-demonstration policy) appears in every column."""
@@ -112,10 +121,7 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
                 ax.set_ylim(0, 1.05)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
+    return _save(fig, png)
 
 
 def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str = "success") -> Path:
@@ -137,10 +143,7 @@ def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str =
     ax.set_ylabel(f"{metric.replace('_', ' ')} (mean over tasks; bars: mean of std)")
     ax.set_title(title)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
+    return _save(fig, png)
 
 
 def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
@@ -158,10 +161,7 @@ def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
     ax.set_ylabel("DCRL's discounted return (largest n)")
     ax.set_title(title)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
+    return _save(fig, png)
 
 
 def sigma_points(results: dict[str, dict]) -> list[tuple[float, float, float]]:
@@ -203,100 +203,54 @@ def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path
     ax.set_ylabel("success (mean over test tasks)")
     ax.set_title(title)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
+    return _save(fig, png)
 
 
-def tsne_figure(work: Path, results: dict[str, dict], png: Path, title: str) -> Path | None:
+def tsne_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
     """t-SNE of the test tasks' time-averaged demonstration collections and of the random and learned
-    embeddings of the same collections, coloured by task."""
-    from lerobot_dcrl.demos.dataset import DemonstrationBank
-    from lerobot_dcrl.experiments import analysis
-    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
-
-    few = results.get("few_shot")
-    checkpoint = work / "train" / "dcrl" / "checkpoints" / "last" / "pretrained_model"
-    if few is None or not checkpoint.is_dir():
+    embeddings of the same collections, coloured by task (points from ``analysis.json``)."""
+    tsne = results.get("analysis", {}).get("results", {}).get("tsne")
+    if tsne is None:
         return None
     plt = _pyplot()
-    policy = DcrlPolicy.from_pretrained(checkpoint).eval()
-    task_strings = [_task_string(few["benchmark"], t) for t in few["test_tasks"]]
-    bank = DemonstrationBank.from_dataset(_repo_id(few["benchmark"]), work / "data" / "plain", task_strings)
-    per_task = 20 if few["scale"]["name"] != "smoke" else 4
-    labels, collections = analysis.sample_collections(
-        bank, task_strings, per_task, max(few["scale"]["n_demos"]), policy.config.demo_max_len
-    )
-    panels = {
-        "time-averaged demonstrations": analysis.time_averaged_demonstrations(collections),
-        "random embedding": analysis.embeddings(analysis.untrained_twin(policy), collections),
-        "learned embedding (DCRL)": analysis.embeddings(policy, collections),
-    }
     fig, axes = plt.subplots(1, 3, figsize=(15, 5))
-    names = list(dict.fromkeys(labels))
+    names = list(dict.fromkeys(tsne["tasks"]))
     colours = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
-    for ax, (name, points) in zip(axes, panels.items(), strict=True):
-        xy = analysis.tsne(points)
+    for ax, (name, points) in zip(axes, tsne["panels"].items(), strict=True):
+        xy = np.asarray(points)
         for i, task in enumerate(names):
-            chosen = np.array([label == task for label in labels])
-            ax.scatter(xy[chosen, 0], xy[chosen, 1], s=12, color=colours(i % colours.N),
-                       label=few["test_tasks"][i])  # fmt: skip
+            chosen = np.array([label == task for label in tsne["tasks"]])
+            ax.scatter(xy[chosen, 0], xy[chosen, 1], s=12, color=colours(i % colours.N), label=task)
         ax.set_title(name)
         ax.set_xticks([])
         ax.set_yticks([])
     axes[0].legend(fontsize=6)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
+    return _save(fig, png)
 
 
-def attention_figure(work: Path, results: dict[str, dict], png: Path, title: str) -> Path | None:
+def attention_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
     """Navigation: the attention each demonstration step receives in the first temporal and the first
-    cross-demonstration encoder layer, drawn on the maze of the first test task (Figure 26)."""
-    from lerobot_dcrl.demos.dataset import DemonstrationBank
+    cross-demonstration encoder layer, drawn on the maze of the first test task (Figure 26; from
+    ``analysis.json``)."""
     from lerobot_dcrl.envs.maze.generator import mazes
     from lerobot_dcrl.envs.maze.render import draw_maze
-    from lerobot_dcrl.experiments import analysis
-    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 
-    few = results.get("few_shot")
-    checkpoint = work / "train" / "dcrl" / "checkpoints" / "last" / "pretrained_model"
-    if few is None or few["benchmark"] != "maze" or not checkpoint.is_dir():
+    attention = results.get("analysis", {}).get("results", {}).get("attention")
+    if attention is None:
         return None
     plt = _pyplot()
-    policy = DcrlPolicy.from_pretrained(checkpoint).eval()
-    task = few["test_tasks"][0]
-    task_string = _task_string("maze", task)
-    bank = DemonstrationBank.from_dataset(_repo_id("maze"), work / "data" / "plain", [task_string])
-    _, (collection,) = analysis.sample_collections(
-        bank, [task_string], 1, min(3, bank.n_available(task_string)), policy.config.demo_max_len
-    )
-    received = analysis.attention_received(policy, collection)
-    demos = [collection.demos[i, :length] for i, length in enumerate(collection.lengths)]
+    demos = [np.asarray(d, dtype=np.float32) for d in attention["demos"]]
     goal = tuple(demos[0][0, 4:6])
     fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))
-    for ax, (name, weights) in zip(axes, received.items(), strict=True):
-        image = draw_maze(mazes()[task], size=384, goal=goal, demonstrations=demos,
-                          weights=[w[:length] for w, length in zip(weights, collection.lengths, strict=True)])  # fmt: skip
+    for ax, (name, weights) in zip(axes, attention["weights"].items(), strict=True):
+        image = draw_maze(mazes()[attention["task"]], size=384, goal=goal, demonstrations=demos,
+                          weights=[np.asarray(w) for w in weights])  # fmt: skip
         ax.imshow(image)
         ax.set_title(f"first {name.replace('_', '-')} layer")
         ax.axis("off")
-    fig.suptitle(f"{title}: {task}, {collection.n} demonstrations")
-    fig.tight_layout()
-    fig.savefig(png, dpi=90)
-    plt.close(fig)
-    return png
-
-
-def _task_string(benchmark: str, task: str) -> str:
-    return get_benchmark(benchmark).task_description(task)
-
-
-def _repo_id(benchmark: str) -> str:
-    return get_benchmark(benchmark).repo_id
+    fig.suptitle(f"{title}: {attention['task']}, {len(demos)} demonstrations")
+    return _save(fig, png)
 
 
 # -- tables ---------------------------------------------------------------------------------------------------
@@ -370,7 +324,7 @@ def comparison_table(settings: dict[str, dict[str, dict]]) -> str:
 
 
 # -- the report -----------------------------------------------------------------------------------------------
-def setting_section(work: Path, results: dict[str, dict], figures: Path) -> list[str]:
+def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
     sid = setting_id(results)
     label = sid.replace("_", " ")
     lines = [f"## {label}", ""]
@@ -433,8 +387,8 @@ def setting_section(work: Path, results: dict[str, dict], figures: Path) -> list
         pictures.append(
             ("training tasks", n_train_tasks_curve(results, figures / f"{sid}_n_train_tasks.png", label))
         )
-    pictures.append(("t-SNE", tsne_figure(work, results, figures / f"{sid}_tsne.png", label)))
-    pictures.append(("attention", attention_figure(work, results, figures / f"{sid}_attention.png", label)))
+    pictures.append(("t-SNE", tsne_figure(results, figures / f"{sid}_tsne.png", label)))
+    pictures.append(("attention", attention_figure(results, figures / f"{sid}_attention.png", label)))
     lines += ["### Figures", ""]
     lines += [f"![{caption}](figures/{path.name})" for caption, path in pictures if path is not None]
     return [*lines, ""]
@@ -456,8 +410,8 @@ def write_report(works: list[Path], out: Path) -> Path:
              "per-task means (in brackets, the mean of the per-task standard deviations); the discounted return",
              "uses gamma 0.99. Frames: behaviour-cloning samples (steps x batch) plus RL environment frames.", "",
              "## Against the paper", "", comparison_table(settings), ""]  # fmt: skip
-    for work, results in zip(works, settings.values(), strict=True):
-        lines += setting_section(work, results, figures)
+    for results in settings.values():
+        lines += setting_section(results, figures)
     report = out / "report.md"
     report.write_text("\n".join(lines))
     return report

@@ -70,7 +70,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
         start = ["--resume=true"] if (rl / "checkpoints").is_dir() else [f"--policy.path={bc_checkpoint}"]
         run([BIN / "lerobot-dcrl-rl", *start, "--env.type=dcrl_metaworld", f"--env.task={s.tasks}",
              f"--env.demo_repo_id={REPO_ID}", f"--env.demo_root={data}", "--env.render_frames=false",
-             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", f"--ppo.lr={s.lr}", f"--ppo.bc_coef={s.bc_coef}",
+             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", f"--ppo.learning_rate={s.lr}", f"--ppo.bc_coef={s.bc_coef}",
              "--ppo.value_warmup_updates=2", f"--ppo.initial_log_std={s.initial_log_std}", f"--output_dir={rl}"],
             work / f"{rl.name}.log")  # fmt: skip
         (rl / "done").write_text("")

@@ -63,7 +63,7 @@ SCALES = {
     "smoke": Scale(
         name="smoke", train_tasks=2, test_tasks=1, episodes=3,
         bc=BCBudget(steps=4, batch_size=4, save_freq=4),
-        rl=RLBudget(frames=64, n_envs=2, steps_per_env=32, lr=1e-4, value_warmup_updates=0, async_envs=False),
+        rl=RLBudget(frames=64, n_envs=2, n_steps=32, learning_rate=1e-4, value_warmup_updates=0, async_envs=False),
         reptile=ReptileBudget(outer_updates=2, inner_updates=2, batch_size=4, save_every=2),
         evaluation=EvalBudget(episodes=2, batch_size=2),
         n_demos=(1, 2), finetune_ks=(1,), finetune_max_steps=3,
@@ -72,7 +72,7 @@ SCALES = {
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=100,
         bc=BCBudget(steps=800, batch_size=256, save_freq=200),
-        rl=RLBudget(frames=180_000, n_envs=16, steps_per_env=1024, lr=1e-4, value_warmup_updates=2, n_workers=2),
+        rl=RLBudget(frames=180_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 5), finetune_max_steps=100, finetune_methods=("dcrl",),
@@ -80,9 +80,9 @@ SCALES = {
     ),
     "paper": Scale(
         name="paper", train_tasks=None, test_tasks=None, episodes=200,
-        bc=BCBudget(steps=100_000, batch_size=256, save_freq=10_000),
-        rl=RLBudget(frames=250_000_000, n_envs=48, steps_per_env=1024, lr=3e-4, value_warmup_updates=2),
-        reptile=ReptileBudget(outer_updates=1000, inner_updates=250, batch_size=256, save_every=50),
+        bc=BCBudget(steps=100_000, batch_size=256, save_freq=10_000, early_stopping_share=0.1),
+        rl=RLBudget(frames=250_000_000, n_envs=48, n_steps=1024, learning_rate=3e-4, value_warmup_updates=2),
+        reptile=ReptileBudget(outer_updates=1000, inner_updates=250, batch_size=256, save_every=50, early_stopping_share=0.1),
         evaluation=EvalBudget(episodes=300, batch_size=10),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 2, 3, 4, 5), finetune_max_steps=10_000,
         sigmas=(0.1, 0.2, 0.5, 1.0), train_task_counts=(10, 20, 40), dropouts=(0.33, 0.66), condition_episodes=300,

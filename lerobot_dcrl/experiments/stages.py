@@ -13,11 +13,13 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
+from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark
 
 BIN = Path(sys.executable).parent
 PRETRAINED = "pretrained_model"
+EARLY_STOPPING_FILE = "early_stopping.json"
 
 
 def run(command: list, log: Path) -> None:
@@ -46,13 +48,46 @@ def export(bench: Benchmark, tasks: list[str], episodes: int, root: Path, *optio
     return root
 
 
-def subset(bench: Benchmark, source: Path, tasks: list[str], root: Path) -> Path:
-    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``dcrl-export --subset-of``)."""
+def subset(bench: Benchmark, source: Path, tasks: list[str], root: Path, hold_out_share: float = 0.0) -> Path:
+    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``dcrl-export --subset-of``);
+    ``hold_out_share``: without the last share of each task's episodes (held out for early stopping)."""
     if not (root / PROVENANCE_FILE).is_file():
+        hold_out = [f"--hold-out-share={hold_out_share}"] if hold_out_share else []
         run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
-             f"--tasks={','.join(tasks)}", f"--root={root}", f"--repo-id={bench.repo_id}"],
+             f"--tasks={','.join(tasks)}", f"--root={root}", f"--repo-id={bench.repo_id}", *hold_out],
             root.with_name(root.name + ".log"))  # fmt: skip
     return root
+
+
+def fitting_set(bench: Benchmark, dataset: Path, share: float) -> Path:
+    """What a stage with early stopping trains on: ``dataset`` without its held-out episodes (``dataset``
+    itself when ``share`` is 0)."""
+    if not share:
+        return dataset
+    tasks = list(read_provenance(dataset)["tasks"])
+    return subset(bench, dataset, tasks, dataset.with_name(f"{dataset.name}_fit{share:g}"), share)
+
+
+def early_stop(bench: Benchmark, dataset: Path, out: Path, share: float) -> Path:
+    """The checkpoint of ``out`` (``checkpoints/<step>/pretrained_model``, lerobot-train's and REPTILE's
+    layout) with the lowest behaviour-cloning loss on the episodes of ``dataset`` that ``fitting_set`` held out;
+    the choice and every checkpoint's loss are recorded in ``out/early_stopping.json``."""
+    record = out / EARLY_STOPPING_FILE
+    if not record.is_file():
+        from lerobot_dcrl.demos.dataset import DemonstrationBank, episodes_by_task
+        from lerobot_dcrl.early_stopping import held_out_episodes, select_checkpoint
+        from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+        held_out = held_out_episodes(episodes_by_task(bench.repo_id, dataset), share)
+        checkpoints = {
+            int(p.name): p / PRETRAINED for p in (out / "checkpoints").iterdir() if p.name.isdigit()
+        }
+        bank = DemonstrationBank.from_dataset(bench.repo_id, dataset)
+        chosen = select_checkpoint(checkpoints, bank, held_out, DcrlPolicy.from_pretrained)
+        path = checkpoints[chosen["selected_step"]]
+        write_json(record, {"share": share, "held_out_episodes": len(held_out), **chosen,
+                            "selected": str(path.relative_to(out))})  # fmt: skip
+    return out / json.loads(record.read_text())["selected"]
 
 
 # -- training -----------------------------------------------------------------------------------------------
@@ -61,16 +96,24 @@ class BCBudget:
     steps: int
     batch_size: int
     save_freq: int
+    early_stopping_share: float = 0.0  # held out of each task's episodes; 0: the last checkpoint, no stopping
 
 
 def behaviour_cloning(
     bench: Benchmark, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str
 ) -> Path:
-    """DCBC+MT: ``lerobot-train --policy.type=dcrl`` on ``dataset`` (resumed from its last checkpoint)."""
+    """DCBC+MT: ``lerobot-train --policy.type=dcrl`` on ``dataset`` (resumed from its last checkpoint); with
+    ``budget.early_stopping_share``, on the dataset without its held-out episodes, and the checkpoint of
+    lowest loss on them is returned (``early_stop``)."""
     checkpoint = out / "checkpoints" / "last" / PRETRAINED
     done = out / "done"
     if done.is_file():
-        return checkpoint
+        return (
+            early_stop(bench, dataset, out, budget.early_stopping_share)
+            if budget.early_stopping_share
+            else checkpoint
+        )
+    fit = fitting_set(bench, dataset, budget.early_stopping_share)
     if (checkpoint / "train_config.json").is_file():
         command = [
             BIN / "lerobot-train",
@@ -80,21 +123,25 @@ def behaviour_cloning(
     else:
         shutil.rmtree(out, ignore_errors=True)  # lerobot-train refuses an existing output dir
         command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
-                   *bench.policy_args, *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={dataset}",
+                   *bench.policy_args, *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={fit}",
                    f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
                    "--env_eval_freq=0", "--wandb.enable=false", f"--save_freq={budget.save_freq}",
                    f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
     run(command, out.with_name(out.name + ".log"))
     done.write_text("")
-    return checkpoint
+    return (
+        early_stop(bench, dataset, out, budget.early_stopping_share)
+        if budget.early_stopping_share
+        else checkpoint
+    )
 
 
 @dataclass(frozen=True)
 class RLBudget:
     frames: int
     n_envs: int
-    steps_per_env: int
-    lr: float
+    n_steps: int  # --ppo.n_steps: steps per sub-env per update
+    learning_rate: float
     value_warmup_updates: int
     async_envs: bool = True  # environment worker processes (off for tiny runs: their start-up dominates)
     n_workers: int | None = None  # worker processes stepping the n_envs sub-envs (None: one per sub-env)
@@ -114,8 +161,8 @@ def reinforcement_learning(
         log_std = ["--ppo.normalize_rewards=true"] if bench.name == "maze" else ["--ppo.initial_log_std=-1.0"]
         run([BIN / "lerobot-dcrl-rl", *first, *bench.env_args, f"--env.task={','.join(tasks)}",
              f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
-             f"--total_frames={budget.frames}", f"--ppo.steps_per_env={budget.steps_per_env}",
-             f"--ppo.lr={budget.lr}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
+             f"--total_frames={budget.frames}", f"--ppo.n_steps={budget.n_steps}",
+             f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
              f"--use_async_envs={str(budget.async_envs).lower()}", "--eval_freq=0", *options,
              *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
              f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip
@@ -129,18 +176,23 @@ class ReptileBudget:
     inner_updates: int
     batch_size: int
     save_every: int
+    early_stopping_share: float = 0.0  # held out of each task's episodes; 0: the last checkpoint, no stopping
 
 
 def reptile(bench: Benchmark, dataset: Path, out: Path, budget: ReptileBudget) -> Path:
-    """DCBC+REPTILE (Table 4's rates; budgets from the scale); resumes from its newest checkpoint."""
+    """DCBC+REPTILE (Table 4's rates; budgets from the scale); resumes from its newest checkpoint. With
+    ``budget.early_stopping_share``, as ``behaviour_cloning``: the checkpoint of lowest held-out loss."""
     done = out / "done"
     if not done.is_file():
-        run([*python_module("lerobot_dcrl.experiments.reptile"), f"--dataset-root={dataset}",
+        fit = fitting_set(bench, dataset, budget.early_stopping_share)
+        run([*python_module("lerobot_dcrl.experiments.reptile"), f"--dataset-root={fit}",
              f"--repo-id={bench.repo_id}", f"--output-dir={out}", f"--outer-updates={budget.outer_updates}",
              f"--inner-updates={budget.inner_updates}", f"--batch-size={budget.batch_size}",
              f"--save-every={budget.save_every}", f"--use-paper-state={str(bench.uses_paper_state).lower()}"],
             out.with_name(out.name + ".log"))  # fmt: skip
         done.write_text("")
+    if budget.early_stopping_share:
+        return early_stop(bench, dataset, out, budget.early_stopping_share)
     checkpoints = sorted(p for p in (out / "checkpoints").iterdir() if p.name.isdigit())
     return checkpoints[-1] / PRETRAINED
 

@@ -142,9 +142,10 @@ def few_shot_methods(s: Setting) -> dict[str, tuple[Path, dict]]:
 def few_shot(s: Setting) -> dict:
     """Few-shot imitation (paper section 4.2): each method on the test tasks with n = 1..5 demonstrations."""
     return {
-        method: {"protocol": s.evaluate(f"few_shot/{method}", path, s.demos()), "frames": frames}
+        method: {"protocol": s.evaluate(f"few_shot/{method}", path, s.demos()), "frames": frames,
+                 "checkpoint": str(path)}
         for method, (path, frames) in few_shot_methods(s).items()
-    }
+    }  # fmt: skip
 
 
 def no_demonstration(s: Setting) -> dict:
@@ -289,4 +290,8 @@ def run_experiment(name: str, s: Setting) -> Path:
     }  # fmt: skip
     path = s.work / "results" / f"{name}.json"
     write_json(path, results)
+    if name == "few_shot":  # what the report draws of the DCRL checkpoint (t-SNE, attention)
+        from lerobot_dcrl.experiments.analysis import analyse
+
+        analyse(s, Path(results["results"]["dcrl"]["checkpoint"]))
     return path

@@ -24,46 +24,59 @@ RL_CONFIG_NAME = "rl_config.json"
 
 @dataclass
 class PPOConfig:
-    """Supplementary Table 2, plus what the imitation pipeline adds (all off or neutral by default).
+    """Supplementary Table 2, plus what the imitation pipeline adds (all off or neutral by default). Names as
+    in stable-baselines3's ``PPO`` (the PPO experts' settings use the same), so one vocabulary serves both."""
 
-    ``steps_per_env``: the paper's 1024 update time-steps, per sub-env; a round runs one whole episode per
-    sub-env, so an update takes rounds until ``steps_per_env * n_envs`` frames are reached (a little more).
-    ``batch_size``: steps per minibatch; minibatches hold whole episodes (the causal history needs every
-    earlier step), ``round(frames / batch_size)`` of them per epoch, balanced by steps.
-    ``bc_coef``: weight of a behaviour-cloning term on ``bc_batch_size`` frames of the demonstration dataset
-    (0 reproduces the paper). ``value_warmup_updates``: first updates that train the value head alone (use
-    it when starting from a BC checkpoint, whose critic is untrained, so that random advantages do not move
-    a good policy). ``initial_log_std``: reset the Gaussian policy's log standard deviation at the start
-    (a BC checkpoint never trained it; None keeps it). ``normalize_rewards``: scale the rewards the losses see
-    by the running standard deviation of the discounted return (stable-baselines3's ``VecNormalize``; the
-    paper does not say; the env's rewards and the logged returns keep the env's units): the mazes' +100 goal
-    and -20 a step near walls otherwise reach a critic that shares its trunk with the policy unscaled.
-    """
-
-    clip: float = 0.2
+    # PPO's clipping epsilon (Table 2: 0.2).
+    clip_range: float = 0.2
+    # Discount factor (Table 2: 0.99).
     gamma: float = DISCOUNT
+    # GAE lambda (Table 2: 0.95).
     gae_lambda: float = 0.95
-    epochs: int = 6
-    lr: float = 3e-4
-    anneal_lr: bool = True  # linear annealing to 0 over the run's total_frames
-    entropy_coef: float = 1e-3
-    value_coef: float = 0.5
-    weight_decay: float = 1e-4  # AdamW
-    steps_per_env: int = 1024
+    # Passes over an update's frames (Table 2: 6).
+    n_epochs: int = 6
+    # AdamW learning rate (Table 2: 3e-4).
+    learning_rate: float = 3e-4
+    # Anneal the learning rate linearly to 0 over the run's total_frames (Table 2: yes).
+    anneal_lr: bool = True
+    # Entropy bonus coefficient (Table 2: 1e-3).
+    ent_coef: float = 1e-3
+    # Value loss coefficient (Table 2: 0.5).
+    vf_coef: float = 0.5
+    # AdamW's L2 regularization (Table 2: 1e-4).
+    weight_decay: float = 1e-4
+    # The paper's 1024 update time-steps, per sub-env: a round runs one whole episode per sub-env, so an update
+    # takes rounds until n_steps * n_envs frames are reached (a little more).
+    n_steps: int = 1024
+    # Steps per minibatch (Table 2: 256); minibatches hold whole episodes (the causal history needs every
+    # earlier step), round(frames / batch_size) of them per epoch, balanced by steps.
     batch_size: int = 256
+    # Gradient-norm clipping (Table 2: 0.5).
     max_grad_norm: float = 0.5
-    normalize_advantages: bool = True
+    # Standardize the advantages over each update's steps (stable-baselines3 does it per minibatch; ours hold
+    # a few whole episodes, often one, and standardizing within one episode would erase how well it went).
+    normalize_advantage: bool = True
+    # Weight of a behaviour-cloning term on bc_batch_size frames of the demonstration dataset (0: the paper's).
     bc_coef: float = 0.0
+    # Frames of the behaviour-cloning term per minibatch.
     bc_batch_size: int = 32
+    # First updates that train the value head alone: use it when starting from a BC checkpoint, whose critic is
+    # untrained, so that random advantages do not move a good policy.
     value_warmup_updates: int = 0
+    # Reset the Gaussian policy's log standard deviation at the start (a BC checkpoint never trained it; None
+    # keeps it).
     initial_log_std: float | None = None
+    # Scale the rewards the losses see by the running standard deviation of the discounted return
+    # (stable-baselines3's VecNormalize; the paper does not say). The env's rewards and the logged returns keep
+    # the env's units. The mazes need it: their +100 goal and -20 a step near walls otherwise reach a critic
+    # that shares its trunk with the policy unscaled.
     normalize_rewards: bool = False
 
     def __post_init__(self):
-        for name in ("epochs", "steps_per_env", "batch_size", "bc_batch_size"):
+        for name in ("n_epochs", "n_steps", "batch_size", "bc_batch_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ppo.{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("clip", "lr", "bc_coef", "value_warmup_updates"):
+        for name in ("clip_range", "learning_rate", "bc_coef", "value_warmup_updates"):
             if getattr(self, name) < 0:
                 raise ValueError(f"ppo.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -82,7 +95,7 @@ class RLTrainConfig:
     batched call per step; ``n_workers`` processes step them (None: one per sub-env), each its consecutive
     share. On a few cores, more sub-envs than workers (e.g. ``--n_envs=16 --n_workers=2`` on 2 cores) keeps
     the simulators busy: the policy's per-step cost is mostly fixed. The episodes do not depend on
-    ``n_workers``. ``n_envs`` also sets the update's size (``ppo.steps_per_env * n_envs`` frames)."""
+    ``n_workers``. ``n_envs`` also sets the update's size (``ppo.n_steps * n_envs`` frames)."""
 
     env: EnvConfig
     policy: PreTrainedConfig | None = None

@@ -5,7 +5,7 @@ tasks, each episode given a fresh collection of demonstrations of its task. Read
 
     setup       policy (a dcrl checkpoint or from scratch), processors, demonstration bank, training envs,
                 AdamW with linear learning-rate annealing, resume from the newest checkpoint
-    per update  rollout rounds (``lerobot_dcrl.rl.rollout``) until steps_per_env * n_envs frames,
+    per update  rollout rounds (``lerobot_dcrl.rl.rollout``) until n_steps * n_envs frames,
                 GAE per episode, ``epochs`` passes of PPO over minibatches of whole episodes (packed: only real steps),
                 optional behaviour-cloning term, value-head warm-up for the first updates,
                 a log line and metrics.jsonl row, a checkpoint, every eval_freq updates LeRobot's eval loop
@@ -97,13 +97,13 @@ def check_policy_fits(policy: DcrlPolicy, bank: DemonstrationBank, cfg: RLTrainC
 
 
 def make_optimizer(policy: DcrlPolicy, cfg: RLTrainConfig) -> torch.optim.Optimizer:
-    return torch.optim.AdamW(policy.parameters(), lr=cfg.ppo.lr, weight_decay=cfg.ppo.weight_decay)
+    return torch.optim.AdamW(policy.parameters(), lr=cfg.ppo.learning_rate, weight_decay=cfg.ppo.weight_decay)
 
 
 def anneal_learning_rate(optimizer: torch.optim.Optimizer, cfg: RLTrainConfig, frames: int) -> float:
-    """Linear annealing from ``ppo.lr`` to 0 over the run's frames (derived from the frame count, so a resumed
+    """Linear annealing from ``ppo.learning_rate`` to 0 over the run's frames (derived from the frame count, so a resumed
     run continues the schedule); returns the learning rate of the coming update."""
-    lr = cfg.ppo.lr * (max(1.0 - frames / cfg.total_frames, 0.0) if cfg.ppo.anneal_lr else 1.0)
+    lr = cfg.ppo.learning_rate * (max(1.0 - frames / cfg.total_frames, 0.0) if cfg.ppo.anneal_lr else 1.0)
     for group in optimizer.param_groups:
         group["lr"] = lr
     return lr
@@ -136,7 +136,7 @@ def collect_update(
 ) -> list[RolloutEpisode]:
     """Rollout rounds until the update's frames are reached (each round's seeds are new, on every process)."""
     episodes: list[RolloutEpisode] = []
-    while sum(e.length for e in episodes) < cfg.ppo.steps_per_env * envs.num_envs:
+    while sum(e.length for e in episodes) < cfg.ppo.n_steps * envs.num_envs:
         first = (state["rounds"] * accelerator.num_processes + accelerator.process_index) * envs.num_envs
         seeds = [cfg.seed + TRAIN_SEED_OFFSET + first + i for i in range(envs.num_envs)]
         episodes += collect_round(
@@ -211,14 +211,14 @@ def ppo_update(
         for r, e in zip(rewards, episodes, strict=True)
     ]
     returns = [a + e.values for a, e in zip(advantages, episodes, strict=True)]
-    if ppo.normalize_advantages:
+    if ppo.normalize_advantage:
         advantages = normalize_advantages(advantages)
     lengths = np.array([e.length for e in episodes])
     n_groups = min(len(episodes), max(1, round(lengths.sum() / ppo.batch_size)))
     n_groups = int(accelerator.gather(torch.tensor([n_groups])).min())  # same number of steps everywhere
     value_params = {id(p) for p in policy.network.value_head.parameters()}
     stats: dict[str, list[float]] = {}
-    for _ in range(ppo.epochs):
+    for _ in range(ppo.n_epochs):
         for group in minibatch_groups(lengths, n_groups, rng)[:n_groups]:
             sample, per_step = pack_episodes(
                 [episodes[i] for i in group], [advantages[i] for i in group], [returns[i] for i in group]
@@ -226,11 +226,11 @@ def ppo_update(
             old_log_probs, adv, ret = (t.to(accelerator.device) for t in per_step)
             log_probs, entropy, values = policy.evaluate_actions(sample)
             valid = torch.ones_like(adv, dtype=torch.bool)
-            losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip)
+            losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip_range)
             if warm_up_value:
-                loss = ppo.value_coef * losses.value
+                loss = ppo.vf_coef * losses.value
             else:
-                loss = losses.total(ppo.value_coef, ppo.entropy_coef)
+                loss = losses.total(ppo.vf_coef, ppo.ent_coef)
                 if ppo.bc_coef > 0:
                     bc = behaviour_cloning_term(policy, bank, ppo.bc_batch_size, rng)
                     loss = loss + ppo.bc_coef * bc
