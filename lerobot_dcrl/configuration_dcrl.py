@@ -6,6 +6,7 @@ input/output features from the dataset; the demonstration content (state-action 
 the dataset's ``meta/dcrl_provenance.json`` at training time and saved in ``config.json``.
 """
 
+import logging
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
@@ -37,7 +38,8 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     paper's no-history variant).
 
     State: with ``use_paper_state`` the policy selects the paper's 13-dim Meta-World state (hand, object 1,
-    object 2, goal, gripper) from the 39-dim observation, in the history and in the demonstrations.
+    object 2, goal, gripper) from the 39-dim observation, in the history and in the demonstrations; unset, it
+    applies exactly to 39-dim states, so the defaults build on any LeRobot dataset's features.
 
     Normalization: states are standardized INSIDE the policy with the training dataset's
     ``observation.state`` mean and std (``min_state_std`` floors the std, so that a coordinate that never
@@ -57,18 +59,33 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     256 (``--batch_size=256``).
     """
 
-    # Demonstrations, history and state.
+    # Most demonstrations in a collection: training draws n ~ Uniform{1..max_demos}; evaluation accepts 0..max_demos
+    # (0: the paper's no-demonstration policy, trained and run without any).
     max_demos: int = MAX_DEMOS
+    # What each demonstration step holds: `state_action` or `state` (the state-only variant); set from the
+    # training dataset's provenance when it has one.
     demo_content: str = "state_action"
+    # Longest demonstration the policy takes (steps; Meta-World's episodes are 500).
     demo_max_len: int = 500
+    # `full` (the paper's): the whole history of the episode; `last_k`: the last history_k observations only
+    # (the paper's no-history variant).
     history: str = "full"
+    # Observations a `last_k` history keeps.
     history_k: int = 4
-    use_paper_state: bool = True
+    # Select the paper's 13-dim Meta-World state (hand, object 1, object 2, goal, gripper) from the 39-dim
+    # observation, in the history and the demonstrations. Unset: on exactly when observation.state is 39-dim
+    # (Meta-World's), off for any other state; true on another state size is an error.
+    use_paper_state: bool | None = None
+    # Floor of the training dataset's state std used to standardize states (a coordinate that never moves in
+    # the training tasks cannot explode on a new one).
     min_state_std: float = 0.01
+    # How a training batch is computed (same loss and gradients): `packed` (real steps only, attention over
+    # length buckets) or `padded` (the reference).
     batch_layout: str = "packed"
-
-    # Actions: continuous (Gaussian head) or discrete (categorical head over n_discrete_actions).
+    # Categorical action head over n_discrete_actions (an int64 action index); set from the training dataset's
+    # action dtype when there is one.
     discrete_actions: bool = False
+    # Discrete actions (the mazes' forward, backward, turn left, turn right).
     n_discrete_actions: int = 4
 
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -79,9 +96,11 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
         }
     )
 
-    # Training preset (Table 3).
+    # AdamW learning rate of lerobot-train (Table 3: 1e-4).
     optimizer_lr: float = 1e-4
+    # AdamW's L2 regularization (Table 3: 1e-2).
     optimizer_weight_decay: float = 1e-2
+    # Gradient-norm clipping (Table 3: none, 0).
     optimizer_grad_clip_norm: float = 0.0
 
     push_to_hub: bool = False
@@ -105,6 +124,12 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
         if self.action_feature is None:
             raise ValueError(f"dcrl needs an {ACTION!r} output feature")
         (state_dim,) = self.robot_state_feature.shape
+        if self.use_paper_state is None:
+            self.use_paper_state = state_dim == FULL_STATE_DIM
+            logging.info(
+                "dcrl: use_paper_state=%s (observation.state has %d dims; the paper's 13-dim selection is for "
+                "Meta-World's %d)", self.use_paper_state, state_dim, FULL_STATE_DIM,
+            )  # fmt: skip
         if self.use_paper_state and state_dim != FULL_STATE_DIM:
             raise ValueError(
                 f"use_paper_state selects the paper's 13-dim state from Meta-World's {FULL_STATE_DIM}-dim "

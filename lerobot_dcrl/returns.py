@@ -1,6 +1,7 @@
 """An episode's figures in the paper's terms: one home for the discount, the (discounted) return and success.
 
-The paper compares discounted returns (gamma = 0.99, supplementary 3.2); with its modified Meta-World reward the
+The paper reports discounted returns (gamma = 0.99, Table 2; the per-task figures of supplementary 4.2.1 and
+5.2.1); with its modified Meta-World reward the
 undiscounted return telescopes to R(s_T) - R(s_0) and barely depends on how fast a task is done, so both are
 reported. The exporter (per demonstration), the RL trainer (per update) and the evaluation protocol (per
 evaluated episode) all compute them here.

@@ -180,10 +180,66 @@ def test_paper_state_needs_metaworld_observations():
         DcrlPolicy(
             make_policy_config(
                 "dcrl",
+                use_paper_state=True,
                 input_features={"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(7,))},
                 output_features=FEATURES["output_features"],
             )
         )
+
+
+def _another_robots_dataset(root) -> LeRobotDataset:
+    """A small LeRobot dataset of a 6-joint arm (6-dim state and action, not Meta-World's, not exported by
+    this project): 2 tasks x 3 episodes x 12 frames."""
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (6,), "names": None},
+        "action": {"dtype": "float32", "shape": (6,), "names": None},
+    }
+    dataset = LeRobotDataset.create(
+        "local/so100_like", fps=30, features=features, root=root, use_videos=False
+    )
+    rng = np.random.default_rng(0)
+    for task in ("pick the cube", "open the drawer"):
+        for _ in range(3):
+            for _ in range(12):
+                dataset.add_frame({
+                    "observation.state": rng.normal(size=6).astype(np.float32),
+                    "action": rng.uniform(-1, 1, size=6).astype(np.float32),
+                    "task": task,
+                })  # fmt: skip
+            dataset.save_episode()
+    dataset.finalize()
+    return LeRobotDataset("local/so100_like", root=root)
+
+
+def test_default_dcrl_builds_trains_saves_and_loads_on_another_robots_dataset(tmp_path):
+    """As LeRobot tests its in-tree policies: the default config on a dataset's features, one training step,
+    save_pretrained / from_pretrained with exactly equal parameters."""
+    from lerobot.policies.factory import make_policy
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    dataset = _another_robots_dataset(tmp_path / "so100_like")
+    config = make_policy_config("dcrl", device="cpu")
+    features = dataset_to_policy_features(dataset.meta.features)
+    config.input_features = {k: f for k, f in features.items() if f.type is not FeatureType.ACTION}
+    config.output_features = {k: f for k, f in features.items() if f.type is FeatureType.ACTION}
+    policy = make_policy(config, ds_meta=dataset.meta)
+    assert policy.config.use_paper_state is False  # the paper's 13-dim selection is for 39-dim states only
+
+    loader = torch.utils.data.DataLoader(dataset, batch_size=8, shuffle=True)
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-3)
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
+    loss, _ = policy.forward(next(iter(loader)))
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    assert torch.isfinite(loss) and any(not torch.equal(before[k], v) for k, v in policy.state_dict().items())
+
+    policy.save_pretrained(tmp_path / "checkpoint")
+    loaded = DcrlPolicy.from_pretrained(tmp_path / "checkpoint")
+    assert loaded.config.use_paper_state is False
+    reloaded = loaded.state_dict()
+    assert set(reloaded) == set(policy.state_dict())
+    assert all(torch.equal(v, reloaded[k]) for k, v in policy.state_dict().items())
 
 
 def _packed(demos, lengths, states, actions) -> TrainingBatch:

@@ -39,7 +39,6 @@ class Benchmark:
     resolve_task_groups: Callable[[str], dict[str, list[str]]]  # a spec -> LeRobot's {group: tasks}
     check_task: Callable[[str], None]  # one task name, or a one-line error
     task_description: Callable[[str], str]  # the dataset's task string of a task
-    uses_paper_state: bool = True  # the paper's 13-dim state selection applies (Meta-World's 39-dim state)
     env_options: tuple[str, ...] = ()  # what the experiments give `lerobot-eval` and the RL stage on it
     simulator_modules: tuple[str, ...] = ()  # modules a worker process imports ahead (seconds each)
 
@@ -47,11 +46,6 @@ class Benchmark:
     def env_args(self) -> tuple[str, ...]:
         """The env flags of the tools (``lerobot-eval``, ``lerobot-dcrl-rl``) on this benchmark."""
         return (f"--env.type={self.env_type}", *self.env_options)
-
-    @property
-    def policy_args(self) -> tuple[str, ...]:
-        """The policy flags ``lerobot-train --policy.type=dcrl`` needs on this benchmark."""
-        return () if self.uses_paper_state else ("--policy.use_paper_state=false",)
 
     def make_env(self, task: str, **kwargs) -> gym.Env:
         """One env of ``task`` (``kwargs``: the env's options, e.g. ``n_demos``, ``demo_root``)."""
@@ -100,7 +94,6 @@ MAZE = Benchmark(
     resolve_task_groups=maze_generator.resolve_map_groups,
     check_task=maze_generator.check_map,
     task_description=maze_generator.task_description,
-    uses_paper_state=False,  # the paper's 13-dim state is Meta-World's
     simulator_modules=("vizdoom",),
 )
 

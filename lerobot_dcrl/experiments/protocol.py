@@ -45,14 +45,23 @@ class ProtocolConfig:
     """``--policy.path`` (a dcrl checkpoint), ``--env.*`` (``task``: the test tasks; ``demo_root``: the dataset
     their demonstrations come from), and the protocol's own fields."""
 
+    # The test tasks' env: --env.type, --env.task (the test tasks), --env.demo_root (their demonstrations).
     env: EnvConfig
+    # The policy: --policy.path=<checkpoint>/pretrained_model.
     policy: PreTrainedConfig | None = None
+    # The numbers of demonstrations evaluated, each in turn (0: an explicit empty collection).
     n_demos: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5])
+    # Episodes per task and n (the paper: 300).
     n_episodes: int = 300
-    batch_size: int = 4  # parallel envs per task
+    # Parallel envs per task.
+    batch_size: int = 4
+    # Step them in worker processes.
     use_async_envs: bool = False
-    seed: int = 1000  # lerobot-eval's default start seed
+    # Episode i of a task is seeded seed + i (lerobot-eval's default start seed).
+    seed: int = 1000
+    # Discount of the reported discounted return (the paper's 0.99).
     gamma: float = returns.DISCOUNT
+    # Where protocol.json is written (after every (n, task) pair; a rerun resumes).
     output_dir: Path = Path("outputs/protocol")
 
     def __post_init__(self):

@@ -133,9 +133,9 @@ def meta_train(policy: DcrlPolicy, processors, settings: ReptileSettings, output
     return checkpoint
 
 
-def build_policy(repo_id: str, root: Path, use_paper_state: bool = True):
-    """A fresh dcrl policy and its processors for the dataset (as lerobot-train builds them; mazes:
-    ``use_paper_state=False``, as ``--policy.use_paper_state=false``)."""
+def build_policy(repo_id: str, root: Path, use_paper_state: bool | None = None):
+    """A fresh dcrl policy and its processors for the dataset (as lerobot-train builds them;
+    ``use_paper_state`` as ``--policy.use_paper_state``, unset: on for Meta-World's 39-dim states only)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
@@ -152,8 +152,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repo-id", default="local/dcrl_metaworld")
     parser.add_argument("--output-dir", type=Path, required=True)
     parser.add_argument(
-        "--use-paper-state", type=lambda v: v.lower() == "true", default=True, help="false for mazes"
-    )
+        "--use-paper-state", type=lambda v: v.lower() == "true", default=None,
+        help="the paper's 13-dim Meta-World state (default: exactly for 39-dim states)",
+    )  # fmt: skip
     for field in dataclasses.fields(ReptileSettings):
         parser.add_argument(
             f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default

@@ -123,7 +123,7 @@ def behaviour_cloning(
     else:
         shutil.rmtree(out, ignore_errors=True)  # lerobot-train refuses an existing output dir
         command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
-                   *bench.policy_args, *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={fit}",
+                   *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={fit}",
                    f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
                    "--env_eval_freq=0", "--wandb.enable=false", f"--save_freq={budget.save_freq}",
                    f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
@@ -188,7 +188,7 @@ def reptile(bench: Benchmark, dataset: Path, out: Path, budget: ReptileBudget) -
         run([*python_module("lerobot_dcrl.experiments.reptile"), f"--dataset-root={fit}",
              f"--repo-id={bench.repo_id}", f"--output-dir={out}", f"--outer-updates={budget.outer_updates}",
              f"--inner-updates={budget.inner_updates}", f"--batch-size={budget.batch_size}",
-             f"--save-every={budget.save_every}", f"--use-paper-state={str(bench.uses_paper_state).lower()}"],
+             f"--save-every={budget.save_every}"],
             out.with_name(out.name + ".log"))  # fmt: skip
         done.write_text("")
     if budget.early_stopping_share:

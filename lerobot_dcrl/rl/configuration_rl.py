@@ -97,23 +97,40 @@ class RLTrainConfig:
     the simulators busy: the policy's per-step cost is mostly fixed. The episodes do not depend on
     ``n_workers``. ``n_envs`` also sets the update's size (``ppo.n_steps * n_envs`` frames)."""
 
+    # The training tasks' env (--env.type=dcrl_metaworld or dcrl_maze, --env.task, --env.demo_root).
     env: EnvConfig
+    # The policy to train: --policy.path=<checkpoint> (e.g. lerobot-train's) or --policy.type=dcrl (from scratch).
     policy: PreTrainedConfig | None = None
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    # Evaluation of --eval_task through LeRobot's eval loop (episodes, parallel envs).
     eval: EvalConfig = field(default_factory=lambda: EvalConfig(n_episodes=10, batch_size=5))
+    # Sub-envs, one episode each per rollout round; also the update's size (ppo.n_steps * n_envs frames).
     n_envs: int = 4
+    # Processes stepping the sub-envs, each its consecutive share (None: one per sub-env).
     n_workers: int | None = None
+    # Step the sub-envs in worker processes (False: in this process).
     use_async_envs: bool = True
-    max_demos: int | None = None  # None: the policy's max_demos
+    # Most demonstrations in an episode's collection (n ~ Uniform{1..max_demos}); None: the policy's own
+    # max_demos (0 for the no-demonstration policy); never more than the policy takes.
+    max_demos: int | None = None
+    # Every collection holds exactly max_demos demonstrations.
     fixed_n_demos: bool = False
+    # The run's budget of environment frames.
     total_frames: int = 200_000
+    # Held-out tasks (e.g. fold3) evaluated every eval_freq updates and at the end (None: no evaluation).
     eval_task: str | None = None
+    # Demonstrations per collection in that evaluation (from --env.demo_root).
     eval_n_demos: int = 1
+    # Updates between evaluations, and at the end (0: none).
     eval_freq: int = 10
+    # Every save_freq-th update's checkpoint is kept (checkpoints/last is written after every update).
     save_freq: int = 10
+    # Where checkpoints, metrics.jsonl and the run lock go.
     output_dir: Path | None = None
     job_name: str | None = None
+    # Continue from the newest checkpoint in --output_dir.
     resume: bool = False
+    # Seeds: training episodes use seed + 1,000,000 + i (apart from lerobot-eval's seed + i).
     seed: int = 1000
 
     def __post_init__(self) -> None:

@@ -1,0 +1,97 @@
+"""Every command in the README names a console script this project installs (or a Makefile target) and only
+flags that tool takes: draccus fields of the chosen env type, of the ``dcrl`` policy or of the RL stage's PPO
+config, and for the rest what the tool's ``--help`` lists. (What the commands do is tested elsewhere, and the
+quickstart runs its own.)"""
+
+import dataclasses
+import os
+import re
+import shlex
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+
+
+def readme_commands(path: Path = REPO / "README.md") -> list[list[str]]:
+    """The shell commands of the README's ```bash blocks (continuation lines joined, comments dropped)."""
+    commands = []
+    for block in re.findall(r"```bash\n(.*?)```", path.read_text(), flags=re.S):
+        joined = block.replace("\\\n", " ")
+        for line in joined.splitlines():
+            line = line.split(" #")[0].strip()
+            if line and not line.startswith("#"):
+                commands.append(shlex.split(line))
+    return commands
+
+
+@cache
+def help_flags(program: str, *subcommand: str) -> frozenset[str]:
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    command = [str(BIN / program), *subcommand, "--help"]
+    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    return frozenset(re.findall(r"--[A-Za-z0-9_.-]+", result.stdout + result.stderr))
+
+
+def _fields(cls) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
+def unknown_flags(command: list[str]) -> list[str]:
+    from lerobot.envs.configs import EnvConfig
+
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+    from lerobot_dcrl.rl.configuration_rl import PPOConfig
+
+    program, flags = command[0], [a.split("=")[0] for a in command[1:] if a.startswith("--")]
+    subcommand = command[1:2] if len(command) > 1 and not command[1].startswith("-") else []
+    env_type = next((a.split("=", 1)[1] for a in command if a.startswith("--env.type=")), None)
+    wrong = []
+    for flag in flags:
+        group, _, name = flag[2:].partition(".")
+        if flag == "--policy.path":  # LeRobot's parser takes it before draccus (not in --help)
+            continue
+        if group == "env" and name and name != "type":
+            known = _fields(EnvConfig.get_choice_class(env_type)) if env_type else set()
+        elif group == "policy" and name and name != "type":
+            known = _fields(DcrlConfig)
+        elif group == "ppo" and name:
+            known = _fields(PPOConfig)
+        else:
+            known, name = {f[2:] for f in help_flags(program, *subcommand)}, flag[2:]
+        if name not in known:
+            wrong.append(flag)
+    return wrong
+
+
+COMMANDS = readme_commands()
+
+
+def test_the_readme_has_commands():
+    assert {c[0] for c in COMMANDS} >= {
+        "make",
+        "dcrl-export",
+        "lerobot-train",
+        "lerobot-eval",
+        "lerobot-dcrl-rl",
+    }
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=[" ".join(c)[:60] for c in COMMANDS])
+def test_each_readme_command_is_an_installed_tool_with_flags_it_takes(command):
+    if command[0] == "make":
+        targets = re.findall(r"^([a-z-]+):", (REPO / "Makefile").read_text(), flags=re.M)
+        assert command[1] in targets
+        return
+    assert (BIN / command[0]).is_file(), f"{command[0]} is not a console script of this environment"
+    assert unknown_flags(command) == [], f"{command[0]} does not take these flags"
+
+
+def test_the_check_catches_a_wrong_flag():
+    assert unknown_flags(["lerobot-eval", "--env.type=dcrl_maze", "--env.n_demo=3"]) == ["--env.n_demo"]
+    assert unknown_flags(["lerobot-dcrl-rl", "--ppo.clip=0.1"]) == ["--ppo.clip"]
