@@ -203,6 +203,17 @@ class DcrlPolicy(PreTrainedPolicy):
         action = self.network.action_head.mode(features)
         return action.unsqueeze(-1).float() if self.config.discrete_actions else action
 
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """The plugin's card (``lerobot_dcrl.model_card``) in place of LeRobot's generic one: what the policy
+        takes, how to evaluate it with demonstrations, its training data and budget, the BibTeX."""
+        from lerobot_dcrl.model_card import model_card
+
+        budget = (
+            f"{cfg.steps:,} steps at batch {cfg.batch_size}" if cfg is not None else "budget not recorded"
+        )
+        training = f"Behaviour cloning (DCBC+MT) with `lerobot-train --policy.type=dcrl`: {budget}."
+        return model_card(self.config, dataset_repo_id, training, self.config.repo_id)
+
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The current step's action as a chunk of one (advances the episode's history like select_action)."""

@@ -124,7 +124,9 @@ def finetune_checkpoint(
     }  # fmt: skip
     remove_stale(output_dir)
     with building(output_dir) as staging:
-        save_pretrained_model(staging / "pretrained_model", policy, *processors)
+        training = (f"Few-shot fine-tuning (supplementary 3.3) of `{policy_path}` on the {summary['k']} "
+                    f"demonstrations of {task!r}: {result.updates} updates.")  # fmt: skip
+        save_pretrained_model(staging / "pretrained_model", policy, *processors, training, repo_id)
         (staging / RESULT_FILE).write_text(json.dumps(summary, indent=2))
     return summary
 

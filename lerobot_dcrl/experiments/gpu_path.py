@@ -107,7 +107,9 @@ def checkpoint(weights: Path, dataset_root: Path, out: Path, repo_id: str | None
     with torch.no_grad():
         policy.inputs.set_state_statistics(state["inputs.state_mean"], state["inputs.state_std"])
     preprocessor, postprocessor = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
-    save_pretrained_model(out, policy, preprocessor, postprocessor)
+    training = (f"DCBC+MT on a GPU (`scripts/gpu_train_dcbc.py`, {run['device']}): {run['steps']} steps, "
+                f"{run['samples']:,} samples; `gpu_run.json` has the run.")  # fmt: skip
+    save_pretrained_model(out, policy, preprocessor, postprocessor, training, repo_id)
     write_json(out / "gpu_run.json", run)
     print(
         f"wrote the dcrl checkpoint {out} ({run['steps']} steps, {run['samples']:,} samples on {run['device']})"

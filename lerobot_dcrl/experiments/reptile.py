@@ -92,19 +92,34 @@ def latest(output_dir: Path) -> Path | None:
     return done[-1] if done else None
 
 
-def save(output_dir: Path, state: dict, policy, processors, settings: ReptileSettings) -> Path:
+def save(
+    output_dir: Path,
+    state: dict,
+    policy,
+    processors,
+    settings: ReptileSettings,
+    dataset_repo_id: str | None = None,
+) -> Path:
     """Checkpoint after ``state['outer_update']`` outer updates, atomically."""
     final = output_dir / "checkpoints" / f"{state['outer_update']:06d}"
     remove_stale(final)
+    training = (f"DCBC+REPTILE (supplementary Table 4): {state['outer_update']} outer updates of "
+                f"{settings.inner_updates} inner behaviour-cloning updates at batch {settings.batch_size}.")  # fmt: skip
     with building(final) as staging:
-        save_pretrained_model(staging / "pretrained_model", policy, *processors)
+        save_pretrained_model(staging / "pretrained_model", policy, *processors, training, dataset_repo_id)
         (staging / STATE_FILE).write_text(
             json.dumps({**state, "settings": dataclasses.asdict(settings)}, indent=2)
         )
     return final
 
 
-def meta_train(policy: DcrlPolicy, processors, settings: ReptileSettings, output_dir: Path) -> Path:
+def meta_train(
+    policy: DcrlPolicy,
+    processors,
+    settings: ReptileSettings,
+    output_dir: Path,
+    dataset_repo_id: str | None = None,
+) -> Path:
     """Run (or resume) the outer loop on the policy's training bank; returns the last checkpoint."""
     from safetensors.torch import load_model
 
@@ -128,7 +143,7 @@ def meta_train(policy: DcrlPolicy, processors, settings: ReptileSettings, output
             state["outer_update"] % settings.save_every == 0
             or state["outer_update"] == settings.outer_updates
         ):
-            checkpoint = save(output_dir, state, policy, processors, settings)
+            checkpoint = save(output_dir, state, policy, processors, settings, dataset_repo_id)
     policy.eval()
     return checkpoint
 
@@ -162,7 +177,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     settings = ReptileSettings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(ReptileSettings)})
     policy, processors = build_policy(args.repo_id, args.dataset_root, args.use_paper_state)
-    print(f"wrote {meta_train(policy, processors, settings, args.output_dir)}")
+    print(f"wrote {meta_train(policy, processors, settings, args.output_dir, args.repo_id)}")
 
 
 if __name__ == "__main__":

@@ -28,11 +28,23 @@ def checkpoints_dir(output_dir: Path) -> Path:
     return Path(output_dir) / "checkpoints"
 
 
-def save_pretrained_model(directory: Path, policy, preprocessor, postprocessor) -> None:
-    """What ``--policy.path`` loads: the policy (config.json, model.safetensors) and its pre/post-processors."""
+def save_pretrained_model(
+    directory: Path,
+    policy,
+    preprocessor,
+    postprocessor,
+    training: str | None = None,
+    dataset_repo_id: str | None = None,
+) -> None:
+    """What ``--policy.path`` loads: the policy (config.json, model.safetensors) and its pre/post-processors;
+    with ``training`` (how it was trained, on ``dataset_repo_id``), also its model card (``README.md``)."""
     policy.save_pretrained(directory)
     preprocessor.save_pretrained(directory)
     postprocessor.save_pretrained(directory)
+    if training is not None:
+        from lerobot_dcrl.model_card import write_model_card
+
+        write_model_card(directory, policy.config, dataset_repo_id, training)
 
 
 def save_checkpoint(
@@ -44,7 +56,9 @@ def save_checkpoint(
     remove_stale(final)
     with building(final) as staging:
         pretrained = staging / PRETRAINED_MODEL_DIR
-        save_pretrained_model(pretrained, policy, preprocessor, postprocessor)
+        training = (f"RL stage (`lerobot-dcrl-rl`, PPO with the settings of `rl_config.json`): {state['frames']:,} "
+                    f"frames on `--env.task={cfg.env.task}` ({cfg.env.type}), from `{cfg.policy.pretrained_path or 'scratch'}`.")  # fmt: skip
+        save_pretrained_model(pretrained, policy, preprocessor, postprocessor, training, cfg.env.demo_repo_id)
         with open(pretrained / RL_CONFIG_NAME, "w") as f, draccus.config_type("json"):
             draccus.dump(cfg, f, indent=4)
         save_training_state(staging, update, optimizer)
