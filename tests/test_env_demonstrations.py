@@ -114,7 +114,7 @@ def test_fold_groups():
         ({"task": "reach-v7"}, ValueError, "unknown Meta-World task 'reach-v7'"),
         ({"task": "fold12"}, ValueError, "fold 12 is out of range"),
         ({"n_demos": 6, "demo_root": "x"}, ValueError, "n_demos must be between 0 and 5"),
-        ({"n_demos": 1}, ValueError, "needs a demonstration dataset"),
+        ({"n_demos": 1}, ValueError, "not in LeRobot's cache .* HF_HUB_OFFLINE=1 forbids downloading"),
     ],
 )
 def test_bad_config_is_a_clear_error(kwargs, error, message):
@@ -228,3 +228,26 @@ def test_a_dataset_of_the_other_benchmark_names_the_state_size_not_a_count(maze_
     config = DcrlMetaworldEnvConfig(task="reach-v3", n_demos=1, demo_root=str(maze_root))
     with pytest.raises(ValueError, match="has 7-dim states, but this benchmark's states are 39-dim"):
         config.create_envs(n_envs=1)
+
+
+def test_demonstrations_by_repo_id_come_from_lerobots_cache_and_offline_is_a_clear_error(
+    maze_root, tmp_path, monkeypatch
+):
+    """--env.demo_repo_id without --env.demo_root: LeRobot's cache of that Hub dataset (downloaded when online);
+    with HF_HUB_OFFLINE=1 and nothing cached, one line saying so, before any env starts."""
+    import shutil
+
+    from lerobot.utils import constants
+
+    from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
+
+    monkeypatch.setattr(constants, "HF_LEROBOT_HOME", tmp_path)
+    with pytest.raises(ValueError, match=r"'user/mazes' are not in LeRobot's cache .* HF_HUB_OFFLINE=1"):
+        DcrlMazeEnvConfig(task="MAP01", n_demos=1, demo_repo_id="user/mazes")
+    shutil.copytree(maze_root, tmp_path / "user" / "mazes")
+    config = DcrlMazeEnvConfig(task="MAP01", n_demos=1, demo_repo_id="user/mazes")
+    assert config.demo_root == str(tmp_path / "user" / "mazes")
+    env = config.create_envs(n_envs=1)["MAP01"][0]
+    observation, _ = env.reset(seed=0)
+    env.close()
+    assert observation["demo_lengths"].shape == (1, 1) and observation["demo_lengths"][0, 0] > 0

@@ -7,6 +7,7 @@ state-action sequences or state-only). Only JSON and parquet are read: nothing i
 """
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +30,28 @@ def check_dataset_root(root: str | Path) -> Path:
             f"`dcrl-export --root {root} ...` (see README)"
         )
     return root
+
+
+def demonstration_root(repo_id: str, root: str | Path | None) -> Path:
+    """Where the demonstrations' LeRobot dataset lies: ``root`` when given; else LeRobot's cache of ``repo_id``
+    (``HF_LEROBOT_HOME/<repo_id>``), downloaded from the Hub first when it is not there (not with
+    ``HF_HUB_OFFLINE=1``: then a clear error)."""
+    if root:
+        return check_dataset_root(root)
+    from huggingface_hub import constants as hub
+    from lerobot.utils import constants
+
+    cached = Path(constants.HF_LEROBOT_HOME) / repo_id
+    if (cached / "meta" / "info.json").is_file():
+        return cached
+    if hub.HF_HUB_OFFLINE or os.environ.get("HF_HUB_OFFLINE", "").lower() in ("1", "true", "yes"):
+        raise ValueError(
+            f"the demonstrations {repo_id!r} are not in LeRobot's cache ({cached}) and HF_HUB_OFFLINE=1 forbids "
+            "downloading them: unset HF_HUB_OFFLINE, or pass --env.demo_root=<a local copy>"
+        )
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    return Path(LeRobotDataset(repo_id).root)
 
 
 def read_provenance(root: str | Path) -> dict:

@@ -17,6 +17,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD, Benchmark
 
@@ -50,7 +51,8 @@ class DcrlEnvConfig(EnvConfig):
 
     # Demonstrations per collection, 0-5 (None: no demonstration key; a dcrl policy with max_demos > 0 refuses).
     n_demos: int | None = None
-    # Local folder of the demonstrations' LeRobot dataset (needed when n_demos > 0).
+    # Local folder of the demonstrations' LeRobot dataset; unset with n_demos > 0: the Hub dataset demo_repo_id,
+    # through LeRobot's cache (downloaded when missing; HF_HUB_OFFLINE=1 and not cached: an error).
     demo_root: str | None = None
     # Fraction of each demonstration's steps removed at random (the paper's dropout test, e.g. 0.33, 0.66).
     demo_dropout: float = 0.0
@@ -63,7 +65,9 @@ class DcrlEnvConfig(EnvConfig):
 
     def __post_init__(self):
         self.benchmark.resolve_task_groups(self.task)  # unknown names and bad folds fail here, clearly
-        check_n_demos(self.n_demos, self.demo_root)
+        check_n_demos(self.n_demos)
+        if self.n_demos and not self.demo_root:  # the Hub dataset demo_repo_id, through LeRobot's cache
+            self.demo_root = str(demonstration_root(self.demo_repo_id, None))
         demo_task_of(self)
 
     @property
@@ -151,13 +155,9 @@ def episode_kwargs(config) -> dict:
     }
 
 
-def check_n_demos(n_demos: int | None, demo_root: str | None) -> None:
-    if n_demos is None:
-        return
-    if not 0 <= n_demos <= MAX_DEMOS:
+def check_n_demos(n_demos: int | None) -> None:
+    if n_demos is not None and not 0 <= n_demos <= MAX_DEMOS:
         raise ValueError(f"n_demos must be between 0 and {MAX_DEMOS}, got {n_demos}")
-    if n_demos > 0 and not demo_root:
-        raise ValueError("n_demos > 0 needs a demonstration dataset: pass --env.demo_root=<dataset dir>")
 
 
 def demo_task_of(config) -> dict[str, str]:

@@ -15,6 +15,7 @@ from lerobot.configs import PreTrainedConfig, parser
 from lerobot.configs.default import EvalConfig
 from lerobot.envs.configs import EnvConfig
 
+from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
 from lerobot_dcrl.returns import DISCOUNT
@@ -161,12 +162,8 @@ class RLTrainConfig:
                 f"{self.policy.type!r} policy"
             )
         self._check_max_demos()
-        if not self.env.demo_root:
-            raise ValueError(
-                f"--env.type={self.env.type} has no demonstration dataset configured, but the RL stage draws "
-                f"collections of up to max_demos={self.max_demos} demonstrations (and, from scratch, the state "
-                "statistics) from one: pass --env.demo_root=<dataset dir> (and --env.demo_repo_id)"
-            )
+        if not self.env.demo_root:  # collections (and, from scratch, the state statistics) come from it
+            self.env.demo_root = str(demonstration_root(self.env.demo_repo_id, None))
         if self.n_envs < 1 or self.total_frames < 1:
             raise ValueError(f"n_envs and total_frames must be >= 1, got {self.n_envs}, {self.total_frames}")
         if self.n_workers is not None and not 1 <= self.n_workers <= self.n_envs:
