@@ -7,6 +7,7 @@ import math
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -373,3 +374,48 @@ def test_rounds_whose_episodes_all_terminate(rl_policy, exported_root, ends):
     lengths = {e.task: e.length for e in episodes}
     assert lengths == {t: int(t) for t in ends} and all(e.success and e.last_value == 0.0 for e in episodes)
     assert all(e.states.shape == (e.length, 39) and e.rewards.sum() == e.length for e in episodes)
+
+
+def _wandb_records(run_dir: Path) -> tuple[str, list[str], list[dict]]:
+    """An offline W&B run's id, config keys and history rows, read back from its ``run-<id>.wandb`` log."""
+    from wandb.proto import wandb_internal_pb2
+    from wandb.sdk.internal import datastore
+
+    (log,) = run_dir.glob("run-*.wandb")
+    store = datastore.DataStore()
+    store.open_for_scan(str(log))
+    run_id, config, history = None, [], []
+    while (data := store.scan_data()) is not None:
+        record = wandb_internal_pb2.Record()
+        record.ParseFromString(data)
+        kind = record.WhichOneof("record_type")
+        if kind == "run":
+            run_id, config = record.run.run_id, [item.key for item in record.run.config.update]
+        elif kind == "history":
+            history.append(
+                {(i.key or "/".join(i.nested_key)): json.loads(i.value_json) for i in record.history.item}
+            )
+    return run_id, config, history
+
+
+def test_wandb_logs_every_update_at_its_frame_count_and_a_resume_continues_the_run(exported_root, tmp_path):
+    """The real wandb, offline: the run's log under --output_dir holds the config and each metrics row (step =
+    frames); --resume=true continues the same run (its id)."""
+    out = tmp_path / "rl"
+    args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--use_async_envs=false",
+                  "--wandb.enable=true", "--wandb.mode=offline", "--wandb.project=dcrl-test")  # fmt: skip
+    run_cli([*args, "--total_frames=60"])
+    (first,) = (out / "wandb").glob("offline-run-*")
+    run_id, config, history = _wandb_records(first)
+    assert {"env", "policy", "ppo", "total_frames"} <= set(config)
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [(h["_step"], h["train/frames"], h["train/success"]) for h in history] == [
+        (r["frames"], r["frames"], r["success"]) for r in rows
+    ]
+
+    run_cli([*args, "--total_frames=120", "--resume=true"])
+    runs = sorted((out / "wandb").glob("offline-run-*"))
+    assert {r.name.rsplit("-", 1)[-1] for r in runs} == {run_id}  # the same run, continued
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    steps = [h["_step"] for run in runs for h in _wandb_records(run)[2]]
+    assert steps == [r["frames"] for r in rows] and steps[-1] >= 120

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs import PreTrainedConfig, parser
-from lerobot.configs.default import EvalConfig
+from lerobot.configs.default import EvalConfig, WandBConfig
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_dcrl.demos.dataset import demonstration_root
@@ -133,6 +133,18 @@ class RLTrainConfig:
     resume: bool = False
     # Seeds: training episodes use seed + 1,000,000 + i (apart from lerobot-eval's seed + i).
     seed: int = 1000
+    # Weights & Biases, as lerobot-train's (--wandb.enable=true): the run's config and every metrics.jsonl row
+    # with the frame count as step; a resumed run continues the same W&B run (its files under --output_dir).
+    wandb: WandBConfig = field(default_factory=WandBConfig)
+
+    # What LeRobot's WandBLogger reads of a training config besides the fields above.
+    dataset = None  # the RL stage has no training dataset of its own (demonstrations come with --env)
+    is_reward_model_training = False
+
+    def to_dict(self) -> dict:
+        import draccus
+
+        return draccus.encode(self)
 
     def __post_init__(self) -> None:
         policy_path = parser.get_path_arg("policy")

@@ -380,6 +380,11 @@ def _train(cfg: RLTrainConfig) -> Path:
     bar = tqdm(total=cfg.total_frames, initial=state["frames"], unit="frame", desc="dcrl rl",
                disable=not accelerator.is_main_process)  # fmt: skip
     checkpoint = resume_from
+    wandb_logger = None
+    if cfg.wandb.enable and accelerator.is_main_process:
+        from lerobot.common.wandb_utils import WandBLogger
+
+        wandb_logger = WandBLogger(cfg)
     try:
         while state["frames"] < cfg.total_frames:
             lr = anneal_learning_rate(optimizer, cfg, state["frames"])
@@ -417,6 +422,8 @@ def _train(cfg: RLTrainConfig) -> Path:
                 ):
                     row.update(evaluate_held_out(cfg, policy, preprocessor, postprocessor))
                 append_metrics(cfg.output_dir, row)
+                if wandb_logger is not None:
+                    log_to_wandb(wandb_logger, row)
                 saved = {**state, "rng": rng.bit_generator.state}
                 if return_stats is not None:
                     saved["return_stats"] = {
@@ -434,7 +441,21 @@ def _train(cfg: RLTrainConfig) -> Path:
     finally:
         envs.close()
         bar.close()
+        if wandb_logger is not None:
+            import wandb
+
+            wandb.finish()
     return checkpoint
+
+
+def log_to_wandb(logger, row: dict) -> None:
+    """One metrics.jsonl row to W&B at step = frames: the training figures under train/, the held-out
+    evaluation's under eval/."""
+    numbers = {k: v for k, v in row.items() if isinstance(v, int | float)}
+    logger.log_dict({k: v for k, v in numbers.items() if not k.startswith("eval_")}, step=row["frames"])
+    held_out = {k.removeprefix("eval_"): v for k, v in numbers.items() if k.startswith("eval_")}
+    if held_out:
+        logger.log_dict(held_out, step=row["frames"], mode="eval")
 
 
 def _log_line(row: dict) -> str:
