@@ -2,12 +2,13 @@
 lerobot-train, lerobot-dcrl-rl, REPTILE, fine-tuning and LeRobot's eval loop), and the report built on them."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from lerobot_dcrl.experiments import analysis
+from lerobot_dcrl.experiments import analysis, stages
 from lerobot_dcrl.experiments.cli import main as experiment_main
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY
@@ -194,3 +195,44 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     )
     cached = json.loads(partial.with_suffix(".json").read_text())
     assert cached["partial"] and cached["rows"] == report["rows"]
+
+
+def test_wandb_flags_reach_every_training_stage(tmp_path, monkeypatch):
+    """``dcrl-experiment run ... --wandb.enable=true`` hands the --wandb.* flags to lerobot-train and
+    lerobot-dcrl-rl instead of turning W&B off; anything else unknown is refused."""
+    from lerobot_dcrl.experiments import cli
+
+    commands = []
+
+    def fake_run(command, log):  # records the stage's command; makes the output dir it would have made
+        commands.append([str(c) for c in command])
+        out = next(c.split("=", 1)[1] for c in commands[-1] if c.startswith("--output_dir="))
+        Path(out).mkdir(parents=True, exist_ok=True)
+
+    monkeypatch.setattr(stages, "run", fake_run)
+    monkeypatch.setattr(
+        cli,
+        "run_experiment",
+        lambda name, s: s.bc("x", tmp_path) and s.rl("y", tmp_path, tmp_path, ["MAP01"]),
+    )
+    cli.main(
+        [
+            "run",
+            "few_shot",
+            "--benchmark",
+            "maze",
+            "--work-root",
+            str(tmp_path),
+            "--wandb.enable=true",
+            "--wandb.project=dcrl",
+        ]
+    )
+    train, rl = commands
+    assert (
+        "--wandb.enable=true" in train
+        and "--wandb.project=dcrl" in train
+        and "--wandb.enable=false" not in train
+    )
+    assert "--wandb.enable=true" in rl and "--wandb.project=dcrl" in rl
+    with pytest.raises(SystemExit):
+        cli.main(["run", "few_shot", "--benchmark", "maze", "--bogus=1"])

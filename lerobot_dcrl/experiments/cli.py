@@ -21,14 +21,16 @@ from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY, Setting,
 N_FOLDS = 10
 
 
-def setting_for(benchmark: str, fold: int | None, scale: str, work_root: Path, device: str) -> Setting:
+def setting_for(
+    benchmark: str, fold: int | None, scale: str, work_root: Path, device: str, wandb: tuple[str, ...] = ()
+) -> Setting:
     if benchmark == "metaworld":
         if fold is None or not 1 <= fold <= N_FOLDS:
             raise ValueError(f"Meta-World experiments need --fold 1..{N_FOLDS}, got {fold}")
     elif fold is not None:
         raise ValueError("--fold is for Meta-World; the mazes have one split (MAP01-50 / MAP51-60)")
     name = f"{benchmark}{'' if fold is None else f'_fold{fold}'}_{scale}"
-    return Setting(benchmark, fold, get_scale(scale), work_root / name, device)
+    return Setting(benchmark, fold, get_scale(scale), work_root / name, device, wandb)
 
 
 def experiments_for(name: str, benchmark: str) -> list[str]:
@@ -49,6 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scale", choices=sorted(SCALES), default="smoke")
     run.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
     run.add_argument("--device", default="cpu", help="torch device of the behaviour-cloning stages")
+    run.add_argument(
+        "--wandb.*", dest="_wandb_help", default=None, metavar="VALUE",
+        help="W&B flags passed to every training stage (lerobot-train, lerobot-dcrl-rl), e.g. --wandb.enable=true "
+        "--wandb.project=dcrl (default: W&B off)",
+    )  # fmt: skip
     report = commands.add_parser("report", help="write the Markdown report with its figures")
     report.add_argument("--work-dir", type=Path, nargs="+", required=True, help="settings' work directories")
     report.add_argument("--out", type=Path, required=True)
@@ -57,13 +64,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 @one_line_errors("dcrl-experiment")
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
+    args, extra = build_parser().parse_known_args(argv)
+    wandb = tuple(a for a in extra if a.startswith("--wandb."))
+    if len(wandb) != len(extra) or (wandb and args.command != "run"):
+        raise ValueError(
+            f"unrecognized arguments: {' '.join(a for a in extra if a not in wandb or args.command != 'run')}"
+        )
     if args.command == "report":
         from lerobot_dcrl.experiments.report import write_report
 
         print(f"wrote {write_report(args.work_dir, args.out)}")
         return
-    setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device)
+    setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device, wandb)
     for name in experiments_for(args.experiment, args.benchmark):
         print(f"[{setting.label}] {name}: wrote {run_experiment(name, setting)}", flush=True)
 

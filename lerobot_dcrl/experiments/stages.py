@@ -100,8 +100,9 @@ class BCBudget:
 
 
 def behaviour_cloning(
-    bench: Benchmark, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str
-) -> Path:
+    bench: Benchmark, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str,
+    wandb: tuple[str, ...] = (),
+) -> Path:  # fmt: skip
     """DCBC+MT: ``lerobot-train --policy.type=dcrl`` on ``dataset`` (resumed from its last checkpoint); with
     ``budget.early_stopping_share``, on the dataset without its held-out episodes, and the checkpoint of
     lowest loss on them is returned (``early_stop``)."""
@@ -125,7 +126,7 @@ def behaviour_cloning(
         command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
                    *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={fit}",
                    f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
-                   "--env_eval_freq=0", "--wandb.enable=false", f"--save_freq={budget.save_freq}",
+                   "--env_eval_freq=0", *(wandb or ["--wandb.enable=false"]), f"--save_freq={budget.save_freq}",
                    f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
     run(command, out.with_name(out.name + ".log"))
     done.write_text("")

@@ -33,6 +33,9 @@ class Setting:
     scale: Scale
     work: Path  # this setting's directory: every stage's output lives under it
     device: str = "cpu"
+    wandb: tuple[
+        str, ...
+    ] = ()  # --wandb.* flags given to every training stage (lerobot-train, lerobot-dcrl-rl)
 
     @property
     def bench(self) -> Benchmark:
@@ -78,12 +81,22 @@ class Setting:
 
     def bc(self, name: str, dataset: Path, *policy_options: str) -> Path:
         out = self.work / "train" / name
-        return stages.behaviour_cloning(self.bench, dataset, out, self.scale.bc, self.device, *policy_options)
+        return stages.behaviour_cloning(
+            self.bench, dataset, out, self.scale.bc, self.device, *policy_options, wandb=self.wandb
+        )
 
     def rl(self, name: str, start: Path, dataset: Path, tasks: list[str], *options: str) -> Path:
         out = self.work / "train" / name
         return stages.reinforcement_learning(
-            self.bench, start, dataset, tasks, out, self.scale.rl, *self.scale.env_options, *options
+            self.bench,
+            start,
+            dataset,
+            tasks,
+            out,
+            self.scale.rl,
+            *self.scale.env_options,
+            *self.wandb,
+            *options,
         )
 
     def evaluate(
