@@ -52,7 +52,7 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
             f'dataset = LeRobotDataset("{repo_id}", root="path/to/this/dataset")',
             "```",
             "",
-            f"Rebuilt with: `{provenance.get('command', 'dcrl-export (command not recorded)')}`; export settings: "
+            f"Rebuilt with: `{provenance.get('command', 'lerobot-dcrl-export (command not recorded)')}`; export settings: "
             f"`{json.dumps(provenance['settings'])}`; per-task records (with each expert's details, for `ppo` its",
             f"manifest in lerobot_policy_dcrl's `experts/`) in `{PROVENANCE_FILE}`.",
         ]

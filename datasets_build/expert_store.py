@@ -2,7 +2,7 @@
 
 An expert lives in ``experts/<benchmark>/<task>/``: ``policy.safetensors`` (a stable-baselines3
 ``ActorCriticPolicy``'s weights, no pickle) and ``manifest.json`` (settings, phases, gate). ``PPOExpert`` is the
-exporter's ``--expert ppo``. Training them is ``datasets_build.ppo_experts`` (``dcrl-train-experts``).
+exporter's ``--expert ppo``. Training them is ``datasets_build.ppo_experts`` (``lerobot-dcrl-train-experts``).
 """
 
 import dataclasses

@@ -1,8 +1,8 @@
 """Export expert demonstrations of Meta-World tasks as ONE LeRobot v3 dataset.
 
-    dcrl-export --benchmark metaworld --tasks all --episodes 200 --root data/dcrl_metaworld
-    dcrl-export --benchmark maze --tasks all --episodes 200 --root data/dcrl_maze
-    dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/small
+    lerobot-dcrl-export --benchmark metaworld --tasks all --episodes 200 --root data/dcrl_metaworld
+    lerobot-dcrl-export --benchmark maze --tasks all --episodes 200 --root data/dcrl_maze
+    lerobot-dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/small
 
 Each task (a Meta-World task or a maze) is rolled out by its expert until ``--episodes`` successful episodes are kept (failed episodes
 are dropped by default, ``--keep-failures`` keeps them; at most ``--max-attempts-factor x episodes``
@@ -406,7 +406,9 @@ def lock_file_for(root: Path) -> Path:
 
 def _check_replaceable(root: Path) -> None:
     if root.exists() and not (root / PROVENANCE_FILE).is_file():
-        raise FileExistsError(f"{root} exists and was not written by dcrl-export; refusing to replace it")
+        raise FileExistsError(
+            f"{root} exists and was not written by lerobot-dcrl-export; refusing to replace it"
+        )
 
 
 def _finish(staging: Path, provenance: dict, repo_id: str, command: str | None) -> None:
@@ -523,7 +525,7 @@ def push_to_hub(root: str | Path, hub_repo_id: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dcrl-export", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="lerobot-dcrl-export", description=__doc__.split("\n\n")[0])
     parser.add_argument("--benchmark", default="metaworld", choices=sorted(BENCHMARKS))
     parser.add_argument(
         "--tasks", default=None,
@@ -568,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-@one_line_errors("dcrl-export")
+@one_line_errors("lerobot-dcrl-export")
 def main(argv: list[str] | None = None) -> None:
     args = build_parser().parse_args(argv)
     bench = get_benchmark(args.benchmark)
@@ -586,7 +588,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     tasks = bench.benchmark.resolve_tasks(args.tasks or bench.default_tasks)
     repo_id = args.repo_id or bench.benchmark.repo_id
-    command = shlex.join(["dcrl-export", *(sys.argv[1:] if argv is None else argv)])
+    command = shlex.join(["lerobot-dcrl-export", *(sys.argv[1:] if argv is None else argv)])
     if args.hold_out_share and args.subset_of is None:
         raise ValueError(
             "--hold-out-share holds episodes out of a subset: give --subset-of=<exported dataset>"

@@ -374,13 +374,15 @@ def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
     return kept
 
 
-@one_line_errors("dcrl-train-experts")
+@one_line_errors("lerobot-dcrl-train-experts")
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
-    parser = argparse.ArgumentParser(prog="dcrl-train-experts", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="lerobot-dcrl-train-experts", description=__doc__.split("\n\n")[0])
     parser.add_argument("--benchmark", default="metaworld", choices=["metaworld", "maze"])
-    parser.add_argument("--tasks", default=None, help="task spec (as for dcrl-export); default: all tasks")
+    parser.add_argument(
+        "--tasks", default=None, help="task spec (as for lerobot-dcrl-export); default: all tasks"
+    )
     parser.add_argument("--ppo-frames", type=int, default=None, help="PPO budget per task (default 200k)")
     parser.add_argument("--n-envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
     parser.add_argument("--root", type=Path, default=EXPERTS_DIR, help="where experts are written")

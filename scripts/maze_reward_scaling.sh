@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1
 W=outputs/maze_rl
 B=.venv/bin
-[ -f $W/demos/meta/info.json ] || $B/dcrl-export --benchmark maze --tasks train --episodes 20 --root $W/demos > $W/export.log 2>&1
+[ -f $W/demos/meta/info.json ] || $B/lerobot-dcrl-export --benchmark maze --tasks train --episodes 20 --root $W/demos > $W/export.log 2>&1
 [ -d $W/bc/checkpoints/last/pretrained_model ] || $B/lerobot-train --policy.type=dcrl --policy.device=cpu --policy.use_paper_state=false \
   --dataset.repo_id=local/dcrl_maze --dataset.root=$W/demos --steps=400 --batch_size=256 --num_workers=0 --env_eval_freq=0 \
   --wandb.enable=false --save_freq=400 --log_freq=50 --output_dir=$W/bc > $W/bc.log 2>&1
@@ -23,7 +23,7 @@ done
 for name in bc rl_norm_true rl_norm_false; do
   ckpt=$W/$name/checkpoints/last/pretrained_model
   [ -f $W/eval_$name/done ] && continue
-  $B/python -m lerobot_dcrl.experiments.protocol --policy.path=$ckpt --env.type=dcrl_maze --env.task=MAP01,MAP05,MAP10,MAP15,MAP20,MAP25,MAP30,MAP35,MAP40,MAP45 \
+  $B/lerobot-dcrl-eval --policy.path=$ckpt --env.type=dcrl_maze --env.task=MAP01,MAP05,MAP10,MAP15,MAP20,MAP25,MAP30,MAP35,MAP40,MAP45 \
     --env.demo_repo_id=local/dcrl_maze --env.demo_root=$W/demos --env.render_size=32 --n_demos='[3]' --n_episodes=20 --batch_size=10 \
     --output_dir=$W/eval_$name > $W/eval_$name.log 2>&1
   touch $W/eval_$name/done

@@ -67,7 +67,7 @@ def test_the_command_line_rows_print_one_line_and_exit_2(tmp_path):
     assert not any(p.name.startswith("out") for p in tmp_path.iterdir())  # refused before writing anything
 
 
-@pytest.mark.parametrize("prog", ["dcrl-export"])
+@pytest.mark.parametrize("prog", ["lerobot-dcrl-export"])
 def test_a_bug_keeps_its_traceback(prog, monkeypatch, capsys):
     """Only the project's own checks become one line: an error raised elsewhere (here, by a library) does not."""
     from lerobot_dcrl.cli_errors import one_line_errors

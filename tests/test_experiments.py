@@ -1,4 +1,4 @@
-"""The paper's experiments at the smoke scale, through the real `dcrl-experiment` command (real exports,
+"""The paper's experiments at the smoke scale, through the real `lerobot-dcrl-experiment` command (real exports,
 lerobot-train, lerobot-dcrl-rl, REPTILE, fine-tuning and LeRobot's eval loop), and the report built on them."""
 
 import json
@@ -22,10 +22,10 @@ MAZE = "maze_smoke"
 def work_root(tmp_path_factory):
     """Every experiment on Meta-World fold 1, and the mazes' few-shot and no-demonstration ones (smoke)."""
     root = tmp_path_factory.mktemp("experiments")
-    run_cli([BIN / "dcrl-experiment", "run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke",
+    run_cli([BIN / "lerobot-dcrl-experiment", "run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke",
              f"--work-root={root}"], timeout=1200)  # fmt: skip
     for experiment in ("few_shot", "no_demonstration"):
-        run_cli([BIN / "dcrl-experiment", "run", experiment, "--benchmark=maze", "--scale=smoke",
+        run_cli([BIN / "lerobot-dcrl-experiment", "run", experiment, "--benchmark=maze", "--scale=smoke",
                  f"--work-root={root}"], timeout=900)  # fmt: skip
     return root
 
@@ -159,7 +159,7 @@ def test_bad_settings_are_clear_errors(tmp_path, capsys):
             experiment_main(argv)
         assert stop.value.code == 2
         err = capsys.readouterr().err
-        assert err.startswith("dcrl-experiment: error: ") and message in err and err.count("\n") == 1
+        assert err.startswith("lerobot-dcrl-experiment: error: ") and message in err and err.count("\n") == 1
 
 
 def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
@@ -198,7 +198,7 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
 
 
 def test_wandb_flags_reach_every_training_stage(tmp_path, monkeypatch):
-    """``dcrl-experiment run ... --wandb.enable=true`` hands the --wandb.* flags to lerobot-train and
+    """``lerobot-dcrl-experiment run ... --wandb.enable=true`` hands the --wandb.* flags to lerobot-train and
     lerobot-dcrl-rl instead of turning W&B off; anything else unknown is refused."""
     from lerobot_dcrl.experiments import cli
 

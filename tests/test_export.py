@@ -152,7 +152,7 @@ def test_state_only_and_noisy_demonstrators(tmp_path):
 def test_an_unrelated_existing_directory_is_never_replaced(tmp_path):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
-    with pytest.raises(FileExistsError, match="was not written by dcrl-export"):
+    with pytest.raises(FileExistsError, match="was not written by lerobot-dcrl-export"):
         export_dataset(["reach-v3"], tmp_path / "mine", ExportSettings(episodes=1), workers=1)
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
 
@@ -195,7 +195,7 @@ def test_cli_records_its_command_in_the_provenance_and_card(tmp_path, capsys):
     provenance = json.loads((tmp_path / "cli" / PROVENANCE_FILE).read_text())
     assert (
         provenance["command"]
-        == f"dcrl-export --tasks reach --episodes 1 --root {tmp_path / 'cli'} --workers 1"
+        == f"lerobot-dcrl-export --tasks reach --episodes 1 --root {tmp_path / 'cli'} --workers 1"
     )
     assert provenance["command"] in (tmp_path / "cli" / "README.md").read_text()
 

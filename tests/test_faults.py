@@ -54,7 +54,7 @@ def _files(root: Path) -> dict[str, bytes]:
 
 
 def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
-    args = [BIN / "dcrl-export", "--tasks", "reach-v3,push-v3,button-press-v3", "--episodes", "2", "--root", "data",
+    args = [BIN / "lerobot-dcrl-export", "--tasks", "reach-v3,push-v3,button-press-v3", "--episodes", "2", "--root", "data",
             "--workers", "2"]  # fmt: skip
     reference, killed = tmp_path / "reference", tmp_path / "killed"
     reference.mkdir(), killed.mkdir()

@@ -75,7 +75,7 @@ COMMANDS = readme_commands()
 def test_the_readme_has_commands():
     assert {c[0] for c in COMMANDS} >= {
         "make",
-        "dcrl-export",
+        "lerobot-dcrl-export",
         "lerobot-train",
         "lerobot-eval",
         "lerobot-dcrl-rl",

@@ -1,8 +1,8 @@
-"""``dcrl-experiment``: run the paper's experiments at a scale, and write their report.
+"""``lerobot-dcrl-experiment``: run the paper's experiments at a scale, and write their report.
 
-    dcrl-experiment run few_shot --benchmark metaworld --fold 3 --scale cpu
-    dcrl-experiment run all --benchmark maze --scale smoke
-    dcrl-experiment report --work-dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
+    lerobot-dcrl-experiment run few_shot --benchmark metaworld --fold 3 --scale cpu
+    lerobot-dcrl-experiment run all --benchmark maze --scale smoke
+    lerobot-dcrl-experiment report --work-dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
         --out reports/cpu
 
 ``run`` works in ``<work-root>/<benchmark>[_fold<k>]_<scale>`` (default work root ``outputs/experiments``);
@@ -40,7 +40,7 @@ def experiments_for(name: str, benchmark: str) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dcrl-experiment", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="lerobot-dcrl-experiment", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run (or resume) experiments")
     run.add_argument("experiment", choices=[*EXPERIMENTS, "all"])
@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-@one_line_errors("dcrl-experiment")
+@one_line_errors("lerobot-dcrl-experiment")
 def main(argv: list[str] | None = None) -> None:
     args, extra = build_parser().parse_known_args(argv)
     wandb = tuple(a for a in extra if a.startswith("--wandb."))

@@ -11,7 +11,7 @@ threshold.
   cross-entropy), before that step's update; ``max_steps`` caps a run that never gets there (the paper has no
   cap; the result records whether the threshold was reached).
 
-    python -m lerobot_dcrl.experiments.finetune --policy-path <checkpoint>/pretrained_model \
+    lerobot-dcrl-finetune --policy-path <checkpoint>/pretrained_model \
         --dataset-root data/fewshot_k3 --task "Reach the goal" --output-dir outputs/finetuned/reach_k3
 
 fine-tunes on all demonstrations of ``--task`` (a task string of the dataset) and writes
@@ -132,7 +132,7 @@ def finetune_checkpoint(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="finetune", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="lerobot-dcrl-finetune", description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy-path", type=Path, required=True)
     parser.add_argument("--dataset-root", type=Path, required=True)
     parser.add_argument("--repo-id", default="local/dcrl_metaworld")

@@ -12,7 +12,7 @@ env's processors, ``select_action``, LeRobot vector envs with ``FreezeAfterEpiso
 ``eval_policy`` seeds them, so success and return are the numbers a LeRobot user gets. ``rollout`` also returns
 the per-step rewards, which ``lerobot-eval`` only sums: hence the discounted return.
 
-    python -m lerobot_dcrl.experiments.protocol --policy.path=<checkpoint>/pretrained_model \
+    lerobot-dcrl-eval --policy.path=<checkpoint>/pretrained_model \
         --env.type=dcrl_metaworld --env.task=fold3 --env.demo_root=data/mw --env.render_frames=false \
         --n_demos='[1,2,3,4,5]' --n_episodes=300 --batch_size=4 --output_dir=outputs/protocol_fold3
 
@@ -223,7 +223,7 @@ def protocol_main(cfg: ProtocolConfig) -> None:
     print(format_table(run_protocol(cfg)))
 
 
-@one_line_errors("protocol")
+@one_line_errors("lerobot-dcrl-eval")
 def main() -> None:
     protocol_main()
 

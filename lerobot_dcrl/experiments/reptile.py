@@ -8,7 +8,7 @@ and moves theta toward the adapted weights: theta <- theta + meta_lr * (theta' -
 starts afresh at every outer update (our choice; the paper does not say). Every outer update's randomness comes
 from (seed, outer update), so a run resumed from a checkpoint ends where an uninterrupted one does.
 
-    python -m lerobot_dcrl.experiments.reptile --dataset-root data/mw_fold3_train --output-dir outputs/reptile
+    lerobot-dcrl-reptile --dataset-root data/mw_fold3_train --output-dir outputs/reptile
 
 Checkpoints ``<output-dir>/checkpoints/<outer:06d>/pretrained_model`` (what ``lerobot-eval --policy.path``
 loads), each written under a temporary name and renamed; a rerun resumes from the newest.
@@ -162,7 +162,7 @@ def build_policy(repo_id: str, root: Path, use_paper_state: bool | None = None):
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="reptile", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="lerobot-dcrl-reptile", description=__doc__.split("\n\n")[0])
     parser.add_argument("--dataset-root", type=Path, required=True)
     parser.add_argument("--repo-id", default="local/dcrl_metaworld")
     parser.add_argument("--output-dir", type=Path, required=True)

@@ -1,7 +1,7 @@
 """Proof that the RL stage learns: RL from a behaviour-cloning checkpoint against that checkpoint, on a small set
 of Meta-World training tasks with suboptimal (Gaussian-noise) demonstrations, with the real command-line tools.
 
-    1. dcrl-export       demonstrations of ``--tasks`` by the committed PPO experts with action noise sigma,
+    1. lerobot-dcrl-export       demonstrations of ``--tasks`` by the committed PPO experts with action noise sigma,
                          failures kept (the demonstrators' figures are then their true ones)
     2. lerobot-train     dcrl behaviour cloning on them (the imitation pipeline)
     3. lerobot-dcrl-rl   PPO from that checkpoint on the same tasks, ``--frames`` frames
@@ -57,7 +57,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
         work / f"rl_{s.frames}_lr{s.lr}_bc{s.bc_coef}_std{s.initial_log_std}",
     )
     if not (data / "meta" / "info.json").is_file():
-        run([BIN / "dcrl-export", f"--tasks={s.tasks}", "--expert=ppo", f"--episodes={s.episodes}",
+        run([BIN / "lerobot-dcrl-export", f"--tasks={s.tasks}", "--expert=ppo", f"--episodes={s.episodes}",
              f"--action-noise-std={s.noise_std}", "--keep-failures", f"--root={data}", f"--repo-id={REPO_ID}"],
             work / "export.log")  # fmt: skip
     bc_checkpoint = bc / "checkpoints" / "last" / "pretrained_model"

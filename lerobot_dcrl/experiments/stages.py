@@ -1,5 +1,5 @@
 """The stages every experiment is built from: each runs one of the project's real command-line tools
-(``dcrl-export``, ``lerobot-train``, ``lerobot-dcrl-rl``, REPTILE, fine-tuning, the evaluation protocol) in a
+(``lerobot-dcrl-export``, ``lerobot-train``, ``lerobot-dcrl-rl``, REPTILE, fine-tuning, the evaluation protocol) in a
 subprocess, its log beside its output, and is skipped when its output is complete. A killed experiment thus
 resumes at the stage it was in, and that stage resumes where its tool can (export parts, RL and REPTILE
 checkpoints, the protocol's per-task results, ``lerobot-train`` from its last checkpoint).
@@ -34,26 +34,22 @@ def run(command: list, log: Path) -> None:
         )
 
 
-def python_module(module: str) -> list:
-    return [sys.executable, "-m", module]
-
-
 # -- datasets -----------------------------------------------------------------------------------------------
 def export(bench: Benchmark, tasks: list[str], episodes: int, root: Path, *options: str) -> Path:
-    """``dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
+    """``lerobot-dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
     if not (root / PROVENANCE_FILE).is_file():
-        run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
+        run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
              f"--episodes={episodes}", f"--root={root}", f"--repo-id={bench.repo_id}", *options],
             root.with_name(root.name + ".log"))  # fmt: skip
     return root
 
 
 def subset(bench: Benchmark, source: Path, tasks: list[str], root: Path, hold_out_share: float = 0.0) -> Path:
-    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``dcrl-export --subset-of``);
+    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``lerobot-dcrl-export --subset-of``);
     ``hold_out_share``: without the last share of each task's episodes (held out for early stopping)."""
     if not (root / PROVENANCE_FILE).is_file():
         hold_out = [f"--hold-out-share={hold_out_share}"] if hold_out_share else []
-        run([BIN / "dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
+        run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
              f"--tasks={','.join(tasks)}", f"--root={root}", f"--repo-id={bench.repo_id}", *hold_out],
             root.with_name(root.name + ".log"))  # fmt: skip
     return root
@@ -186,7 +182,7 @@ def reptile(bench: Benchmark, dataset: Path, out: Path, budget: ReptileBudget) -
     done = out / "done"
     if not done.is_file():
         fit = fitting_set(bench, dataset, budget.early_stopping_share)
-        run([*python_module("lerobot_dcrl.experiments.reptile"), f"--dataset-root={fit}",
+        run([BIN / "lerobot-dcrl-reptile", f"--dataset-root={fit}",
              f"--repo-id={bench.repo_id}", f"--output-dir={out}", f"--outer-updates={budget.outer_updates}",
              f"--inner-updates={budget.inner_updates}", f"--batch-size={budget.batch_size}",
              f"--save-every={budget.save_every}"],
@@ -209,7 +205,7 @@ def finetune(
 ) -> Path:
     """Few-shot fine-tuning (supplementary 3.3) on the demonstrations of one task in ``dataset``."""
     if not (out / "finetune.json").is_file():
-        run([*python_module("lerobot_dcrl.experiments.finetune"), f"--policy-path={start}",
+        run([BIN / "lerobot-dcrl-finetune", f"--policy-path={start}",
              f"--dataset-root={dataset}", f"--repo-id={bench.repo_id}", f"--task={task_string}",
              f"--output-dir={out}", f"--batch-size={batch_size}", f"--max-steps={max_steps}"],
             out.with_name(out.name + ".log"))  # fmt: skip
@@ -248,7 +244,5 @@ def protocol(
             finally:
                 sys.argv = argv
         else:
-            run(
-                [*python_module("lerobot_dcrl.experiments.protocol"), *args], out.with_name(out.name + ".log")
-            )
+            run([BIN / "lerobot-dcrl-eval", *args], out.with_name(out.name + ".log"))
     return json.loads(results.read_text())
