@@ -77,6 +77,6 @@ def test_a_bug_keeps_its_traceback(prog, monkeypatch, capsys):
     with pytest.raises(SystemExit) as stop, one_line_errors(prog):
         from lerobot_dcrl.envs.configs import check_n_demos
 
-        check_n_demos(9, None)
+        check_n_demos(9)
     assert stop.value.code == 2
     assert capsys.readouterr().err == f"{prog}: error: n_demos must be between 0 and 5, got 9\n"

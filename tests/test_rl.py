@@ -239,7 +239,11 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
 
 # -- bad input ----------------------------------------------------------------------------------------------
 def test_demonstrations_are_required(exported_root):
-    with pytest.raises(ValueError, match=r"no demonstration dataset configured.*max_demos=5"):
+    """No --env.demo_root: the Hub dataset --env.demo_repo_id through LeRobot's cache; offline and not cached, a
+    clear error before anything starts."""
+    with pytest.raises(
+        ValueError, match=r"'local/dcrl_metaworld' are not in LeRobot's cache .* HF_HUB_OFFLINE=1"
+    ):
         RLTrainConfig(env=DcrlMetaworldEnvConfig(task="reach-v3"), policy=DcrlConfig())
 
 
