@@ -201,7 +201,10 @@ def summary_table(rows: list[dict]) -> list[str]:
 
 def markdown(report: dict) -> str:
     lines = ["# Do the policies read the task from their demonstrations?", "",
-             f"Code: commit `{report['commit']}`. Budgets: " + json.dumps(report["budgets"]), "",
+             f"Code: commit `{report['commit']}`"
+             + (f" (the stages were trained and evaluated by the code of commit `{report['measured_with']}`)"
+                if report.get("measured_with") else "")
+             + ". Budgets: " + json.dumps(report["budgets"]), "",
              *(["**Partial**: the run has not finished; these are the conditions measured so far (the claims "
                 "that need the others read `not measured`).", ""] if report.get("partial") else []),
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
@@ -258,11 +261,16 @@ def figure(rows: list[dict], png: Path) -> Path:
     return png
 
 
-def write_results(settings: list[Setting], results: Path, cached_only: bool = False) -> dict:
+def write_results(
+    settings: list[Setting], results: Path, cached_only: bool = False, measured_with: str | None = None
+) -> dict:
     """Train and evaluate what is missing, then write the results; ``cached_only``: write what the cache
-    holds so far (a run stopped midway), marked ``"partial": true``."""
+    holds so far (a run stopped midway), marked ``"partial": true``; ``measured_with``: the commit of the code
+    that trained and evaluated the cached stages, when it is not this one (a run from a frozen checkout)."""
     rows = [row for s in settings for row in (cached_rows(s) if cached_only else benchmark_rows(s))]
     report = {"rows": rows, "budgets": {s.benchmark: budgets(s) for s in settings}, "commit": git_commit()}
+    if measured_with:
+        report["measured_with"] = measured_with
     if cached_only:
         report["partial"] = True
     results.parent.mkdir(parents=True, exist_ok=True)
@@ -282,14 +290,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--benchmarks", default="maze,metaworld")
     parser.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
     parser.add_argument("--results", type=Path, default=Path("results/demos_matter"))
-    parser.add_argument("--cached-only", action="store_true",
-                        help="write what is measured so far (a run stopped midway), training and evaluating nothing")  # fmt: skip
+    parser.add_argument(
+        "--cached-only",
+        action="store_true",
+        help="write what is measured so far (a run stopped midway), training and evaluating nothing",
+    )
+    parser.add_argument("--measured-with", default=None, metavar="COMMIT",
+                        help="the commit of the code that ran the cached stages (a run from a frozen checkout)")  # fmt: skip
     args = parser.parse_args(argv)
     settings = [
         setting_for(b, args.fold if b == "metaworld" else None, args.scale, args.work_root, "cpu")
         for b in args.benchmarks.split(",")
     ]
-    report = write_results(settings, args.results, args.cached_only)
+    report = write_results(settings, args.results, args.cached_only, args.measured_with)
     print(markdown(report))
 
 
