@@ -225,16 +225,34 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(rows: list[dict], png: Path) -> Path:
-    """Success (95% interval) against n for every (benchmark, policy, split); none and other as markers."""
+RL_STAGES = ("dcrl", "no_demonstration")  # the RL stages whose training curves the result shows
+
+
+def rl_curves(s: Setting) -> dict[str, list[list[float]]]:
+    """Stage -> [frames, success of the update's (sampled) episodes] per RL update, from its metrics.jsonl."""
+    curves = {}
+    for name in RL_STAGES:
+        metrics = s.work / "train" / name / "metrics.jsonl"
+        if metrics.is_file():
+            rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
+            curves[name] = [[r["frames"], r["success"]] for r in rows]
+    return curves
+
+
+def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -> Path:
+    """Success (95% interval) against n for every (benchmark, policy, split), none and other as markers; and
+    per benchmark the RL stages' training success against frames, beside the BC checkpoint's."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     groups = sorted({(r["benchmark"], r["split"]) for r in rows})
-    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4), squeeze=False)
-    for ax, (benchmark, split) in zip(axes[0], groups, strict=True):
+    trained = {b: c for b, c in (curves or {}).items() if c}
+    fig, axes = plt.subplots(
+        1, len(groups) + len(trained), figsize=(5 * (len(groups) + len(trained)), 4), squeeze=False
+    )
+    for ax, (benchmark, split) in zip(axes[0][: len(groups)], groups, strict=True):
         for policy in dict.fromkeys(r["policy"] for r in rows if r["benchmark"] == benchmark):
             mine = [
                 r for r in rows if (r["benchmark"], r["split"], r["policy"]) == (benchmark, split, policy)
@@ -254,6 +272,32 @@ def figure(rows: list[dict], png: Path) -> Path:
         ax.axhline(max(floor), color="grey", linestyle=":", label="floor (solved at step 0)")
         ax.set(title=f"{benchmark}, {split} tasks", xlabel="demonstrations n", ylabel="success", ylim=(0, 1))
         ax.legend(fontsize=7)
+    for ax, (benchmark, stages_) in zip(axes[0][len(groups) :], trained.items(), strict=True):
+        for name, points in stages_.items():
+            ax.plot(
+                [f for f, _ in points],
+                [v for _, v in points],
+                marker="o",
+                label=f"{name}: RL training episodes",
+            )
+        for r in rows:
+            if (r["benchmark"], r["policy"], r["split"], r["demos"], r["n"]) == (
+                benchmark,
+                "dcbc_mt",
+                "train",
+                "own",
+                OTHER_N,
+            ):
+                ax.axhline(
+                    r["success"],
+                    color="grey",
+                    linestyle="--",
+                    label=f"the BC checkpoint (own n={OTHER_N}, evaluated)",
+                )
+        ax.set(
+            title=f"{benchmark}: RL from the BC checkpoint", xlabel="RL frames", ylabel="success", ylim=(0, 1)
+        )
+        ax.legend(fontsize=7)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120)
@@ -269,6 +313,7 @@ def write_results(
     that trained and evaluated the cached stages, when it is not this one (a run from a frozen checkout)."""
     rows = [row for s in settings for row in (cached_rows(s) if cached_only else benchmark_rows(s))]
     report = {"rows": rows, "budgets": {s.benchmark: budgets(s) for s in settings}, "commit": git_commit()}
+    report["rl_training"] = {s.benchmark: rl_curves(s) for s in settings}
     if measured_with:
         report["measured_with"] = measured_with
     if cached_only:
@@ -276,7 +321,7 @@ def write_results(
     results.parent.mkdir(parents=True, exist_ok=True)
     write_json(results.with_suffix(".json"), report)
     results.with_suffix(".md").write_text(markdown(report))
-    figure(rows, results.with_suffix(".png"))
+    figure(rows, results.with_suffix(".png"), report["rl_training"])
     return report
 
 
