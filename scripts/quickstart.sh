@@ -8,9 +8,9 @@
 #   5. lerobot-eval on the 2 held-out test tasks with 1 and with 3 demonstrations of each (BC), and with 3
 #      for the RL checkpoint;
 #   6. print a table: task, demonstrations, success rate, return;
-#   7. the COMMITTED pretrained maze checkpoint (pretrained/dcrl_maze_cpu, trained at a small cpu budget, see
-#      its README) on the 10 held-out mazes MAP51-60 with no demonstration and with 3 of the maze's own, to
-#      show what the demonstrations do for a policy trained with them.
+#   7. the COMMITTED pretrained maze checkpoint (pretrained/dcrl_maze_cpu: DCBC+MT then DCRL at the cpu scale,
+#      see its README) on the 10 held-out mazes MAP51-60 with no demonstration and with 3 of the maze's own,
+#      to show what the demonstrations do for a policy trained with them (at that budget: little).
 # Re-running reuses what exists (delete outputs/quickstart to start over).
 set -euo pipefail
 cd "$(dirname "$0")/.."
