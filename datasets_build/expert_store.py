@@ -17,10 +17,11 @@ from torch import nn
 
 from datasets_build.benchmarks import Demonstrators, get_benchmark
 from lerobot_dcrl.atomic import write_json
-from lerobot_dcrl.paths import REPO_ROOT
+from lerobot_dcrl.paths import package_data
 from lerobot_dcrl.returns import DISCOUNT
 
-EXPERTS_DIR = REPO_ROOT / "experts"
+# the committed experts: the repository's experts/, package data of datasets_build (symlink datasets_build/experts)
+EXPERTS_DIR = package_data("datasets_build", "experts")
 WEIGHTS_FILE = "policy.safetensors"
 MANIFEST_FILE = "manifest.json"
 STAGING_DIR = ".staging"  # experts in training, under the experts root (ignored by git)
@@ -144,7 +145,12 @@ def expert_details(directory: Path) -> dict:
     """The manifest's facts a dataset records about the expert that demonstrated it."""
     manifest = json.loads((directory / MANIFEST_FILE).read_text())
     keys = ("algorithm", "input", "frames", "wall_s", "gate_success_rate", "gate_episodes", "accepted")
-    where = directory.relative_to(REPO_ROOT) if directory.is_relative_to(REPO_ROOT) else directory
+    # the committed experts are named as in the repository (experts/<benchmark>/<task>), wherever installed
+    where = (
+        Path("experts") / directory.relative_to(EXPERTS_DIR)
+        if directory.is_relative_to(EXPERTS_DIR)
+        else directory
+    )
     return {
         "manifest": str(where / MANIFEST_FILE),
         "seed": manifest["settings"]["seed"],

@@ -2,7 +2,7 @@
 # Sets up everything the project needs, idempotently:
 #   1. system libraries (OSMesa for headless MuJoCo rendering) when apt-get is available and we are root;
 #   2. a virtual environment in .venv (Python >= 3.12: $PYTHON, else python3.12, else python3);
-#   3. `pip install -e .[test]` under the verified version pins in constraints.txt.
+#   3. `pip install -e .[all,test]` under the verified version pins in constraints.txt.
 # The venv is reused as long as pyproject.toml and constraints.txt are unchanged (a hash stamp in .venv).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -47,6 +47,6 @@ PY=$(find_python)
 echo "[setup] creating $VENV with $($PY --version) and installing the project (first time: several minutes)"
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
 "$VENV/bin/python" -m pip install -q --upgrade pip
-"$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[test]"
+"$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[all,test]"
 echo "$STAMP_VALUE" > "$VENV/.setup-stamp"
 echo "[setup] done"

@@ -19,6 +19,7 @@ import torch
 
 from lerobot_dcrl.demos.collection import DemonstrationCollection
 from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.extras import require
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork
 
@@ -71,8 +72,7 @@ def untrained_twin(policy: DcrlPolicy, seed: int = 0) -> DcrlPolicy:
 
 def tsne(points: np.ndarray, seed: int = 0) -> np.ndarray:
     """2-D t-SNE of (N, d) points (scikit-learn; perplexity capped for small N)."""
-    from sklearn.manifold import TSNE
-
+    TSNE = require("sklearn.manifold", "the t-SNE of the report").TSNE  # noqa: N806
     perplexity = float(min(30, max(2, (len(points) - 1) // 3)))
     return TSNE(n_components=2, perplexity=perplexity, init="pca", random_state=seed).fit_transform(points)
 

@@ -37,6 +37,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.suite import Setting
 from lerobot_dcrl.experiments.suite import no_demonstration as train_no_demonstration
+from lerobot_dcrl.extras import pyplot
 
 OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
 
@@ -242,10 +243,7 @@ def rl_curves(s: Setting) -> dict[str, list[list[float]]]:
 def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -> Path:
     """Success (95% interval) against n for every (benchmark, policy, split), none and other as markers; and
     per benchmark the RL stages' training success against frames, beside the BC checkpoint's."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     groups = sorted({(r["benchmark"], r["split"]) for r in rows})
     trained = {b: c for b, c in (curves or {}).items() if c}

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_dcrl.experiments.protocol import METRICS
+from lerobot_dcrl.extras import pyplot
 
 PAPER_ROWS = [
     # (what, paper's figure, how to read ours: experiment, method, n, benchmark, statistic)
@@ -75,19 +76,9 @@ def reference_curves(results: dict[str, dict]) -> dict[str, dict]:
 
 
 # -- figures ------------------------------------------------------------------------------------------------
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, png: Path) -> Path:
     """Lay out, write (90 dpi) and close a figure."""
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig.tight_layout()
     fig.savefig(png, dpi=90)
     plt.close(fig)
@@ -97,7 +88,7 @@ def _save(fig, png: Path) -> Path:
 def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n") -> Path:
     """Per task, bars of each method's mean success and discounted return, one column per n; a method
     evaluated at n = 0 only (the no-demonstration policy) appears in every column."""
-    plt = _pyplot()
+    plt = pyplot()
     ns = sorted({n for e in entries.values() for n in per_n(e) if n != "0"} or {"0"}, key=int)
     tasks = list(dict.fromkeys(t for e in entries.values() for p in per_n(e).values() for t in p["per_task"]))
     fig, axes = plt.subplots(2, len(ns), figsize=(max(4.0, 0.5 * len(tasks) * len(entries)) * len(ns), 7),
@@ -127,7 +118,7 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
 def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str = "success") -> Path:
     """Mean over tasks of ``metric`` against the number of demonstrations, one line per entry; an entry
     evaluated at a single n (the no-demonstration policy, n = 0) is a horizontal line."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     all_ns = sorted({int(n) for e in entries.values() for n in per_n(e) if n != "0"})
     for label, entry in entries.items():
@@ -148,7 +139,7 @@ def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str =
 
 def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
     """DCRL's discounted return against its demonstrators', one point per sigma (Figure 12)."""
-    plt = _pyplot()
+    plt = pyplot()
     points = sigma_points(results)
     fig, ax = plt.subplots(figsize=(5.5, 5))
     xs, ys = [p[1] for p in points], [p[2] for p in points]
@@ -189,7 +180,7 @@ def clean_demonstrators(results: dict[str, dict]) -> dict:
 
 
 def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     entries = dict(results["n_train_tasks"]["results"])
     if "few_shot" in results:
         entries[str(len(results["few_shot"]["train_tasks"]))] = results["few_shot"]["results"]["dcrl"]
@@ -212,7 +203,7 @@ def tsne_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
     tsne = results.get("analysis", {}).get("results", {}).get("tsne")
     if tsne is None:
         return None
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(15, 5))
     names = list(dict.fromkeys(tsne["tasks"]))
     colours = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
@@ -239,7 +230,7 @@ def attention_figure(results: dict[str, dict], png: Path, title: str) -> Path | 
     attention = results.get("analysis", {}).get("results", {}).get("attention")
     if attention is None:
         return None
-    plt = _pyplot()
+    plt = pyplot()
     demos = [np.asarray(d, dtype=np.float32) for d in attention["demos"]]
     goal = tuple(demos[0][0, 4:6])
     fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))

@@ -27,6 +27,7 @@ from lerobot_dcrl.demos.dataset import demonstrator_figures
 from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.stages import BIN, run
+from lerobot_dcrl.extras import pyplot
 
 REPO_ID = "local/dcrl_rl_proof"
 METRICS = ("success", "return", "discounted_return")
@@ -122,10 +123,7 @@ def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
 
 
 def plot(results: dict[str, dict], metrics: Path, png: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     tasks = list(results["bc"])
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))

@@ -28,6 +28,7 @@ from lerobot_dcrl.envs.maze.generator import SIZE, check_map, mazes, task_descri
 from lerobot_dcrl.envs.maze.render import draw_maze
 from lerobot_dcrl.envs.maze.wad import build_wad, doom_config
 from lerobot_dcrl.envs.seeding import task_rng
+from lerobot_dcrl.extras import require
 
 ACTIONS = ("forward", "backward", "turn_left", "turn_right")
 STATE_DIM = MAZE.state_dim
@@ -53,8 +54,7 @@ def navigation_reward(distance_before: float, distance_after: float, wall_distan
 
 def make_doom_game(task: str) -> Any:
     """A headless VizDoom game on maze ``task``: no screen buffer wanted, 4 buttons + the turn delta."""
-    import vizdoom as vzd
-
+    vzd = require("vizdoom", "the maze benchmark (dcrl_maze)")
     game = vzd.DoomGame()
     game.set_doom_game_path(os.path.join(os.path.dirname(vzd.__file__), "freedoom2.wad"))
     game.set_doom_scenario_path(str(build_wad()))

@@ -18,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 from lerobot_dcrl.envs.maze.generator import LAYOUTS_FILE, SIZE, Maze, mazes
+from lerobot_dcrl.extras import require
 
 BUILDER_VERSION = 1
 WALL_TEXTURE = "STARTAN2"
@@ -30,9 +31,9 @@ def cache_dir() -> Path:
 
 
 def _map_editor(maze: Maze):
-    from omg.mapedit import Linedef, MapEditor, Sector, Sidedef, Thing
-
-    editor = MapEditor()
+    mapedit = require("omg.mapedit", "building the maze WAD")
+    Linedef, Sector, Sidedef, Thing = mapedit.Linedef, mapedit.Sector, mapedit.Sidedef, mapedit.Thing  # noqa: N806
+    editor = mapedit.MapEditor()
     sector = Sector(z_floor=0, z_ceil=WALL_HEIGHT, tx_floor="FLAT1", tx_ceil="CEIL1_1", light=255)
     editor.draw_sector([(0, 0), (0, SIZE), (SIZE, SIZE), (SIZE, 0)], sector, Sidedef(tx_mid=WALL_TEXTURE))
     for x1, y1, x2, y2 in maze.wall_segments()[4:]:
@@ -52,9 +53,7 @@ def _map_editor(maze: Maze):
 
 
 def _vertex(x: float, y: float):
-    from omg.mapedit import Vertex
-
-    return Vertex(int(x), int(y))
+    return require("omg.mapedit", "building the maze WAD").Vertex(int(x), int(y))
 
 
 def wad_path() -> Path:
@@ -69,9 +68,7 @@ def build_wad() -> Path:
     path = wad_path()
     if path.is_file():
         return path
-    from omg import WAD
-
-    wad = WAD()
+    wad = require("omg", "building the maze WAD").WAD()
     for name, maze in mazes().items():
         wad.maps[name] = _map_editor(maze).to_lumps()
     path.parent.mkdir(parents=True, exist_ok=True)
