@@ -4,7 +4,7 @@ Runs ``lerobot-train --policy.type=dcrl`` at batch 256 (the paper's) twice on th
 ``--policy.batch_layout=packed`` (the default) and once with ``--policy.batch_layout=padded`` (the reference),
 and reads lerobot-train's own log (samples/s averaged over the last half of the steps). The dataset is the
 committed PPO experts' episodes of all 45 training tasks of fold 1 (``--episodes`` per task, exported to a
-scratch directory unless ``--root`` is given).
+scratch directory unless ``--dataset.root`` is given).
 
 Also, on batches drawn by the policy's own sampler from the same dataset:
 - the share of computed steps that are real: padded, the real demonstration and history steps over the
@@ -15,7 +15,7 @@ Also, on batches drawn by the policy's own sampler from the same dataset:
   step time: the achieved model FLOP/s, against a ``torch.matmul`` of the feed-forward's shape measured here
   on the same threads.
 
-    .venv/bin/python benchmarks/bc_throughput.py [--root DATASET] [--steps 6] [--batch-size 256]
+    .venv/bin/python benchmarks/bc_throughput.py [--dataset.root DATASET] [--steps 6] [--batch_size 256]
 
 Last line: ``bc speed-up X.XX (new vs padded, same run); real steps new NN% padded NN%``.
 """
@@ -124,10 +124,12 @@ def matmul_flops_per_s(rows: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--root", type=Path, default=None, help="a dataset of fold 1's training tasks")
+    parser.add_argument(
+        "--dataset.root", dest="root", type=Path, default=None, help="a dataset of fold 1's training tasks"
+    )
     parser.add_argument("--episodes", type=int, default=10, help="episodes per task when exporting")
     parser.add_argument("--steps", type=int, default=6)
-    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--batch_size", type=int, default=256)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="bc_throughput_") as scratch:
         scratch = Path(scratch)

@@ -1,15 +1,15 @@
 """Throughput of the RL stage against the simulator alone, in one run, on the same worker processes.
 
-(a) raw env steps per second: the RL stage's training envs (``lerobot_dcrl.rl.envs``: ``--n-envs`` multi-task
-    sub-envs in ``--n-workers`` processes) stepped with random actions, whole synchronous episodes;
+(a) raw env steps per second: the RL stage's training envs (``lerobot_dcrl.rl.envs``: ``--n_envs`` multi-task
+    sub-envs in ``--n_workers`` processes) stepped with random actions, whole synchronous episodes;
 (b) env frames per second of the full RL training loop (``lerobot_dcrl.rl.trainer.train``: rollout rounds
     with the policy acting for all sub-envs in one batched call per step through its cached demonstration
     encoding, plus PPO updates), with n = 5 demonstrations per episode and the full history.
 Prints the split of the loop's wall time (rollouts = policy inference + env steps, PPO updates) and, as its
 last line, ``rl loop/raw X.XX (same run)`` (target >= 0.6 on Meta-World with 2 worker processes on 2 cores).
-A scripted-expert dataset of the tasks is exported to a scratch directory unless --root is given.
+A scripted-expert dataset of the tasks is exported to a scratch directory unless --dataset.root is given.
 
-    .venv/bin/python benchmarks/rl_throughput.py [--n-envs 16] [--n-workers 2] [--updates 3] [--root DATASET]
+    .venv/bin/python benchmarks/rl_throughput.py [--n_envs 16] [--n_workers 2] [--updates 3] [--dataset.root DATASET]
 """
 
 import argparse
@@ -70,10 +70,10 @@ def rl_loop(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n-envs", type=int, default=16, help="sub-envs, acted for in one batched call")
-    parser.add_argument("--n-workers", type=int, default=2, help="worker processes (default: the 2 cores)")
+    parser.add_argument("--n_envs", type=int, default=16, help="sub-envs, acted for in one batched call")
+    parser.add_argument("--n_workers", type=int, default=2, help="worker processes (default: the 2 cores)")
     parser.add_argument("--updates", type=int, default=3, help="timed PPO updates (after one warm-up)")
-    parser.add_argument("--root", type=Path, default=None)
+    parser.add_argument("--dataset.root", dest="root", type=Path, default=None)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="rl_throughput_") as scratch:
         root = args.root or export_dataset(TASKS, Path(scratch) / "dataset", ExportSettings(episodes=6))

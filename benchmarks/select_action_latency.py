@@ -5,7 +5,7 @@ which encodes the demonstrations once per episode and extends the history decode
 step. Re-encoding: what a policy without caches does at every step, encoding the demonstrations and decoding
 the whole history so far (timed at every --stride-th step, which samples every history length evenly).
 
-    .venv/bin/python benchmarks/select_action_latency.py [--steps 500] [--demo-steps 500] [--stride 25]
+    .venv/bin/python benchmarks/select_action_latency.py [--steps 500] [--demo_steps 500] [--stride 25]
 """
 
 import argparse
@@ -22,7 +22,7 @@ from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=500)
-    parser.add_argument("--demo-steps", type=int, default=500)
+    parser.add_argument("--demo_steps", type=int, default=500)
     parser.add_argument("--n", type=int, default=5)
     parser.add_argument("--stride", type=int, default=25)
     args = parser.parse_args()

@@ -1,11 +1,11 @@
 """Export expert demonstrations of Meta-World tasks as ONE LeRobot v3 dataset.
 
-    lerobot-dcrl-export --benchmark metaworld --tasks all --episodes 200 --root data/dcrl_metaworld
-    lerobot-dcrl-export --benchmark maze --tasks all --episodes 200 --root data/dcrl_maze
-    lerobot-dcrl-export --tasks fold1-train --episodes 10 --expert scripted --root data/small
+    lerobot-dcrl-export --benchmark metaworld --tasks all --episodes 200 --dataset.root data/dcrl_metaworld
+    lerobot-dcrl-export --benchmark maze --tasks all --episodes 200 --dataset.root data/dcrl_maze
+    lerobot-dcrl-export --tasks fold1-train --episodes 10 --expert scripted --dataset.root data/small
 
 Each task (a Meta-World task or a maze) is rolled out by its expert until ``--episodes`` successful episodes are kept (failed episodes
-are dropped by default, ``--keep-failures`` keeps them; at most ``--max-attempts-factor x episodes``
+are dropped by default, ``--keep_failures`` keeps them; at most ``--max_attempts_factor x episodes``
 attempts per task). Frames carry ``observation.state``, ``action``, ``next.reward``, ``next.success``,
 ``next.done`` and the task description as ``task``; Meta-World frames also ``next.original_reward`` (its
 ``next.reward`` is the paper's modified reward); maze actions are int64 action indices. ``meta/dcrl_provenance.json`` records, per task, the expert kind, attempted and kept counts and
@@ -47,6 +47,7 @@ from datasets_build.experts import (
 from datasets_build.processes import die_with_parent
 from lerobot_dcrl.atomic import building, exclusive, remove_stale, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
 from lerobot_dcrl.early_stopping import held_out_episodes
 from lerobot_dcrl.returns import episode_metrics
@@ -284,7 +285,7 @@ def _check_parts_settings(parts_dir: Path, settings: ExportSettings) -> None:
         if stored != wanted:
             raise ValueError(
                 f"{parts_dir} holds tasks exported with other settings ({stored}), not {wanted}; "
-                f"export to another --root or delete {parts_dir}"
+                f"export to another --dataset.root or delete {parts_dir}"
             )
     else:
         parts_dir.mkdir(parents=True, exist_ok=True)
@@ -434,7 +435,7 @@ def subset_dataset(
     without the last share of each task's episodes (``lerobot_dcrl.early_stopping.held_out_episodes``: the
     episodes early stopping validates on, recorded in the subset's provenance as ``held_out``).
 
-    This is how a fold's training set is made: ``--subset-of data/all --tasks fold3-train`` writes a dataset
+    This is how a fold's training set is made: ``--subset_of data/all --tasks fold3-train`` writes a dataset
     with the 45 training tasks of fold 3 and no episode of its five test tasks. It is built from the source
     dataset itself with LeRobot's ``delete_episodes`` (the source's ``.parts`` are not needed, and nothing is
     rolled out again); episodes keep the source's order.
@@ -445,8 +446,8 @@ def subset_dataset(
     source = check_dataset_root(source).resolve()
     target = Path(root).resolve()
     if target == source or source in target.parents:
-        raise ValueError(f"--root {root} is {'the source dataset' if target == source else 'inside the source dataset'} "
-                         f"{source}: the subset would replace it; choose a --root outside it")  # fmt: skip
+        raise ValueError(f"--dataset.root {root} is {'the source dataset' if target == source else 'inside the source dataset'} "
+                         f"{source}: the subset would replace it; choose a --dataset.root outside it")  # fmt: skip
     provenance = json.loads((source / PROVENANCE_FILE).read_text())
     missing = [t for t in tasks if t not in provenance["tasks"]]
     if missing:
@@ -526,46 +527,55 @@ def push_to_hub(root: str | Path, hub_repo_id: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lerobot-dcrl-export", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--benchmark", default="metaworld", choices=sorted(BENCHMARKS))
+    parser.add_argument("--benchmark", default="metaworld", choices=sorted(BENCHMARKS), help="the benchmark")
     parser.add_argument(
         "--tasks", default=None,
         help="Meta-World: names, difficulty groups, all, fold<k>[-train] (default fold1); "
         "mazes: MAP01.., train, test, all (default all)",
     )  # fmt: skip
-    parser.add_argument("--root", required=True, type=Path, help="directory of the dataset to write")
     parser.add_argument(
-        "--repo-id", default=None, help="dataset id to load it with (default local/dcrl_<benchmark>)"
+        "--dataset.root", dest="root", required=True, type=Path, help="the dataset's directory"
+    )
+    parser.add_argument(
+        "--dataset.repo_id", dest="repo_id", default=None,
+        help="its id: to load it with, and the Hub repository of --dataset.push_to_hub (default local/dcrl_<benchmark>)",
+    )  # fmt: skip
+    add_bool(
+        parser,
+        "--dataset.push_to_hub",
+        "upload it to --dataset.repo_id, with its card (huggingface-cli login)",
     )
     parser.add_argument(
         "--episodes", type=int, default=ExportSettings.episodes, help="episodes kept per task"
     )
     parser.add_argument(
-        "--expert",
-        default=ExportSettings.expert,
+        "--expert", default=ExportSettings.expert,
         help="ppo (default: the committed expert of each task, experts/); metaworld: scripted; maze: planner",
+    )  # fmt: skip
+    parser.add_argument(
+        "--action_noise_std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
     )
     parser.add_argument(
-        "--action-noise-std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
+        "--action_scale", type=float, default=1.0, help="domain-shifted demonstrator: action gain"
     )
     parser.add_argument(
-        "--action-scale", type=float, default=1.0, help="domain-shifted demonstrator: action gain"
+        "--action_delay", type=int, default=0, help="domain-shifted demonstrator: steps of delay"
     )
-    parser.add_argument(
-        "--action-delay", type=int, default=0, help="domain-shifted demonstrator: steps of delay"
-    )
-    parser.add_argument("--state-only", action="store_true", help="demonstrations are state sequences only")
-    parser.add_argument("--keep-failures", action="store_true", help="also keep unsuccessful episodes")
+    add_bool(parser, "--state_only", "demonstrations are state sequences only")
+    add_bool(parser, "--keep_failures", "also keep unsuccessful episodes")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each task's first attempt")
-    parser.add_argument("--max-attempts-factor", type=int, default=ExportSettings.max_attempts_factor)
-    parser.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
-    parser.add_argument("--push-to-hub", metavar="HUB_REPO_ID", default=None, help="upload the dataset there")
     parser.add_argument(
-        "--subset-of", type=Path, default=None, metavar="SOURCE_ROOT",
+        "--max_attempts_factor", type=int, default=ExportSettings.max_attempts_factor,
+        help="give up on a task after this many attempts per kept episode",
+    )  # fmt: skip
+    parser.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
+    parser.add_argument(
+        "--subset_of", type=Path, default=None, metavar="SOURCE_ROOT",
         help="write only --tasks of this exported dataset (e.g. a fold's training tasks), from its parts",
     )  # fmt: skip
     parser.add_argument(
-        "--hold-out-share", type=float, default=0.0, metavar="SHARE",
-        help="with --subset-of: leave out the last SHARE of each task's episodes (early stopping's validation set)",
+        "--hold_out_share", type=float, default=0.0, metavar="SHARE",
+        help="with --subset_of: leave out the last SHARE of each task's episodes (early stopping's validation set)",
     )  # fmt: skip
     return parser
 
@@ -591,7 +601,11 @@ def main(argv: list[str] | None = None) -> None:
     command = shlex.join(["lerobot-dcrl-export", *(sys.argv[1:] if argv is None else argv)])
     if args.hold_out_share and args.subset_of is None:
         raise ValueError(
-            "--hold-out-share holds episodes out of a subset: give --subset-of=<exported dataset>"
+            "--hold_out_share holds episodes out of a subset: give --subset_of=<exported dataset>"
+        )
+    if args.push_to_hub and repo_id.startswith("local/"):
+        raise ValueError(
+            f"--dataset.push_to_hub needs a Hub id: give --dataset.repo_id=<user>/<name>, not {repo_id!r}"
         )
     if args.subset_of is not None:
         root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command, args.hold_out_share)
@@ -599,7 +613,7 @@ def main(argv: list[str] | None = None) -> None:
         root = export_dataset(tasks, args.root, settings, repo_id, args.workers, command=command)
     print(summarize(root, repo_id))
     if args.push_to_hub:
-        push_to_hub(root, args.push_to_hub)
+        push_to_hub(root, repo_id)
 
 
 if __name__ == "__main__":

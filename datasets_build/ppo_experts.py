@@ -49,6 +49,7 @@ from datasets_build.expert_store import (
 from datasets_build.experts import make_expert, rollout_episode
 from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.returns import returns_to_go
 
 GATE_SEED = 200_000  # far from the export (100000+) and lerobot-eval (1000+) seeds
@@ -96,7 +97,9 @@ def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> t
     expert = make_expert(bench.teacher, task, benchmark)
     encode = expert_input(benchmark, task)
     states, actions, returns = [], [], []
-    for i in range(settings.bc_episodes):
+    for i in tqdm(
+        range(settings.bc_episodes), desc=f"warm start: {bench.teacher} episodes", unit="ep", leave=False
+    ):
         episode = rollout_episode(env, expert, seed=settings.seed + i)
         states.append(np.stack([encode(state) for state in episode.states]))
         actions.append(episode.actions)
@@ -113,7 +116,7 @@ def behaviour_clone(policy, states: np.ndarray, actions: np.ndarray, settings: P
     params = [p for name, p in policy.named_parameters() if "value" not in name and "vf" not in name]
     optimizer = torch.optim.Adam(params, lr=settings.bc_learning_rate)
     nll = torch.tensor(0.0)
-    for _ in range(settings.bc_epochs):
+    for _ in tqdm(range(settings.bc_epochs), desc="warm start: behaviour cloning", unit="epoch", leave=False):
         _, log_prob, _ = policy.evaluate_actions(obs, target)
         nll = -log_prob.mean()
         optimizer.zero_grad()
@@ -129,7 +132,7 @@ def warm_up_value(policy, states: np.ndarray, returns: np.ndarray, settings: PPO
     params = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
     optimizer = torch.optim.Adam(params, lr=settings.bc_learning_rate)
     error = torch.tensor(0.0)
-    for _ in range(settings.value_epochs):
+    for _ in tqdm(range(settings.value_epochs), desc="value warm-up", unit="epoch", leave=False):
         error = (policy.predict_values(obs).squeeze(-1) - target).pow(2).mean()
         optimizer.zero_grad()
         error.backward()
@@ -138,11 +141,13 @@ def warm_up_value(policy, states: np.ndarray, returns: np.ndarray, settings: PPO
 
 
 # -- evaluation, saving, loading ----------------------------------------------------------------------------
-def evaluate(act, benchmark: str, task: str, episodes: int, seed: int = GATE_SEED) -> tuple[float, float]:
-    """Success rate and mean return of ``act(state) -> action`` over seeded episodes."""
+def evaluate(
+    act, benchmark: str, task: str, episodes: int, seed: int = GATE_SEED, phase: str = "gate"
+) -> tuple[float, float]:
+    """Success rate and mean return of ``act(state) -> action`` over seeded episodes (``phase``: the bar's name)."""
     env = make_training_env(benchmark, task)
     successes, returns = [], []
-    for i in range(episodes):
+    for i in tqdm(range(episodes), desc=phase, unit="ep", leave=False):
         observation, _ = env.reset(seed=seed + i)
         done, total, info = False, 0.0, {}
         while not done:
@@ -218,7 +223,14 @@ class ModelSelection:
     def evaluate(self, ppo_frames: int) -> None:
         """Score the current weights; keep them if they are the best so far."""
         act = deterministic_actor(self.model.policy)
-        score = evaluate(act, self.benchmark, self.task, self.settings.selection_episodes, SELECTION_SEED)
+        score = evaluate(
+            act,
+            self.benchmark,
+            self.task,
+            self.settings.selection_episodes,
+            SELECTION_SEED,
+            "model selection",
+        )
         self.record["evaluations"].append([ppo_frames, *score])
         best = self.record.get("best")
         if best is None or tuple(score) > tuple(best[1:]):
@@ -379,20 +391,27 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
 
     parser = argparse.ArgumentParser(prog="lerobot-dcrl-train-experts", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--benchmark", default="metaworld", choices=["metaworld", "maze"])
+    parser.add_argument(
+        "--benchmark", default="metaworld", choices=["metaworld", "maze"], help="the benchmark"
+    )
     parser.add_argument(
         "--tasks", default=None, help="task spec (as for lerobot-dcrl-export); default: all tasks"
     )
-    parser.add_argument("--ppo-frames", type=int, default=None, help="PPO budget per task (default 200k)")
-    parser.add_argument("--n-envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
-    parser.add_argument("--root", type=Path, default=EXPERTS_DIR, help="where experts are written")
-    parser.add_argument("--learning-rate", type=float, default=None, help="PPO learning rate (default 3e-4)")
-    parser.add_argument("--bc-episodes", type=int, default=None, help="warm-start episodes of the script")
+    parser.add_argument("--ppo_frames", type=int, default=None, help="PPO budget per task (default 200k)")
+    parser.add_argument("--n_envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
     parser.add_argument(
-        "--retry-rejected",
-        action="store_true",
-        help="a fresh attempt, with these settings, at every rejected expert of --tasks (the better is kept)",
+        "--experts_root",
+        dest="root",
+        type=Path,
+        default=EXPERTS_DIR,
+        help="where experts are written (default: the package's experts/)",
     )
+    parser.add_argument("--learning_rate", type=float, default=None, help="PPO learning rate (default 3e-4)")
+    parser.add_argument("--bc_episodes", type=int, default=None, help="warm-start episodes of the script")
+    add_bool(
+        parser, "--retry_rejected",
+        "a fresh attempt, with these settings, at every rejected expert of --tasks (the better is kept)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     bench = get_benchmark(args.benchmark)
     flags = {

@@ -5,8 +5,8 @@ the episode table, the state statistics), and trains the paper's network (Table 
 (Table 3: AdamW, lr 1e-4, weight decay 1e-2, batch 256) on samples drawn as ``lerobot-train`` draws them (a
 frame uniform over the dataset, its own history, a collection of n ~ Uniform{1..5} other demonstrations of its
 task: ``lerobot_dcrl.demos.training.sample_training_batch``), in the packed layout, for ``--minutes`` of wall
-time or ``--max-steps``. Writes ``weights.safetensors`` (the policy's ``inputs.*`` and ``network.*``),
-``train_log.jsonl`` (a line every ``--log-every`` steps) and ``run.json``; turn them into a ``dcrl``
+time or ``--max_steps``. Writes ``weights.safetensors`` (the policy's ``inputs.*`` and ``network.*``),
+``train_log.jsonl`` (a line every ``--log_every`` steps) and ``run.json``; turn them into a ``dcrl``
 checkpoint with ``python -m lerobot_dcrl.experiments.gpu_path checkpoint``.
 
 Only torch, numpy and safetensors are imported: the package's plain-PyTorch modules are loaded without its
@@ -16,10 +16,10 @@ Only torch, numpy and safetensors are imported: the package's plain-PyTorch modu
 """
 
 import argparse
+import importlib.util
 import json
 import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +31,13 @@ ROOT = Path(__file__).resolve().parent.parent
 def import_plain_modules():
     """The package's LeRobot-free modules, without running ``lerobot_dcrl/__init__.py``."""
     if "lerobot_dcrl" not in sys.modules:
-        package = types.ModuleType("lerobot_dcrl")
-        package.__path__ = [str(ROOT / "lerobot_dcrl")]
-        sys.modules["lerobot_dcrl"] = package
+        # a spec with the package's loader (so importlib.resources finds its data), but __init__ not run
+        spec = importlib.util.spec_from_file_location(
+            "lerobot_dcrl",
+            ROOT / "lerobot_dcrl" / "__init__.py",
+            submodule_search_locations=[str(ROOT / "lerobot_dcrl")],
+        )
+        sys.modules["lerobot_dcrl"] = importlib.util.module_from_spec(spec)
     from lerobot_dcrl import behaviour_cloning
     from lerobot_dcrl.demos import dataset, training
     from lerobot_dcrl.envs import (
@@ -66,15 +70,15 @@ def main() -> None:
     parser.add_argument("--demos", type=Path, required=True, help="the packed demonstration file")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--minutes", type=float, default=8.0, help="wall-time budget of the training loop")
-    parser.add_argument("--max-steps", type=int, default=None)
-    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--max_steps", type=int, default=None)
+    parser.add_argument("--batch_size", type=int, default=256)
     parser.add_argument("--lr", type=float, default=1e-4)
-    parser.add_argument("--weight-decay", type=float, default=1e-2)
-    parser.add_argument("--max-demos", type=int, default=5)
+    parser.add_argument("--weight_decay", type=float, default=1e-2)
+    parser.add_argument("--max_demos", type=int, default=5)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--log-every", type=int, default=50)
-    parser.add_argument("--no-paper-state", action="store_true", help="use every state coordinate (mazes)")
+    parser.add_argument("--log_every", type=int, default=50)
+    parser.add_argument("--no_paper_state", action="store_true", help="use every state coordinate (mazes)")
     args = parser.parse_args()
     if args.out.exists() and any(args.out.iterdir()):
         raise SystemExit(f"error: {args.out} already holds files; choose another --out")

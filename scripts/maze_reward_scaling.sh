@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1
 W=outputs/maze_rl
 B=.venv/bin
-[ -f $W/demos/meta/info.json ] || $B/lerobot-dcrl-export --benchmark maze --tasks train --episodes 20 --root $W/demos > $W/export.log 2>&1
+[ -f $W/demos/meta/info.json ] || $B/lerobot-dcrl-export --benchmark maze --tasks train --episodes 20 --dataset.root $W/demos > $W/export.log 2>&1
 [ -d $W/bc/checkpoints/last/pretrained_model ] || $B/lerobot-train --policy.type=dcrl --policy.device=cpu --policy.use_paper_state=false \
   --dataset.repo_id=local/dcrl_maze --dataset.root=$W/demos --steps=400 --batch_size=256 --num_workers=0 --env_eval_freq=0 \
   --wandb.enable=false --save_freq=400 --log_freq=50 --output_dir=$W/bc > $W/bc.log 2>&1
@@ -17,14 +17,14 @@ for norm in true false; do
   [ -d $out/checkpoints ] && start="--resume=true"
   $B/lerobot-dcrl-rl $start --env.type=dcrl_maze --env.task=train --env.demo_repo_id=local/dcrl_maze --env.demo_root=$W/demos \
     --n_envs=16 --n_workers=2 --total_frames=120000 --ppo.learning_rate=1e-4 --ppo.value_warmup_updates=2 --ppo.normalize_rewards=$norm \
-    --eval_freq=0 --output_dir=$out > $out.log 2>&1
+    --env_eval_freq=0 --output_dir=$out > $out.log 2>&1
   touch $out/done
 done
 for name in bc rl_norm_true rl_norm_false; do
   ckpt=$W/$name/checkpoints/last/pretrained_model
   [ -f $W/eval_$name/done ] && continue
   $B/lerobot-dcrl-eval --policy.path=$ckpt --env.type=dcrl_maze --env.task=MAP01,MAP05,MAP10,MAP15,MAP20,MAP25,MAP30,MAP35,MAP40,MAP45 \
-    --env.demo_repo_id=local/dcrl_maze --env.demo_root=$W/demos --env.render_size=32 --n_demos='[3]' --n_episodes=20 --batch_size=10 \
+    --env.demo_repo_id=local/dcrl_maze --env.demo_root=$W/demos --env.render_size=32 --n_demos='[3]' --eval.n_episodes=20 --eval.batch_size=10 \
     --output_dir=$W/eval_$name > $W/eval_$name.log 2>&1
   touch $W/eval_$name/done
 done

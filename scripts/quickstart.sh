@@ -22,8 +22,8 @@ STEPS=${STEPS:-300}
 BIN=.venv/bin
 
 echo "== SMOKE-SCALE run: a few minutes of CPU training; success rates here are not the paper's =="
-$BIN/lerobot-dcrl-export --tasks "$TRAIN_TASKS,$TEST_TASKS" --episodes 10 --root "$OUT/metaworld"
-$BIN/lerobot-dcrl-export --subset-of "$OUT/metaworld" --tasks "$TRAIN_TASKS" --root "$OUT/metaworld_fold1_train"
+$BIN/lerobot-dcrl-export --tasks "$TRAIN_TASKS,$TEST_TASKS" --episodes 10 --dataset.root "$OUT/metaworld"
+$BIN/lerobot-dcrl-export --subset_of "$OUT/metaworld" --tasks "$TRAIN_TASKS" --dataset.root "$OUT/metaworld_fold1_train"
 
 CHECKPOINT="$OUT/train/checkpoints/last/pretrained_model"
 if [ ! -f "$CHECKPOINT/model.safetensors" ]; then
@@ -57,7 +57,7 @@ echo "== SMOKE-SCALE results (held-out fold-1 tasks, $STEPS training steps) =="
 $BIN/python -m lerobot_dcrl.experiments.eval_table 1="$OUT/eval_1demo" 3="$OUT/eval_3demo" rl:3="$OUT/eval_rl_3demo"
 
 echo "== PRETRAINED maze checkpoint (pretrained/dcrl_maze_cpu; not the smoke run above) on held-out mazes =="
-$BIN/lerobot-dcrl-export --benchmark maze --tasks test --episodes 5 --root "$OUT/maze_test"
+$BIN/lerobot-dcrl-export --benchmark maze --tasks test --episodes 5 --dataset.root "$OUT/maze_test"
 for N in 0 3; do
     rm -rf "$OUT/eval_maze_${N}demo"
     $BIN/lerobot-eval --policy.path=pretrained/dcrl_maze_cpu --env.type=dcrl_maze --env.task=test \

@@ -2,6 +2,7 @@
 lerobot-train, lerobot-dcrl-rl, REPTILE, fine-tuning and LeRobot's eval loop), and the report built on them."""
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,10 +24,10 @@ def work_root(tmp_path_factory):
     """Every experiment on Meta-World fold 1, and the mazes' few-shot and no-demonstration ones (smoke)."""
     root = tmp_path_factory.mktemp("experiments")
     run_cli([BIN / "lerobot-dcrl-experiment", "run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke",
-             f"--work-root={root}"], timeout=1200)  # fmt: skip
+             f"--work_root={root}"], timeout=1200)  # fmt: skip
     for experiment in ("few_shot", "no_demonstration"):
         run_cli([BIN / "lerobot-dcrl-experiment", "run", experiment, "--benchmark=maze", "--scale=smoke",
-                 f"--work-root={root}"], timeout=900)  # fmt: skip
+                 f"--work_root={root}"], timeout=900)  # fmt: skip
     return root
 
 
@@ -93,7 +94,7 @@ def test_variants_change_what_the_policy_sees(work_root):
 def test_a_rerun_reruns_nothing(work_root):
     logs = {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")}
     experiment_main(
-        ["run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke", f"--work-root={work_root}"]
+        ["run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke", f"--work_root={work_root}"]
     )
     assert {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")} == logs
 
@@ -101,7 +102,7 @@ def test_a_rerun_reruns_nothing(work_root):
 def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_path):
     out = tmp_path / "report"
     experiment_main(
-        ["report", "--work-dir", str(work_root / METAWORLD), str(work_root / MAZE), "--out", str(out)]
+        ["report", "--work_dir", str(work_root / METAWORLD), str(work_root / MAZE), "--out", str(out)]
     )
     text = (out / "report.md").read_text()
     figures = ["few_shot_tasks", "over_n", "finetuning_tasks", "sigma", "n_train_tasks", "tsne"]
@@ -152,8 +153,8 @@ def test_bad_settings_are_clear_errors(tmp_path, capsys):
     with pytest.raises(ValueError, match="unknown scale 'huge'"):
         setting_for("maze", None, "huge", tmp_path, "cpu")
     for argv, message in (
-        (["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work-root={tmp_path}"], "is for Meta-World"),
-        (["report", "--work-dir", str(tmp_path), "--out", str(tmp_path / "r")], "no results under"),
+        (["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work_root={tmp_path}"], "is for Meta-World"),
+        (["report", "--work_dir", str(tmp_path), "--out", str(tmp_path / "r")], "no results under"),
     ):
         with pytest.raises(SystemExit) as stop:  # the command line: one line, exit code 2
             experiment_main(argv)
@@ -167,7 +168,7 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     from lerobot_dcrl.experiments import demos_matter
 
     results = tmp_path / "demos_matter"
-    demos_matter.main(["--scale=smoke", "--fold=1", f"--work-root={work_root}", f"--results={results}"])
+    demos_matter.main(["--scale=smoke", "--fold=1", f"--work_root={work_root}", f"--results={results}"])
     report = json.loads(results.with_suffix(".json").read_text())
     keys = {"benchmark", "policy", "split", "demos", "n", "episodes", "success", "success_ci95", "return",
             "discounted_return"}  # fmt: skip
@@ -191,7 +192,7 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     assert results.with_suffix(".png").stat().st_size > 10_000
     partial = tmp_path / "partial"  # a run stopped midway: what the cache holds, nothing trained or evaluated
     demos_matter.main(
-        ["--scale=smoke", "--fold=1", f"--work-root={work_root}", f"--results={partial}", "--cached-only"]
+        ["--scale=smoke", "--fold=1", f"--work_root={work_root}", f"--results={partial}", "--cached_only"]
     )
     cached = json.loads(partial.with_suffix(".json").read_text())
     assert cached["partial"] and cached["rows"] == report["rows"]
@@ -221,7 +222,7 @@ def test_wandb_flags_reach_every_training_stage(tmp_path, monkeypatch):
             "few_shot",
             "--benchmark",
             "maze",
-            "--work-root",
+            "--work_root",
             str(tmp_path),
             "--wandb.enable=true",
             "--wandb.project=dcrl",
@@ -236,3 +237,16 @@ def test_wandb_flags_reach_every_training_stage(tmp_path, monkeypatch):
     assert "--wandb.enable=true" in rl and "--wandb.project=dcrl" in rl
     with pytest.raises(SystemExit):
         cli.main(["run", "few_shot", "--benchmark", "maze", "--bogus=1"])
+
+
+def test_a_stage_shows_its_tools_progress_bar_and_fails_with_its_log(tmp_path, capsys):
+    from lerobot_dcrl.experiments.stages import last_progress, run
+
+    log = tmp_path / "stage.log"
+    bar = "from tqdm import tqdm; import time\nfor _ in tqdm(range(3), desc='training'): time.sleep(0.3)"
+    run([sys.executable, "-c", bar], log, poll_s=0.1)
+    assert "training: 100%|" in last_progress(log) and "3/3" in last_progress(log)
+    status = capsys.readouterr().err  # the status line: the stage's tool, its log, the tool's own bar
+    assert f"(log: {log})" in status and "training:" in status
+    with pytest.raises(RuntimeError, match=r"failed \(exit 3\); see .*stage\.log"):
+        run([sys.executable, "-c", "import sys; print('the end of the log'); sys.exit(3)"], log, poll_s=0.1)

@@ -190,12 +190,14 @@ def test_push_to_hub_sends_the_dataset_with_its_card(exported_root, monkeypatch)
 
 
 def test_cli_records_its_command_in_the_provenance_and_card(tmp_path, capsys):
-    export.main(["--tasks", "reach", "--episodes", "1", "--root", str(tmp_path / "cli"), "--workers", "1"])
+    export.main(
+        ["--tasks", "reach", "--episodes", "1", "--dataset.root", str(tmp_path / "cli"), "--workers", "1"]
+    )
     assert "reach-v3" in capsys.readouterr().out
     provenance = json.loads((tmp_path / "cli" / PROVENANCE_FILE).read_text())
     assert (
         provenance["command"]
-        == f"lerobot-dcrl-export --tasks reach --episodes 1 --root {tmp_path / 'cli'} --workers 1"
+        == f"lerobot-dcrl-export --tasks reach --episodes 1 --dataset.root {tmp_path / 'cli'} --workers 1"
     )
     assert provenance["command"] in (tmp_path / "cli" / "README.md").read_text()
 
@@ -243,12 +245,12 @@ def test_the_card_marks_an_expert_below_the_gate():
 
 
 def test_a_subset_never_replaces_its_source(exported_root):
-    """``--subset-of X --root X`` (or a root inside X) is refused before anything is written."""
+    """``--subset_of X --dataset.root X`` (or a root inside X) is refused before anything is written."""
     from datasets_build.export import subset_dataset
 
     before = sorted(p.relative_to(exported_root) for p in exported_root.rglob("*"))
     for root in (exported_root, exported_root / "inner"):
-        with pytest.raises(ValueError, match="would replace it; choose a --root outside it"):
+        with pytest.raises(ValueError, match=r"would replace it; choose a --dataset\.root outside it"):
             subset_dataset(exported_root, ["reach-v3"], root)
     assert sorted(p.relative_to(exported_root) for p in exported_root.rglob("*")) == before
 

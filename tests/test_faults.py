@@ -54,11 +54,11 @@ def _files(root: Path) -> dict[str, bytes]:
 
 
 def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
-    args = [BIN / "lerobot-dcrl-export", "--tasks", "reach-v3,push-v3,button-press-v3", "--episodes", "2", "--root", "data",
+    args = [BIN / "lerobot-dcrl-export", "--tasks", "reach-v3,push-v3,button-press-v3", "--episodes", "2", "--dataset.root", "data",
             "--workers", "2"]  # fmt: skip
     reference, killed = tmp_path / "reference", tmp_path / "killed"
     reference.mkdir(), killed.mkdir()
-    wall = _timed(args, reference)  # the same relative --root: the same recorded command
+    wall = _timed(args, reference)  # the same relative --dataset.root: the same recorded command
     kills = 0
     for fraction in KILL_FRACTIONS:
         kills += _run_killed_at(args, fraction * wall, killed)

@@ -28,7 +28,7 @@ def test_pack_train_without_lerobot_and_evaluate(exported_root, tmp_path):
     run = tmp_path / "run"
     result = subprocess.run(
         [sys.executable, "-c", WITHOUT_LEROBOT, SCRIPT, "--demos", str(packed), "--out", str(run), "--device", "cpu",
-         "--max-steps", "4", "--batch-size", "8", "--log-every", "2"],
+         "--max_steps", "4", "--batch_size", "8", "--log_every", "2"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]

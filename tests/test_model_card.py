@@ -49,3 +49,36 @@ def test_the_plugins_own_checkpoints_get_the_card_beside_their_weights(tmp_path)
         "RL stage: 1,000 frames on MAP01." in card.text and "--env.demo_repo_id=local/dcrl_maze" in card.text
     )
     assert DcrlPolicy.from_pretrained(tmp_path / "rl") is not None  # the card does not disturb loading
+
+
+def test_push_uploads_the_checkpoint_with_its_card_in_one_commit(monkeypatch):
+    """Everything up to the network call: the repository made, the folder and files uploaded (HfApi's two
+    calls recorded instead of sent)."""
+    import fnmatch
+    from pathlib import Path
+
+    import pytest
+    from huggingface_hub import HfApi
+
+    from lerobot_dcrl.hub import UPLOADED, push_pretrained_model
+
+    calls = {}
+    monkeypatch.setattr(HfApi, "create_repo", lambda self, **kw: calls.setdefault("repo", kw) and SimpleNamespace(repo_id=kw["repo_id"]))  # fmt: skip
+    monkeypatch.setattr(HfApi, "upload_folder", lambda self, **kw: calls.setdefault("upload", kw) and SimpleNamespace(commit_url="https://hf.co/c/1"))  # fmt: skip
+    assert (
+        push_pretrained_model(Path(PRETRAINED_MAZE), "someone/dcrl_maze", private=True) == "https://hf.co/c/1"
+    )
+    assert calls["repo"] == {
+        "repo_id": "someone/dcrl_maze",
+        "repo_type": "model",
+        "private": True,
+        "exist_ok": True,
+    }
+    upload = calls["upload"]
+    assert upload["repo_id"] == "someone/dcrl_maze" and upload["repo_type"] == "model"
+    sent = sorted(p.name for p in Path(upload["folder_path"]).iterdir()
+                  if any(fnmatch.fnmatch(p.name, pattern) for pattern in upload["allow_patterns"]))  # fmt: skip
+    assert {"README.md", "config.json", "model.safetensors", "policy_preprocessor.json"} <= set(sent)
+    assert upload["allow_patterns"] == list(UPLOADED)
+    with pytest.raises(ValueError, match=r"needs --policy\.repo_id=<user>/<name>"):
+        push_pretrained_model(Path(PRETRAINED_MAZE), "local/dcrl_maze")

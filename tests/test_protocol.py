@@ -56,10 +56,14 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
     env_args = ["--env.type=dcrl_maze", "--env.task=MAP01,MAP51", f"--env.demo_root={maze_root}",
                 "--env.episode_length=40", "--env.render_size=32"]  # fmt: skip
     protocol = [sys.executable, "-m", "lerobot_dcrl.experiments.protocol", f"--policy.path={maze_checkpoint}",
-                *env_args, "--n_demos=[1,2]", "--n_episodes=2", "--batch_size=2", f"--output_dir={tmp_path}"]  # fmt: skip
-    printed = run_cli(protocol).stdout
+                *env_args, "--n_demos=[1,2]", "--eval.n_episodes=2", "--eval.batch_size=2", f"--output_dir={tmp_path}"]  # fmt: skip
+    done = run_cli(protocol)
+    printed = done.stdout
     results = json.loads((tmp_path / "protocol.json").read_text())
     assert sorted(results["per_n"]) == ["1", "2"] and "| 2 |" in printed
+    assert (
+        "(n, task) pairs: 100%" in done.stderr and "4/4" in done.stderr and "8/8" in done.stderr
+    )  # the bars
     for per_n in results["per_n"].values():
         assert sorted(per_n["per_task"]) == ["MAP01", "MAP51"]
         assert set(per_n["across_tasks"]) == {"success", "discounted_return", "return", "solved_at_first_step",

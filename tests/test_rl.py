@@ -187,7 +187,7 @@ def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_p
     bc = lerobot_train(DEFAULT_REPO_ID, exported_root, tmp_path / "bc")
     out = tmp_path / "rl"
     run_cli(rl_cli(exported_root, out, f"--policy.path={bc}", "--total_frames=120", "--ppo.value_warmup_updates=1",
-                   "--ppo.bc_coef=0.5", "--eval_task=push-v3", "--eval_freq=2", "--eval.n_episodes=2",
+                   "--ppo.bc_coef=0.5", "--eval_task=push-v3", "--env_eval_freq=2", "--eval.n_episodes=2",
                    "--eval.batch_size=2"))  # fmt: skip
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["update"] for r in rows] == [1, 2] and rows[-1]["frames"] >= 120

@@ -76,7 +76,9 @@ def test_wheel_holds_the_data_files(wheel):
         assert path in names, path
     for benchmark, count in (("metaworld", 50), ("maze", 60)):
         for file in ("manifest.json", "policy.safetensors"):
-            packaged = [n for n in names if n.startswith(f"datasets_build/experts/{benchmark}/") and n.endswith(file)]
+            packaged = [
+                n for n in names if n.startswith(f"datasets_build/experts/{benchmark}/") and n.endswith(file)
+            ]
             assert len(packaged) == count, (benchmark, file, len(packaged))
     assert not [n for n in names if n.startswith("tests/") or ".staging" in n]
 
@@ -96,7 +98,9 @@ def test_installed_wheel_builds_both_env_types_and_exports_outside_the_checkout(
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env |= {"HF_HUB_OFFLINE": "1", "DCRL_CACHE_DIR": str(tmp_path / "cache")}
 
-    checks = subprocess.run([python, "-c", CHECKS], cwd=outside, env=env, capture_output=True, text=True, timeout=600)
+    checks = subprocess.run(
+        [python, "-c", CHECKS], cwd=outside, env=env, capture_output=True, text=True, timeout=600
+    )
     assert checks.returncode == 0, checks.stderr[-3000:]
     found = json.loads(checks.stdout.strip().splitlines()[-1])
     assert found["shapes"] == {"dcrl_metaworld": [1, 39], "dcrl_maze": [1, 7]}, found
@@ -105,7 +109,7 @@ def test_installed_wheel_builds_both_env_types_and_exports_outside_the_checkout(
     root = outside / "reach"  # the wheel's console script, with the committed PPO expert
     export = subprocess.run(
         [venv / "bin" / "lerobot-dcrl-export", "--benchmark", "metaworld", "--tasks", "reach-v3", "--episodes", "1",
-         "--workers", "1", "--root", root],
+         "--workers", "1", "--dataset.root", root],
         cwd=outside, env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert export.returncode == 0, export.stderr[-3000:]
@@ -119,7 +123,9 @@ def test_a_missing_extra_names_the_extra_to_install(monkeypatch):
     from lerobot_dcrl.extras import pyplot
 
     monkeypatch.setitem(sys.modules, "vizdoom", None)  # as if not installed
-    with pytest.raises(ImportError, match=r"dcrl_maze\) needs vizdoom, .*pip install 'lerobot_policy_dcrl\[maze\]'"):
+    with pytest.raises(
+        ImportError, match=r"dcrl_maze\) needs vizdoom, .*pip install 'lerobot_policy_dcrl\[maze\]'"
+    ):
         make_doom_game("MAP01")
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(ImportError, match=r"needs matplotlib, .*pip install 'lerobot_policy_dcrl\[report\]'"):

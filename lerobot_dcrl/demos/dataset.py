@@ -27,7 +27,7 @@ def check_dataset_root(root: str | Path) -> Path:
     if not (root / "meta" / "info.json").is_file():
         raise FileNotFoundError(
             f"no LeRobot dataset at {root} (meta/info.json is missing); build one with "
-            f"`lerobot-dcrl-export --root {root} ...` (see README)"
+            f"`lerobot-dcrl-export --dataset.root {root} ...` (see README)"
         )
     return root
 

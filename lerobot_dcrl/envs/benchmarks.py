@@ -106,6 +106,19 @@ def get_benchmark(name: str) -> Benchmark:
     return BENCHMARKS[name]
 
 
+def benchmark_of_task(task: str) -> Benchmark:
+    """The benchmark whose task ``task`` is (a Meta-World name such as ``reach-v3``, or a maze ``MAP51``)."""
+    for benchmark in BENCHMARKS.values():
+        try:
+            benchmark.check_task(task)
+        except ValueError:
+            continue
+        return benchmark
+    raise ValueError(
+        f"unknown task {task!r}: name a Meta-World task (reach-v3, ...) or a maze (MAP01..MAP60)"
+    )
+
+
 def register_gym_envs() -> None:
     """Register ``dcrl/MetaWorld-v0`` and ``dcrl/Maze-v0`` with gymnasium (task and demonstration options as
     ``gym.make`` kwargs), for users outside LeRobot. Called when the plugin is imported."""

@@ -2,7 +2,7 @@
 
     lerobot-dcrl-experiment run few_shot --benchmark metaworld --fold 3 --scale cpu
     lerobot-dcrl-experiment run all --benchmark maze --scale smoke
-    lerobot-dcrl-experiment report --work-dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
+    lerobot-dcrl-experiment report --work_dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
         --out reports/cpu
 
 ``run`` works in ``<work-root>/<benchmark>[_fold<k>]_<scale>`` (default work root ``outputs/experiments``);
@@ -13,6 +13,8 @@ no_history, state_only (``all``: every one the benchmark has, few-shot first).
 
 import argparse
 from pathlib import Path
+
+from tqdm import tqdm
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments.scales import SCALES, get_scale
@@ -43,13 +45,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lerobot-dcrl-experiment", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run (or resume) experiments")
-    run.add_argument("experiment", choices=[*EXPERIMENTS, "all"])
-    run.add_argument("--benchmark", choices=["metaworld", "maze"], default="metaworld")
+    run.add_argument(
+        "experiment", choices=[*EXPERIMENTS, "all"], help="the experiment (all: every one the benchmark has)"
+    )
+    run.add_argument("--benchmark", choices=["metaworld", "maze"], default="metaworld", help="the benchmark")
     run.add_argument(
         "--fold", type=int, default=None, help="Meta-World fold 1..10 (its 5 tasks are the test set)"
     )
-    run.add_argument("--scale", choices=sorted(SCALES), default="smoke")
-    run.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
+    run.add_argument(
+        "--scale",
+        choices=sorted(SCALES),
+        default="smoke",
+        help="the budgets (lerobot_dcrl.experiments.scales)",
+    )
+    run.add_argument("--work_root", type=Path, default=Path("outputs/experiments"),
+                     help="where each setting's work directory (datasets, checkpoints, results) goes")  # fmt: skip
     run.add_argument("--device", default="cpu", help="torch device of the behaviour-cloning stages")
     run.add_argument(
         "--wandb.*", dest="_wandb_help", default=None, metavar="VALUE",
@@ -57,8 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--wandb.project=dcrl (default: W&B off)",
     )  # fmt: skip
     report = commands.add_parser("report", help="write the Markdown report with its figures")
-    report.add_argument("--work-dir", type=Path, nargs="+", required=True, help="settings' work directories")
-    report.add_argument("--out", type=Path, required=True)
+    report.add_argument("--work_dir", type=Path, nargs="+", required=True, help="settings' work directories")
+    report.add_argument(
+        "--out", type=Path, required=True, help="the report's directory (report.md and its PNGs)"
+    )
     return parser
 
 
@@ -76,8 +88,11 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {write_report(args.work_dir, args.out)}")
         return
     setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device, wandb)
-    for name in experiments_for(args.experiment, args.benchmark):
-        print(f"[{setting.label}] {name}: wrote {run_experiment(name, setting)}", flush=True)
+    names = experiments_for(args.experiment, args.benchmark)
+    with tqdm(names, desc=f"[{setting.label}] experiments", unit="experiment") as bar:
+        for name in bar:  # below it: the running stage (its name, log and own progress bar)
+            bar.set_postfix_str(name)
+            tqdm.write(f"[{setting.label}] {name}: wrote {run_experiment(name, setting)}")
 
 
 if __name__ == "__main__":

@@ -203,7 +203,7 @@ def summary_table(rows: list[dict]) -> list[str]:
 def markdown(report: dict) -> str:
     lines = ["# Do the policies read the task from their demonstrations?", "",
              f"Code: commit `{report['commit']}`"
-             + (f" (the stages were trained and evaluated by the code of commit `{report['measured_with']}`)"
+             + (f" (the stages were run by: {report['measured_with']})"
                 if report.get("measured_with") else "")
              + ". Budgets: " + json.dumps(report["budgets"]), "",
              *(["**Partial**: the run has not finished; these are the conditions measured so far (the claims "
@@ -331,15 +331,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scale", default="cpu")
     parser.add_argument("--fold", type=int, default=1, help="the Meta-World fold (in-distribution check)")
     parser.add_argument("--benchmarks", default="maze,metaworld")
-    parser.add_argument("--work-root", type=Path, default=Path("outputs/experiments"))
+    parser.add_argument("--work_root", type=Path, default=Path("outputs/experiments"))
     parser.add_argument("--results", type=Path, default=Path("results/demos_matter"))
     parser.add_argument(
-        "--cached-only",
+        "--cached_only",
         action="store_true",
         help="write what is measured so far (a run stopped midway), training and evaluating nothing",
     )
-    parser.add_argument("--measured-with", default=None, metavar="COMMIT",
-                        help="the commit of the code that ran the cached stages (a run from a frozen checkout)")  # fmt: skip
+    parser.add_argument("--measured_with", default=None, metavar="TEXT",
+                        help="what code ran the cached stages (a run from a frozen checkout: its commit)")  # fmt: skip
     args = parser.parse_args(argv)
     settings = [
         setting_for(b, args.fold if b == "metaworld" else None, args.scale, args.work_root, "cpu")

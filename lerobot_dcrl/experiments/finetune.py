@@ -11,11 +11,11 @@ threshold.
   cross-entropy), before that step's update; ``max_steps`` caps a run that never gets there (the paper has no
   cap; the result records whether the threshold was reached).
 
-    lerobot-dcrl-finetune --policy-path <checkpoint>/pretrained_model \
-        --dataset-root data/fewshot_k3 --task "Reach the goal" --output-dir outputs/finetuned/reach_k3
+    lerobot-dcrl-finetune --policy.path <checkpoint>/pretrained_model \
+        --dataset.root data/fewshot_k3 --task reach-v3 --output_dir outputs/finetuned/reach_k3
 
-fine-tunes on all demonstrations of ``--task`` (a task string of the dataset) and writes
-``<output-dir>/pretrained_model`` (what ``--policy.path`` loads) and ``finetune.json`` (losses, steps), both
+fine-tunes on all demonstrations of ``--task`` (a task name: ``reach-v3``, ``MAP51``) and writes
+``<output_dir>/pretrained_model`` (what ``--policy.path`` loads) and ``finetune.json`` (losses, steps), both
 renamed into place when complete; an existing result is kept.
 """
 
@@ -30,8 +30,12 @@ import torch
 from tqdm import tqdm
 
 from lerobot_dcrl.atomic import building, remove_stale
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import add_push_flags, add_settings, settings_from
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
+from lerobot_dcrl.envs.benchmarks import benchmark_of_task
+from lerobot_dcrl.hub import check_push, push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 
 SQUARED_ERROR_THRESHOLD = 0.05
@@ -46,6 +50,17 @@ class FinetuneSettings:
     loss_threshold: float | None = None  # None: by the action kind (0.05 squared error, 0.2 cross-entropy)
     max_steps: int = 2000
     seed: int = 0
+
+
+SETTINGS_HELP = {
+    "batch_size": "demonstration frames a step",
+    "lr": "learning rate (Table 3)",
+    "weight_decay": "AdamW weight decay (Table 3)",
+    "loss_threshold": "stop when the training loss first goes below it (default by the action kind: 0.05 squared "
+    "error, 0.2 cross-entropy)",
+    "max_steps": "stop after this many steps at the latest",
+    "seed": "seed of the batches",
+}
 
 
 @dataclass
@@ -131,24 +146,31 @@ def finetune_checkpoint(
     return summary
 
 
+@one_line_errors("lerobot-dcrl-finetune")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="lerobot-dcrl-finetune", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--policy-path", type=Path, required=True)
-    parser.add_argument("--dataset-root", type=Path, required=True)
-    parser.add_argument("--repo-id", default="local/dcrl_metaworld")
-    parser.add_argument("--task", required=True, help="the task string of the demonstrations")
-    parser.add_argument("--output-dir", type=Path, required=True)
-    for field in dataclasses.fields(FinetuneSettings):
-        kind = float if field.name == "loss_threshold" else type(field.default)
-        parser.add_argument(f"--{field.name.replace('_', '-')}", type=kind, default=field.default)
+    parser.add_argument("--policy.path", dest="policy_path", type=Path, required=True,
+                        help="the dcrl checkpoint to fine-tune (<run>/checkpoints/last/pretrained_model)")  # fmt: skip
+    parser.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True,
+                        help="the dataset holding the task's k demonstrations")  # fmt: skip
+    parser.add_argument("--dataset.repo_id", dest="repo_id", default=None,
+                        help="its id (default: the benchmark's, local/dcrl_metaworld or local/dcrl_maze)")  # fmt: skip
+    parser.add_argument("--task", required=True, help="the task, by name: reach-v3, MAP51, ...")
+    parser.add_argument(
+        "--output_dir", type=Path, required=True, help="where the fine-tuned checkpoint is written"
+    )
+    add_settings(parser, FinetuneSettings, SETTINGS_HELP)
+    add_push_flags(parser)
     args = parser.parse_args(argv)
-    settings = FinetuneSettings(
-        **{f.name: getattr(args, f.name) for f in dataclasses.fields(FinetuneSettings)}
-    )
+    check_push(args.push_to_hub, args.hub_repo_id)
+    bench = benchmark_of_task(args.task)
     summary = finetune_checkpoint(
-        args.policy_path, args.repo_id, args.dataset_root, args.task, settings, args.output_dir
-    )
+        args.policy_path, args.repo_id or bench.repo_id, args.dataset_root, bench.task_description(args.task),
+        settings_from(args, FinetuneSettings), args.output_dir,
+    )  # fmt: skip
     print(f"{summary['updates']} updates, threshold reached: {summary['reached_threshold']}")
+    if args.push_to_hub:
+        push_pretrained_model(args.output_dir / "pretrained_model", args.hub_repo_id, args.private)
 
 
 if __name__ == "__main__":

@@ -15,9 +15,9 @@ for a few tens of MB of files. So the three steps are split by what they need:
     3. checkpoint (here, with LeRobot)    those weights + the dataset -> a ``dcrl`` checkpoint that
                                           ``lerobot-eval --policy.path`` loads
 
-    python -m lerobot_dcrl.experiments.gpu_path pack --dataset-root data/mw_fold1_train --out demos.safetensors
+    python -m lerobot_dcrl.experiments.gpu_path pack --dataset.root data/mw_fold1_train --out demos.safetensors
     python scripts/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run    # on the GPU
-    python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset-root data/mw_fold1_train \
+    python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset.root data/mw_fold1_train \
         --out pretrained/dcbc_mt_gpu
 """
 
@@ -121,14 +121,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     p = commands.add_parser("pack", help="a LeRobot demonstration dataset -> one safetensors file")
-    p.add_argument("--dataset-root", type=Path, required=True)
+    p.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True)
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--repo-id", default=None)
+    p.add_argument("--dataset.repo_id", dest="repo_id", default=None)
     c = commands.add_parser("checkpoint", help="a GPU run's weights -> a dcrl checkpoint")
     c.add_argument("--weights", type=Path, required=True, help="the GPU run's output directory")
-    c.add_argument("--dataset-root", type=Path, required=True, help="the dataset that was packed")
+    c.add_argument(
+        "--dataset.root", dest="dataset_root", type=Path, required=True, help="the dataset that was packed"
+    )
     c.add_argument("--out", type=Path, required=True)
-    c.add_argument("--repo-id", default=None)
+    c.add_argument("--dataset.repo_id", dest="repo_id", default=None)
     args = parser.parse_args()
     try:
         if args.command == "pack":

@@ -14,7 +14,7 @@ the per-step rewards, which ``lerobot-eval`` only sums: hence the discounted ret
 
     lerobot-dcrl-eval --policy.path=<checkpoint>/pretrained_model \
         --env.type=dcrl_metaworld --env.task=fold3 --env.demo_root=data/mw --env.render_frames=false \
-        --n_demos='[1,2,3,4,5]' --n_episodes=300 --batch_size=4 --output_dir=outputs/protocol_fold3
+        --n_demos='[1,2,3,4,5]' --eval.n_episodes=300 --eval.batch_size=4 --output_dir=outputs/protocol_fold3
 
 Writes ``protocol.json`` in ``output_dir`` after every (n, task) pair; a killed run resumes from it.
 """
@@ -35,9 +35,22 @@ import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with
 from lerobot_dcrl import returns
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.envs.configs import task_names
 
 RESULTS_FILE = "protocol.json"
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")
+
+
+@dataclass
+class ProtocolEvalConfig:
+    """``--eval.*``: the fields of ``lerobot-eval``'s ``EvalConfig`` the protocol uses, with its defaults."""
+
+    # Episodes per task and n (the paper: 300).
+    n_episodes: int = 300
+    # Parallel envs per task (a gymnasium vector env).
+    batch_size: int = 4
+    # Step them in worker processes.
+    use_async_envs: bool = False
 
 
 @dataclass
@@ -51,12 +64,8 @@ class ProtocolConfig:
     policy: PreTrainedConfig | None = None
     # The numbers of demonstrations evaluated, each in turn (0: an explicit empty collection).
     n_demos: list[int] = field(default_factory=lambda: [1, 2, 3, 4, 5])
-    # Episodes per task and n (the paper: 300).
-    n_episodes: int = 300
-    # Parallel envs per task.
-    batch_size: int = 4
-    # Step them in worker processes.
-    use_async_envs: bool = False
+    # --eval.n_episodes, --eval.batch_size, --eval.use_async_envs, as in lerobot-eval.
+    eval: ProtocolEvalConfig = field(default_factory=ProtocolEvalConfig)
     # Episode i of a task is seeded seed + i (lerobot-eval's default start seed).
     seed: int = 1000
     # Discount of the reported discounted return (the paper's 0.99).
@@ -74,9 +83,9 @@ class ProtocolConfig:
     def validate(self) -> None:
         if self.policy is None or self.policy.pretrained_path is None:
             raise ValueError("give the policy to evaluate: --policy.path=<checkpoint>/pretrained_model")
-        if self.n_episodes < 1 or self.batch_size < 1:
+        if self.eval.n_episodes < 1 or self.eval.batch_size < 1:
             raise ValueError(
-                f"n_episodes and batch_size must be >= 1, got {self.n_episodes}, {self.batch_size}"
+                f"eval.n_episodes and eval.batch_size must be >= 1, got {self.eval.n_episodes}, {self.eval.batch_size}"
             )
         if not self.n_demos:
             raise ValueError("give at least one number of demonstrations: --n_demos='[1,2,3]'")
@@ -155,18 +164,23 @@ def load_policy(cfg: ProtocolConfig):
     return policy, processors, make_env_pre_post_processors(cfg.env, cfg.policy)
 
 
-def evaluate_task(cfg: ProtocolConfig, env, policy, processors, env_processors) -> dict[str, list[float]]:
-    """``cfg.n_episodes`` episodes of one task's vector env, in batches of its size, seeded as ``eval_policy``."""
+def evaluate_task(
+    cfg: ProtocolConfig, env, policy, processors, env_processors, bar: tqdm | None = None
+) -> dict[str, list[float]]:
+    """``cfg.eval.n_episodes`` episodes of one task's vector env, in batches of its size, seeded as ``eval_policy``
+    (``bar``: counts the episodes)."""
     from lerobot.scripts.lerobot_eval import rollout
 
     episodes: dict[str, list[float]] = {m: [] for m in METRICS}
-    for first in range(0, cfg.n_episodes, env.num_envs):
+    for first in range(0, cfg.eval.n_episodes, env.num_envs):
         seeds = list(range(cfg.seed + first, cfg.seed + first + env.num_envs))
         with torch.no_grad():
             data = rollout(env, policy, *env_processors, *processors, seeds=seeds)
         for metric, values in episode_metrics(data, cfg.gamma).items():
             episodes[metric] += values.tolist()
-    return {m: values[: cfg.n_episodes] for m, values in episodes.items()}
+        if bar is not None:
+            bar.update(min(env.num_envs, cfg.eval.n_episodes - first))
+    return {m: values[: cfg.eval.n_episodes] for m, values in episodes.items()}
 
 
 def run_protocol(cfg: ProtocolConfig) -> dict:
@@ -179,25 +193,37 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
     results = json.loads(output.read_text()) if output.is_file() else {"per_n": {}}
     results["settings"] = {
         "policy": str(cfg.policy.pretrained_path), "env": cfg.env.type, "task": cfg.env.task,
-        "n_episodes": cfg.n_episodes, "seed": cfg.seed, "gamma": cfg.gamma,
+        "n_episodes": cfg.eval.n_episodes, "seed": cfg.seed, "gamma": cfg.gamma,
     }  # fmt: skip
     policy, processors, env_processors = load_policy(cfg)
-    for n in tqdm(cfg.n_demos, desc="demonstrations", unit="n"):
+    names = task_names(cfg.env)
+    pairs = tqdm(total=len(cfg.n_demos) * len(names), desc="(n, task) pairs", unit="pair")
+    episodes_bar = tqdm(total=len(cfg.n_demos) * len(names) * cfg.eval.n_episodes, desc="episodes", unit="ep")
+    for n in cfg.n_demos:
         done = results["per_n"].setdefault(str(n), {"per_task": {}})
+        finished = [task for task in names if task in done["per_task"]]
+        pairs.update(len(finished))
+        episodes_bar.update(len(finished) * cfg.eval.n_episodes)
+        if len(finished) == len(names):
+            continue
         env_cfg = dataclasses.replace(cfg.env, n_demos=n)
-        envs = make_env(env_cfg, n_envs=cfg.batch_size, use_async_envs=cfg.use_async_envs)
+        envs = make_env(env_cfg, n_envs=cfg.eval.batch_size, use_async_envs=cfg.eval.use_async_envs)
         try:
             for group, tasks in env_cfg.task_groups().items():
                 for task_id, task in enumerate(tasks):
                     env = envs[group][task_id]
                     if task in done["per_task"]:
                         continue
-                    episodes = evaluate_task(cfg, env, policy, processors, env_processors)
+                    pairs.set_postfix_str(f"n={n} {task}")
+                    episodes = evaluate_task(cfg, env, policy, processors, env_processors, episodes_bar)
                     done["per_task"][task] = task_summary(episodes)
                     done["across_tasks"] = across_tasks(done["per_task"])
                     write_json(output, results)
+                    pairs.update(1)
         finally:
             close_envs(envs)
+    pairs.close()
+    episodes_bar.close()
     return results
 
 

@@ -8,7 +8,7 @@ and moves theta toward the adapted weights: theta <- theta + meta_lr * (theta' -
 starts afresh at every outer update (our choice; the paper does not say). Every outer update's randomness comes
 from (seed, outer update), so a run resumed from a checkpoint ends where an uninterrupted one does.
 
-    lerobot-dcrl-reptile --dataset-root data/mw_fold3_train --output-dir outputs/reptile
+    lerobot-dcrl-reptile --dataset.root data/mw_fold3_train --output_dir outputs/reptile
 
 Checkpoints ``<output-dir>/checkpoints/<outer:06d>/pretrained_model`` (what ``lerobot-eval --policy.path``
 loads), each written under a temporary name and renamed; a rerun resumes from the newest.
@@ -25,8 +25,11 @@ import torch
 from tqdm import tqdm
 
 from lerobot_dcrl.atomic import building, remove_stale
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import add_push_flags, add_settings, parse_bool, settings_from
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_training_batch
+from lerobot_dcrl.hub import check_push, push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.rl.checkpoint import save_pretrained_model
 
@@ -45,6 +48,18 @@ class ReptileSettings:
     batch_size: int = 256
     save_every: int = 50  # outer updates between checkpoints (and at the end)
     seed: int = 0
+
+
+SETTINGS_HELP = {
+    "meta_lr": "REPTILE's outer (meta) step size (Table 4)",
+    "inner_updates": "AdamW steps on one task per outer update (Table 4)",
+    "outer_updates": "outer updates (Table 4)",
+    "lr": "the inner steps' learning rate (Table 4)",
+    "weight_decay": "the inner steps' AdamW weight decay (Table 4)",
+    "batch_size": "demonstration frames an inner step (Table 4)",
+    "save_every": "outer updates between checkpoints (and at the end)",
+    "seed": "seed of the tasks and batches drawn",
+}
 
 
 def task_frames(
@@ -130,7 +145,7 @@ def meta_train(
         stored = json.loads((checkpoint / STATE_FILE).read_text())
         if stored["settings"] != dataclasses.asdict(settings):
             raise ValueError(
-                f"{output_dir} holds a REPTILE run with other settings; use another --output-dir"
+                f"{output_dir} holds a REPTILE run with other settings; use another --output_dir"
             )
         load_model(policy, str(checkpoint / "pretrained_model" / "model.safetensors"))
         start = stored["outer_update"]
@@ -161,23 +176,27 @@ def build_policy(repo_id: str, root: Path, use_paper_state: bool | None = None):
     return make_policy(config, ds_meta=meta), make_pre_post_processors(config, dataset_stats=meta.stats)
 
 
+@one_line_errors("lerobot-dcrl-reptile")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="lerobot-dcrl-reptile", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--dataset-root", type=Path, required=True)
-    parser.add_argument("--repo-id", default="local/dcrl_metaworld")
-    parser.add_argument("--output-dir", type=Path, required=True)
+    parser.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True,
+                        help="the training tasks' demonstrations (a dataset of lerobot-dcrl-export)")  # fmt: skip
+    parser.add_argument("--dataset.repo_id", dest="repo_id", default="local/dcrl_metaworld", help="its id")
+    parser.add_argument("--output_dir", type=Path, required=True, help="where the checkpoints are written")
     parser.add_argument(
-        "--use-paper-state", type=lambda v: v.lower() == "true", default=None,
+        "--policy.use_paper_state", dest="use_paper_state", type=parse_bool, default=None, metavar="{true,false}",
         help="the paper's 13-dim Meta-World state (default: exactly for 39-dim states)",
     )  # fmt: skip
-    for field in dataclasses.fields(ReptileSettings):
-        parser.add_argument(
-            f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default
-        )
+    add_settings(parser, ReptileSettings, SETTINGS_HELP)
+    add_push_flags(parser)
     args = parser.parse_args(argv)
-    settings = ReptileSettings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(ReptileSettings)})
+    check_push(args.push_to_hub, args.hub_repo_id)
+    settings = settings_from(args, ReptileSettings)
     policy, processors = build_policy(args.repo_id, args.dataset_root, args.use_paper_state)
-    print(f"wrote {meta_train(policy, processors, settings, args.output_dir, args.repo_id)}")
+    checkpoint = meta_train(policy, processors, settings, args.output_dir, args.repo_id)
+    print(f"wrote {checkpoint}")
+    if args.push_to_hub:
+        push_pretrained_model(checkpoint / "pretrained_model", args.hub_repo_id, args.private)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ of Meta-World training tasks with suboptimal (Gaussian-noise) demonstrations, wi
 Prints and writes (``--results``: markdown + PNG) the table per task: demonstrators, BC and RL (the paper's
 section 4.5 claim: DCRL improves on suboptimal demonstrations).
 
-    .venv/bin/python -m lerobot_dcrl.experiments.rl_improves_on_bc --work-dir outputs/rl_proof \
+    .venv/bin/python -m lerobot_dcrl.experiments.rl_improves_on_bc --work_dir outputs/rl_proof \
         --results results/rl_improves_on_bc
 Every stage is skipped when its output exists, so a killed run resumes.
 """
@@ -59,7 +59,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
     )
     if not (data / "meta" / "info.json").is_file():
         run([BIN / "lerobot-dcrl-export", f"--tasks={s.tasks}", "--expert=ppo", f"--episodes={s.episodes}",
-             f"--action-noise-std={s.noise_std}", "--keep-failures", f"--root={data}", f"--repo-id={REPO_ID}"],
+             f"--action_noise_std={s.noise_std}", "--keep_failures", f"--dataset.root={data}", f"--dataset.repo_id={REPO_ID}"],
             work / "export.log")  # fmt: skip
     bc_checkpoint = bc / "checkpoints" / "last" / "pretrained_model"
     if not bc_checkpoint.is_dir():
@@ -144,10 +144,10 @@ def plot(results: dict[str, dict], metrics: Path, png: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--work-dir", type=Path, default=Path("outputs/rl_proof"))
+    parser.add_argument("--work_dir", type=Path, default=Path("outputs/rl_proof"))
     parser.add_argument("--results", type=Path, default=None, help="write <results>.md and <results>.png")
     for name, spec in ProofSettings.__dataclass_fields__.items():
-        parser.add_argument(f"--{name.replace('_', '-')}", type=type(spec.default), default=spec.default)
+        parser.add_argument(f"--{name}", type=type(spec.default), default=spec.default)
     args = parser.parse_args()
     settings = ProofSettings(**{name: getattr(args, name) for name in ProofSettings.__dataclass_fields__})
     paths = train_stages(settings, args.work_dir)

@@ -7,11 +7,15 @@ checkpoints, the protocol's per-task results, ``lerobot-train`` from its last ch
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from tqdm import tqdm
 
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, read_provenance
@@ -22,15 +26,38 @@ PRETRAINED = "pretrained_model"
 EARLY_STOPPING_FILE = "early_stopping.json"
 
 
-def run(command: list, log: Path) -> None:
-    """Run a stage's tool, its output in ``log``; a failure shows the log's end."""
+def last_progress(log: Path, tail: int = 4096) -> str:
+    """The running tool's latest progress-bar line in ``log`` (tqdm redraws with carriage returns), or ''."""
+    with open(log, "rb") as f:
+        f.seek(max(0, f.seek(0, os.SEEK_END) - tail))
+        lines = re.split(r"[\r\n]+", f.read().decode(errors="replace"))
+    return next(
+        (line.strip() for line in reversed(lines) if "it/s" in line or "%|" in line or "/s]" in line), ""
+    )
+
+
+def run(command: list, log: Path, poll_s: float = 2.0) -> None:
+    """Run a stage's tool, its output in ``log``; while it runs, a status line shows the stage, its log and
+    the tool's own progress bar; a failure shows the log's end."""
     log.parent.mkdir(parents=True, exist_ok=True)
-    with open(log, "a") as f:
+    name = Path(command[0]).name
+    with (
+        open(log, "a") as f,
+        tqdm(desc=f"{name} (log: {log})", bar_format="{desc} {postfix}", leave=False) as status,
+    ):
         env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-        result = subprocess.run([str(c) for c in command], stdout=f, stderr=subprocess.STDOUT, env=env)
-    if result.returncode != 0:
+        process = subprocess.Popen([str(c) for c in command], stdout=f, stderr=subprocess.STDOUT, env=env)
+        try:
+            while process.poll() is None:
+                status.set_postfix_str(last_progress(log), refresh=True)
+                time.sleep(poll_s)
+        except BaseException:  # interrupted: the tool stops with us (as subprocess.run does)
+            process.kill()
+            process.wait()
+            raise
+    if process.returncode != 0:
         raise RuntimeError(
-            f"{Path(command[0]).name} failed (exit {result.returncode}); see {log}:\n{log.read_text()[-3000:]}"
+            f"{name} failed (exit {process.returncode}); see {log}:\n{log.read_text()[-3000:]}"
         )
 
 
@@ -39,18 +66,18 @@ def export(bench: Benchmark, tasks: list[str], episodes: int, root: Path, *optio
     """``lerobot-dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
     if not (root / PROVENANCE_FILE).is_file():
         run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
-             f"--episodes={episodes}", f"--root={root}", f"--repo-id={bench.repo_id}", *options],
+             f"--episodes={episodes}", f"--dataset.root={root}", f"--dataset.repo_id={bench.repo_id}", *options],
             root.with_name(root.name + ".log"))  # fmt: skip
     return root
 
 
 def subset(bench: Benchmark, source: Path, tasks: list[str], root: Path, hold_out_share: float = 0.0) -> Path:
-    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``lerobot-dcrl-export --subset-of``);
+    """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``lerobot-dcrl-export --subset_of``);
     ``hold_out_share``: without the last share of each task's episodes (held out for early stopping)."""
     if not (root / PROVENANCE_FILE).is_file():
-        hold_out = [f"--hold-out-share={hold_out_share}"] if hold_out_share else []
-        run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--subset-of={source}",
-             f"--tasks={','.join(tasks)}", f"--root={root}", f"--repo-id={bench.repo_id}", *hold_out],
+        hold_out = [f"--hold_out_share={hold_out_share}"] if hold_out_share else []
+        run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--subset_of={source}",
+             f"--tasks={','.join(tasks)}", f"--dataset.root={root}", f"--dataset.repo_id={bench.repo_id}", *hold_out],
             root.with_name(root.name + ".log"))  # fmt: skip
     return root
 
@@ -160,7 +187,7 @@ def reinforcement_learning(
              f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
              f"--total_frames={budget.frames}", f"--ppo.n_steps={budget.n_steps}",
              f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
-             f"--use_async_envs={str(budget.async_envs).lower()}", "--eval_freq=0", *options,
+             f"--use_async_envs={str(budget.async_envs).lower()}", "--env_eval_freq=0", *options,
              *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
              f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip
         done.write_text("")
@@ -182,10 +209,10 @@ def reptile(bench: Benchmark, dataset: Path, out: Path, budget: ReptileBudget) -
     done = out / "done"
     if not done.is_file():
         fit = fitting_set(bench, dataset, budget.early_stopping_share)
-        run([BIN / "lerobot-dcrl-reptile", f"--dataset-root={fit}",
-             f"--repo-id={bench.repo_id}", f"--output-dir={out}", f"--outer-updates={budget.outer_updates}",
-             f"--inner-updates={budget.inner_updates}", f"--batch-size={budget.batch_size}",
-             f"--save-every={budget.save_every}"],
+        run([BIN / "lerobot-dcrl-reptile", f"--dataset.root={fit}",
+             f"--dataset.repo_id={bench.repo_id}", f"--output_dir={out}", f"--outer_updates={budget.outer_updates}",
+             f"--inner_updates={budget.inner_updates}", f"--batch_size={budget.batch_size}",
+             f"--save_every={budget.save_every}"],
             out.with_name(out.name + ".log"))  # fmt: skip
         done.write_text("")
     if budget.early_stopping_share:
@@ -198,16 +225,16 @@ def finetune(
     bench: Benchmark,
     start: Path,
     dataset: Path,
-    task_string: str,
+    task: str,
     out: Path,
     batch_size: int,
     max_steps: int,
 ) -> Path:
-    """Few-shot fine-tuning (supplementary 3.3) on the demonstrations of one task in ``dataset``."""
+    """Few-shot fine-tuning (supplementary 3.3) on the demonstrations of ``task`` (by name) in ``dataset``."""
     if not (out / "finetune.json").is_file():
-        run([BIN / "lerobot-dcrl-finetune", f"--policy-path={start}",
-             f"--dataset-root={dataset}", f"--repo-id={bench.repo_id}", f"--task={task_string}",
-             f"--output-dir={out}", f"--batch-size={batch_size}", f"--max-steps={max_steps}"],
+        run([BIN / "lerobot-dcrl-finetune", f"--policy.path={start}",
+             f"--dataset.root={dataset}", f"--dataset.repo_id={bench.repo_id}", f"--task={task}",
+             f"--output_dir={out}", f"--batch_size={batch_size}", f"--max_steps={max_steps}"],
             out.with_name(out.name + ".log"))  # fmt: skip
     return out / PRETRAINED
 
@@ -233,8 +260,8 @@ def protocol(
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
         args = [f"--policy.path={policy}", *bench.env_args, f"--env.task={','.join(tasks)}", *demo_args,
-                f"--n_demos={json.dumps(n_demos)}", f"--n_episodes={budget.episodes}",
-                f"--batch_size={budget.batch_size}", *options, f"--output_dir={out}"]  # fmt: skip
+                f"--n_demos={json.dumps(n_demos)}", f"--eval.n_episodes={budget.episodes}",
+                f"--eval.batch_size={budget.batch_size}", *options, f"--output_dir={out}"]  # fmt: skip
         if in_process:
             from lerobot_dcrl.experiments.protocol import protocol_main
 

@@ -177,7 +177,7 @@ def no_history(s: Setting) -> dict:
 
 def state_only(s: Setting) -> dict:
     """Demonstrations of states only, no actions (a variant of the main paper; the supplementary has no section on it), in training and at test time."""
-    data, train = s.demos("state_only", "--state-only"), s.train_demos("state_only", "--state-only")
+    data, train = s.demos("state_only", "--state_only"), s.train_demos("state_only", "--state_only")
     policy, frames = s.dcrl("state_only", train)
     return {"state_only": {"protocol": s.evaluate("state_only", policy, data), "frames": frames}}
 
@@ -200,9 +200,9 @@ def domain_shift(s: Setting) -> dict:
     Meta-World task with scaled and delayed actions, failures kept): the few-shot DCRL policy."""
     policy, frames = s.dcrl("dcrl", s.train_demos())
     options = (
-        f"--action-scale={s.scale.action_scale}",
-        f"--action-delay={s.scale.action_delay}",
-        "--keep-failures",
+        f"--action_scale={s.scale.action_scale}",
+        f"--action_delay={s.scale.action_delay}",
+        "--keep_failures",
     )
     shifted = s.demos("shifted", *options, tasks=s.test_tasks)
     return {
@@ -219,7 +219,7 @@ def suboptimal(s: Setting) -> dict:
     demonstrations (failures kept); DCRL's return against the demonstrators'."""
     results = {}
     for sigma in s.scale.sigmas:
-        options = (f"--action-noise-std={sigma}", "--keep-failures")
+        options = (f"--action_noise_std={sigma}", "--keep_failures")
         variant = f"sigma{sigma}"
         policy, frames = s.dcrl(variant, s.train_demos(variant, *options))
         data = s.demos(variant, *options)
@@ -259,7 +259,7 @@ def finetuning(s: Setting) -> dict:
                     s.bench,
                     start,
                     demos,
-                    s.task_string(task),
+                    task,
                     out,
                     s.scale.bc.batch_size,
                     s.scale.finetune_max_steps,

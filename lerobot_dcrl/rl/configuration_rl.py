@@ -18,6 +18,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
+from lerobot_dcrl.hub import check_push
 from lerobot_dcrl.returns import DISCOUNT
 
 RL_CONFIG_NAME = "rl_config.json"
@@ -87,7 +88,7 @@ class RLTrainConfig:
     """``max_demos``: collections of n ~ Uniform{1..max_demos} demonstrations per episode (``fixed_n_demos``:
     always max_demos); unset, the policy's own ``max_demos`` (0 for the no-demonstration policy), and never
     more than the policy takes. ``total_frames``: the run's budget.
-    ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated every ``eval_freq`` updates and at the end through
+    ``eval_task``: held-out tasks (e.g. ``fold3``) evaluated every ``env_eval_freq`` updates and at the end through
     LeRobot's own eval loop, with ``eval_n_demos`` demonstrations from ``--env.demo_root``. A checkpoint
     (``checkpoints/last``) is written after every update; every ``save_freq``-th is kept.
     ``--resume=true`` continues from the newest checkpoint in ``--output_dir``.
@@ -118,12 +119,12 @@ class RLTrainConfig:
     fixed_n_demos: bool = False
     # The run's budget of environment frames.
     total_frames: int = 200_000
-    # Held-out tasks (e.g. fold3) evaluated every eval_freq updates and at the end (None: no evaluation).
+    # Held-out tasks (e.g. fold3) evaluated every env_eval_freq updates and at the end (None: no evaluation).
     eval_task: str | None = None
     # Demonstrations per collection in that evaluation (from --env.demo_root).
     eval_n_demos: int = 1
     # Updates between evaluations, and at the end (0: none).
-    eval_freq: int = 10
+    env_eval_freq: int = 10
     # Every save_freq-th update's checkpoint is kept (checkpoints/last is written after every update).
     save_freq: int = 10
     # Where checkpoints, metrics.jsonl and the run lock go.
@@ -174,6 +175,8 @@ class RLTrainConfig:
                 f"{self.policy.type!r} policy"
             )
         self._check_max_demos()
+        if self.policy is not None:
+            check_push(self.policy.push_to_hub, self.policy.repo_id)
         if not self.env.demo_root:  # collections (and, from scratch, the state statistics) come from it
             self.env.demo_root = str(demonstration_root(self.env.demo_repo_id, None))
         if self.n_envs < 1 or self.total_frames < 1:

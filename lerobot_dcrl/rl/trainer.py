@@ -8,7 +8,7 @@ tasks, each episode given a fresh collection of demonstrations of its task. Read
     per update  rollout rounds (``lerobot_dcrl.rl.rollout``) until n_steps * n_envs frames,
                 GAE per episode, ``epochs`` passes of PPO over minibatches of whole episodes (packed: only real steps),
                 optional behaviour-cloning term, value-head warm-up for the first updates,
-                a log line and metrics.jsonl row, a checkpoint, every eval_freq updates LeRobot's eval loop
+                a log line and metrics.jsonl row, a checkpoint, every env_eval_freq updates LeRobot's eval loop
                 on the held-out tasks
 
 Data-parallel scale-out: under ``torchrun`` or ``accelerate launch``, every process starts from the same
@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from accelerate import Accelerator
 from lerobot.configs import PreTrainedConfig, parser
+from lerobot.utils.constants import PRETRAINED_MODEL_DIR
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tqdm import tqdm
 
@@ -37,6 +38,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch, uniform_frames
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
+from lerobot_dcrl.hub import push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.returns import episode_metrics, mean_metrics
 from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
@@ -417,8 +419,8 @@ def _train(cfg: RLTrainConfig) -> Path:
             if accelerator.is_main_process:
                 if (
                     cfg.eval_task
-                    and cfg.eval_freq > 0
-                    and (state["update"] % cfg.eval_freq == 0 or state["frames"] >= cfg.total_frames)
+                    and cfg.env_eval_freq > 0
+                    and (state["update"] % cfg.env_eval_freq == 0 or state["frames"] >= cfg.total_frames)
                 ):
                     row.update(evaluate_held_out(cfg, policy, preprocessor, postprocessor))
                 append_metrics(cfg.output_dir, row)
@@ -468,7 +470,9 @@ def _log_line(row: dict) -> str:
 
 @parser.wrap()
 def _train_cli(cfg: RLTrainConfig) -> None:
-    train(cfg)
+    checkpoint = train(cfg)
+    if cfg.policy is not None and cfg.policy.push_to_hub:  # the final policy, as lerobot-train pushes its own
+        push_pretrained_model(checkpoint / PRETRAINED_MODEL_DIR, cfg.policy.repo_id, cfg.policy.private)
 
 
 @one_line_errors("lerobot-dcrl-rl")

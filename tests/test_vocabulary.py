@@ -1,0 +1,70 @@
+"""One command vocabulary, LeRobot's: console scripts ``lerobot-dcrl-*``, flags in draccus's style
+(``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``; no dashes inside a name),
+and every flag of the argparse tools explained in their ``--help``."""
+
+import argparse
+import re
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from datasets_build import export, ppo_experts
+from lerobot_dcrl.experiments import cli, finetune, reptile
+from tests.cli import BIN
+
+REPO = Path(__file__).resolve().parent.parent
+FLAG = re.compile(r"^--[a-z0-9_]+(\.[a-z0-9_*]+)*$")
+TOOLS = ("export", "train-experts", "rl", "eval", "finetune", "reptile", "experiment")
+
+
+def test_console_scripts_are_named_like_lerobots():
+    scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
+    assert set(scripts) == {f"lerobot-dcrl-{tool}" for tool in TOOLS}
+
+
+def _parsers(main, monkeypatch) -> list[argparse.ArgumentParser]:
+    """The parser ``main`` builds (and its subcommands' parsers), caught when it parses."""
+    caught = []
+
+    def catch(self, *args, **kwargs):
+        caught.append(self)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", catch)  # parse_args calls it
+    with pytest.raises(SystemExit):
+        main([])
+    parsers = list(caught)
+    for parser in caught:
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                parsers += list(action.choices.values())
+    return parsers
+
+
+@pytest.mark.parametrize("main", [export.main, ppo_experts.main, finetune.main, reptile.main, cli.main],
+                         ids=["export", "train-experts", "finetune", "reptile", "experiment"])  # fmt: skip
+def test_argparse_tools_take_draccus_style_flags_each_explained(main, monkeypatch):
+    for parser in _parsers(main, monkeypatch):
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction | argparse._SubParsersAction):
+                continue
+            for option in action.option_strings:
+                assert FLAG.match(option), f"{parser.prog} {option}: not in LeRobot's flag style"
+            assert action.help, f"{parser.prog} {action.option_strings or action.dest}: no help text"
+
+
+@pytest.mark.parametrize("tool", ["rl", "eval"])
+def test_draccus_tools_flags_are_in_the_same_style(tool):
+    result = subprocess.run(
+        [BIN / f"lerobot-dcrl-{tool}", "--help"], capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    flags = {f.rstrip(".") for f in re.findall(r"(?<![\w-])--[A-Za-z0-9_.*-]+", result.stdout)} - {"--help"}
+    assert flags and not [f for f in flags if not FLAG.match(f)], sorted(
+        f for f in flags if not FLAG.match(f)
+    )
+    expected = {"rl": {"--env_eval_freq", "--eval.n_episodes", "--output_dir"},
+                "eval": {"--eval.n_episodes", "--eval.batch_size", "--output_dir"}}[tool]  # fmt: skip
+    assert expected <= flags
