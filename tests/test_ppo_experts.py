@@ -69,10 +69,10 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
 
     evaluate_for_real = ppo.evaluate
 
-    def killed_at_the_gate(act, benchmark, task, episodes, seed=ppo.GATE_SEED):
+    def killed_at_the_gate(act, benchmark, task, episodes, seed=ppo.GATE_SEED, phase="gate"):
         if seed == ppo.GATE_SEED:
             raise KeyboardInterrupt
-        return evaluate_for_real(act, benchmark, task, episodes, seed)
+        return evaluate_for_real(act, benchmark, task, episodes, seed, phase)
 
     monkeypatch.setattr(ppo, "evaluate", killed_at_the_gate)  # killed after PPO, during the gate
     with pytest.raises(KeyboardInterrupt):

@@ -18,7 +18,13 @@ from tqdm import tqdm
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments.scales import SCALES, get_scale
-from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY, Setting, run_experiment
+from lerobot_dcrl.experiments.suite import (
+    EXPERIMENTS,
+    METAWORLD_ONLY,
+    Setting,
+    check_experiment,
+    run_experiment,
+)
 
 N_FOLDS = 10
 
@@ -89,6 +95,8 @@ def main(argv: list[str] | None = None) -> None:
         return
     setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device, wandb)
     names = experiments_for(args.experiment, args.benchmark)
+    for name in names:  # refused before the bar is drawn: a bad one prints its one line alone
+        check_experiment(name, setting)
     with tqdm(names, desc=f"[{setting.label}] experiments", unit="experiment") as bar:
         for name in bar:  # below it: the running stage (its name, log and own progress bar)
             bar.set_postfix_str(name)

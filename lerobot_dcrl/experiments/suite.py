@@ -289,14 +289,19 @@ EXPERIMENTS: dict[str, Callable[[Setting], dict]] = {
 METAWORLD_ONLY = ("n_train_tasks", "domain_shift", "suboptimal")  # continuous-action demonstrator variants
 
 
-def run_experiment(name: str, s: Setting) -> Path:
-    """Run (or resume) one experiment; writes and returns ``<work>/results/<name>.json``."""
+def check_experiment(name: str, s: Setting) -> None:
+    """A clear error for an experiment that does not exist or does not apply to the setting's benchmark."""
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r}; use one of {sorted(EXPERIMENTS)}")
     if s.benchmark != "metaworld" and name in METAWORLD_ONLY:
         raise ValueError(
             f"the {name} experiment is for Meta-World (demonstrator variants need continuous actions)"
         )
+
+
+def run_experiment(name: str, s: Setting) -> Path:
+    """Run (or resume) one experiment; writes and returns ``<work>/results/<name>.json``."""
+    check_experiment(name, s)
     results = {
         "experiment": name, "benchmark": s.benchmark, "fold": s.fold, "scale": asdict(s.scale),
         "train_tasks": s.train_tasks, "test_tasks": s.test_tasks, "results": EXPERIMENTS[name](s),
