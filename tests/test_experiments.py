@@ -246,6 +246,9 @@ def test_a_stage_shows_its_tools_progress_bar_and_fails_with_its_log(tmp_path, c
     bar = "from tqdm import tqdm; import time\nfor _ in tqdm(range(3), desc='training'): time.sleep(0.3)"
     run([sys.executable, "-c", bar], log, poll_s=0.1)
     assert "training: 100%|" in last_progress(log) and "3/3" in last_progress(log)
+    crafted = tmp_path / "crafted.log"  # a log line written right after a redraw, on the same line
+    crafted.write_text("rl:   0%|          | 0/64 [00:00<?, ?frame/s]INFO 12:00 starting workers\n")
+    assert last_progress(crafted) == "rl:   0%|          | 0/64 [00:00<?, ?frame/s]"
     status = capsys.readouterr().err  # the status line: the stage's tool, its log, the tool's own bar
     assert f"(log: {log})" in status and "training:" in status
     with pytest.raises(RuntimeError, match=r"failed \(exit 3\); see .*stage\.log"):

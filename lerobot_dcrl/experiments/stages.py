@@ -31,9 +31,9 @@ def last_progress(log: Path, tail: int = 4096) -> str:
     with open(log, "rb") as f:
         f.seek(max(0, f.seek(0, os.SEEK_END) - tail))
         lines = re.split(r"[\r\n]+", f.read().decode(errors="replace"))
-    return next(
-        (line.strip() for line in reversed(lines) if "it/s" in line or "%|" in line or "/s]" in line), ""
-    )
+    # a bar is "desc: 10%|███ | 1/10 [00:01<00:09, 1.0it/s, postfix]"; a log line may follow it unbroken
+    bars = (re.search(r"[^\r\n]*?\d+%\|[^|]*\|[^\[]*\[[^\]]*\]", line) for line in reversed(lines))
+    return next((bar.group(0).strip() for bar in bars if bar), "")
 
 
 def run(command: list, log: Path, poll_s: float = 2.0) -> None:
