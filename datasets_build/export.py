@@ -50,6 +50,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
 from lerobot_dcrl.early_stopping import held_out_episodes
+from lerobot_dcrl.hub import check_push
 from lerobot_dcrl.returns import episode_metrics
 
 DEFAULT_REPO_ID = BENCHMARKS["metaworld"].benchmark.repo_id
@@ -603,10 +604,7 @@ def main(argv: list[str] | None = None) -> None:
         raise ValueError(
             "--hold_out_share holds episodes out of a subset: give --subset_of=<exported dataset>"
         )
-    if args.push_to_hub and repo_id.startswith("local/"):
-        raise ValueError(
-            f"--dataset.push_to_hub needs a Hub id: give --dataset.repo_id=<user>/<name>, not {repo_id!r}"
-        )
+    check_push(args.push_to_hub, repo_id, "dataset")
     if args.subset_of is not None:
         root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command, args.hold_out_share)
     else:

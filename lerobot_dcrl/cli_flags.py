@@ -7,6 +7,7 @@ trainer, fine-tuning, REPTILE) use the same names and the same boolean syntax, t
 
 import argparse
 import dataclasses
+import typing
 
 TRUE, FALSE = ("true", "1", "yes"), ("false", "0", "no")
 
@@ -30,10 +31,11 @@ def add_bool(parser: argparse.ArgumentParser, flag: str, help: str, default: boo
 def add_settings(parser: argparse.ArgumentParser, settings: type, helps: dict[str, str]) -> None:
     """One ``--<field>`` per field of the ``settings`` dataclass, typed and defaulted by it; ``helps``: the
     meaning of every field (a missing one is a bug: every flag is documented in ``--help``)."""
-    for field in dataclasses.fields(settings):
-        kind = {"int": int, "float": float, "float | None": float}[
-            str(field.type).replace("<class '", "").rstrip("'>")
-        ]
+    hints = typing.get_type_hints(settings)
+    for field in dataclasses.fields(settings):  # `float | None` parses as a float
+        kind = next(
+            t for t in typing.get_args(hints[field.name]) or [hints[field.name]] if t is not type(None)
+        )
         parser.add_argument(f"--{field.name}", type=kind, default=field.default,
                             help=f"{helps[field.name]} (default {field.default})")  # fmt: skip
 

@@ -12,11 +12,13 @@ from pathlib import Path
 UPLOADED = ("*.json", "*.safetensors", "README.md")  # what --policy.path loads, and the card
 
 
-def check_push(push_to_hub: bool, repo_id: str | None) -> None:
-    """Before training: a push needs a Hub model id ``<user>/<name>``."""
+def check_push(push_to_hub: bool, repo_id: str | None, group: str = "policy") -> None:
+    """Before any work: a push needs a Hub id ``<user>/<name>`` (``group``: ``policy`` for a model,
+    ``dataset`` for the exporter's dataset; the flags are ``--<group>.push_to_hub`` and ``--<group>.repo_id``)."""
     if push_to_hub and (not repo_id or repo_id.count("/") != 1 or repo_id.startswith("local/")):
         raise ValueError(
-            f"--policy.push_to_hub=true needs --policy.repo_id=<user>/<name> (the Hub model repository), got {repo_id!r}"
+            f"--{group}.push_to_hub=true needs --{group}.repo_id=<user>/<name> (the Hub {'model' if group == 'policy' else group} "
+            f"repository), got {repo_id!r}"
         )
 
 
