@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
 from lerobot_dcrl.experiments import analysis, stages
 from lerobot_dcrl.experiments.cli import main as experiment_main
 from lerobot_dcrl.experiments.cli import setting_for
@@ -196,6 +197,32 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     )
     cached = json.loads(partial.with_suffix(".json").read_text())
     assert cached["partial"] and cached["rows"] == report["rows"]
+
+
+def test_demos_matter_resumes_a_stopped_no_demonstration_run(tmp_path, monkeypatch):
+    """A no-demonstration RL run stopped after its first checkpoint (``checkpoints/last`` exists, ``done`` does
+    not) is resumed before its evaluations, not evaluated as if trained."""
+    from lerobot_dcrl.experiments import demos_matter
+
+    s = setting_for("maze", None, "smoke", tmp_path, "cpu")
+    for data in ("plain", "plain_train"):  # the exports, cached
+        (s.work / "data" / data / "meta").mkdir(parents=True)
+        (s.work / "data" / data / "meta" / "info.json").write_text("{}")
+        (s.work / "data" / data / PROVENANCE_FILE).write_text(json.dumps({"tasks": {"MAP01": {}}}))
+    for stage in ("dcrl_bc", "dcrl", "no_demonstration_bc"):  # finished stages
+        (s.work / "train" / stage).mkdir(parents=True)
+        (s.work / "train" / stage / "done").write_text("")
+    stopped = s.work / "train" / "no_demonstration"
+    (stopped / "checkpoints" / "last" / "pretrained_model").mkdir(parents=True)
+    for stage in ("dcrl", "no_demonstration"):  # the RL stages' logs (the stopped one's first update)
+        (s.work / "train" / stage / "metrics.jsonl").write_text(json.dumps({"frames": 64}) + "\n")
+    commands, evaluated = [], []
+    monkeypatch.setattr(stages, "run", lambda command, log: commands.append([str(c) for c in command]))
+    monkeypatch.setattr(demos_matter, "evaluate_conditions", lambda *args: evaluated.append(args[1]) or [])
+    demos_matter.benchmark_rows(s)
+    (rl,) = commands  # the stopped stage only
+    assert rl[0].endswith("lerobot-dcrl-rl") and "--resume=true" in rl and f"--output_dir={stopped}" in rl
+    assert (stopped / "done").is_file() and evaluated[-2:] == ["no_demo", "no_demo"]
 
 
 def test_wandb_flags_reach_every_training_stage(tmp_path, monkeypatch):

@@ -35,8 +35,7 @@ from pathlib import Path
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.suite import Setting
-from lerobot_dcrl.experiments.suite import no_demonstration as train_no_demonstration
+from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
 
 OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
@@ -96,9 +95,9 @@ def benchmark_rows(s: Setting) -> list[dict]:
     dcrl, _ = s.dcrl("dcrl", train)
     for split, tasks in (("train", s.train_tasks), ("test", s.test_tasks)):
         rows += evaluate_conditions(s, "dcrl", dcrl, split, tasks, True)
-    no_demo_checkpoint = s.work / "train" / "no_demonstration" / "checkpoints" / "last" / "pretrained_model"
-    if not no_demo_checkpoint.is_dir():
-        train_no_demonstration(s)
+    # The suite's no-demonstration stages (the same names: cached once); a run stopped midway resumes them
+    # (a `last` checkpoint of a stopped run is not the trained policy).
+    no_demo_checkpoint, _ = no_demonstration_policy(s)
     for split, tasks in (("train", s.train_tasks), ("test", s.test_tasks)):
         rows += evaluate_conditions(s, "no_demo", no_demo_checkpoint, split, tasks, False)
     return rows

@@ -161,9 +161,14 @@ def few_shot(s: Setting) -> dict:
     }  # fmt: skip
 
 
+def no_demonstration_policy(s: Setting) -> tuple[Path, dict]:
+    """BC then RL with ``max_demos=0`` (cached; a stopped run resumes): the checkpoint and its frames."""
+    return s.dcrl("no_demonstration", s.train_demos(), "--policy.max_demos=0")
+
+
 def no_demonstration(s: Setting) -> dict:
     """The no-demonstration policy (sections 4.7 and 5.5): trained and evaluated with no demonstration."""
-    policy, frames = s.dcrl("no_demonstration", s.train_demos(), "--policy.max_demos=0")
+    policy, frames = no_demonstration_policy(s)
     return {
         "no_demonstration": {"protocol": s.evaluate("no_demonstration", policy, None, [0]), "frames": frames}
     }
