@@ -54,8 +54,11 @@ def eval_command(config, repo_id: str | None, dataset_repo_id: str | None) -> st
             "--eval.batch_size=10").replace("  ", " ")  # fmt: skip
 
 
-def model_card(config, dataset_repo_id: str | None, training: str, repo_id: str | None = None) -> ModelCard:
-    """The card of a ``dcrl`` checkpoint of ``config``, trained as ``training`` says on ``dataset_repo_id``."""
+def model_card(
+    config, dataset_repo_id: str | None, training: str, repo_id: str | None = None, measured: str = ""
+) -> ModelCard:
+    """The card of a ``dcrl`` checkpoint of ``config``, trained as ``training`` says on ``dataset_repo_id``;
+    ``measured``: a markdown section of its measured figures (episodes, 95% intervals, floor), if any."""
     benchmark = benchmark_of(config)
     card_data = ModelCardData(
         license=config.license or "apache-2.0",
@@ -80,14 +83,17 @@ def model_card(config, dataset_repo_id: str | None, training: str, repo_id: str 
         "max_demos": config.max_demos,
         "history": "the whole episode" if config.history == "full" else f"the last {config.history_k} observations",
         "bibtex": BIBTEX,
+        "measured": measured,
         **config.architecture(),
     }  # fmt: skip
     template = files("lerobot_dcrl").joinpath("templates", TEMPLATE).read_text(encoding="utf-8")
     return ModelCard.from_template(card_data, template_str=template, **context)
 
 
-def write_model_card(directory: Path, config, dataset_repo_id: str | None, training: str) -> Path:
+def write_model_card(
+    directory: Path, config, dataset_repo_id: str | None, training: str, measured: str = ""
+) -> Path:
     """``directory/README.md``: the card of the checkpoint saved there."""
     path = Path(directory) / CARD_FILE
-    model_card(config, dataset_repo_id, training, config.repo_id).save(str(path))
+    model_card(config, dataset_repo_id, training, config.repo_id, measured).save(str(path))
     return path

@@ -197,6 +197,39 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     )
     cached = json.loads(partial.with_suffix(".json").read_text())
     assert cached["partial"] and cached["rows"] == report["rows"]
+    _publish_the_metaworld_checkpoint(work_root, results.with_suffix(".json"), tmp_path / "pretrained" / "mw")
+
+
+def _publish_the_metaworld_checkpoint(work_root: Path, results: Path, out: Path) -> None:
+    """``lerobot_dcrl.experiments.pretrained``: the checkpoint's files and a card with its measured rows; an
+    existing output is kept unless ``--overwrite=true``."""
+    from lerobot_dcrl.experiments import pretrained
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    checkpoint = work_root / METAWORLD / "train" / "dcrl_bc" / "checkpoints" / "last" / "pretrained_model"
+    argv = [f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy=dcbc_mt",
+            f"--results={results}", f"--output_dir={out}"]  # fmt: skip
+    pretrained.main(argv)
+    card = (out / "README.md").read_text()
+    rows = [
+        r
+        for r in json.loads(results.read_text())["rows"]
+        if r["policy"] == "dcbc_mt" and r["benchmark"] == "metaworld"
+    ]
+    assert "## Measured" in card and card.count("| fold 1's training tasks |") == len(rows) > 0
+    assert "behaviour cloning 4 steps at batch 4" in card  # the smoke scale's budget
+    policy = DcrlPolicy.from_pretrained(out)
+    original = DcrlPolicy.from_pretrained(checkpoint)
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(policy.state_dict().values(), original.state_dict().values(), strict=True)
+    )
+    (out / "mine.txt").write_text("the user's")
+    with pytest.raises(SystemExit) as stop:
+        pretrained.main(argv)
+    assert stop.value.code == 2 and (out / "mine.txt").is_file()
+    pretrained.main([*argv, "--overwrite=true"])
+    assert not (out / "mine.txt").exists() and (out / "README.md").is_file()
 
 
 def test_demos_matter_resumes_a_stopped_no_demonstration_run(tmp_path, monkeypatch):

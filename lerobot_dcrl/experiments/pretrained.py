@@ -1,0 +1,132 @@
+"""Publish a checkpoint of ``demos_matter`` under ``pretrained/``: its files, and a model card that says how it was
+trained (the budgets and the code recorded in the result) and what it measured (its rows of the result).
+
+    python -m lerobot_dcrl.experiments.pretrained --policy.path=outputs/experiments/maze_cpu/train/dcrl/checkpoints/last/pretrained_model \\
+        --benchmark=maze --policy=dcrl --results=results/demos_matter.json --output_dir=pretrained/dcrl_maze_cpu
+
+The card is the plugin's model card (``lerobot_dcrl.model_card``) with a ``Measured`` section: one line per
+(split, demonstration condition) of the result, with its episodes, 95% interval and floor. An existing
+``--output_dir`` is replaced only with ``--overwrite=true``; the new one is built beside it and renamed into place.
+"""
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from lerobot_dcrl.atomic import building
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import add_bool
+from lerobot_dcrl.envs.benchmarks import get_benchmark
+from lerobot_dcrl.model_card import CARD_FILE, write_model_card
+
+POLICIES = {  # demos_matter's policy names: how each was trained
+    "dcbc_mt": "DCBC+MT (behaviour cloning with `lerobot-train --policy.type=dcrl`)",
+    "dcrl": "DCBC+MT then DCRL (`lerobot-dcrl-rl` from that checkpoint)",
+    "no_demo": "the no-demonstration policy (`--policy.max_demos=0`: behaviour cloning then `lerobot-dcrl-rl`)",
+}
+SPLITS = {"maze": {"train": "training MAP01-50", "test": "held out MAP51-60"},
+          "metaworld": {"train": "fold {fold}'s training tasks", "test": "fold {fold}'s test tasks"}}  # fmt: skip
+
+
+def _demos(row: dict) -> str:
+    unit = "maze" if row["benchmark"] == "maze" else "task"
+    return {
+        "none": "none",
+        "own": f"{row['n']} of the {unit}'s own",
+        "other": f"{row['n']} of another {unit}",
+    }[row["demos"]]
+
+
+def measured_section(rows: list[dict], fold: int | None = None) -> str:
+    """The card's ``Measured`` section: success with its 95% interval and the floor, per split and condition."""
+    unit = "mazes" if rows[0]["benchmark"] == "maze" else "tasks"
+    lines = [f"The evaluation protocol (LeRobot's eval loop, seeds 1000 + i, deterministic actions), episodes spread "
+             f"evenly over the split's {unit}; floor = episodes solved at their first step, which any policy gets; "
+             f"`another` = demonstrations of another of the split's {unit} (the control). From "
+             "`results/demos_matter.json`:", "",
+             f"| {unit} | demonstrations | episodes | success [95% CI] | floor |", "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    for r in rows:
+        split = SPLITS[r["benchmark"]][r["split"]].format(fold=fold)
+        low, high = r["success_ci95"]
+        lines.append(f"| {split} | {_demos(r)} | {r['episodes']} | {r['success']:.1%} [{low:.1%}, {high:.1%}] | "
+                     f"{r['solved_at_first_step']:.1%} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def training_text(report: dict, benchmark: str, policy: str, fold: int | None) -> str:
+    """How ``policy`` was trained, from the budgets, training curves and code the result records."""
+    budget = report["budgets"][benchmark]
+    bc, rl, paper = budget["bc"], budget["rl"], budget["paper_fraction"]
+    fold_text = "" if fold is None else f" fold {fold}"
+    tasks = "training maze MAP01-50" if benchmark == "maze" else f"training task of Meta-World{fold_text}"
+    text = (f"{POLICIES[policy]} at the `{budget['scale']}` scale (`python -m lerobot_dcrl.experiments.demos_matter "
+            f"--scale {budget['scale']}`, 2 CPU cores): {budget['episodes_per_task']} PPO-expert episodes of each "
+            f"{tasks} (`lerobot-dcrl-export --benchmark {benchmark}`); behaviour cloning {bc['steps']} steps at batch "
+            f"{bc['batch_size']} = {bc['steps'] * bc['batch_size']:,} samples ({paper['bc_samples']:.1%} of the "
+            "paper's 100k x 256)")  # fmt: skip
+    if policy != "dcbc_mt":
+        stage = "dcrl" if policy == "dcrl" else "no_demonstration"
+        curve = report.get("rl_training", {}).get(benchmark, {}).get(stage)
+        frames = curve[-1][0] if curve else rl["frames"]
+        text += (f"; then `lerobot-dcrl-rl`, {frames:,} frames ({frames / 250e6:.2%} of the paper's 250 M) in "
+                 f"{rl['n_envs']} sub-envs, learning rate {rl['learning_rate']:g}, {rl['value_warmup_updates']} "
+                 "value warm-up updates (`rl_config.json` has every RL setting)")  # fmt: skip
+    code = report.get("measured_with") or f"the plugin of commit `{report['commit'][:7]}`"
+    return f"{text}. Code: {code}."
+
+
+def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, policy: str, fold: int | None,
+            overwrite: bool = False) -> Path:  # fmt: skip
+    """Copy ``checkpoint``'s files to ``output_dir`` and write its card there."""
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+
+    checkpoint, output_dir = Path(checkpoint), Path(output_dir)
+    if not (checkpoint / "config.json").is_file():
+        raise FileNotFoundError(f"no dcrl checkpoint at {checkpoint} (config.json is missing)")
+    if output_dir.exists() and not overwrite:
+        raise FileExistsError(f"{output_dir} exists; pass --overwrite=true to replace it")
+    rows = [r for r in report["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
+    if not rows:
+        raise ValueError(f"the result has no rows of {benchmark}/{policy}; run demos_matter for them first")
+    config = DcrlConfig.from_pretrained(checkpoint)
+    with building(output_dir) as staging:
+        shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+        write_model_card(staging, config, get_benchmark(benchmark).repo_id,
+                         training_text(report, benchmark, policy, fold), measured_section(rows, fold))  # fmt: skip
+    return output_dir
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="lerobot_dcrl.experiments.pretrained", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("--policy.path", dest="checkpoint", type=Path, required=True,
+                        help="the checkpoint's pretrained_model directory")  # fmt: skip
+    parser.add_argument("--benchmark", choices=("maze", "metaworld"), required=True, help="its benchmark")
+    parser.add_argument("--fold", type=int, default=None, help="its Meta-World fold (the card names it)")
+    parser.add_argument(
+        "--policy", choices=tuple(POLICIES), required=True, help="its name in the result's rows"
+    )
+    parser.add_argument(
+        "--results", type=Path, default=Path("results/demos_matter.json"), help="demos_matter's result"
+    )
+    parser.add_argument(
+        "--output_dir", type=Path, required=True, help="where to publish it (pretrained/<name>)"
+    )
+    add_bool(parser, "--overwrite", "replace an existing --output_dir")
+    args = parser.parse_args(argv)
+    with one_line_errors(parser.prog):
+        if not args.results.is_file():
+            raise FileNotFoundError(
+                f"no result at {args.results}; run lerobot_dcrl.experiments.demos_matter first"
+            )
+        report = json.loads(args.results.read_text())
+        out = publish(
+            args.checkpoint, args.output_dir, report, args.benchmark, args.policy, args.fold, args.overwrite
+        )
+        print(f"published {args.checkpoint} to {out} with its card")
+
+
+if __name__ == "__main__":
+    main()
