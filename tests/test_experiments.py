@@ -102,10 +102,14 @@ def test_a_rerun_reruns_nothing(work_root):
 
 def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_path):
     out = tmp_path / "report"
-    experiment_main(
-        ["report", "--work_dir", str(work_root / METAWORLD), str(work_root / MAZE), "--out", str(out)]
-    )
+    demos_matter = tmp_path / "results" / "demos_matter.md"
+    demos_matter.parent.mkdir()
+    demos_matter.write_text("# Do the policies read the task from their demonstrations?\n")
+    experiment_main(["report", "--work_dir", str(work_root / METAWORLD), str(work_root / MAZE), "--out", str(out),
+                     f"--demos_matter={demos_matter}"])  # fmt: skip
     text = (out / "report.md").read_text()
+    assert "[demos_matter.md](../results/demos_matter.md)" in text  # linked, relative to the report
+    assert "| solved at first step | success 95% CI |" in text  # the floor beside each figure
     figures = ["few_shot_tasks", "over_n", "finetuning_tasks", "sigma", "n_train_tasks", "tsne"]
     expected = [f"{METAWORLD}_{name}.png" for name in figures]
     expected += [f"{MAZE}_{name}.png" for name in ("few_shot_tasks", "over_n", "tsne", "attention")]

@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument(
         "--out", type=Path, required=True, help="the report's directory (report.md and its PNGs)"
     )
+    report.add_argument("--demos_matter", type=Path, default=None,
+                        help="demos_matter's Markdown result to link from the report (e.g. results/demos_matter.md)")  # fmt: skip
     return parser
 
 
@@ -91,7 +93,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "report":
         from lerobot_dcrl.experiments.report import write_report
 
-        print(f"wrote {write_report(args.work_dir, args.out)}")
+        if args.demos_matter is not None and not args.demos_matter.is_file():
+            raise FileNotFoundError(f"no demos_matter result at {args.demos_matter}")
+        print(f"wrote {write_report(args.work_dir, args.out, args.demos_matter)}")
         return
     setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device, wandb)
     names = experiments_for(args.experiment, args.benchmark)

@@ -12,6 +12,7 @@ the maze (Figure 26). Then the comparison with the figures the paper states.
 """
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -385,8 +386,17 @@ def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
     return [*lines, ""]
 
 
-def write_report(works: list[Path], out: Path) -> Path:
-    """``out/report.md`` and ``out/figures/*.png`` for the given settings' work directories."""
+def demos_matter_paragraph(demos_matter: Path, out: Path) -> list[str]:
+    """A link from the report to ``demos_matter``'s result (whether the policies read their demonstrations)."""
+    link = os.path.relpath(demos_matter, out)
+    return ["Whether the policies read the task from their demonstrations (each checkpoint shown none, its "
+            "task's own and another task's demonstrations, 200 episodes a condition, with 95% intervals and the "
+            f"floor): [{demos_matter.name}]({link}).", ""]  # fmt: skip
+
+
+def write_report(works: list[Path], out: Path, demos_matter: Path | None = None) -> Path:
+    """``out/report.md`` and ``out/figures/*.png`` for the given settings' work directories; ``demos_matter``:
+    that experiment's Markdown result, linked from the report."""
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     settings = {}
@@ -401,7 +411,10 @@ def write_report(works: list[Path], out: Path) -> Path:
              "per-task means (in brackets, the mean of the per-task standard deviations); the discounted return",
              "uses gamma 0.99. Frames: behaviour-cloning samples (steps x batch) plus RL environment frames.",
              "Meta-World v3's rewards are about 100x smaller than v1's (the paper's): compare returns with the",
-             "paper's only as ratios; every departure from the paper is in docs/deviations.md.", "",
+             "paper's only as ratios; every departure from the paper is in docs/deviations.md.",
+             "`solved at first step` is the floor: the share of episodes that start within the goal radius and",
+             "succeed whatever the policy does; `success 95% CI` is the Wilson interval over the episodes.", "",
+             *(demos_matter_paragraph(demos_matter, out) if demos_matter is not None else []),
              "## Against the paper", "", comparison_table(settings), ""]  # fmt: skip
     for results in settings.values():
         lines += setting_section(results, figures)
