@@ -18,6 +18,7 @@ from lerobot_dcrl.atomic import building
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.envs.benchmarks import get_benchmark
+from lerobot_dcrl.experiments.stages import benchmark_rl_options
 from lerobot_dcrl.model_card import CARD_FILE, write_model_card
 
 POLICIES = {  # demos_matter's policy names: how each was trained
@@ -54,8 +55,11 @@ def measured_section(rows: list[dict], fold: int | None = None) -> str:
     return "\n".join(lines)
 
 
-def training_text(report: dict, benchmark: str, policy: str, fold: int | None) -> str:
-    """How ``policy`` was trained, from the budgets, training curves and code the result records."""
+def training_text(
+    report: dict, benchmark: str, policy: str, fold: int | None, code: str | None = None
+) -> str:
+    """How ``policy`` was trained, from the budgets and training curves the result records; ``code``: which code
+    trained and evaluated it (default: the result's ``measured_with``, or its commit)."""
     budget = report["budgets"][benchmark]
     bc, rl, paper = budget["bc"], budget["rl"], budget["paper_fraction"]
     fold_text = "" if fold is None else f" fold {fold}"
@@ -71,13 +75,14 @@ def training_text(report: dict, benchmark: str, policy: str, fold: int | None) -
         frames = curve[-1][0] if curve else rl["frames"]
         text += (f"; then `lerobot-dcrl-rl`, {frames:,} frames ({frames / 250e6:.2%} of the paper's 250 M) in "
                  f"{rl['n_envs']} sub-envs, learning rate {rl['learning_rate']:g}, {rl['value_warmup_updates']} "
-                 "value warm-up updates (`rl_config.json` has every RL setting)")  # fmt: skip
-    code = report.get("measured_with") or f"the plugin of commit `{report['commit'][:7]}`"
+                 f"value warm-up updates, `{' '.join(benchmark_rl_options(benchmark))}` (`rl_config.json` has every "
+                 "RL setting)")  # fmt: skip
+    code = code or report.get("measured_with") or f"the plugin of commit `{report['commit'][:7]}`"
     return f"{text}. Code: {code}."
 
 
 def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, policy: str, fold: int | None,
-            overwrite: bool = False) -> Path:  # fmt: skip
+            overwrite: bool = False, code: str | None = None) -> Path:  # fmt: skip
     """Copy ``checkpoint``'s files to ``output_dir`` and write its card there."""
     from lerobot_dcrl.configuration_dcrl import DcrlConfig
 
@@ -93,7 +98,7 @@ def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, po
     with building(output_dir) as staging:
         shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
         write_model_card(staging, config, get_benchmark(benchmark).repo_id,
-                         training_text(report, benchmark, policy, fold), measured_section(rows, fold))  # fmt: skip
+                         training_text(report, benchmark, policy, fold, code), measured_section(rows, fold))  # fmt: skip
     return output_dir
 
 
@@ -114,6 +119,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--output_dir", type=Path, required=True, help="where to publish it (pretrained/<name>)"
     )
+    parser.add_argument("--code", default=None,
+                        help="which code trained and evaluated the checkpoint (default: the result's measured_with or commit)")  # fmt: skip
     add_bool(parser, "--overwrite", "replace an existing --output_dir")
     args = parser.parse_args(argv)
     with one_line_errors(parser.prog):
@@ -122,9 +129,8 @@ def main(argv: list[str] | None = None) -> None:
                 f"no result at {args.results}; run lerobot_dcrl.experiments.demos_matter first"
             )
         report = json.loads(args.results.read_text())
-        out = publish(
-            args.checkpoint, args.output_dir, report, args.benchmark, args.policy, args.fold, args.overwrite
-        )
+        out = publish(args.checkpoint, args.output_dir, report, args.benchmark, args.policy, args.fold,
+                      args.overwrite, args.code)  # fmt: skip
         print(f"published {args.checkpoint} to {out} with its card")
 
 

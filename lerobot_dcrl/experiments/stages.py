@@ -171,6 +171,13 @@ class RLBudget:
     n_workers: int | None = None  # worker processes stepping the n_envs sub-envs (None: one per sub-env)
 
 
+def benchmark_rl_options(benchmark: str) -> list[str]:
+    """What the experiments' RL stage adds for a benchmark. Mazes: rewards scaled for the losses (unscaled, the
+    +100 goal and -20 a step near walls wreck the shared critic and the policy with it:
+    results/maze_reward_scaling.md); Meta-World: a smaller initial log-std (BC never trained it)."""
+    return ["--ppo.normalize_rewards=true"] if benchmark == "maze" else ["--ppo.initial_log_std=-1.0"]
+
+
 def reinforcement_learning(
     bench: Benchmark, start: Path, dataset: Path, tasks: list[str], out: Path, budget: RLBudget,
     *options: str,
@@ -180,13 +187,11 @@ def reinforcement_learning(
     done = out / "done"
     if not done.is_file():
         first = ["--resume=true"] if (out / "checkpoints").is_dir() else [f"--policy.path={start}"]
-        # mazes: rewards scaled for the losses (unscaled, the +100 goal and -20 a step near walls wreck the shared
-        # critic and the policy with it: results/maze_reward_scaling.md); Meta-World: BC never trained the log-std
-        log_std = ["--ppo.normalize_rewards=true"] if bench.name == "maze" else ["--ppo.initial_log_std=-1.0"]
+        benchmark_options = benchmark_rl_options(bench.name)
         run([BIN / "lerobot-dcrl-rl", *first, *bench.env_args, f"--env.task={','.join(tasks)}",
              f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
              f"--total_frames={budget.frames}", f"--ppo.n_steps={budget.n_steps}",
-             f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *log_std,
+             f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}", *benchmark_options,
              f"--use_async_envs={str(budget.async_envs).lower()}", "--env_eval_freq=0", *options,
              *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
              f"--output_dir={out}"], out.with_name(out.name + ".log"))  # fmt: skip

@@ -1,0 +1,65 @@
+"""The committed figures say what the committed result files hold: the README's demos_matter table and the
+``Measured`` section of every card under ``pretrained/`` are the rows of ``results/demos_matter.json``."""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from lerobot_dcrl.experiments.pretrained import measured_section
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = json.loads((ROOT / "results" / "demos_matter.json").read_text())
+POLICY = {"DCBC+MT": "dcbc_mt", "DCRL": "dcrl", "no demonstration": "no_demo"}
+SPLIT = {"training": "train", "held out": "test"}
+
+
+def _row(benchmark: str, policy: str, split: str, demos: str, n: int) -> dict:
+    (row,) = [r for r in RESULTS["rows"] if (r["benchmark"], r["policy"], r["split"], r["demos"], r["n"]) ==
+              (benchmark, policy, split, demos, n)]  # fmt: skip
+    return row
+
+
+def _cell(row: dict) -> str:
+    low, high = row["success_ci95"]
+    return f"{row['success']:.1%} [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def test_the_readme_table_is_the_result():
+    readme = (ROOT / "README.md").read_text()
+    head = next(line for line in readme.splitlines() if line.startswith("| mazes | policy | floor | none |"))
+    columns = [c.strip() for c in head.strip("|").split("|")][3:]
+    lines = [line for line in readme.splitlines() if re.match(r"\| (training|held out) MAP", line)]
+    assert len(lines) >= 6
+    for line in lines:
+        split, policy, floor, *cells = [c.strip() for c in line.strip("|").split("|")]
+        benchmark_split = SPLIT[split.split(" MAP")[0]]
+        none = _row("maze", POLICY[policy], benchmark_split, "none", 0)
+        assert floor == f"{none['solved_at_first_step']:.1%}", line
+        for column, cell in zip(columns, cells, strict=True):
+            if not cell:
+                continue
+            demos, n = (
+                ("none", 0) if column == "none" else (column.split(" n=")[0], int(column.split("=")[1]))
+            )
+            assert cell == _cell(_row("maze", POLICY[policy], benchmark_split, demos, n)), (line, column)
+
+
+@pytest.mark.parametrize(
+    "card", sorted((ROOT / "pretrained").glob("*/README.md")), ids=lambda p: p.parent.name
+)
+def test_every_pretrained_card_measures_its_rows_of_the_result(card):
+    text = card.read_text()
+    config = json.loads((card.parent / "config.json").read_text())
+    benchmark = "maze" if config["discrete_actions"] else "metaworld"
+    policy = (
+        "no_demo"
+        if config["max_demos"] == 0
+        else "dcrl"
+        if (card.parent / "rl_config.json").is_file()
+        else "dcbc_mt"
+    )
+    rows = [r for r in RESULTS["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
+    fold = None if benchmark == "maze" else int(re.search(r"fold (\d)", text).group(1))
+    assert rows and measured_section(rows, fold) in text
