@@ -175,13 +175,12 @@ def claims(rows: list[dict]) -> list[tuple[str, bool | None]]:
     dcrl, bc = own("dcrl", "test", 5), own("dcbc_mt", "test", 5)
     result.append(("dcrl is at least as good as dcbc_mt on the test mazes (n=5)",
                    None if dcrl is None or bc is None else dcrl["success"] >= bc["success"]))  # fmt: skip
-    metaworld = [
-        r for r in rows if r["benchmark"] == "metaworld"
-    ]  # in distribution: what the demonstrations add
+    # Meta-World, in distribution: what the demonstrations add
+    metaworld = [r for r in rows if r["benchmark"] == "metaworld"]
     a = _find(metaworld, policy="dcbc_mt", split="train", demos="own", n=3)
+    beats = [_above(a, _find(metaworld, policy="dcbc_mt", demos=d)) for d in ("none", "other")]
     result.append(("metaworld dcbc_mt, training tasks: own n=3 beats none and other",
-                   None if a is None else bool(_above(a, _find(metaworld, policy="dcbc_mt", demos="none"))
-                                               and _above(a, _find(metaworld, policy="dcbc_mt", demos="other")))))  # fmt: skip
+                   None if None in beats else all(beats)))  # fmt: skip
     return result
 
 
