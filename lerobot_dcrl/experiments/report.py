@@ -116,6 +116,14 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
     return _save(fig, png)
 
 
+def _bar(entry: dict, n: str, metric: str) -> tuple[float, float]:
+    """The error bar's (low, high): success's 95% interval where recorded, else the mean of the per-task stds."""
+    across = per_n(entry)[n]["across_tasks"][metric]
+    if "ci95" in across:
+        return tuple(across["ci95"])
+    return across["mean_of_means"] - across["mean_of_stds"], across["mean_of_means"] + across["mean_of_stds"]
+
+
 def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str = "success") -> Path:
     """Mean over tasks of ``metric`` against the number of demonstrations, one line per entry; an entry
     evaluated at a single n (the no-demonstration policy, n = 0) is a horizontal line."""
@@ -127,12 +135,13 @@ def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str =
         if ns == ["0"]:
             ax.axhline(overall(entry, "0", metric), linestyle="--", color="grey", label=label)
             continue
-        ax.errorbar([int(n) for n in ns], [overall(entry, n, metric) for n in ns],
-                    yerr=[per_n(entry)[n]["across_tasks"][metric]["mean_of_stds"] for n in ns],
+        means = [overall(entry, n, metric) for n in ns]
+        ax.errorbar([int(n) for n in ns], means, yerr=np.abs(np.array([_bar(entry, n, metric) for n in ns]).T - means),
                     marker="o", capsize=3, label=label)  # fmt: skip
     ax.set_xticks(all_ns or [0])
     ax.set_xlabel("demonstrations n")
-    ax.set_ylabel(f"{metric.replace('_', ' ')} (mean over tasks; bars: mean of std)")
+    bars = "95% Wilson interval" if metric == "success" else "mean of std"
+    ax.set_ylabel(f"{metric.replace('_', ' ')} (mean over tasks; bars: {bars})")
     ax.set_title(title)
     ax.legend(fontsize=7)
     return _save(fig, png)
