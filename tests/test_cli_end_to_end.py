@@ -64,3 +64,18 @@ def test_the_committed_pretrained_maze_checkpoint_loads_and_acts(maze_root, tmp_
         in forgot.stderr
     )
     assert not (tmp_path / "forgot" / "eval_info.json").exists()
+
+
+def test_the_committed_pretrained_metaworld_checkpoint_loads_and_acts(exported_root, tmp_path):
+    """``pretrained/dcbc_mt_metaworld_fold1_cpu`` runs under lerobot-eval on a fold-1 test task, with and without
+    demonstrations."""
+    checkpoint = Path(__file__).resolve().parent.parent / "pretrained" / "dcbc_mt_metaworld_fold1_cpu"
+    config = json.loads((checkpoint / "config.json").read_text())
+    assert (
+        (checkpoint / "README.md").is_file() and config["type"] == "dcrl" and not config["discrete_actions"]
+    )
+    for n in (0, 2):
+        info = lerobot_eval(checkpoint, tmp_path / f"eval{n}", "--env.type=dcrl_metaworld", "--env.task=reach-v3",
+                            f"--env.n_demos={n}", f"--env.demo_root={exported_root}", "--env.episode_length=30",
+                            "--env.render_frames=false", "--env.render_size=32")  # fmt: skip
+        assert info["overall"]["n_episodes"] == 2

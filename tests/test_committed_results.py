@@ -12,7 +12,8 @@ from lerobot_dcrl.experiments.pretrained import measured_section
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = json.loads((ROOT / "results" / "demos_matter.json").read_text())
 POLICY = {"DCBC+MT": "dcbc_mt", "DCRL": "dcrl", "no demonstration": "no_demo"}
-SPLIT = {"training": "train", "held out": "test"}
+SPLIT = {"training MAP01-50": ("maze", "train"), "held out MAP51-60": ("maze", "test"),
+         "Meta-World fold 1's training tasks": ("metaworld", "train")}  # fmt: skip
 
 
 def _row(benchmark: str, policy: str, split: str, demos: str, n: int) -> dict:
@@ -28,14 +29,14 @@ def _cell(row: dict) -> str:
 
 def test_the_readme_table_is_the_result():
     readme = (ROOT / "README.md").read_text()
-    head = next(line for line in readme.splitlines() if line.startswith("| mazes | policy | floor | none |"))
+    head = next(line for line in readme.splitlines() if line.startswith("| tasks | policy | floor | none |"))
     columns = [c.strip() for c in head.strip("|").split("|")][3:]
-    lines = [line for line in readme.splitlines() if re.match(r"\| (training|held out) MAP", line)]
-    assert len(lines) >= 6
+    lines = [line for line in readme.splitlines() if any(line.startswith(f"| {split} |") for split in SPLIT)]
+    assert {line.split(" | ")[0][2:] for line in lines} == set(SPLIT)  # both benchmarks
     for line in lines:
         split, policy, floor, *cells = [c.strip() for c in line.strip("|").split("|")]
-        benchmark_split = SPLIT[split.split(" MAP")[0]]
-        none = _row("maze", POLICY[policy], benchmark_split, "none", 0)
+        benchmark, split = SPLIT[split]
+        none = _row(benchmark, POLICY[policy], split, "none", 0)
         assert floor == f"{none['solved_at_first_step']:.1%}", line
         for column, cell in zip(columns, cells, strict=True):
             if not cell:
@@ -43,7 +44,7 @@ def test_the_readme_table_is_the_result():
             demos, n = (
                 ("none", 0) if column == "none" else (column.split(" n=")[0], int(column.split("=")[1]))
             )
-            assert cell == _cell(_row("maze", POLICY[policy], benchmark_split, demos, n)), (line, column)
+            assert cell == _cell(_row(benchmark, POLICY[policy], split, demos, n)), (line, column)
 
 
 @pytest.mark.parametrize(

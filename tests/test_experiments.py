@@ -200,7 +200,7 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
         ["--scale=smoke", "--fold=1", f"--work_root={work_root}", f"--results={partial}", "--cached_only"]
     )
     cached = json.loads(partial.with_suffix(".json").read_text())
-    assert cached["partial"] and cached["rows"] == report["rows"]
+    assert "partial" not in cached and cached["rows"] == report["rows"]  # every condition is in the cache
     _publish_the_metaworld_checkpoint(work_root, results.with_suffix(".json"), tmp_path / "pretrained" / "mw")
 
 

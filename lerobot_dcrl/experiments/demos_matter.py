@@ -109,10 +109,11 @@ CHECKPOINTS = {
 }
 
 
-def cached_rows(s: Setting) -> list[dict]:
+def cached_rows(s: Setting) -> tuple[list[dict], int]:
     """The rows whose evaluations are complete in the cache (every task of the split), in ``benchmark_rows``'
-    order, without training or evaluating anything: what a run stopped midway has measured."""
-    rows = []
+    order, without training or evaluating anything: what a run stopped midway has measured; and how many rows
+    the finished run has."""
+    rows, expected = [], 0
     splits = (("train", s.train_tasks),) if s.benchmark == "metaworld" else (("train", s.train_tasks), ("test", s.test_tasks))  # fmt: skip
     for policy, with_demos in CHECKPOINTS[s.benchmark]:
         for split, tasks in splits:
@@ -120,10 +121,11 @@ def cached_rows(s: Setting) -> list[dict]:
             for kind, ns in conditions(s, tasks, with_demos):
                 path = out / kind / "protocol.json"
                 results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
+                expected += len(ns)
                 for n in ns:
                     if len(results["per_n"].get(str(n), {}).get("per_task", {})) == len(tasks):
                         rows.append(_row(s, policy, split, "none" if n == 0 else kind, n, results))
-    return rows
+    return rows, expected
 
 
 def budgets(s: Setting) -> dict:
@@ -312,14 +314,21 @@ def write_results(
     settings: list[Setting], results: Path, cached_only: bool = False, measured_with: str | None = None
 ) -> dict:
     """Train and evaluate what is missing, then write the results; ``cached_only``: write what the cache
-    holds so far (a run stopped midway), marked ``"partial": true``; ``measured_with``: the commit of the code
+    holds (a run stopped midway, or one run from a frozen checkout), marked ``"partial": true`` where rows are
+    missing; ``measured_with``: the commit of the code
     that trained and evaluated the cached stages, when it is not this one (a run from a frozen checkout)."""
-    rows = [row for s in settings for row in (cached_rows(s) if cached_only else benchmark_rows(s))]
+    rows, missing = [], 0
+    for s in settings:
+        if cached_only:
+            cached, expected = cached_rows(s)
+            rows, missing = rows + cached, missing + expected - len(cached)
+        else:
+            rows += benchmark_rows(s)
     report = {"rows": rows, "budgets": {s.benchmark: budgets(s) for s in settings}, "commit": git_commit()}
     report["rl_training"] = {s.benchmark: rl_curves(s) for s in settings}
     if measured_with:
         report["measured_with"] = measured_with
-    if cached_only:
+    if missing:
         report["partial"] = True
     results.parent.mkdir(parents=True, exist_ok=True)
     write_json(results.with_suffix(".json"), report)
