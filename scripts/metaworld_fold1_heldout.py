@@ -1,0 +1,25 @@
+"""DCBC+MT of Meta-World fold 1 (the few-shot experiment's cached `cpu`-scale checkpoint) on fold 1's 5 held-out
+test tasks: with n = 1..5 of each task's own demonstrations (the few-shot experiment's own evaluation, cached
+under ``eval/few_shot/dcbc_mt`` so that the experiment reuses it), and the controls, no demonstration and 3 of
+another test task's. The cpu scale's 10 episodes a task; ``Setting.evaluate`` (the protocol) throughout.
+
+    HF_HUB_OFFLINE=1 .venv/bin/python scripts/metaworld_fold1_heldout.py   # ~15 min on 2 cores after the BC stage
+"""
+
+from pathlib import Path
+
+from lerobot_dcrl.experiments.cli import setting_for
+
+s = setting_for("metaworld", 1, "cpu", Path("outputs/experiments"), "cpu")
+checkpoint = s.bc("dcrl_bc", s.train_demos())  # cached (trains it where it is not)
+for name, n_demos, options in (
+    ("few_shot/dcbc_mt", None, ()),
+    ("heldout_controls/dcbc_mt/none", [0], ()),
+    ("heldout_controls/dcbc_mt/other", [3], ("--env.demo_task_shift=1",)),
+):
+    across = s.evaluate(name, checkpoint, s.demos(), n_demos, None, *options)["per_n"]
+    for n, summary in across.items():
+        success = summary["across_tasks"]["success"]
+        low, high = success["ci95"]
+        print(f"{name} n={n}: {success['mean_of_means']:.1%} [{low:.1%}, {high:.1%}], "
+              f"{summary['across_tasks']['episodes']} episodes")  # fmt: skip
