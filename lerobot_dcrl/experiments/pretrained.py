@@ -65,7 +65,7 @@ def training_text(
     fold_text = "" if fold is None else f" fold {fold}"
     tasks = "training maze MAP01-50" if benchmark == "maze" else f"training task of Meta-World{fold_text}"
     text = (f"{POLICIES[policy]} at the `{budget['scale']}` scale (`python -m lerobot_dcrl.experiments.demos_matter "
-            f"--scale {budget['scale']}`, 2 CPU cores): {budget['episodes_per_task']} PPO-expert episodes of each "
+            f"--scale {budget['scale']}`): {budget['episodes_per_task']} PPO-expert episodes of each "
             f"{tasks} (`lerobot-dcrl-export --benchmark {benchmark}`); behaviour cloning {bc['steps']} steps at batch "
             f"{bc['batch_size']} = {bc['steps'] * bc['batch_size']:,} samples ({paper['bc_samples']:.1%} of the "
             "paper's 100k x 256)")  # fmt: skip
@@ -73,7 +73,7 @@ def training_text(
         stage = "dcrl" if policy == "dcrl" else "no_demonstration"
         curve = report.get("rl_training", {}).get(benchmark, {}).get(stage)
         frames = curve[-1][0] if curve else rl["frames"]
-        text += (f"; then `lerobot-dcrl-rl`, {frames:,} frames ({frames / 250e6:.2%} of the paper's 250 M) in "
+        text += (f"; then `lerobot-dcrl-rl`, {frames:,} frames ({frames / rl['frames'] * paper['rl_frames']:.2%} of the paper's) in "
                  f"{rl['n_envs']} sub-envs, learning rate {rl['learning_rate']:g}, {rl['value_warmup_updates']} "
                  f"value warm-up updates, `{' '.join(benchmark_rl_options(benchmark))}` (`rl_config.json` has every "
                  "RL setting)")  # fmt: skip

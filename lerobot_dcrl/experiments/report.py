@@ -399,8 +399,8 @@ def demos_matter_paragraph(demos_matter: Path, out: Path) -> list[str]:
     """A link from the report to ``demos_matter``'s result (whether the policies read their demonstrations)."""
     link = os.path.relpath(demos_matter, out)
     return ["Whether the policies read the task from their demonstrations (each checkpoint shown none, its "
-            "task's own and another task's demonstrations, 200 episodes a condition, with 95% intervals and the "
-            f"floor): [{demos_matter.name}]({link}).", ""]  # fmt: skip
+            "task's own and another task's demonstrations, with the episodes, 95% intervals and floor of each)"
+            f": [{demos_matter.name}]({link}).", ""]  # fmt: skip
 
 
 def write_report(works: list[Path], out: Path, demos_matter: Path | None = None) -> Path:
