@@ -5,8 +5,8 @@ the kernel (Linux ``prctl(PR_SET_PDEATHSIG)``) to be sent SIGKILL when its paren
 multiprocessing's forkserver have the forkserver as parent, which exits as soon as the process that started
 it is gone (``forkserver_preload`` makes sure of that even while it imports), so the chain ends them all.
 Elsewhere this is a no-op (workers then end at their next message). This module imports nothing of the
-project's, so a forkserver can import it first and fast. (The RL workers of ``lerobot_dcrl.rl.envs`` wait
-on their pipe between steps and end at once when it closes.)
+project's, so a forkserver can import it first and fast. (The RL workers of ``lerobot_dcrl.rl.envs`` end
+when their pipe to the main process closes: they watch it while they build their envs and read it after.)
 """
 
 import ctypes

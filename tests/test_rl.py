@@ -6,6 +6,7 @@ import json
 import math
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -120,6 +121,37 @@ def test_multitask_env_draws_tasks_from_its_seed():
     assert set(drawn) == {"reach-v3", "push-v3"}
     assert drawn == [env.reset(seed=s)[1]["task"] for s in range(12)]
     env.close()
+
+
+def test_workers_killed_while_they_build_their_envs_die_with_the_main_process(tmp_path):
+    """Workers build their envs (seconds, under load more) before they first read their pipe; a main process
+    killed then must not leave them running. Here building takes 5 minutes: without the worker's watch on its
+    pipe, the workers (and the forkserver, which lives while they do) outlive the kill by that long."""
+    import psutil
+
+    script = tmp_path / "main.py"
+    script.write_text(
+        "import os, pathlib, time\n"
+        "from lerobot_dcrl.rl.envs import WorkerGroupVectorEnv\n"
+        "def slow_env():\n"
+        "    pathlib.Path(__file__).with_name(f'building-{os.getpid()}').touch()\n"
+        "    time.sleep(300)\n"
+        "if __name__ == '__main__':\n"
+        "    WorkerGroupVectorEnv([slow_env, slow_env], 2)\n"
+    )
+    process = subprocess.Popen([sys.executable, str(script)], cwd=tmp_path)
+    try:
+        deadline = time.time() + 120
+        while len(list(tmp_path.glob("building-*"))) < 2:  # both workers are inside their factories
+            assert process.poll() is None and time.time() < deadline, "the workers never started"
+            time.sleep(0.2)
+        workers = psutil.Process(process.pid).children(recursive=True)
+        assert {int(p.name.split("-")[1]) for p in tmp_path.glob("building-*")} <= {w.pid for w in workers}
+    finally:
+        process.kill()
+        process.wait()
+    _, alive = psutil.wait_procs(workers, timeout=10)
+    assert not [p for p in alive if p.status() != psutil.STATUS_ZOMBIE], f"workers outlived the kill: {alive}"
 
 
 def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_root):
