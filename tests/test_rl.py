@@ -180,6 +180,40 @@ def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_roo
     rl_policy.config.batch_layout = "packed"
 
 
+def test_target_kl_stops_an_update_at_the_first_minibatch_past_it(exported_root):
+    """Without target_kl an update makes all its epochs; with one, it stops at the first minibatch whose
+    approximate KL from the rollout's policy exceeds 1.5 x target_kl, before stepping on it (so a tiny target
+    lets only the first minibatch step), and moves the policy less."""
+    from accelerate import Accelerator
+
+    from lerobot_dcrl.rl.configuration_rl import PPOConfig
+    from lerobot_dcrl.rl.trainer import make_optimizer, ppo_update
+
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
+    cfg = rl_config(exported_root, policy=DcrlConfig(device="cpu"))
+    policy = make_rl_policy(cfg).eval()
+    start = {name: value.clone() for name, value in policy.state_dict().items()}
+    tasks = ["reach-v3", "push-v3"]
+    envs = make_training_envs(tasks, cfg.env.env_factory(n_demos=None), 4, use_async=False)
+    description_of = {t: cfg.env.task_description(t) for t in tasks}
+    episodes = collect_round(envs, policy, bank, description_of, 2, [1, 2, 3, 4], np.random.default_rng(0))
+    envs.close()
+    moved, epochs = {}, {}
+    for target_kl in (None, 1e-12):
+        cfg.ppo = PPOConfig(n_epochs=3, batch_size=25, learning_rate=1e-3, target_kl=target_kl)
+        policy.load_state_dict(start)
+        stats = ppo_update(cfg, policy, make_optimizer(policy, cfg), episodes, bank, np.random.default_rng(0),
+                           warm_up_value=False, accelerator=Accelerator(cpu=True))  # fmt: skip
+        epochs[target_kl] = stats["epochs"]
+        moved[target_kl] = sum(
+            (value - start[name]).abs().sum().item() for name, value in policy.state_dict().items()
+        )
+    assert epochs == {None: 3.0, 1e-12: 1 / 4}  # 4 episodes of 25 steps: 4 minibatches a pass
+    assert 0 < moved[1e-12] < moved[None]
+    with pytest.raises(ValueError, match=r"ppo\.target_kl must be > 0"):
+        PPOConfig(target_kl=0.0)
+
+
 def test_several_sub_envs_per_worker_give_the_same_episodes(rl_policy, exported_root):
     """Sub-env i is the same env with the same seeds however the sub-envs are spread over worker processes,
     and the policy acts for all of them in one batched call: 4 sub-envs in 2 processes, in 4, and in this one."""

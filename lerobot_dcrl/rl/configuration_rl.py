@@ -55,6 +55,11 @@ class PPOConfig:
     batch_size: int = 256
     # Gradient-norm clipping (Table 2: 0.5).
     max_grad_norm: float = 0.5
+    # Stop an update's epochs at the first minibatch whose approximate KL from the rollout's policy exceeds
+    # 1.5 x target_kl (stable-baselines3's PPO; None: all n_epochs, the paper's). A fine-tuned BC policy can
+    # need it: on Meta-World fold 1 at the cpu scale the first policy update moved it by a KL of 0.59, 80% of its
+    # ratios clipped, and its training-task success fell from 61% to ~31% (docs/results.md).
+    target_kl: float | None = None
     # Standardize the advantages over each update's steps (stable-baselines3 does it per minibatch; ours hold
     # a few whole episodes, often one, and standardizing within one episode would erase how well it went).
     normalize_advantage: bool = True
@@ -81,6 +86,8 @@ class PPOConfig:
         for name in ("clip_range", "learning_rate", "bc_coef", "value_warmup_updates"):
             if getattr(self, name) < 0:
                 raise ValueError(f"ppo.{name} must be >= 0, got {getattr(self, name)}")
+        if self.target_kl is not None and self.target_kl <= 0:
+            raise ValueError(f"ppo.target_kl must be > 0 (or None: no early stop), got {self.target_kl}")
 
 
 @dataclass

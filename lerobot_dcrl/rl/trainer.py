@@ -202,7 +202,8 @@ def ppo_update(
     accelerator: Accelerator,
     return_stats=None,
 ) -> dict[str, float]:
-    """``epochs`` passes of PPO over the update's episodes; returns the mean losses and diagnostics.
+    """``epochs`` passes of PPO over the update's episodes (fewer if ``ppo.target_kl`` stops them); returns the
+    mean losses and diagnostics, ``epochs`` the passes made (minibatches / minibatches per pass).
     ``return_stats``: the running return statistics that scale the rewards (``ppo.normalize_rewards``)."""
     ppo = cfg.ppo
     rewards = [e.rewards for e in episodes]
@@ -220,6 +221,7 @@ def ppo_update(
     n_groups = int(accelerator.gather(torch.tensor([n_groups])).min())  # same number of steps everywhere
     value_params = {id(p) for p in policy.network.value_head.parameters()}
     stats: dict[str, list[float]] = {}
+    minibatches = 0
     for _ in range(ppo.n_epochs):
         for group in minibatch_groups(lengths, n_groups, rng)[:n_groups]:
             sample, per_step = pack_episodes(
@@ -229,6 +231,13 @@ def ppo_update(
             log_probs, entropy, values = policy.evaluate_actions(sample)
             valid = torch.ones_like(adv, dtype=torch.bool)
             losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip_range)
+            if ppo.target_kl is not None and not warm_up_value and minibatches:  # the first always steps
+                kl = losses.approx_kl.detach().reshape(1)
+                if accelerator.num_processes > 1:  # every process stops at the same minibatch
+                    kl = accelerator.reduce(kl, reduction="mean")
+                if kl.item() > 1.5 * ppo.target_kl:
+                    break
+            minibatches += 1
             if warm_up_value:
                 loss = ppo.vf_coef * losses.value
             else:
@@ -251,7 +260,13 @@ def ppo_update(
                 ("approx_kl", losses.approx_kl), ("clip_fraction", losses.clip_fraction), ("grad_norm", grad_norm),
             ):  # fmt: skip
                 stats.setdefault(name, []).append(float(value.detach()))
-    return {name: float(np.mean(values)) for name, values in stats.items()}
+        else:
+            continue
+        break  # target_kl reached
+    return {
+        **{name: float(np.mean(values)) for name, values in stats.items()},
+        "epochs": minibatches / n_groups,
+    }
 
 
 def check_replicas_agree(policy: DcrlPolicy, accelerator: Accelerator) -> None:
