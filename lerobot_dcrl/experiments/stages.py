@@ -176,7 +176,7 @@ def benchmark_rl_options(benchmark: str) -> list[str]:
     +100 goal and -20 a step near walls wreck the shared critic and the policy with it:
     results/maze_reward_scaling.md); Meta-World: a smaller initial log-std (BC never trained it) and
     stable-baselines3's early stop at a KL of 1.5 x 0.02 (without it, fold 1's first policy update moved the BC
-    policy by a KL of 0.59 and halved its training-task success: docs/results.md)."""
+    policy by a KL of 0.59, and its training-task success fell from 54% to 35% on average: docs/results.md)."""
     if benchmark == "maze":
         return ["--ppo.normalize_rewards=true"]
     return ["--ppo.initial_log_std=-1.0", "--ppo.target_kl=0.02"]

@@ -58,7 +58,7 @@ class PPOConfig:
     # Stop an update's epochs at the first minibatch whose approximate KL from the rollout's policy exceeds
     # 1.5 x target_kl (stable-baselines3's PPO; None: all n_epochs, the paper's). A fine-tuned BC policy can
     # need it: on Meta-World fold 1 at the cpu scale the first policy update moved it by a KL of 0.59, 80% of its
-    # ratios clipped, and its training-task success fell from 61% to ~31% (docs/results.md).
+    # ratios clipped, and its training-task success fell from 54% to 35% on average (docs/results.md).
     target_kl: float | None = None
     # Standardize the advantages over each update's steps (stable-baselines3 does it per minibatch; ours hold
     # a few whole episodes, often one, and standardizing within one episode would erase how well it went).
