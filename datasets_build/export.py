@@ -44,7 +44,6 @@ from datasets_build.experts import (
     make_expert,
     rollout_episode,
 )
-from datasets_build.processes import die_with_parent
 from lerobot_dcrl.atomic import building, exclusive, remove_stale, write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_bool
@@ -238,7 +237,7 @@ def export_task_part(task: str, settings: ExportSettings, part_dir: Path, progre
 # Workers fork from a forkserver that imported LeRobot's dataset code and Meta-World once, instead of each
 # worker importing them again (seconds of CPU per worker on a 2-core machine).
 _WORKER_PRELOAD = [
-    "datasets_build.forkserver_preload",  # first: the forkserver dies with the exporter, even while importing
+    "lerobot_dcrl_forkserver",  # first: the forkserver dies with the exporter, even while importing
     "datasets_build.export",
     "lerobot.datasets.lerobot_dataset",
     *sorted({module for bench in BENCHMARKS.values() for module in bench.benchmark.simulator_modules}),
@@ -250,6 +249,10 @@ def _init_worker(progress) -> None:
     """One worker per core: keep its libraries' own thread pools to one thread, so workers do not contend."""
     import pyarrow
     import torch
+
+    from lerobot_dcrl_forkserver import (
+        die_with_parent,  # here: the exporter's own process must not arm itself
+    )
 
     global _worker_progress
     die_with_parent()

@@ -21,6 +21,7 @@ def _module_name(path: Path) -> str:
 def project_modules() -> dict[str, Path]:
     modules = {_module_name(p): p for package in PACKAGES for p in (REPO / package).rglob("*.py")}
     modules["lerobot_policy_dcrl"] = REPO / "lerobot_policy_dcrl.py"
+    modules["lerobot_dcrl_forkserver"] = REPO / "lerobot_dcrl_forkserver.py"
     return modules
 
 
@@ -105,3 +106,9 @@ def test_the_scan_sees_lazy_imports_and_cycles():
     graph = import_graph(project_modules())
     assert "datasets_build.expert_store" in graph["datasets_build.experts"]  # imported inside a function
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_the_forkserver_module_imports_nothing_of_the_project():
+    """``lerobot_dcrl_forkserver`` arms a forkserver before it imports anything heavy: it must import only the
+    standard library (a module of ``lerobot_dcrl`` would import that whole package first)."""
+    assert import_graph(project_modules())["lerobot_dcrl_forkserver"] == set()

@@ -125,8 +125,8 @@ def test_multitask_env_draws_tasks_from_its_seed():
 
 def test_workers_killed_while_they_build_their_envs_die_with_the_main_process(tmp_path):
     """Workers build their envs (seconds, under load more) before they first read their pipe; a main process
-    killed then must not leave them running. Here building takes 5 minutes: without the worker's watch on its
-    pipe, the workers (and the forkserver, which lives while they do) outlive the kill by that long."""
+    killed then must not leave them running. Here building takes 5 minutes: unarmed (``lerobot_dcrl_forkserver``),
+    the workers (and the forkserver, which lives while they do) outlive the kill by that long."""
     import psutil
 
     script = tmp_path / "main.py"

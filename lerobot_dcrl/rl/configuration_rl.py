@@ -57,8 +57,8 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     # Stop an update's epochs at the first minibatch whose approximate KL from the rollout's policy exceeds
     # 1.5 x target_kl (stable-baselines3's PPO; None: all n_epochs, the paper's). A fine-tuned BC policy can
-    # need it: on Meta-World fold 1 at the cpu scale the first policy update moved it by a KL of 0.59, 80% of its
-    # ratios clipped, and its training-task success fell from 54% to 35% on average (docs/results.md).
+    # need it: on Meta-World fold 1 at the cpu scale the first policy update moved it by a KL of 0.59 and its
+    # training-task success fell by a third (docs/results.md). (No percent signs here: argparse formats help.)
     target_kl: float | None = None
     # Standardize the advantages over each update's steps (stable-baselines3 does it per minibatch; ours hold
     # a few whole episodes, often one, and standardizing within one episode would erase how well it went).

@@ -16,9 +16,6 @@ however the sub-envs are spread over processes, so the episodes do not depend on
 
 import contextlib
 import multiprocessing
-import os
-import select
-import threading
 import traceback
 from collections.abc import Callable
 from functools import partial
@@ -97,31 +94,19 @@ def make_training_envs(
     return gym.vector.SyncVectorEnv(factories, autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP)
 
 
-def _exit_when_the_main_process_is_gone(pipe, built: threading.Event) -> None:
-    """Until ``built`` is set, watch ``pipe`` without reading it, and end this worker at once if the main process's
-    end of it closes (the main process killed). A worker builds its envs (seconds, more under load) before it
-    first reads its pipe; without this, a killed ``lerobot-dcrl-rl`` would leave it building, and the forkserver
-    with it (the forkserver lives while any of its children does). Once built, the worker reads its pipe, and
-    its end of file ends it."""
-    poller = select.poll()
-    poller.register(pipe.fileno(), select.POLLRDHUP)  # the peer's close; POLLHUP and POLLERR come unasked
-    while not built.is_set():
-        if poller.poll(100):
-            os._exit(1)
-
-
 def _worker(pipe, factories: bytes) -> None:
-    """A worker process: its sub-envs as a SyncVectorEnv, driven by (command, payload) messages. ``factories``
-    come cloudpickled, to be unpickled once the watch on the pipe is on (unpickling an env factory imports its
-    simulator: seconds)."""
-    built = threading.Event()
-    threading.Thread(target=_exit_when_the_main_process_is_gone, args=(pipe, built), daemon=True).start()
+    """A worker process: its sub-envs as a SyncVectorEnv, driven by (command, payload) messages. It is armed to
+    die with the forkserver (which dies with the main process) before it unpickles its ``factories`` (they come
+    cloudpickled: unpickling one imports its simulator) and builds its envs, seconds in which it does not read
+    its pipe; after that, the pipe's end of file ends it too."""
+    from lerobot_dcrl_forkserver import die_with_parent  # here: the main process must not arm itself
+
+    die_with_parent()
     envs = None
     try:
         envs = gym.vector.SyncVectorEnv(
             cloudpickle.loads(factories), autoreset_mode=gym.vector.AutoresetMode.NEXT_STEP
         )
-        built.set()
         pipe.send(("ok", (envs.single_observation_space, envs.single_action_space, envs.metadata)))
         while True:
             command, payload = pipe.recv()
@@ -181,11 +166,12 @@ class WorkerGroupVectorEnv(gym.vector.VectorEnv):
         shares = np.array_split(np.arange(self.num_envs), n_workers)
         self.sizes = [len(share) for share in shares]
         context = multiprocessing.get_context("forkserver")
-        # The forkserver imports this module (torch, LeRobot, the plugin: ~7 s on 2 cores) once and the workers
-        # fork from it. CPython 3.12's default '__main__' preload never applies (the forkserver asks for the key
-        # 'main_path', which get_preparation_data calls 'init_main_from_path'), so without this every worker
-        # imported all of it again before it ran, in parallel, unable to notice that the main process was gone.
-        context.set_forkserver_preload([__name__])
+        # The forkserver arms itself to die with this process (lerobot_dcrl_forkserver, first), then imports this
+        # module (torch, LeRobot, the plugin: ~7 s on 2 cores) once, and the workers fork from it. CPython 3.12's
+        # default '__main__' preload never applies (the forkserver asks for the key 'main_path', which
+        # get_preparation_data calls 'init_main_from_path'), so without this every worker imported all of it
+        # again before it ran, in parallel, unable to notice that the main process was gone.
+        context.set_forkserver_preload(["lerobot_dcrl_forkserver", __name__])
         self._pipes, self._processes = [], []
         for share in shares:
             parent, child = context.Pipe()

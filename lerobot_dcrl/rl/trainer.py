@@ -221,7 +221,7 @@ def ppo_update(
     n_groups = int(accelerator.gather(torch.tensor([n_groups])).min())  # same number of steps everywhere
     value_params = {id(p) for p in policy.network.value_head.parameters()}
     stats: dict[str, list[float]] = {}
-    minibatches = 0
+    minibatches, kl_reached = 0, False
     for _ in range(ppo.n_epochs):
         for group in minibatch_groups(lengths, n_groups, rng)[:n_groups]:
             sample, per_step = pack_episodes(
@@ -235,7 +235,8 @@ def ppo_update(
                 kl = losses.approx_kl.detach().reshape(1)
                 if accelerator.num_processes > 1:  # every process stops at the same minibatch
                     kl = accelerator.reduce(kl, reduction="mean")
-                if kl.item() > 1.5 * ppo.target_kl:
+                kl_reached = kl.item() > 1.5 * ppo.target_kl
+                if kl_reached:
                     break
             minibatches += 1
             if warm_up_value:
@@ -260,9 +261,8 @@ def ppo_update(
                 ("approx_kl", losses.approx_kl), ("clip_fraction", losses.clip_fraction), ("grad_norm", grad_norm),
             ):  # fmt: skip
                 stats.setdefault(name, []).append(float(value.detach()))
-        else:
-            continue
-        break  # target_kl reached
+        if kl_reached:
+            break
     return {
         **{name: float(np.mean(values)) for name, values in stats.items()},
         "epochs": minibatches / n_groups,
