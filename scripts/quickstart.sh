@@ -64,4 +64,4 @@ for N in 0 3; do
         --env.n_demos="$N" --env.demo_repo_id=local/dcrl_maze --env.demo_root="$OUT/maze_test" --env.render_size=32 \
         --eval.n_episodes=10 --eval.batch_size=10 --output_dir="$OUT/eval_maze_${N}demo"
 done
-$BIN/python -m lerobot_dcrl.experiments.eval_table pretrained:0="$OUT/eval_maze_0demo" pretrained:3="$OUT/eval_maze_3demo"
+$BIN/python -m lerobot_dcrl.experiments.eval_table --benchmark maze pretrained:0="$OUT/eval_maze_0demo" pretrained:3="$OUT/eval_maze_3demo"
