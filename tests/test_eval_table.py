@@ -36,5 +36,6 @@ def test_a_bad_argument_is_refused_in_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
         eval_table.main(["outputs/eval_3demo"])
     assert "'outputs/eval_3demo' is not LABEL=DIR" in capsys.readouterr().err
-    with pytest.raises(FileNotFoundError, match=r"eval_info\.json is missing"):
+    with pytest.raises(SystemExit):
         eval_table.main([f"3={tmp_path}"])
+    assert f"eval_table: error: {tmp_path / 'eval_info.json'} is missing" in capsys.readouterr().err

@@ -12,6 +12,7 @@ import argparse
 import json
 from pathlib import Path
 
+from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.benchmarks import BENCHMARKS, Benchmark
 
 
@@ -65,6 +66,7 @@ def format_table(all_rows: list[tuple[str, str, float, float, int]]) -> str:
     return "\n".join(lines)
 
 
+@one_line_errors("eval_table")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
