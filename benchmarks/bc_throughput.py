@@ -1,23 +1,31 @@
-"""Behaviour-cloning throughput of dcrl under the real lerobot-train: the packed layout against the padded one.
+"""Behaviour-cloning throughput of dcrl under the real lerobot-train: the new sample against the old one, and the
+packed layout against the padded one.
 
-Runs ``lerobot-train --policy.type=dcrl`` at batch 256 (the paper's) twice on the same dataset, once with
-``--policy.batch_layout=packed`` (the default) and once with ``--policy.batch_layout=padded`` (the reference),
-and reads lerobot-train's own log (samples/s averaged over the last half of the steps). The dataset is the
-committed PPO experts' episodes of all 45 training tasks of fold 1 (``--episodes`` per task, exported to a
-scratch directory unless ``--dataset.root`` is given).
+Runs ``lerobot-train --policy.type=dcrl`` at batch 256 (the paper's) three times on the same dataset:
+- ``new``: the defaults (whole-demonstration histories, ``histories_per_collection`` histories of a task per
+  encoded collection, the packed layout);
+- ``padded``: the same samples in the padded reference layout (``--policy.batch_layout=padded``);
+- ``old``: the earlier sample, kept as the reference (``--policy.bc_history=prefix
+  --policy.histories_per_collection=1``: the episode up to the drawn frame, a collection per history), packed.
+It reads lerobot-train's own log (samples/s averaged over the last half of the steps). A sample is one
+history; its supervised steps (one loss each) are its history's steps, so supervised steps/s = samples/s x
+the mean history length of that run's sample (from batches drawn by the policy's own sampler). The dataset is
+the committed PPO experts' episodes of all 45 training tasks of fold 1 (``--episodes`` per task, exported to
+a scratch directory unless ``--dataset.root`` is given).
 
-Also, on batches drawn by the policy's own sampler from the same dataset:
+Also, on the drawn batches:
 - the share of computed steps that are real: padded, the real demonstration and history steps over the
   positions of the padded arrays (B x max_demos x T_max and B x t_max); packed, the real steps over the
-  attention query slots of its buckets (the only padded computation it keeps; its position-wise layers
-  compute exactly the real steps);
-- the network's matmul FLOPs on the real steps (forward x 3 for forward + backward), divided by the packed
+  attention query slots of its buckets (the only padded computation it keeps);
+- the encoded demonstration steps per supervised step (what sharing a collection saves);
+- the network's matmul FLOPs on the real steps (forward x 3 for forward + backward), divided by the new
   step time: the achieved model FLOP/s, against a ``torch.matmul`` of the feed-forward's shape measured here
   on the same threads.
 
     .venv/bin/python benchmarks/bc_throughput.py [--dataset.root DATASET] [--steps 6] [--batch_size 256]
 
-Last line: ``bc speed-up X.XX (new vs padded, same run); real steps new NN% padded NN%``.
+Last line: ``bc supervised steps/s new/old X.XX (same run); encoded demo steps per supervised step new A.A old
+B.B``.
 """
 
 import argparse
@@ -26,11 +34,11 @@ import re
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from model_flops import matmul_flops_per_s, network_flops
 
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
@@ -40,7 +48,12 @@ from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES, fold_train_ta
 from lerobot_dcrl.network.ragged import PackedLayout
 
 BIN = Path(sys.executable).parent
-LAYOUTS = ("packed", "padded")
+# run name -> lerobot-train policy flags
+RUNS = {
+    "new": (),
+    "padded": ("--policy.batch_layout=padded",),
+    "old": ("--policy.bc_history=prefix", "--policy.histories_per_collection=1"),
+}
 
 
 def last_log_values(log: str) -> dict[str, float]:
@@ -52,12 +65,12 @@ def last_log_values(log: str) -> dict[str, float]:
     return {k: float(v[:-1]) * scale[v[-1]] if v[-1] in scale else float(v) for k, v in pairs}
 
 
-def train_log(root: Path, layout: str, steps: int, batch_size: int, scratch: Path) -> dict[str, float]:
+def train_log(root: Path, run: str, steps: int, batch_size: int, scratch: Path) -> dict[str, float]:
     command = [
-        BIN / "lerobot-train", "--policy.type=dcrl", "--policy.device=cpu", f"--policy.batch_layout={layout}",
+        BIN / "lerobot-train", "--policy.type=dcrl", "--policy.device=cpu", *RUNS[run],
         f"--dataset.repo_id={DEFAULT_REPO_ID}", f"--dataset.root={root}", f"--steps={steps}",
         f"--batch_size={batch_size}", "--num_workers=0", "--env_eval_freq=0", "--wandb.enable=false",
-        "--save_checkpoint=false", f"--log_freq={steps // 2}", f"--output_dir={scratch / layout}",
+        "--save_checkpoint=false", f"--log_freq={steps // 2}", f"--output_dir={scratch / run}",
     ]  # fmt: skip
     result = subprocess.run(
         command, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}
@@ -65,61 +78,30 @@ def train_log(root: Path, layout: str, steps: int, batch_size: int, scratch: Pat
     return last_log_values(result.stdout + result.stderr)
 
 
-def draw_batches(bank: DemonstrationBank, batch_size: int, count: int) -> list[TrainingBatch]:
-    """Batches as lerobot-train draws them: frames uniform over the dataset, then the policy's sampler."""
+def draw_batches(bank: DemonstrationBank, batch_size: int, count: int, run: str) -> list[TrainingBatch]:
+    """Batches as lerobot-train draws them for ``run``: frames uniform over the dataset, then the policy's
+    sampler with that run's settings."""
     rng = np.random.default_rng(0)
+    config = DcrlConfig()
+    old = run == "old"
     return [
-        sample_training_batch(bank, *uniform_frames(bank, batch_size, rng), DcrlConfig.max_demos, rng)
-        for _ in range(count)
-    ]
+        sample_training_batch(
+            bank, episodes, config.max_demos, rng, 1 if old else config.histories_per_collection,
+            frames if old else None,
+        )
+        for episodes, frames in (uniform_frames(bank, batch_size, rng) for _ in range(count))
+    ]  # fmt: skip
 
 
 def real_step_shares(batch: TrainingBatch) -> dict[str, float]:
     padded = batch.padded()
     real = len(batch.demo_steps) + len(batch.history)
     positions = padded.demos.shape[0] * np.prod(padded.demos.shape[1:3]) + np.prod(padded.history.shape[:2])
-    layout = PackedLayout.build(torch.from_numpy(batch.demo_lengths), torch.from_numpy(batch.history_lengths))
+    layout = PackedLayout.build(
+        torch.from_numpy(batch.demo_lengths), torch.from_numpy(batch.history_lengths),
+        history_collection=torch.from_numpy(batch.collection_of_history),
+    )  # fmt: skip
     return {"padded": real / positions, "packed": layout.real_step_share()}
-
-
-def network_flops(batch: TrainingBatch, demo_dim: int, observation_dim: int, action_dim: int) -> float:
-    """Matmul FLOPs of one BC step (forward + backward = 3 x forward) on the batch's real steps, with the
-    paper's network (Table 1): 2 temporal + 2 cross-demonstration encoder layers, 2 decoder layers."""
-    cfg = DcrlConfig()
-    h, f = cfg.hidden_dim, cfg.feedforward_dim
-    lengths = batch.demo_lengths
-    n_demo_steps, n_history = int(lengths.sum()), int(batch.history_lengths.sum())
-    per_layer = 4 * 2 * h * h + 2 * 2 * h * f  # q, k, v, out projections and the feed-forward, per step
-    temporal_keys = float((lengths.astype(np.float64) ** 2).sum())  # each step attends its demonstration
-    steps = np.arange(lengths.max())
-    present = (steps < lengths[..., None]).sum(1)  # (B, T): demonstrations present at each time
-    cross_keys = float((present.astype(np.float64) ** 2).sum())
-    history = batch.history_lengths.astype(np.float64)
-    self_keys = float((history * (history + 1) / 2).sum())
-    memory_keys = float((history * lengths.sum(1)).sum())
-    encoder = 2 * (n_demo_steps * per_layer + 2 * 2 * temporal_keys * h)
-    encoder += 2 * (n_demo_steps * per_layer + 2 * 2 * cross_keys * h)
-    decoder = cfg.n_decoder_layers * (
-        n_history * (per_layer + 2 * 2 * h * h)  # self-attention block, cross-attention q and out
-        + n_demo_steps * 2 * 2 * h * h  # cross-attention keys and values of the demonstrations
-        + 2 * 2 * (self_keys + memory_keys) * h
-    )
-    embeddings = 2 * h * (n_demo_steps * demo_dim + n_history * observation_dim)
-    head = n_history * 2 * (h * 64 + 64 * 64 + 64 * action_dim)
-    return 3.0 * (encoder + decoder + embeddings + head)
-
-
-def matmul_flops_per_s(rows: int) -> float:
-    """FLOP/s of the feed-forward's two matmuls, (rows, 64) @ (64, 512) and (rows, 512) @ (512, 64)."""
-    cfg = DcrlConfig()
-    a, b = torch.randn(rows, cfg.hidden_dim), torch.randn(cfg.hidden_dim, cfg.feedforward_dim)
-    c, d = torch.randn(rows, cfg.feedforward_dim), b.T.contiguous()
-    for _ in range(2):
-        a @ b, c @ d
-    start = time.perf_counter()
-    for _ in range(5):
-        a @ b, c @ d
-    return 5 * 2 * 2 * rows * cfg.hidden_dim * cfg.feedforward_dim / (time.perf_counter() - start)
 
 
 def main() -> None:
@@ -136,43 +118,57 @@ def main() -> None:
         root = args.root or export_dataset(
             fold_train_tasks(1), scratch / "dataset", ExportSettings(episodes=args.episodes)
         )
-        logs = {layout: train_log(root, layout, args.steps, args.batch_size, scratch) for layout in LAYOUTS}
+        logs = {run: train_log(root, run, args.steps, args.batch_size, scratch) for run in RUNS}
         bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, root)
-    batches = draw_batches(bank, args.batch_size, 8)
-    shares = {k: float(np.mean([real_step_shares(b)[k] for b in batches])) for k in LAYOUTS}
+    batches = {run: draw_batches(bank, args.batch_size, 8, run) for run in ("new", "old")}
+    history = {run: np.mean([len(b.history) / b.size for b in batches[run]]) for run in batches}
+    encoded = {
+        run: sum(len(b.demo_steps) for b in bs) / sum(len(b.history) for b in bs)
+        for run, bs in batches.items()
+    }
+    shares = {
+        "new": np.mean([real_step_shares(b)["packed"] for b in batches["new"]]),
+        "padded": np.mean([real_step_shares(b)["padded"] for b in batches["new"]]),
+        "old": np.mean([real_step_shares(b)["packed"] for b in batches["old"]]),
+    }
+    supervised = {run: logs[run]["smp/s"] * history["old" if run == "old" else "new"] for run in RUNS}
     observation_dim = len(PAPER_STATE_INDICES)  # the policy's default input: the paper's 13-dim state
     action_dim = bank.actions.shape[1]
     flops = float(
         np.mean(
-            [network_flops(b, observation_dim + action_dim, observation_dim, action_dim) for b in batches]
+            [
+                network_flops(b, observation_dim + action_dim, observation_dim, action_dim)
+                for b in batches["new"]
+            ]
         )
     )
-    rows = int(np.mean([len(b.demo_steps) for b in batches]))
+    rows = int(np.mean([len(b.demo_steps) + len(b.history) for b in batches["new"]]))
     peak = matmul_flops_per_s(rows)
-    episodes = len(bank.lengths)
     print(
-        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({logs['packed']['torch_threads']:.0f} torch threads "
-        f"in lerobot-train, {os.cpu_count()} cores), fold 1's "
-        f"{len(bank.tasks)} training tasks, {episodes} PPO-expert episodes (mean {bank.lengths.mean():.0f} steps, "
-        f"max {bank.lengths.max()}); average of the last {args.steps // 2} of {args.steps} steps:"
+        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({logs['new']['torch_threads']:.0f} torch threads "
+        f"in lerobot-train, {os.cpu_count()} cores), fold 1's {len(bank.tasks)} training tasks, "
+        f"{len(bank.lengths)} PPO-expert episodes (mean {bank.lengths.mean():.0f} steps, max {bank.lengths.max()}); "
+        f"average of the last {args.steps // 2} of {args.steps} steps:"
     )
-    for layout in LAYOUTS:
-        v = logs[layout]
+    for run in RUNS:
+        v = logs[run]
         print(
-            f"  {layout:>6}: {v['smp/s']:6.1f} samples/s, update {v['updt_s']:.2f} s/step, "
-            f"data {v['data_s']:.3f} s, demonstration sampling {v['demo_prep_s']:.3f} s; "
-            f"real steps {100 * shares[layout]:.0f}%"
+            f"  {run:>6}: {v['smp/s']:6.1f} samples/s = {supervised[run]:7.0f} supervised steps/s, update "
+            f"{v['updt_s']:.2f} s/step, data {v['data_s']:.3f} s, demonstration sampling {v['demo_prep_s']:.3f} s; "
+            f"real steps {100 * shares[run]:.0f}%"
         )
-    step_s = args.batch_size / logs["packed"]["smp/s"]
+    step_s = args.batch_size / logs["new"]["smp/s"]
     achieved = flops / step_s
     print(
-        f"  model FLOP/s (packed, matmuls of the real steps, forward + backward): {achieved / 1e9:.1f} GFLOP/s = "
-        f"{100 * achieved / peak:.0f}% of torch.matmul of the feed-forward's shape here ({peak / 1e9:.1f} GFLOP/s)"
+        f"  model FLOP/s (new, matmuls of the real steps, forward + backward): {achieved / 1e9:.1f} GFLOP/s = "
+        f"{achieved / peak:.2f} of torch.matmul of the feed-forward's shape here ({peak / 1e9:.1f} GFLOP/s)"
     )
-    speed_up = logs["packed"]["smp/s"] / logs["padded"]["smp/s"]
     print(
-        f"bc speed-up {speed_up:.2f} (new vs padded, same run); "
-        f"real steps new {100 * shares['packed']:.0f}% padded {100 * shares['padded']:.0f}%"
+        f"bc speed-up {logs['new']['smp/s'] / logs['padded']['smp/s']:.2f} (packed vs padded, same run, same samples)"
+    )
+    print(
+        f"bc supervised steps/s new/old {supervised['new'] / supervised['old']:.2f} (same run); "
+        f"encoded demo steps per supervised step new {encoded['new']:.1f} old {encoded['old']:.1f}"
     )
 
 

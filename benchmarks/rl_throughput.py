@@ -5,28 +5,40 @@
 (b) env frames per second of the full RL training loop (``lerobot_dcrl.rl.trainer.train``: rollout rounds
     with the policy acting for all sub-envs in one batched call per step through its cached demonstration
     encoding, plus PPO updates), with n = 5 demonstrations per episode and the full history.
+(c) the PPO update's frames per second, new against old: the loop of (b) is run a second time with the
+    attention of the packed layout as it was before (``reference_attention``: causal self-attention over whole
+    histories, not chunks of 128 queries; boolean masks on every bucket; ``index_copy_`` in the slots'
+    backward), the old path kept here as the reference;
+(d) the update's model FLOP/s (matmuls of its real steps, forward + backward, for the epochs it ran) over a
+    same-shape ``torch.matmul``'s in the same run.
 Prints the split of the loop's wall time (rollouts = policy inference + env steps, PPO updates) and, as its
-last line, ``rl loop/raw X.XX (same run)`` (target >= 0.6 on Meta-World with 2 worker processes on 2 cores).
+last two lines, ``ppo update frames/s new/old X.XX (same run)`` and ``rl loop/raw X.XX (same run)``.
 A scripted-expert dataset of the tasks is exported to a scratch directory unless --dataset.root is given.
 
     .venv/bin/python benchmarks/rl_throughput.py [--n_envs 16] [--n_workers 2] [--updates 3] [--dataset.root DATASET]
 """
 
 import argparse
+import contextlib
 import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from lerobot.envs.utils import NEW_ROLLOUT_OPTION
+from model_flops import matmul_flops_per_s, network_flops
 
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
+from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
+from lerobot_dcrl.network import ragged
+from lerobot_dcrl.rl import trainer
 from lerobot_dcrl.rl.configuration_rl import PPOConfig, RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
-from lerobot_dcrl.rl.trainer import METRICS_FILE, train
+from lerobot_dcrl.rl.trainer import METRICS_FILE, pack_episodes, train
 
 TASKS = ["reach-v3", "push-v3", "drawer-close-v3"]
 
@@ -49,6 +61,54 @@ def raw_steps_per_second(env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers
     return done / elapsed
 
 
+@contextlib.contextmanager
+def reference_attention():
+    """The packed layout's attention as it was before this speed-up: whole causal histories, a boolean mask on
+    every bucket, ``index_copy_`` in the backward of the slots."""
+    bucket, chunk, backward = ragged.bucket, ragged.SELF_ATTENTION_CHUNK, ragged._SlotsToRows.backward
+
+    def boolean_masks(*args, **kwargs):
+        buckets = bucket(*args, **kwargs)
+        for b in buckets.buckets:
+            shape = (b.groups, 1, b.query_width, b.key_width)
+            b.mask = torch.ones(shape, dtype=torch.bool) if b.mask is None else (b.mask == 0).expand(shape)
+        return buckets
+
+    def index_copy_backward(ctx, grad):
+        (slot_of_row,) = ctx.saved_tensors
+        return grad.new_zeros(ctx.n_slots, *grad.shape[1:]).index_copy_(0, slot_of_row, grad), None
+
+    ragged.bucket, ragged.SELF_ATTENTION_CHUNK = boolean_masks, None
+    ragged._SlotsToRows.backward = staticmethod(index_copy_backward)
+    try:
+        yield
+    finally:
+        ragged.bucket, ragged.SELF_ATTENTION_CHUNK, ragged._SlotsToRows.backward = bucket, chunk, backward
+
+
+@contextlib.contextmanager
+def counting_update_flops(counts: list[float]):
+    """Record each PPO update's model FLOPs (every episode once per epoch it ran) while ``train`` runs."""
+    update = trainer.ppo_update
+
+    def counted(cfg, policy, optimizer, episodes, *args, **kwargs):
+        losses = update(cfg, policy, optimizer, episodes, *args, **kwargs)
+        sample, _ = pack_episodes(episodes, [e.rewards for e in episodes], [e.rewards for e in episodes])
+        observation_dim = len(PAPER_STATE_INDICES)
+        action_dim = sample.actions.shape[1]
+        counts.append(
+            losses["epochs"]
+            * network_flops(sample, observation_dim + action_dim, observation_dim, action_dim)
+        )
+        return losses
+
+    trainer.ppo_update = counted
+    try:
+        yield
+    finally:
+        trainer.ppo_update = update
+
+
 def rl_loop(
     env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers: int, updates: int, output_dir: Path
 ) -> dict[str, float]:
@@ -59,13 +119,20 @@ def rl_loop(
         fixed_n_demos=True, total_frames=(updates + 1) * ppo.n_steps * n_envs, output_dir=output_dir,
         save_freq=1000,
     )  # fmt: skip
-    train(cfg)
+    flops: list[float] = []
+    with counting_update_flops(flops):
+        train(cfg)
     rows = [json.loads(line) for line in (output_dir / METRICS_FILE).read_text().splitlines()][1:]
     totals = {
         key: sum(r[key] for r in rows)
         for key in ("update_frames", "rollout_s", "update_s", "inference_s", "env_s")
     }
-    return {"fps": totals["update_frames"] / (totals["rollout_s"] + totals["update_s"]), **totals}
+    return {
+        "fps": totals["update_frames"] / (totals["rollout_s"] + totals["update_s"]),
+        "update_fps": totals["update_frames"] / totals["update_s"],
+        "update_flops_per_s": sum(flops[1:]) / totals["update_s"],
+        **totals,
+    }
 
 
 def main() -> None:
@@ -80,6 +147,8 @@ def main() -> None:
         env_cfg = DcrlMetaworldEnvConfig(
             task=",".join(TASKS), demo_repo_id=DEFAULT_REPO_ID, demo_root=str(root), render_frames=False
         )
+        with reference_attention():
+            old = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl_old")
         loop = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl")
         raw = raw_steps_per_second(env_cfg, args.n_envs, args.n_workers, steps=int(loop["update_frames"]))
     total_s = loop["rollout_s"] + loop["update_s"]
@@ -98,6 +167,14 @@ def main() -> None:
         f"({100 * loop['env_s'] / total_s:.0f}%), other rollout {other_s:.1f} s, PPO updates "
         f"{loop['update_s']:.1f} s ({100 * loop['update_s'] / total_s:.0f}%)"
     )
+    peak = matmul_flops_per_s(PPOConfig().batch_size * 2)
+    print(
+        f"  PPO update: new {loop['update_fps']:.0f} frames/s, old {old['update_fps']:.0f} frames/s; model FLOP/s "
+        f"(new, matmuls of the real steps, forward + backward) {loop['update_flops_per_s'] / 1e9:.1f} GFLOP/s = "
+        f"{loop['update_flops_per_s'] / peak:.2f} of torch.matmul of the feed-forward's shape here "
+        f"({peak / 1e9:.1f} GFLOP/s)"
+    )
+    print(f"ppo update frames/s new/old {loop['update_fps'] / old['update_fps']:.2f} (same run)")
     print(f"rl loop/raw {loop['fps'] / raw:.2f} (same run)")
 
 

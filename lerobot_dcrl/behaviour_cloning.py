@@ -8,7 +8,8 @@ but PyTorch can train the same network on the same samples (``scripts/gpu_train_
 - ``sample_features``: the decoder features of every history step of a packed ``TrainingBatch``, in the packed
   or the padded layout (the same features);
 - ``behaviour_cloning_loss``: the paper's loss (squared error, or cross-entropy for discrete actions) at
-  every step of each history, averaged per sample.
+  every step of each history, averaged per sample (per history: ``lerobot-train`` draws a history's
+  episode with probability proportional to its length, so each dataset step weighs the same).
 """
 
 from collections.abc import Sequence
@@ -101,11 +102,14 @@ def sample_features(network: DcrlNetwork, inputs: DcrlInputs, sample: TrainingBa
             inputs.prepare_demos(demos, demo_lengths), demo_lengths, inputs.prepare_states(history)
         )
         return features[lengths_to_mask(history_lengths, history.shape[1])]
-    demo_steps, demo_lengths, history, history_lengths = (
+    demo_steps, demo_lengths, history, history_lengths, history_collection = (
         torch.from_numpy(x).to(device)
-        for x in (sample.demo_steps, sample.demo_lengths, sample.history, sample.history_lengths)
-    )
-    packed = PackedLayout.build(demo_lengths, history_lengths)
+        for x in (
+            sample.demo_steps, sample.demo_lengths, sample.history, sample.history_lengths,
+            sample.collection_of_history,
+        )
+    )  # fmt: skip
+    packed = PackedLayout.build(demo_lengths, history_lengths, history_collection=history_collection)
     return network.forward_packed(
         inputs.prepare_demo_steps(demo_steps), inputs.prepare_states(history), packed
     )

@@ -15,10 +15,12 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_dcrl.behaviour_cloning import BATCH_LAYOUTS
 from lerobot_dcrl.demos.keys import MAX_DEMOS
+from lerobot_dcrl.demos.training import HISTORIES_PER_COLLECTION
 from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM
 from lerobot_dcrl.network.dcrl_network import DcrlArchitecture
 
 HISTORY_MODES = ("full", "last_k")
+BC_HISTORIES = ("whole", "prefix")
 DEMO_CONTENTS = ("state_action", "state")
 
 
@@ -82,6 +84,15 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     # How a training batch is computed (same loss and gradients): `packed` (real steps only, attention over
     # length buckets) or `padded` (the reference).
     batch_layout: str = "packed"
+    # The behaviour-cloning history of a sample: `whole` (the paper's, supplementary 3.3: the whole episode of
+    # the frame lerobot-train draws, a loss at every step) or `prefix` (the episode up to that frame: this
+    # project's earlier sampler, kept as the reference of benchmarks/bc_throughput.py; it under-trains the end
+    # of every episode).
+    bc_history: str = "whole"
+    # Behaviour-cloning histories of one task decoded against one encoded collection (drawn from the task's
+    # other episodes): the batch's histories are grouped by task, up to this many a group. 1: a collection per
+    # history. The default was chosen by measurement (docs/benchmarks.md, docs/results.md).
+    histories_per_collection: int = HISTORIES_PER_COLLECTION
     # Categorical action head over n_discrete_actions (an int64 action index); set from the training dataset's
     # action dtype when there is one.
     discrete_actions: bool = False
@@ -113,6 +124,10 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
             raise ValueError(f"batch_layout must be one of {BATCH_LAYOUTS}, got {self.batch_layout!r}")
         if self.demo_content not in DEMO_CONTENTS:
             raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
+        if self.bc_history not in BC_HISTORIES:
+            raise ValueError(f"bc_history must be one of {BC_HISTORIES}, got {self.bc_history!r}")
+        if self.histories_per_collection < 1:
+            raise ValueError(f"histories_per_collection must be >= 1, got {self.histories_per_collection}")
         if self.max_demos < 0:
             raise ValueError(f"max_demos must be >= 0 (0: the no-demonstration policy), got {self.max_demos}")
         if self.n_obs_steps != 1:

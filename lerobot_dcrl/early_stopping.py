@@ -16,7 +16,6 @@ import numpy as np
 import torch
 
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import sample_training_batch
 
 VALIDATION_SEED = 0  # the same validation frames and collections for every checkpoint
 VALIDATION_FRAMES = 2048
@@ -61,9 +60,7 @@ def validation_loss(
     total = 0.0
     for start in range(0, frames, batch_size):
         chunk = slice(start, start + batch_size)
-        sample = sample_training_batch(
-            bank, bank.episode_index[rows[picks[chunk]]], steps[chunk], policy.config.max_demos, rng
-        )
+        sample = policy.training_sample(bank, bank.episode_index[rows[picks[chunk]]], steps[chunk], rng)
         per_sample, _ = policy.behaviour_cloning_loss(sample)
         total += float(per_sample.sum())
     policy.train(was_training)

@@ -1,10 +1,10 @@
 """The ``dcrl`` policy: LeRobot batches <-> the demonstration-conditioned network.
 
 Training (``lerobot-train``): LeRobot hands the policy single frames. The policy builds a demonstration bank
-from the training dataset it is given (``dataset_meta``), and for every frame draws a collection of other
-demonstrations of the frame's task and the frame's own episode history (``lerobot_dcrl.demos.training``);
-the loss is the paper's behaviour-cloning loss (squared error, or cross-entropy for discrete actions) at
-every history step.
+from the training dataset it is given (``dataset_meta``), and for every frame takes the frame's whole episode
+as a history and draws a collection of other demonstrations of its task, shared by up to
+``histories_per_collection`` histories of the task (``lerobot_dcrl.demos.training``); the loss is the
+paper's behaviour-cloning loss (squared error, or cross-entropy for discrete actions) at every history step.
 
 Evaluation (``lerobot-eval``): demonstrations arrive with the observation (``observation.demos``,
 ``observation.demo_lengths``, from the env). ``reset()`` starts an episode; the first ``select_action`` of
@@ -143,6 +143,13 @@ class DcrlPolicy(PreTrainedPolicy):
                 f"({self.config.demo_content} demonstrations of {self.state_dim}-dim states)"
             )
         check_demo_lengths(torch.from_numpy(sample.demo_lengths), None)
+        collections = sample.collection_of_history
+        if len(collections) != sample.size or (
+            sample.size and not 0 <= collections.min() <= collections.max() < len(sample.demo_lengths)
+        ):
+            raise ValueError(
+                f"each of the {sample.size} histories must read one of the {len(sample.demo_lengths)} collections"
+            )
         if int(sample.demo_lengths.sum()) != len(sample.demo_steps):
             raise ValueError(
                 f"the demonstration lengths sum to {int(sample.demo_lengths.sum())}, but there are "
@@ -257,7 +264,18 @@ class DcrlPolicy(PreTrainedPolicy):
         episode_index = batch["episode_index"].cpu().numpy().astype(np.int64)
         rows = self.bank.rows_of_episodes(episode_index)
         frame_index = batch["index"].cpu().numpy().astype(np.int64) - self.bank.first_index[rows]
-        return sample_training_batch(self.bank, episode_index, frame_index, self.config.max_demos, self._rng)
+        return self.training_sample(self.bank, episode_index, frame_index, self._rng)
+
+    def training_sample(
+        self, bank: DemonstrationBank, episode_index: np.ndarray, frame_index: np.ndarray, rng
+    ) -> TrainingBatch:
+        """The behaviour-cloning sample of frames (``episode_index``, ``frame_index``) of ``bank`` as this
+        policy's config draws it (``bc_history``, ``histories_per_collection``, ``max_demos``): what
+        ``lerobot-train``, the RL stage's imitation term, REPTILE and early stopping train or validate on."""
+        return sample_training_batch(
+            bank, episode_index, self.config.max_demos, rng, self.config.histories_per_collection,
+            frame_index if self.config.bc_history == "prefix" else None,
+        )  # fmt: skip
 
     # -- RL (lerobot_dcrl.rl) ---------------------------------------------------------------------------
     def start_episodes(self, demos: Tensor, demo_lengths: Tensor) -> None:

@@ -3,8 +3,9 @@
 Reads a file written by ``python -m lerobot_dcrl.experiments.gpu_path pack`` (states and actions in float16,
 the episode table, the state statistics), and trains the paper's network (Table 1) by behaviour cloning
 (Table 3: AdamW, lr 1e-4, weight decay 1e-2, batch 256) on samples drawn as ``lerobot-train`` draws them (a
-frame uniform over the dataset, its own history, a collection of n ~ Uniform{1..5} other demonstrations of its
-task: ``lerobot_dcrl.demos.training.sample_training_batch``), in the packed layout, for ``--minutes`` of wall
+frame uniform over the dataset, its whole episode as the history, a collection of n ~ Uniform{1..5} other
+demonstrations of its task shared by up to ``--histories_per_collection`` histories of the task:
+``lerobot_dcrl.demos.training.sample_training_batch``), in the packed layout, for ``--minutes`` of wall
 time or ``--max_steps``. Writes ``weights.safetensors`` (the policy's ``inputs.*`` and ``network.*``),
 ``train_log.jsonl`` (a line every ``--log_every`` steps) and ``run.json``; turn them into a ``dcrl``
 checkpoint with ``python -m lerobot_dcrl.experiments.gpu_path checkpoint``.
@@ -38,14 +39,14 @@ def import_plain_modules():
             submodule_search_locations=[str(ROOT / "lerobot_dcrl")],
         )
         sys.modules["lerobot_dcrl"] = importlib.util.module_from_spec(spec)
-    from lerobot_dcrl import behaviour_cloning
+    from lerobot_dcrl import behaviour_cloning, optimizer
     from lerobot_dcrl.demos import dataset, training
     from lerobot_dcrl.envs import (
         metaworld_tasks,
     )  # the task table only; it imports neither Meta-World nor LeRobot
     from lerobot_dcrl.network import dcrl_network
 
-    return behaviour_cloning, dataset, training, dcrl_network, metaworld_tasks
+    return behaviour_cloning, dataset, training, dcrl_network, metaworld_tasks, optimizer
 
 
 def load_bank(path: Path, dataset):
@@ -75,6 +76,7 @@ def main() -> None:
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--weight_decay", type=float, default=1e-2)
     parser.add_argument("--max_demos", type=int, default=5)
+    parser.add_argument("--histories_per_collection", type=int, default=None, help="(default: the policy's)")
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--log_every", type=int, default=50)
@@ -82,9 +84,13 @@ def main() -> None:
     args = parser.parse_args()
     if args.out.exists() and any(args.out.iterdir()):
         raise SystemExit(f"error: {args.out} already holds files; choose another --out")
-    behaviour_cloning, dataset, training, dcrl_network, state_indices = import_plain_modules()
+    behaviour_cloning, dataset, training, dcrl_network, state_indices, optimizer_module = (
+        import_plain_modules()
+    )
     bank, mean, std, discrete = load_bank(args.demos, dataset)
     training.check_trainable(bank)
+    if args.histories_per_collection is None:
+        args.histories_per_collection = training.HISTORIES_PER_COLLECTION
 
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -103,7 +109,7 @@ def main() -> None:
     )  # fmt: skip
     inputs.to(args.device)
     network.to(args.device).train()
-    optimizer = torch.optim.AdamW(network.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    optimizer = optimizer_module.adamw(network.parameters(), lr=args.lr, weight_decay=args.weight_decay)
 
     args.out.mkdir(parents=True, exist_ok=True)
     log = open(args.out / "train_log.jsonl", "w")  # noqa: SIM115
@@ -111,8 +117,10 @@ def main() -> None:
     while time.perf_counter() - start < 60 * args.minutes and (
         args.max_steps is None or step < args.max_steps
     ):
-        episodes, frames = training.uniform_frames(bank, args.batch_size, rng)
-        sample = training.sample_training_batch(bank, episodes, frames, args.max_demos, rng)
+        episodes, _ = training.uniform_frames(bank, args.batch_size, rng)
+        sample = training.sample_training_batch(
+            bank, episodes, args.max_demos, rng, args.histories_per_collection
+        )
         loss = behaviour_cloning.behaviour_cloning_loss(network, inputs, sample, "packed").mean()
         optimizer.zero_grad()
         loss.backward()

@@ -62,8 +62,8 @@ def _loss_and_gradients(policy: DcrlPolicy, sample: TrainingBatch, layout: str):
 @pytest.mark.parametrize("kind", [CONTINUOUS, DISCRETE], ids=["continuous", "discrete"])
 def test_packed_loss_and_gradients_equal_the_padded_ones(kind):
     policy = _policy(kind)
-    sample = _sample(
-        kind, n_per_sample=[0, 1, 2, 3, 4, 5, 5, 1], history_lengths=[1, 7, 33, 2, 12, 40, 5, 19]
+    sample = _sample(  # histories past SELF_ATTENTION_CHUNK (128) are decoded in chunks of queries
+        kind, n_per_sample=[0, 1, 2, 3, 4, 5, 5, 1], history_lengths=[1, 7, 300, 2, 12, 129, 5, 19]
     )
     packed_loss, packed_grads = _loss_and_gradients(policy, sample, "packed")
     padded_loss, padded_grads = _loss_and_gradients(policy, sample, "padded")

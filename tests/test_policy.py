@@ -272,21 +272,24 @@ def _training_policy(root):
     return DcrlPolicy(config, dataset_stats=meta.stats, dataset_meta=meta)
 
 
-def test_training_samples_follow_the_papers_protocol(exported_root):
+@pytest.mark.parametrize("prefix", [False, True], ids=["whole", "prefix"])
+def test_training_samples_follow_the_papers_protocol(exported_root, prefix):
+    """Whole histories (the paper's sample): every step of the history's episode, with the demonstrator's
+    action as its target; the prefix reference stops at the drawn frame."""
     bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
     episodes = np.repeat(bank.episode_index, 5)
     frames = np.minimum(np.tile(np.arange(5) * 7, len(bank.episode_index)), np.repeat(bank.lengths, 5) - 1)
-    batch = sample_training_batch(bank, episodes, frames, max_demos=5, rng=np.random.default_rng(0)).padded()
     rows = bank.rows_of_episodes(episodes)
+    batch = sample_training_batch(
+        bank, episodes, max_demos=5, rng=np.random.default_rng(0), frame_index=frames if prefix else None
+    ).padded()
     for i, row in enumerate(rows):
         used = batch.demo_lengths[i] > 0
         assert 1 <= used.sum() <= 5
-        start = bank.starts[row]
-        np.testing.assert_array_equal(
-            batch.history[i, : frames[i] + 1], bank.states[start : start + frames[i] + 1]
-        )
-        np.testing.assert_array_equal(batch.actions[i, frames[i]], bank.actions[start + frames[i]])
-        assert batch.history_lengths[i] == frames[i] + 1
+        start, steps = bank.starts[row], frames[i] + 1 if prefix else bank.lengths[row]
+        assert batch.history_lengths[i] == steps
+        np.testing.assert_array_equal(batch.history[i, :steps], bank.states[start : start + steps])
+        np.testing.assert_array_equal(batch.actions[i, :steps], bank.actions[start : start + steps])
         for demo, length in zip(batch.demos[i][used], batch.demo_lengths[i][used], strict=True):
             matches = [
                 e for e in bank.episodes_of(bank.tasks[bank.task_ids[row]])

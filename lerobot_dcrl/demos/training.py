@@ -1,11 +1,27 @@
 """Behaviour-cloning training samples (supplementary 3.3), drawn from a demonstration bank.
 
-For each sampled frame (episode ``e``, step ``f``) of the training dataset:
+A sample is a collection ``d`` and a history ``h`` (supplementary 3.3). For each sampled episode ``e`` of the
+training dataset:
+- the history: the whole of ``e`` (its states, with the demonstrator's action as the target at every step).
+  The decoder is causal, so one pass gives every step's prediction, each seeing only the steps before and at
+  it;
 - the collection: ``n ~ Uniform{1..k}`` distinct demonstrations of ``e``'s task, excluding ``e`` itself
-  (so the policy cannot copy its own trajectory), with ``k = min(max_demos, episodes of the task - 1)``;
-- the history: ``e``'s own observations of steps ``0..f``, with the demonstrator's actions as targets at
-  every one of those steps. The decoder is causal, so the loss at every step of the history costs no more
-  than the loss at step ``f`` alone; each step's prediction sees only steps before and at it.
+  (so the policy cannot copy its own trajectory), with ``k = min(max_demos, episodes of the task - 1)``.
+
+``lerobot-train`` draws frames uniformly over the dataset, so an episode is drawn with probability
+proportional to its length; the loss is averaged over the steps of each history, then over the histories,
+so every step of the dataset carries the same expected weight (docs/policy.md).
+
+Several histories per collection (``histories_per_collection = k``): the batch's histories of one task are
+grouped, up to ``k`` a group, and each group is decoded against ONE collection drawn from the task's other
+episodes (none of the group's own), so the encoder's cost (most of a sample's) is shared by ``k``
+histories. Each (collection, history) pair is drawn as before; only pairs of the same group share the
+collection. ``TrainingBatch.history_collection`` says which collection each history reads.
+
+The prefix sampler (``frame_index`` given: the history is ``e``'s steps ``0..f``) was this project's
+sample before whole histories; it weights step ``t`` of a ``T``-step episode by ``(H_T - H_t) / T`` and
+under-trains the end of every task. It stays as the reference of ``benchmarks/bc_throughput.py`` and of the
+quality check in docs/results.md (``--policy.bc_history=prefix``).
 
 Fine-tuning on the k demonstrations of a test task (``sample_finetuning_batch``) follows supplementary 3.3
 instead: the collection is ``n ~ Uniform{1..k}`` distinct ones of the k, and the history one of the k, drawn
@@ -19,36 +35,51 @@ import numpy as np
 from lerobot_dcrl.demos.collection import sample_demonstration_indices
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 
+HISTORIES_PER_COLLECTION = 4  # the dcrl policy's default (chosen by measurement: docs/benchmarks.md)
+
 
 @dataclass
 class TrainingBatch:
-    """B training samples, packed: only real steps are stored (the network's packed layout reads them as they
-    are; ``padded`` gives the padded arrays of the reference layout).
+    """B training samples (histories) over C <= B collections, packed: only real steps are stored (the
+    network's packed layout reads them as they are; ``padded`` gives the padded arrays of the reference
+    layout, one collection per history).
 
-    Sample ``b``'s collection is ``demo_lengths[b]`` (0 for unused slots); its demonstrations' steps follow
-    one another in ``demo_steps``, samples in order. Its history is ``history_lengths[b]`` steps of
-    ``history``, with the demonstrator's action at each of them in ``actions``.
+    Collection ``c`` is ``demo_lengths[c]`` (0 for unused slots); its demonstrations' steps follow one
+    another in ``demo_steps``, collections in order. History ``b`` is ``history_lengths[b]`` steps of
+    ``history``, with the demonstrator's action at each of them in ``actions``, and reads collection
+    ``history_collection[b]`` (None: collection ``b``, one collection per history).
     """
 
     demo_steps: np.ndarray  # (sum of demo_lengths, dim) float32
-    demo_lengths: np.ndarray  # (B, max_demos) int64, 0 for unused slots
+    demo_lengths: np.ndarray  # (C, max_demos) int64, 0 for unused slots
     history: np.ndarray  # (sum of history_lengths, state_dim) float32
     actions: np.ndarray  # (sum of history_lengths, action_dim) float32, or (…,) int64 indices
     history_lengths: np.ndarray  # (B,) int64, >= 1
+    history_collection: np.ndarray | None = None  # (B,) int64 in 0..C-1; None: the identity (C = B)
 
     @property
     def size(self) -> int:
         return len(self.history_lengths)
 
+    @property
+    def collection_of_history(self) -> np.ndarray:
+        """(B,) the collection each history reads."""
+        if self.history_collection is None:
+            return np.arange(self.size)
+        return self.history_collection
+
     def padded(self) -> "PaddedTrainingBatch":
-        """The same samples padded: collections to (B, max_demos, T_max, dim) with T_max the longest
-        demonstration, histories to the longest history; zeros past every length."""
+        """The same samples padded, one collection per history (a shared collection repeated): collections
+        to (B, max_demos, T_max, dim) with T_max the longest demonstration, histories to the longest history;
+        zeros past every length."""
         max_len = int(self.demo_lengths.max(initial=0))
         demos = _pad_spans(self.demo_steps, self.demo_lengths.flatten(), max_len)
+        demos = demos.reshape(*self.demo_lengths.shape, max_len, self.demo_steps.shape[-1])
+        collection = self.collection_of_history
         steps = int(self.history_lengths.max())
         return PaddedTrainingBatch(
-            demos.reshape(*self.demo_lengths.shape, max_len, self.demo_steps.shape[-1]),
-            self.demo_lengths,
+            demos[collection],
+            self.demo_lengths[collection],
             _pad_spans(self.history, self.history_lengths, steps),
             _pad_spans(self.actions, self.history_lengths, steps),
             self.history_lengths,
@@ -99,18 +130,52 @@ def choose_collections(
     return chosen
 
 
+def group_histories(bank: DemonstrationBank, rows: np.ndarray, per_collection: int) -> list[np.ndarray]:
+    """Positions in ``rows`` (bank rows of the batch's histories) grouped to share a collection: histories of
+    one task, in batch order, up to ``per_collection`` a group, and never so many distinct episodes that
+    the task has none left for the collection."""
+    if per_collection < 1:
+        raise ValueError(f"histories_per_collection must be >= 1, got {per_collection}")
+    if per_collection == 1:  # one collection per history, in batch order
+        return [np.array([i]) for i in range(len(rows))]
+    groups: list[np.ndarray] = []
+    for task_id in dict.fromkeys(bank.task_ids[rows].tolist()):
+        available = int(np.sum(bank.task_ids == task_id))
+        group: list[int] = []
+        for position in np.flatnonzero(bank.task_ids[rows] == task_id):
+            distinct = len(set(rows[group].tolist()) | {int(rows[position])})
+            if group and (len(group) == per_collection or distinct > available - 1):
+                groups.append(np.array(group))
+                group = []
+            group.append(int(position))
+        groups.append(np.array(group))
+    return groups
+
+
 def sample_training_batch(
     bank: DemonstrationBank,
     episode_index: np.ndarray,
-    frame_index: np.ndarray,
     max_demos: int,
     rng: np.random.Generator,
+    histories_per_collection: int = 1,
+    frame_index: np.ndarray | None = None,
 ) -> TrainingBatch:
-    """Collections and histories for frames (``episode_index``, step ``frame_index`` within the episode)."""
+    """Samples for the episodes ``episode_index`` (dataset indices, one history each): whole histories, or
+    the prefixes up to steps ``frame_index`` (the reference sampler, see the module docstring), their
+    collections shared by up to ``histories_per_collection`` histories of a task."""
     rows = bank.rows_of_episodes(episode_index)
-    others = [bank.episodes_of(bank.tasks[bank.task_ids[row]]) for row in rows]
-    chosen = choose_collections([o[o != row] for o, row in zip(others, rows, strict=True)], max_demos, rng)
-    return _training_batch(bank, chosen, rows, frame_index)
+    groups = group_histories(bank, rows, histories_per_collection)
+    candidates = []
+    for group in groups:
+        task_rows = np.flatnonzero(bank.task_ids == bank.task_ids[rows[group[0]]])
+        candidates.append(np.setdiff1d(task_rows, rows[group]))
+    chosen = choose_collections(candidates, max_demos, rng)
+    history_collection = np.empty(len(rows), np.int64)
+    for c, group in enumerate(groups):
+        history_collection[group] = c
+    lengths = bank.lengths[rows] if frame_index is None else np.asarray(frame_index) + 1
+    shared = histories_per_collection > 1
+    return _training_batch(bank, chosen, rows, lengths, history_collection if shared else None)
 
 
 def uniform_frames(
@@ -131,20 +196,24 @@ def sample_finetuning_batch(
     collections of ``n ~ Uniform{1..k}`` distinct ones, each with one of the k as its whole history."""
     chosen = choose_collections([demo_rows] * batch_size, len(demo_rows), rng)
     rows = rng.choice(demo_rows, size=batch_size)
-    return _training_batch(bank, chosen, rows, bank.lengths[rows] - 1)
+    return _training_batch(bank, chosen, rows, bank.lengths[rows])
 
 
 def _training_batch(
-    bank: DemonstrationBank, chosen: np.ndarray, rows: np.ndarray, frame_index: np.ndarray
+    bank: DemonstrationBank,
+    chosen: np.ndarray,
+    rows: np.ndarray,
+    history_lengths: np.ndarray,
+    history_collection: np.ndarray | None = None,
 ) -> TrainingBatch:
-    """Collections of the bank rows ``chosen`` (B, max_demos; -1 unused) and histories of episodes ``rows``
-    up to their steps ``frame_index``, with the demonstrator's actions as targets."""
+    """Collections of the bank rows ``chosen`` (C, max_demos; -1 unused) and the first ``history_lengths``
+    steps of episodes ``rows`` as histories, with the demonstrator's actions as targets."""
     present = chosen >= 0
     demo_lengths = np.where(present, bank.lengths[np.where(present, chosen, 0)], 0).astype(np.int64)
     demo_frames = span_rows(bank.starts[chosen[present]], demo_lengths[present])
-    history_lengths = (frame_index + 1).astype(np.int64)
+    history_lengths = np.asarray(history_lengths).astype(np.int64)
     history_frames = span_rows(bank.starts[rows], history_lengths)
     return TrainingBatch(
         bank.steps(demo_frames), demo_lengths, bank.states[history_frames], bank.actions[history_frames],
-        history_lengths,
+        history_lengths, history_collection,
     )  # fmt: skip

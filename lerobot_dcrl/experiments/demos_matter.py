@@ -35,6 +35,7 @@ from pathlib import Path
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
 
@@ -132,7 +133,7 @@ def budgets(s: Setting) -> dict:
     return {
         "scale": s.scale.name, "episodes_per_task": s.scale.episodes, "bc": asdict(s.scale.bc),
         "rl": asdict(s.scale.rl), "condition_episodes": s.scale.condition_episodes,
-        "paper_fraction": {"bc_samples": s.bc_samples() / (100_000 * 256), "rl_frames": s.scale.rl.frames / 250e6},
+        "paper_fraction": {"bc_samples": s.bc_samples() / (ASSUMED_PAPER_BC_STEPS * 256), "rl_frames": s.scale.rl.frames / 250e6},
     }  # fmt: skip
 
 

@@ -37,6 +37,7 @@ from lerobot_dcrl.demos.training import sample_finetuning_batch
 from lerobot_dcrl.envs.benchmarks import benchmark_of_task
 from lerobot_dcrl.hub import check_push, push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.optimizer import adamw
 
 SQUARED_ERROR_THRESHOLD = 0.05
 CROSS_ENTROPY_THRESHOLD = 0.2
@@ -87,7 +88,7 @@ def finetune(
         raise ValueError("fine-tuning needs at least one demonstration of the task")
     threshold = loss_threshold(policy, settings)
     rng = np.random.default_rng(settings.seed)
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    optimizer = adamw(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     policy.train()
     losses: list[float] = []
     bar = tqdm(total=settings.max_steps, desc="fine-tuning", unit="step")

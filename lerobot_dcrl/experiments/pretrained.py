@@ -68,7 +68,7 @@ def training_text(
             f"--scale {budget['scale']}`): {budget['episodes_per_task']} PPO-expert episodes of each "
             f"{tasks} (`lerobot-dcrl-export --benchmark {benchmark}`); behaviour cloning {bc['steps']} steps at batch "
             f"{bc['batch_size']} = {bc['steps'] * bc['batch_size']:,} samples ({paper['bc_samples']:.1%} of the "
-            "paper's 100k x 256)")  # fmt: skip
+            "100k x 256 we assume for the paper, whose Table 3 gives no step count)")  # fmt: skip
     if policy != "dcbc_mt":
         stage = "dcrl" if policy == "dcrl" else "no_demonstration"
         curve = report.get("rl_training", {}).get(benchmark, {}).get(stage)

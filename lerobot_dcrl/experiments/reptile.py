@@ -28,9 +28,9 @@ from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_push_flags, add_settings, parse_bool, settings_from
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import sample_training_batch
 from lerobot_dcrl.hub import check_push, push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.optimizer import adamw
 from lerobot_dcrl.rl.checkpoint import save_pretrained_model
 
 STATE_FILE = "reptile_state.json"
@@ -74,11 +74,11 @@ def task_frames(
 
 def adapt_to_task(policy: DcrlPolicy, bank: DemonstrationBank, task: str, s: ReptileSettings, rng) -> float:
     """The inner loop: ``inner_updates`` AdamW steps of behaviour cloning on one task; returns the last loss."""
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+    optimizer = adamw(policy.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     loss = torch.tensor(float("nan"))
     for _ in range(s.inner_updates):
         episodes, frames = task_frames(bank, task, s.batch_size, rng)
-        batch = sample_training_batch(bank, episodes, frames, policy.config.max_demos, rng)
+        batch = policy.training_sample(bank, episodes, frames, rng)
         loss = policy.behaviour_cloning_loss(batch)[0].mean()
         if not torch.isfinite(loss):
             raise FloatingPointError(f"the behaviour-cloning loss on {task!r} is {loss.item()}")

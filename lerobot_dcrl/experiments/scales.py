@@ -3,23 +3,22 @@
 - ``smoke``: minutes on 2 cores, what the tests run; numbers mean nothing, they show the pipeline works
   (episodes are cut to 30 steps, one or two training and one test task, a few updates of each stage).
 - ``cpu``: a few hours on 2 cores per experiment and split (reduced budgets, documented here and in the
-  report); every stage caches and resumes, so a run can be spread over several sittings. Since the packed
-  batch layout and the batched RL rollouts (2026-12-16: BC 5.1x the samples/s at batch 256, 3x at batch 32;
-  the RL loop 1.8x the frames/s, ``benchmarks/``) each stage spends about the wall time it spent before on a
-  larger budget:
+  report); every stage caches and resumes, so a run can be spread over several sittings. Each stage spends
+  about the wall time of the earlier, slower code on a larger budget (the speed-ups are measured by
+  ``benchmarks/``, docs/benchmarks.md): BC samples are whole demonstrations decoded 4 to an encoded
+  collection, so 1,400 steps take about the wall time 800 prefix steps took:
 
-  ==========  =====================================  ================  ========================
-  stage       cpu budget                             paper's           fraction of the paper's
-  ==========  =====================================  ================  ========================
-  export      100 PPO-expert episodes per task       200 per task      (demos_matter needs 100)
-  BC          800 steps x 256 = 204,800 samples      100k x 256        0.8% (was 0.05%)
-  RL          180,000 frames, 16 sub-envs, 2 workers 250 M frames      0.072% (was 0.04%)
-  REPTILE     60 x 25 x 32 = 48,000 samples          1000 x 250 x 256  0.075% (was 0.025%)
-  ==========  =====================================  ================  ========================
+  ==========  =====================================  ==================  ========================
+  stage       cpu budget                             paper's             fraction of the paper's
+  ==========  =====================================  ==================  ========================
+  export      100 PPO-expert episodes per task       200 per task        (demos_matter needs 100)
+  BC          1,400 steps x 256 = 358,400 samples    100k x 256 (ours)   1.4%
+  RL          180,000 frames, 16 sub-envs, 2 workers 250 M frames        0.072%
+  REPTILE     60 x 25 x 32 = 48,000 samples          1000 x 250 x 256    0.075%
+  ==========  =====================================  ==================  ========================
 
-  Measured wall times of the stages before: BC 400 x 32 at 4-9 s a step, RL 100k frames at ~260 frames/s
-  (2 sub-envs), REPTILE 20 x 25 x 32 at ~1.2 s a step; now about 3.2 s a step at batch 256, ~470 frames/s and
-  ~0.4 s a step.
+  The paper's BC step count is our assumption (``ASSUMED_PAPER_BC_STEPS``): Table 3 gives the batch size
+  (256) and early stopping, not a number of steps.
 - ``paper``: the paper's budgets (about 250 million RL frames per benchmark with 45-50 training
   environments, Table 2-4 settings, 300 evaluation episodes); for a GPU machine (``--device``), not run here.
 
@@ -30,6 +29,10 @@ tasks, no dropout, the normal demonstrator), so a figure always has its referenc
 from dataclasses import dataclass
 
 from lerobot_dcrl.experiments.stages import BCBudget, EvalBudget, ReptileBudget, RLBudget
+
+# The paper's behaviour-cloning steps as WE assume them (Table 3 gives batch 256 and early stopping, no step
+# count): the paper scale's budget and the denominator of every "fraction of the paper's BC samples".
+ASSUMED_PAPER_BC_STEPS = 100_000
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,7 @@ SCALES = {
     ),
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=100,
-        bc=BCBudget(steps=800, batch_size=256, save_freq=200),
+        bc=BCBudget(steps=1400, batch_size=256, save_freq=350),
         rl=RLBudget(frames=180_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
@@ -80,7 +83,7 @@ SCALES = {
     ),
     "paper": Scale(
         name="paper", train_tasks=None, test_tasks=None, episodes=200,
-        bc=BCBudget(steps=100_000, batch_size=256, save_freq=10_000, early_stopping_share=0.1),
+        bc=BCBudget(steps=ASSUMED_PAPER_BC_STEPS, batch_size=256, save_freq=10_000, early_stopping_share=0.1),
         rl=RLBudget(frames=250_000_000, n_envs=48, n_steps=1024, learning_rate=3e-4, value_warmup_updates=2),
         reptile=ReptileBudget(outer_updates=1000, inner_updates=250, batch_size=256, save_every=50, early_stopping_share=0.1),
         evaluation=EvalBudget(episodes=300, batch_size=10),

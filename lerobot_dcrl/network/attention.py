@@ -80,13 +80,10 @@ class MultiHeadAttention(nn.Module):
         return torch.cat(outputs)
 
     def self_attend_packed(self, x: Tensor, buckets: "AttentionBuckets") -> Tensor:
-        """Self-attention of flat steps ``x`` (N, H) within the sequences of ``buckets`` (queries and keys the
-        same slots); returns (N, H), each step's output as in the padded layout."""
-        slots = rows_to_slots(x, buckets.query_index, buckets.query_slot)  # (slots, H)
-        shape = (self.n_heads, self.head_dim)
-        q, k, v = (linear(slots).unflatten(-1, shape) for linear in (self.query, self.key, self.value))
-        y = slots_to_rows(self._attend_buckets(q, k, v, buckets), buckets.query_slot)
-        return self.out(y.flatten(-2))
+        """Self-attention of flat steps ``x`` (N, H) within the sequences of ``buckets`` (their queries maybe
+        cut into chunks, each with the keys it sees); returns (N, H), each step's output as in the padded
+        layout. Keys and values are projected once per step, then gathered into the buckets' key slots."""
+        return self.attend_packed(x, *self.keys_values_packed(x), buckets)
 
     def attend_packed(
         self, queries: Tensor, keys: Tensor, values: Tensor, buckets: "AttentionBuckets"

@@ -36,10 +36,7 @@ class EncoderBlock(nn.Module):
 
     def forward_packed(self, x: Tensor, buckets: AttentionBuckets) -> Tensor:
         """The same layer on flat steps ``x`` (N, H), attending within the sequences of ``buckets``."""
-        attention = self.attention
-        x = self.norm1(
-            x + self.dropout(attention.attend_packed(x, *attention.keys_values_packed(x), buckets))
-        )
+        x = self.norm1(x + self.dropout(self.attention.self_attend_packed(x, buckets)))
         return self.norm2(x + self.dropout(self.feedforward(x)))
 
 

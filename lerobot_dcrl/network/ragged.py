@@ -15,7 +15,8 @@ network is a set of them, listed by ``Sequences`` (the flat indices of each sequ
     temporal encoder layer      one sequence per demonstration (its steps)
     cross-demonstration layer   one per (collection, time step): the demonstrations present at that step
     decoder self-attention      one per history, causal
-    decoder cross-attention     queries: one history's steps; keys: every step of its collection
+    decoder cross-attention     queries: one history's steps; keys: every step of its collection (several
+                                histories may read one collection: ``history_collection``)
 
 ``bucket`` sorts a set's sequences by size and groups them so that each group is padded only to its own
 largest member (``AttentionBuckets``); ``MultiHeadAttention.self_attend_packed`` gathers the steps into the
@@ -31,6 +32,9 @@ from torch import Tensor
 
 BUCKET_SLACK = 0.25  # a bucket is closed before its padded attention work exceeds (1 + slack) x its real work
 QUERY_CHUNK = 512  # history steps per chunk of the cross-attention to the demonstrations (long RL episodes)
+# history steps per chunk of the causal self-attention: a chunk attends only the keys its last step sees, so a
+# 500-step RL episode computes 0.6 of the full square's query-key pairs (docs/benchmarks.md)
+SELF_ATTENTION_CHUNK = 128
 
 
 @dataclass
@@ -81,7 +85,8 @@ class Bucket:
     groups: int  # G sequences
     query_width: int  # Lq
     key_width: int  # Lk
-    mask: Tensor  # (G, 1, Lq, Lk) True where a query may attend a key
+    mask: Tensor | None  # additive (G, 1, Lq or 1, Lk): 0 where a query may attend a key, -inf where not;
+    # None where every query may attend every key of its sequence (no padding, not causal)
 
 
 @dataclass
@@ -144,12 +149,19 @@ def bucket(
         width_q, width_k = int(q_len.max()), int(k_len.max())
         q_index, q_valid = _padded_index(s.query_starts[members], q_len, width_q, s.query_order)
         k_index, k_valid = _padded_index(s.key_starts[members], k_len, width_k, s.key_order)
-        mask = k_valid.unsqueeze(1).expand(-1, width_q, -1)
+        allowed = k_valid.unsqueeze(1)  # (G, 1, Lk): a padded key is masked for every query
         if s.causal:  # padded query rows still see key 0, so no row is all masked
             offset = 0 if s.query_offsets is None else s.query_offsets[members].view(-1, 1, 1)
-            query_position = offset + torch.arange(width_q, device=mask.device).view(1, -1, 1)
-            mask = mask & (torch.arange(width_k, device=mask.device).view(1, 1, -1) <= query_position)
-        buckets.append(Bucket(len(members), width_q, width_k, mask.unsqueeze(1)))
+            query_position = offset + torch.arange(width_q, device=allowed.device).view(1, -1, 1)
+            allowed = allowed & (
+                torch.arange(width_k, device=allowed.device).view(1, 1, -1) <= query_position
+            )
+        mask = (
+            None  # an additive float mask: the CPU flash kernel runs faster with it than with a boolean one
+        )
+        if not bool(allowed.all()):
+            mask = torch.zeros(allowed.shape).masked_fill_(~allowed, float("-inf")).unsqueeze(1)
+        buckets.append(Bucket(len(members), width_q, width_k, mask))
         query_index.append(q_index.flatten())
         key_index.append(k_index.flatten())
         query_valid.append(q_valid.flatten())
@@ -190,7 +202,9 @@ class _SlotsToRows(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad: Tensor):
         (slot_of_row,) = ctx.saved_tensors
-        return grad.new_zeros(ctx.n_slots, *grad.shape[1:]).index_copy_(0, slot_of_row, grad), None
+        slots = grad.new_zeros(ctx.n_slots, *grad.shape[1:])
+        slots[slot_of_row] = grad  # an indexed assignment: ~2.5x faster than index_copy_ on CPU here
+        return slots, None
 
 
 def rows_to_slots(x: Tensor, index: Tensor, slot_of_row: Tensor) -> Tensor:
@@ -219,11 +233,12 @@ def span_positions(lengths: Tensor) -> tuple[Tensor, Tensor]:
 class PackedLayout:
     """Everything the packed network needs to know about one batch, built once from its lengths.
 
-    ``demo_lengths`` (B, n): a collection with no demonstration (n = 0 or all lengths 0) gets one step of
-    length 1 in its first slot (``zero_step``), filled with zeros, as the padded layout does.
+    ``demo_lengths`` (C, n): a collection with no demonstration (n = 0 or all lengths 0) gets one step of
+    length 1 in its first slot (``zero_step``), filled with zeros, as the padded layout does. History ``b``
+    reads collection ``history_collection[b]`` (None: collection ``b``, C = B).
     """
 
-    demo_lengths: Tensor  # (B, n) with the zero steps; n >= 1
+    demo_lengths: Tensor  # (C, n) with the zero steps; n >= 1
     demo_source: Tensor  # (N_d,): each packed demonstration step's row in the input steps, -1 = zero step
     demo_positions: Tensor  # (N_d,) time step within its demonstration
     history_lengths: Tensor  # (B,)
@@ -236,13 +251,26 @@ class PackedLayout:
 
     @classmethod
     def build(
-        cls, demo_lengths: Tensor, history_lengths: Tensor, slack: float = BUCKET_SLACK
+        cls,
+        demo_lengths: Tensor,
+        history_lengths: Tensor,
+        slack: float = BUCKET_SLACK,
+        history_collection: Tensor | None = None,
     ) -> "PackedLayout":
         if (history_lengths < 1).any():
             raise ValueError("every history needs at least one step")
-        batch = len(history_lengths)
+        if history_collection is None:
+            history_collection = torch.arange(len(history_lengths), device=history_lengths.device)
+        if len(history_collection) != len(history_lengths) or (
+            len(history_collection)
+            and not 0 <= int(history_collection.min()) <= int(history_collection.max()) < len(demo_lengths)
+        ):
+            raise ValueError(
+                f"history_collection must name one of the {len(demo_lengths)} collections for each of the "
+                f"{len(history_lengths)} histories"
+            )
         if demo_lengths.shape[1] == 0:
-            demo_lengths = demo_lengths.new_zeros(batch, 1)
+            demo_lengths = demo_lengths.new_zeros(len(demo_lengths), 1)
         given_rows = torch.arange(int(demo_lengths.sum()), device=demo_lengths.device)
         empty = demo_lengths.sum(1) == 0
         lengths = demo_lengths.clone()
@@ -272,12 +300,12 @@ class PackedLayout:
         collection_lengths = lengths.sum(1)
         self_attention = Sequences.spans(history_starts, history_lengths, len(history_sample), causal=True)
         memory = Sequences(
-            history_starts, history_lengths, span_starts(collection_lengths), collection_lengths,
-            len(history_sample), n_demo_steps,
+            history_starts, history_lengths, span_starts(collection_lengths)[history_collection],
+            collection_lengths[history_collection], len(history_sample), n_demo_steps,
         )  # fmt: skip
         return cls(
             lengths, source, demo_positions, history_lengths, history_positions, history_sample,
-            bucket(temporal, slack), bucket(cross_demo, slack), bucket(self_attention, slack),
+            bucket(temporal, slack), bucket(cross_demo, slack), bucket(self_attention, slack, SELF_ATTENTION_CHUNK),
             bucket(memory, slack, QUERY_CHUNK),
         )  # fmt: skip
 

@@ -36,10 +36,11 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import exclusive
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch, uniform_frames
+from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, uniform_frames
 from lerobot_dcrl.envs.configs import check_demonstrations, task_names
 from lerobot_dcrl.hub import push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.optimizer import adamw
 from lerobot_dcrl.returns import episode_metrics, mean_metrics
 from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
@@ -99,7 +100,7 @@ def check_policy_fits(policy: DcrlPolicy, bank: DemonstrationBank, cfg: RLTrainC
 
 
 def make_optimizer(policy: DcrlPolicy, cfg: RLTrainConfig) -> torch.optim.Optimizer:
-    return torch.optim.AdamW(policy.parameters(), lr=cfg.ppo.learning_rate, weight_decay=cfg.ppo.weight_decay)
+    return adamw(policy.parameters(), lr=cfg.ppo.learning_rate, weight_decay=cfg.ppo.weight_decay)
 
 
 def anneal_learning_rate(optimizer: torch.optim.Optimizer, cfg: RLTrainConfig, frames: int) -> float:
@@ -185,9 +186,8 @@ def pack_episodes(
 
 def behaviour_cloning_term(policy: DcrlPolicy, bank: DemonstrationBank, size: int, rng) -> torch.Tensor:
     """The imitation term: BC loss of ``size`` random frames of the dataset, sampled as ``lerobot-train``
-    samples them (collections of other demonstrations, the frame's own history)."""
-    episodes, frames = uniform_frames(bank, size, rng)
-    sample = sample_training_batch(bank, episodes, frames, policy.config.max_demos, rng)
+    samples them (the frame's whole episode as the history, collections of other demonstrations)."""
+    sample = policy.training_sample(bank, *uniform_frames(bank, size, rng), rng)
     return policy.behaviour_cloning_loss(sample)[0].mean()
 
 

@@ -1,0 +1,72 @@
+"""Supervised steps per second of behaviour cloning against ``histories_per_collection``, in one process.
+
+On batches of 256 histories drawn by the policy's own sampler from a dataset of fold 1's 45 training tasks
+(frames uniform over the dataset, as ``lerobot-train`` draws them), times one AdamW step (forward, backward,
+update) of the paper's network in the packed layout for: the old sample (the episode up to the drawn frame,
+a collection per history), then whole histories with k = 1, 2, 4, 8 histories of a task per encoded
+collection. The runs alternate, step after step, so the machine's load falls on all of them alike; each
+figure is the median over ``--steps`` steps. Prints, per k, supervised steps/s (one loss each) and its ratio
+to the old sample's, and the encoded demonstration steps per supervised step.
+
+    .venv/bin/python benchmarks/histories_per_collection.py --dataset.root DATASET [--steps 5]
+"""
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+from lerobot.policies.factory import make_policy
+
+from datasets_build.export import DEFAULT_REPO_ID
+from lerobot_dcrl.configuration_dcrl import DcrlConfig
+from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.demos.training import sample_training_batch, uniform_frames
+
+RUNS = {"old": (True, 1), "k=1": (False, 1), "k=2": (False, 2), "k=4": (False, 4), "k=8": (False, 8)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dataset.root", dest="root", type=Path, required=True)
+    parser.add_argument("--steps", type=int, default=5)
+    parser.add_argument("--batch_size", type=int, default=256)
+    args = parser.parse_args()
+    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=args.root)
+    policy = make_policy(DcrlConfig(device="cpu"), ds_meta=meta).train()
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, args.root)
+    rng = np.random.default_rng(0)
+    seconds = {run: [] for run in RUNS}
+    supervised = {run: 0 for run in RUNS}
+    encoded = {run: 0 for run in RUNS}
+    for step in range(args.steps + 1):  # step 0 warms up
+        for run, (prefix, k) in RUNS.items():
+            episodes, frames = uniform_frames(bank, args.batch_size, rng)
+            sample = sample_training_batch(bank, episodes, 5, rng, k, frames if prefix else None)
+            start = time.perf_counter()
+            loss = policy.behaviour_cloning_loss(sample)[0].mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            if step:
+                seconds[run].append(time.perf_counter() - start)
+                supervised[run] += len(sample.history)
+                encoded[run] += len(sample.demo_steps)
+    rate = {run: supervised[run] / args.steps / np.median(seconds[run]) for run in RUNS}
+    print(
+        f"dcrl BC step at batch {args.batch_size} on {len(bank.tasks)} tasks ({len(bank.lengths)} episodes, mean "
+        f"{bank.lengths.mean():.0f} steps), {torch.get_num_threads()} torch threads, median of {args.steps} steps:"
+    )
+    for run in RUNS:
+        print(
+            f"  {run:>4}: {np.median(seconds[run]):.2f} s/step, {rate[run]:6.0f} supervised steps/s = "
+            f"{rate[run] / rate['old']:.2f} x old; encoded demo steps per supervised step "
+            f"{encoded[run] / supervised[run]:.1f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
