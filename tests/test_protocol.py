@@ -77,6 +77,12 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
         ours = results["per_n"]["2"]["per_task"][task["task_group"]]
         assert ours["return"]["mean"] == pytest.approx(np.mean(task["metrics"]["sum_rewards"]), abs=1e-4)
         assert ours["success"]["mean"] == pytest.approx(np.mean(task["metrics"]["successes"]))
+        # every episode's outcome, by seed, is lerobot-eval's episode of the same seed (paired comparisons)
+        outcomes = ours["outcomes"]
+        assert outcomes["seed"] == [1000, 1001] and set(outcomes) == {"seed", "success", "discounted_return",
+                                                                        "return", "solved_at_first_step"}  # fmt: skip
+        assert outcomes["return"] == pytest.approx(task["metrics"]["sum_rewards"], abs=1e-4)
+        assert outcomes["success"] == pytest.approx([float(s) for s in task["metrics"]["successes"]])
 
     before = (tmp_path / "protocol.json").stat().st_mtime_ns
     run_cli(protocol)  # every (n, task) pair is done: nothing is evaluated again

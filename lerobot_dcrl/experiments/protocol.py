@@ -16,7 +16,9 @@ the per-step rewards, which ``lerobot-eval`` only sums: hence the discounted ret
         --env.type=dcrl_metaworld --env.task=fold3 --env.demo_root=data/mw --env.render_frames=false \
         --n_demos='[1,2,3,4,5]' --eval.n_episodes=300 --eval.batch_size=4 --output_dir=outputs/protocol_fold3
 
-Writes ``protocol.json`` in ``output_dir`` after every (n, task) pair; a killed run resumes from it.
+Writes ``protocol.json`` in ``output_dir`` after every (n, task) pair; a killed run resumes from it. Each task's
+summary keeps every episode's outcome (``outcomes``: seed, success, returns, solved at the first step), so two
+conditions or policies evaluated with the same seeds compare episode by episode (paired).
 """
 
 import dataclasses
@@ -127,11 +129,14 @@ def success_interval(successes: int, episodes: int) -> list[float]:
 
 
 def task_summary(episodes: dict[str, list[float]]) -> dict[str, dict[str, float]]:
-    """Metric -> mean and standard deviation over one task's episodes; success also its 95% interval."""
+    """Metric -> mean and standard deviation over one task's episodes; success also its 95% interval; and
+    ``outcomes``, every episode's seed and metrics (columns), so that conditions run on the same seeds compare
+    paired."""
     summary = {m: {"mean": float(np.mean(episodes[m])), "std": float(np.std(episodes[m]))} for m in METRICS}
     n = len(episodes["success"])
     summary["success"]["ci95"] = success_interval(round(sum(episodes["success"])), n)
     summary["episodes"] = n
+    summary["outcomes"] = {key: list(values) for key, values in episodes.items()}
     return summary
 
 
@@ -171,11 +176,12 @@ def evaluate_task(
     (``bar``: counts the episodes)."""
     from lerobot.scripts.lerobot_eval import rollout
 
-    episodes: dict[str, list[float]] = {m: [] for m in METRICS}
+    episodes: dict[str, list[float]] = {"seed": [], **{m: [] for m in METRICS}}
     for first in range(0, cfg.eval.n_episodes, env.num_envs):
         seeds = list(range(cfg.seed + first, cfg.seed + first + env.num_envs))
         with torch.no_grad():
             data = rollout(env, policy, *env_processors, *processors, seeds=seeds)
+        episodes["seed"] += seeds
         for metric, values in episode_metrics(data, cfg.gamma).items():
             episodes[metric] += values.tolist()
         if bar is not None:
