@@ -15,7 +15,7 @@ checkpoint = s.bc("dcrl_bc", s.train_demos())  # cached (trains it where it is n
 for name, n_demos, options in (
     ("few_shot/dcbc_mt", None, ()),
     ("heldout_controls/dcbc_mt/none", [0], ()),
-    ("heldout_controls/dcbc_mt/other", [3], ("--env.demo_task_shift=1",)),
+    ("heldout_controls/dcbc_mt/other_unrelated", [3], ("--env.demos_of=other",)),
 ):
     across = s.evaluate(name, checkpoint, s.demos(), n_demos, None, *options)["per_n"]
     for n, summary in across.items():

@@ -168,35 +168,41 @@ def _first_states(envs, group_task):
     return [demo[0, :39] for demo in observation["demos"][0][: len(lengths)]]
 
 
-def test_the_other_condition_shows_demonstrations_of_another_task_of_the_split(exported_root):
-    """``demo_task_shift=1``: the reach env gets push demonstrations and the push env reach ones (the
-    `other` control); 0 keeps each task's own."""
+def test_the_other_condition_shows_demonstrations_of_an_unrelated_task_of_the_split(exported_root):
+    """``demos_of=other``: the reach env gets push demonstrations and the push env reach ones (the only family
+    derangement of two tasks of different families); ``own`` keeps each task's own."""
     stored = {task: [ep[0, :39] for ep in _stored_episodes(exported_root, task)] for task in EXPORT_TASKS}
-    for shift, expected in ((0, {"reach-v3": "reach-v3", "push-v3": "push-v3"}),
-                            (1, {"reach-v3": "push-v3", "push-v3": "reach-v3"})):  # fmt: skip
+    for demos_of, expected in (("own", {"reach-v3": "reach-v3", "push-v3": "push-v3"}),
+                               ("other", {"reach-v3": "push-v3", "push-v3": "reach-v3"})):  # fmt: skip
         config = DcrlMetaworldEnvConfig(task=",".join(EXPORT_TASKS), n_demos=1, demo_root=str(exported_root),
-                                        demo_task_shift=shift, render_frames=False)  # fmt: skip
+                                        demos_of=demos_of, render_frames=False)  # fmt: skip
         envs = config.create_envs(n_envs=1)
         tasks = [
             (group, i, task) for group, names in config.task_groups().items() for i, task in enumerate(names)
         ]
         for group, i, task in tasks:
             (first,) = _first_states(envs, (group, i))
-            assert any(np.array_equal(first, s) for s in stored[expected[task]]), (shift, task)
+            assert any(np.array_equal(first, s) for s in stored[expected[task]]), (demos_of, task)
         for suite in envs.values():
             for env in suite.values():
                 env.close()
-    with pytest.raises(ValueError, match="has one task only"):
-        DcrlMetaworldEnvConfig(task="reach-v3", n_demos=1, demo_root=str(exported_root), demo_task_shift=1)
+    with pytest.raises(ValueError, match="1 families"):
+        DcrlMetaworldEnvConfig(task="reach-v3", n_demos=1, demo_root=str(exported_root), demos_of="other")
+    with pytest.raises(ValueError, match="1 families"):  # one family: no unrelated task to show
+        DcrlMetaworldEnvConfig(task="reach-v3,reach-wall-v3", n_demos=1, demo_root=str(exported_root),
+                               demos_of="other")  # fmt: skip
+    with pytest.raises(ValueError, match="demos_of must be one of"):
+        DcrlMetaworldEnvConfig(task="reach-v3", demos_of="shifted")
 
 
 def test_the_other_condition_on_the_mazes(maze_root):
-    from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
+    from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, demo_task_of
     from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv
     from tests.conftest import MAZE_REPO_ID
 
     config = DcrlMazeEnvConfig(task="MAP01,MAP51", n_demos=1, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root),
-                               demo_task_shift=1)  # fmt: skip
+                               demos_of="other")  # fmt: skip
+    assert demo_task_of(config) == {"MAP01": "MAP51", "MAP51": "MAP01"}  # every maze its own family
     own = DcrlMazeEnv("MAP51", n_demos=1, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root))
     other = DcrlMazeEnv(
         "MAP01", n_demos=1, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root), demo_task="MAP51"
@@ -204,8 +210,6 @@ def test_the_other_condition_on_the_mazes(maze_root):
     assert other.demonstrations.task == "MAP51" and own.demonstrations.task == "MAP51"
     assert config.task_groups() and other.task == "MAP01"
     own.close(), other.close()
-    with pytest.raises(ValueError, match="multiple of the split's 2 tasks"):
-        DcrlMazeEnvConfig(task="MAP01,MAP51", n_demos=1, demo_root=str(maze_root), demo_task_shift=2)
 
 
 def test_evaluate_actions_of_an_empty_history_is_a_clear_error():

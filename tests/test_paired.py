@@ -44,3 +44,25 @@ def test_outcomes_pair_up_by_seed():
     np.testing.assert_array_equal(success_b, [True, False])
     with pytest.raises(ValueError, match="share no seed"):
         paired_outcomes({"seed": [1], "success": [1.0]}, {"seed": [2], "success": [1.0]})
+
+
+def test_the_family_derangement_never_stays_in_a_family_and_is_reproducible():
+    from lerobot_dcrl.envs import metaworld_tasks
+    from lerobot_dcrl.envs.benchmarks import family_derangement
+
+    family = metaworld_tasks.task_family
+    assert family("button-press-topdown-wall-v3") == family("button-press-v3") == "button-press"
+    assert family("pick-place-wall-v3") == family("pick-out-of-hole-v3") == "pick"
+    assert family("plate-slide-back-side-v3") == "plate-slide" and family("hammer-v3") == "hammer"
+    for split in ("fold1", "fold2", "fold3", "fold1-train", "all"):
+        tasks = metaworld_tasks.resolve_tasks(split)
+        for seed in range(5):
+            mapping = family_derangement(tasks, family, seed)
+            assert sorted(mapping.values()) == sorted(tasks)  # a permutation
+            assert all(family(task) != family(other) for task, other in mapping.items())  # never a twin
+            assert mapping == family_derangement(tasks, family, seed)  # the same for the same seed
+    assert family_derangement(tasks, family, 0) != family_derangement(tasks, family, 1)
+    with pytest.raises(ValueError, match="1 families"):
+        family_derangement(["door-open-v3", "door-close-v3", "door-lock-v3"], family, 0)
+    with pytest.raises(ValueError, match="the largest of 3"):  # 3 doors of 4 tasks: no door can stay out
+        family_derangement(["door-open-v3", "door-close-v3", "door-lock-v3", "reach-v3"], family, 0)

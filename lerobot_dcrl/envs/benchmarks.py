@@ -19,6 +19,7 @@ import gymnasium as gym
 
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.maze import generator as maze_generator
+from lerobot_dcrl.envs.seeding import task_rng
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class Benchmark:
     resolve_task_groups: Callable[[str], dict[str, list[str]]]  # a spec -> LeRobot's {group: tasks}
     check_task: Callable[[str], None]  # one task name, or a one-line error
     task_description: Callable[[str], str]  # the dataset's task string of a task
+    task_family: Callable[[str], str]  # tasks of one family share objects and motions (the `other` control)
     env_options: tuple[str, ...] = ()  # what the experiments give `lerobot-eval` and the RL stage on it
     simulator_modules: tuple[str, ...] = ()  # modules a worker process imports ahead (seconds each)
 
@@ -73,6 +75,7 @@ METAWORLD = Benchmark(
     resolve_task_groups=metaworld_tasks.resolve_task_groups,
     check_task=metaworld_tasks.check_task,
     task_description=metaworld_tasks.task_description,
+    task_family=metaworld_tasks.task_family,
     env_options=("--env.render_frames=false",),  # no frames: software rendering costs ~150 ms each
     simulator_modules=("metaworld", "metaworld.policies"),
 )
@@ -94,6 +97,7 @@ MAZE = Benchmark(
     resolve_task_groups=maze_generator.resolve_map_groups,
     check_task=maze_generator.check_map,
     task_description=maze_generator.task_description,
+    task_family=lambda task: task,  # every maze its own: the free space is the same, the walls differ
     simulator_modules=("vizdoom",),
 )
 
@@ -117,6 +121,28 @@ def benchmark_of_task(task: str) -> Benchmark:
     raise ValueError(
         f"unknown task {task!r}: name a Meta-World task (reach-v3, ...) or a maze (MAP01..MAP60)"
     )
+
+
+def family_derangement(
+    tasks: list[str], family_of: Callable[[str], str], seed: int, tries: int = 10_000
+) -> dict[str, str]:
+    """The unrelated-task control's mapping: a permutation of ``tasks`` that sends every task to a task of
+    ANOTHER family (so never to itself), drawn uniformly among such permutations by rejection from a generator
+    seeded by ``seed`` and the tasks (the same mapping for the same split and seed, in every process)."""
+    families = {t: family_of(t) for t in tasks}
+    largest = max((list(families.values()).count(f) for f in set(families.values())), default=0)
+    if len(set(families.values())) < 2 or 2 * largest > len(tasks):
+        raise ValueError(
+            f"the unrelated-task control needs every task sent to another family, but {len(tasks)} task(s) "
+            f"{tasks} have {len(set(families.values()))} families, the largest of {largest}: name more tasks"
+        )
+    rng = task_rng(seed, ",".join(tasks))
+    for _ in range(tries):
+        order = rng.permutation(len(tasks))
+        mapping = {t: tasks[j] for t, j in zip(tasks, order, strict=True)}
+        if all(families[t] != families[o] for t, o in mapping.items()):
+            return mapping
+    raise RuntimeError(f"no family derangement of {tasks} found in {tries} draws")
 
 
 def register_gym_envs() -> None:

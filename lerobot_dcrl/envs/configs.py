@@ -19,7 +19,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
-from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD, Benchmark
+from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD, Benchmark, family_derangement
 
 VectorEnvs = dict[str, dict[int, gym.vector.VectorEnv]]
 
@@ -56,9 +56,12 @@ class DcrlEnvConfig(EnvConfig):
     demo_root: str | None = None
     # Fraction of each demonstration's steps removed at random (the paper's dropout test, e.g. 0.33, 0.66).
     demo_dropout: float = 0.0
-    # Not 0: the env of the i-th task of `task` gets demonstrations of the (i + s)-th (cyclically), another
-    # task of the same split: the control that shows whether a policy reads the task from them.
-    demo_task_shift: int = 0
+    # Whose demonstrations each task's env shows: `own` (its own task's), or `other`: those of a task of ANOTHER
+    # family of the same split (the unrelated-task control that shows whether a policy reads the task from
+    # them), by a fixed family derangement of `task`'s tasks seeded by demo_derangement_seed.
+    demos_of: str = "own"
+    # Seed of the `other` control's derangement (the same seed, the same mapping; it is written in the results).
+    demo_derangement_seed: int = 0
     # Side of the rendered frames (lerobot-eval's videos), in pixels.
     render_size: int = 256
     features_map: dict[str, str] = field(default_factory=_features_map)
@@ -160,21 +163,18 @@ def check_n_demos(n_demos: int | None) -> None:
         raise ValueError(f"n_demos must be between 0 and {MAX_DEMOS}, got {n_demos}")
 
 
+DEMOS_OF = ("own", "other")
+
+
 def demo_task_of(config) -> dict[str, str]:
     """Each task of ``config.task`` -> the task its demonstrations come from: itself, or with
-    ``demo_task_shift=s`` the task s places further in the split (the `other` control)."""
+    ``demos_of=other`` a task of another family of the split (``benchmarks.family_derangement``)."""
+    if config.demos_of not in DEMOS_OF:
+        raise ValueError(f"demos_of must be one of {DEMOS_OF}, got {config.demos_of!r}")
     tasks = task_names(config)
-    shift = config.demo_task_shift
-    if shift == 0:
+    if config.demos_of == "own":
         return {t: t for t in tasks}
-    if len(tasks) < 2:
-        raise ValueError(
-            f"demo_task_shift={shift} draws demonstrations of another task of the split, but {config.task!r} "
-            "has one task only"
-        )
-    if shift % len(tasks) == 0:
-        raise ValueError(f"demo_task_shift={shift} is a multiple of the split's {len(tasks)} tasks: no shift")
-    return {t: tasks[(i + shift) % len(tasks)] for i, t in enumerate(tasks)}
+    return family_derangement(tasks, config.benchmark.task_family, config.demo_derangement_seed)
 
 
 def create_task_envs(config, n_envs: int, use_async_envs: bool) -> VectorEnvs:
@@ -183,7 +183,7 @@ def create_task_envs(config, n_envs: int, use_async_envs: bool) -> VectorEnvs:
     demo_tasks = demo_task_of(config)
     check_demonstrations(list(dict.fromkeys(demo_tasks.values())), config, config.n_demos)
     make_env = config.env_factory()
-    if config.demo_task_shift:
+    if config.demos_of != "own":
         make_env = partial(_with_demo_task, make_env, demo_tasks)
     return build_vector_envs(groups, make_env, n_envs, use_async_envs)
 

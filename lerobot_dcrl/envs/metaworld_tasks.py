@@ -95,6 +95,22 @@ def fold_train_tasks(k: int) -> list[str]:
     return [t for t in task_names() if t not in test]
 
 
+# Task families (the unrelated-task control draws demonstrations from another family): tasks that share a prefix
+# share objects and motions (button-press-topdown and button-press-wall, pick-place and pick-place-wall, ...).
+FAMILY_PREFIXES = (
+    "button-press", "coffee", "dial", "door", "drawer", "faucet", "handle", "peg", "pick", "plate-slide", "push",
+    "reach", "stick", "sweep", "window",
+)  # fmt: skip
+
+
+def task_family(task: str) -> str:
+    """The family of a task: the prefix of ``FAMILY_PREFIXES`` its name starts with, else the task alone
+    (``assembly``, ``hammer``, ``bin-picking``, ...)."""
+    check_task(task)
+    name = task.removesuffix("-v3")
+    return next((p for p in FAMILY_PREFIXES if name == p or name.startswith(p + "-")), name)
+
+
 def difficulty_groups() -> dict[str, list[str]]:
     """LeRobot's Meta-World difficulty groups: easy, medium, hard, very_hard."""
     return dict(_lerobot_task_table()["DIFFICULTY_TO_TASKS"])

@@ -10,7 +10,7 @@ share them):
                 distribution: the 39-dim state partly names the task through its objects)
 
 and demonstration conditions ``none`` (n = 0), ``own`` (n = 1..5 demonstrations of the task played) and
-``other`` (n = 3 demonstrations of another task of the same split: ``--env.demo_task_shift=1``); the
+``other`` (n = 3 demonstrations of a task of another family of the same split: ``--env.demos_of=other``); the
 no-demonstration policy with ``none`` only. ``other`` is the control that matters: a policy trained with
 demonstrations and shown none is off its training distribution, so beating ``none`` alone proves little;
 beating ``other`` shows that the policy reads the task from the demonstrations.
@@ -67,9 +67,10 @@ def evaluate_conditions(
     out = s.work / "eval" / "demos_matter" / policy_name / split
     rows = []
     for kind, ns in conditions(s, tasks, with_demos):
-        shift = ("--env.demo_task_shift=1",) if kind == "other" else ()
-        results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, ns, out / kind,
-                                  budget, *s.scale.env_options, *shift, in_process=True)  # fmt: skip
+        other = ("--env.demos_of=other",) if kind == "other" else ()
+        cache = out / ("other_unrelated" if kind == "other" else kind)  # not the caches of the shift control
+        results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, ns, cache,
+                                  budget, *s.scale.env_options, *other, in_process=True)  # fmt: skip
         rows += [_row(s, policy_name, split, "none" if n == 0 else kind, n, results) for n in ns]
     return rows
 
