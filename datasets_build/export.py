@@ -440,9 +440,13 @@ def subset_dataset(
     episodes early stopping validates on, recorded in the subset's provenance as ``held_out``).
 
     This is how a fold's training set is made: ``--subset_of data/all --tasks fold3-train`` writes a dataset
-    with the 45 training tasks of fold 3 and no episode of its five test tasks. It is built from the source
-    dataset itself with LeRobot's ``delete_episodes`` (the source's ``.parts`` are not needed, and nothing is
-    rolled out again); episodes keep the source's order.
+    with the 45 training tasks of fold 3 and no episode of its five test tasks. Nothing is rolled out again;
+    episodes keep the source's order. Where the source's ``.parts`` still hold every wanted task (exported with
+    the same settings) and nothing is held out, the subset aggregates those parts (LeRobot's
+    ``aggregate_datasets``, as the export did: about half a minute for 45 tasks of 100 episodes); otherwise it
+    is cut from the source dataset itself with LeRobot's ``delete_episodes``, which re-processes every kept
+    episode's metadata and slows with the dataset's size (measured: 0.3 to 2.4 s an episode on 4,500 episodes,
+    hours for a fold).
     """
     from lerobot.datasets.dataset_tools import delete_episodes
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -472,8 +476,15 @@ def subset_dataset(
             held_out_record["episodes"] = held_out_episodes(by_task, hold_out_share)
             dropped = sorted({*dropped, *held_out_record["episodes"]})
         remove_stale(target)
+        ordered = [t for t in provenance["tasks"] if t in tasks]  # the source's order
+        parts = _finished_parts(parts_dir_for(source), ordered, settings) if not hold_out_share else None
         with building(target) as staging:
-            if dropped:
+            if parts is not None:
+                from lerobot.datasets.aggregate import aggregate_datasets
+
+                aggregate_datasets(repo_ids=[f"parts/{t}" for t in ordered], aggr_repo_id=repo_id,
+                                   roots=parts, aggr_root=staging)  # fmt: skip
+            elif dropped:
                 delete_episodes(dataset, dropped, output_dir=staging, repo_id=repo_id)
             else:
                 shutil.copytree(source, staging)
@@ -483,6 +494,15 @@ def subset_dataset(
                 subset["held_out"] = held_out_record
             _finish(staging, subset, repo_id, command)
     return target
+
+
+def _finished_parts(parts_dir: Path, tasks: list[str], settings: ExportSettings) -> list[Path] | None:
+    """The finished parts of ``tasks`` in ``parts_dir`` if every one is there, exported with ``settings``."""
+    stored = parts_dir / PART_SETTINGS_FILE
+    if not stored.is_file() or json.loads(stored.read_text()) != dataclasses.asdict(settings):
+        return None
+    parts = [parts_dir / t for t in tasks]
+    return parts if all((p / PART_RECORD_FILE).is_file() for p in parts) else None
 
 
 def _is_complete(root: Path, tasks: list[str], settings: ExportSettings, hold_out_share: float = 0.0) -> bool:

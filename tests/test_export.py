@@ -255,6 +255,32 @@ def test_a_subset_never_replaces_its_source(exported_root):
     assert sorted(p.relative_to(exported_root) for p in exported_root.rglob("*")) == before
 
 
+def test_a_subset_is_aggregated_from_the_sources_parts(exported_root, tmp_path, monkeypatch):
+    """With the source's ``.parts`` there, the subset aggregates them (LeRobot's ``delete_episodes``, slow on a
+    large dataset, is never called); its frames are the source's frames of the task."""
+    from lerobot.datasets import dataset_tools
+
+    from datasets_build.export import subset_dataset
+
+    assert export.parts_dir_for(exported_root).is_dir()
+    monkeypatch.setattr(dataset_tools, "delete_episodes", lambda *a, **k: pytest.fail("cut from the dataset"))
+    monkeypatch.setattr(export, "rollout_episode", lambda *a, **k: pytest.fail("rolled out again"))
+    subset = subset_dataset(exported_root, ["push-v3"], tmp_path / "push")
+    cut, full = (LeRobotDataset(DEFAULT_REPO_ID, root=r) for r in (subset, exported_root))
+    description = metaworld_tasks.task_description("push-v3")
+    assert cut.meta.total_episodes == EXPORT_EPISODES and list(cut.meta.tasks.index) == [description]
+    frames = full.hf_dataset.with_format("numpy")[:]
+    task_rows = np.asarray(frames["task_index"]) == full.meta.tasks.loc[description, "task_index"]
+    np.testing.assert_array_equal(
+        np.stack(cut.hf_dataset.with_format("numpy")[:]["observation.state"]),
+        np.stack(frames["observation.state"])[task_rows],
+    )
+    provenance = json.loads((subset / PROVENANCE_FILE).read_text())
+    assert list(provenance["tasks"]) == ["push-v3"] and provenance["subset_of"] == str(
+        exported_root.resolve()
+    )
+
+
 def test_a_subset_is_built_from_the_dataset_without_its_parts(exported_root, tmp_path, monkeypatch):
     """With the source's ``.parts`` gone, the subset is cut from the dataset (LeRobot's ``delete_episodes``):
     nothing is rolled out again, no ``.parts`` appears, and its frames are the source's frames of the task."""
