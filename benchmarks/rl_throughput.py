@@ -5,10 +5,10 @@
 (b) env frames per second of the full RL training loop (``lerobot_dcrl.rl.trainer.train``: rollout rounds
     with the policy acting for all sub-envs in one batched call per step through its cached demonstration
     encoding, plus PPO updates), with n = 5 demonstrations per episode and the full history.
-(c) the PPO update's frames per second, new against old: the loop of (b) is run a second time with the
-    attention of the packed layout as it was before (``reference_attention``: causal self-attention over whole
-    histories, not chunks of 128 queries; boolean masks on every bucket; ``index_copy_`` in the slots'
-    backward), the old path kept here as the reference;
+(c) the PPO update's frames per second, new against old: the loop of (b) is run first with the update as it
+    was before (``reference_update``: causal self-attention over whole histories, not chunks of 128 queries;
+    boolean masks on every bucket; ``index_copy_`` in the slots' backward; the unfused AdamW), the old path
+    kept here as the reference;
 (d) the update's model FLOP/s (matmuls of its real steps, forward + backward, for the epochs it ran) over a
     same-shape ``torch.matmul``'s in the same run.
 Prints the split of the loop's wall time (rollouts = policy inference + env steps, PPO updates) and, as its
@@ -62,9 +62,10 @@ def raw_steps_per_second(env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers
 
 
 @contextlib.contextmanager
-def reference_attention():
-    """The packed layout's attention as it was before this speed-up: whole causal histories, a boolean mask on
-    every bucket, ``index_copy_`` in the backward of the slots."""
+def reference_update():
+    """The PPO update as it was before this speed-up: the packed layout's attention over whole causal histories,
+    a boolean mask on every bucket, ``index_copy_`` in the backward of the slots, and PyTorch's default
+    (unfused) AdamW."""
     bucket, chunk, backward = ragged.bucket, ragged.SELF_ATTENTION_CHUNK, ragged._SlotsToRows.backward
 
     def boolean_masks(*args, **kwargs):
@@ -78,12 +79,17 @@ def reference_attention():
         (slot_of_row,) = ctx.saved_tensors
         return grad.new_zeros(ctx.n_slots, *grad.shape[1:]).index_copy_(0, slot_of_row, grad), None
 
+    def unfused_adamw(parameters, lr, weight_decay):
+        return torch.optim.AdamW(parameters, lr=lr, weight_decay=weight_decay)
+
     ragged.bucket, ragged.SELF_ATTENTION_CHUNK = boolean_masks, None
     ragged._SlotsToRows.backward = staticmethod(index_copy_backward)
+    adamw, trainer.adamw = trainer.adamw, unfused_adamw
     try:
         yield
     finally:
         ragged.bucket, ragged.SELF_ATTENTION_CHUNK, ragged._SlotsToRows.backward = bucket, chunk, backward
+        trainer.adamw = adamw
 
 
 @contextlib.contextmanager
@@ -147,7 +153,7 @@ def main() -> None:
         env_cfg = DcrlMetaworldEnvConfig(
             task=",".join(TASKS), demo_repo_id=DEFAULT_REPO_ID, demo_root=str(root), render_frames=False
         )
-        with reference_attention():
+        with reference_update():
             old = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl_old")
         loop = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl")
         raw = raw_steps_per_second(env_cfg, args.n_envs, args.n_workers, steps=int(loop["update_frames"]))

@@ -443,7 +443,7 @@ def subset_dataset(
     with the 45 training tasks of fold 3 and no episode of its five test tasks. Nothing is rolled out again;
     episodes keep the source's order. Where the source's ``.parts`` still hold every wanted task (exported with
     the same settings) and nothing is held out, the subset aggregates those parts (LeRobot's
-    ``aggregate_datasets``, as the export did: about half a minute for 45 tasks of 100 episodes); otherwise it
+    ``aggregate_datasets``, as the export did: about 3 minutes for 45 tasks of 100 episodes); otherwise it
     is cut from the source dataset itself with LeRobot's ``delete_episodes``, which re-processes every kept
     episode's metadata and slows with the dataset's size (measured: 0.3 to 2.4 s an episode on 4,500 episodes,
     hours for a fold).

@@ -6,13 +6,14 @@
   report); every stage caches and resumes, so a run can be spread over several sittings. Each stage spends
   about the wall time of the earlier, slower code on a larger budget (the speed-ups are measured by
   ``benchmarks/``, docs/benchmarks.md): BC samples are whole demonstrations decoded 4 to an encoded
-  collection, so 1,400 steps take about the wall time 800 prefix steps took:
+  collection, a step at batch 256 taking 0.68 of the old sample's time (``benchmarks/bc_throughput.py``), so
+  1,200 steps take about the wall time 800 prefix steps took:
 
   ==========  =====================================  ==================  ========================
   stage       cpu budget                             paper's             fraction of the paper's
   ==========  =====================================  ==================  ========================
   export      100 PPO-expert episodes per task       200 per task        (demos_matter needs 100)
-  BC          1,400 steps x 256 = 358,400 samples    100k x 256 (ours)   1.4%
+  BC          1,200 steps x 256 = 307,200 samples    100k x 256 (ours)   1.2%
   RL          180,000 frames, 16 sub-envs, 2 workers 250 M frames        0.072%
   REPTILE     60 x 25 x 32 = 48,000 samples          1000 x 250 x 256    0.075%
   ==========  =====================================  ==================  ========================
@@ -74,7 +75,7 @@ SCALES = {
     ),
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=100,
-        bc=BCBudget(steps=1400, batch_size=256, save_freq=350),
+        bc=BCBudget(steps=1200, batch_size=256, save_freq=300),
         rl=RLBudget(frames=180_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
