@@ -75,7 +75,7 @@ SCALES = {
     ),
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=100,
-        bc=BCBudget(steps=1200, batch_size=256, save_freq=300),
+        bc=BCBudget(steps=1200, batch_size=256, save_freq=100),  # a stopped session keeps most of its steps
         rl=RLBudget(frames=180_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),

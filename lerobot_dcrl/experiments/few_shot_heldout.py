@@ -1,0 +1,401 @@
+"""Few-shot imitation of held-out Meta-World tasks, measured so that it cannot fool us.
+
+For each fold (default 1, 2 and 3: 15 held-out tasks), from the fold's cached stages (``suite.Setting``, shared
+with the few-shot experiment and demos_matter):
+
+    dcbc_mt   behaviour cloning on the fold's 45 training tasks (``lerobot-train``)
+    dcrl      the RL stage from it (``lerobot-dcrl-rl``, the experiments' RL settings)
+    no_demo   the no-demonstration policy: the same architecture and budgets, no demonstration input
+              (supplementary 4.7)
+
+evaluated by the protocol on the fold's 5 held-out tasks under ``own`` n = 1, ``own`` n = 3, ``other`` n = 3
+(demonstrations of a task of ANOTHER FAMILY of the split: ``--env.demos_of=other``, a fixed derangement whose
+mapping the result records) and ``none`` (n = 0); the no-demonstration policy under ``none``. On the first fold
+also its 45 training tasks with dcbc_mt under own n = 1, other n = 1 and none (the in-distribution reference),
+and a budget curve: the dcbc_mt run continued to twice the scale's steps, its checkpoints at 1/4, 1/2, 1 and 2
+of them evaluated on the held-out tasks under own n = 1 and other n = 3.
+
+Every condition runs on the protocol's seeds (1000 + i), so conditions and policies pair episode by episode:
+the claims are exact McNemar tests pooled over tasks and sign tests across tasks (``paired``), and their
+verdicts follow the one rule written there (p < 0.01). Every stage and evaluation is cached; a rerun evaluates
+only the (policy, task, condition) cells not yet done.
+
+    python -m lerobot_dcrl.experiments.few_shot_heldout --folds 1,2,3 --scale cpu --results results/few_shot_metaworld
+
+Writes ``<results>.json`` (``rows``, ``claims``, ``summary``, ``derangements``, ``budgets``), ``<results>.md`` and
+``<results>.png`` (per-task bars of own n = 1, other n = 3 and none with their intervals; the budget curve).
+"""
+
+import argparse
+import json
+import shutil
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.envs.benchmarks import family_derangement
+from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes, sign_test, verdict
+from lerobot_dcrl.experiments.protocol import success_interval
+from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
+from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
+from lerobot_dcrl.extras import pyplot
+
+TEST_CONDITIONS = (("own", 1), ("own", 3), ("other", 3), ("none", 0))
+TRAIN_CONDITIONS = (("own", 1), ("other", 1), ("none", 0))
+CURVE_CONDITIONS = (("own", 1), ("other", 3))
+CURVE_FRACTIONS = (0.25, 0.5, 1.0, 2.0)  # of the scale's BC steps
+EPISODES = {"smoke": (2, 1), "cpu": (50, 5), "paper": (300, 5)}  # per task: held-out tasks, training tasks
+PAPER = {  # supplementary 4.6 and 4.7: Meta-World v1, 10 folds; per-task values only in Figures 3 and 16 (plots)
+    "dcrl_own_n1_mean": 0.48,
+    "no_demo_mean": 0.45,
+    "source": "supplementary 4.6 (DCRL, one demonstration: 48%) and 4.7 (no-demonstration policy: 45%), "
+    "Meta-World v1, 10 folds; the per-task values are plotted only (Figures 3 and 16)",
+}
+TARGET_OWN_MEAN = 0.40
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One evaluated (fold, split, policy, condition): the protocol's per-task results."""
+
+    fold: int
+    split: str  # "test" | "train"
+    policy: str  # "dcbc_mt" | "dcrl" | "no_demo"
+    demos: str  # "own" | "other" | "none"
+    n: int
+    per_task: dict  # task -> the protocol's task summary (with per-episode outcomes)
+    budget: dict
+    step: int | None = None  # the budget curve's checkpoint step (None: the policy's final checkpoint)
+
+
+def heldout_setting(fold: int, scale: str, work_root: Path, device: str = "cpu") -> Setting:
+    """Fold ``fold`` at ``scale``. A scale that keeps one test task (``smoke``) keeps two here, of two families:
+    the unrelated-task control needs another family in the split (its own work directory, not the few-shot
+    experiment's)."""
+    chosen = get_scale(scale)
+    name = f"metaworld_fold{fold}_{scale}"
+    if chosen.test_tasks is not None and chosen.test_tasks < 2:
+        chosen, name = replace(chosen, test_tasks=2), f"{name}_heldout"
+    return Setting("metaworld", fold, chosen, work_root / name, device)
+
+
+def evaluate(s: Setting, policy: str, checkpoint: Path, split: str, demos: str, n: int, name: str) -> dict:
+    tasks = s.test_tasks if split == "test" else s.train_tasks
+    test_episodes, train_episodes = EPISODES[s.scale.name]
+    episodes = test_episodes if split == "test" else train_episodes
+    options = ("--env.demos_of=other",) if demos == "other" else ()
+    out = s.work / "eval" / "few_shot_heldout" / name / split / f"{demos}_n{n}"
+    budget = stages.EvalBudget(episodes=episodes, batch_size=min(5, episodes))
+    results = stages.protocol(s.bench, checkpoint, s.demos() if n else None, tasks, [n], out, budget,
+                              *s.scale.env_options, *options, in_process=True)  # fmt: skip
+    return results["per_n"][str(n)]["per_task"]
+
+
+def continued_bc(s: Setting, source: Path, steps: int) -> Path:
+    """The dcbc_mt run continued to ``steps`` (the budget curve), in its own directory: a copy of the finished
+    run, resumed by ``lerobot-train`` (the learning rate is constant, Table 3, so the copy's checkpoints are
+    the curve's first points)."""
+    out = s.work / "train" / "dcbc_mt_budget"
+    if not (out / "done").is_file():
+        if not (out / "checkpoints").is_dir():
+            shutil.rmtree(out, ignore_errors=True)
+            shutil.copytree(source, out, symlinks=True, ignore=shutil.ignore_patterns("done"))
+        config = out / "checkpoints" / "last" / stages.PRETRAINED / "train_config.json"
+        train_config = json.loads(config.read_text())
+        train_config["steps"], train_config["output_dir"] = steps, str(out)
+        config.write_text(json.dumps(train_config, indent=4))
+        stages.run([stages.BIN / "lerobot-train", f"--config_path={config}", "--resume=true"],
+                   out.with_name(out.name + ".log"))  # fmt: skip
+        (out / "done").write_text("")
+    return out
+
+
+def curve_steps(steps: int, save_freq: int) -> list[int]:
+    """The budget curve's checkpoints: ``CURVE_FRACTIONS`` of the scale's steps, those the run saved (a multiple
+    of its ``save_freq``; the ``cpu`` scale saves every quarter, ``smoke`` keeps 1 and 2)."""
+    wanted = [round(fraction * steps) for fraction in CURVE_FRACTIONS]
+    return [step for step in wanted if step > 0 and step % save_freq == 0]
+
+
+def fold_cells(s: Setting, curve: bool) -> list[Cell]:
+    """Train (cached) and evaluate (cached) every policy of one fold under its conditions."""
+    train = s.train_demos()
+    bc_budget = {"bc_steps": s.scale.bc.steps, "bc_batch_size": s.scale.bc.batch_size}
+    dcbc_mt = s.bc("dcrl_bc", train)
+    dcrl, dcrl_frames = s.dcrl("dcrl", train)
+    no_demo, no_demo_frames = no_demonstration_policy(s)
+    policies = {
+        "dcbc_mt": (dcbc_mt, bc_budget),
+        "dcrl": (dcrl, {**bc_budget, **dcrl_frames}),
+        "no_demo": (no_demo, {**bc_budget, **no_demo_frames}),
+    }
+    cells = []
+    for policy, (checkpoint, budget) in policies.items():
+        for demos, n in TEST_CONDITIONS if policy != "no_demo" else (("none", 0),):
+            per_task = evaluate(s, policy, checkpoint, "test", demos, n, policy)
+            cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
+    if curve:
+        for demos, n in TRAIN_CONDITIONS:
+            per_task = evaluate(s, "dcbc_mt", dcbc_mt, "train", demos, n, "dcbc_mt")
+            cells.append(Cell(s.fold, "train", "dcbc_mt", demos, n, per_task, bc_budget))
+        steps, every = s.scale.bc.steps, s.scale.bc.save_freq
+        extended = continued_bc(s, dcbc_mt.parent.parent.parent, 2 * steps)
+        for step in curve_steps(steps, every):
+            checkpoint = extended / "checkpoints" / f"{step:06d}" / stages.PRETRAINED
+            for demos, n in CURVE_CONDITIONS:
+                per_task = evaluate(s, "dcbc_mt", checkpoint, "test", demos, n, f"dcbc_mt_step{step}")
+                cells.append(
+                    Cell(s.fold, "test", "dcbc_mt", demos, n, per_task, {**bc_budget, "bc_steps": step}, step)
+                )
+    return cells
+
+
+# -- rows, claims and the summary ---------------------------------------------------------------------------
+def _pooled(summaries: list[dict]) -> tuple[int, int, float]:
+    episodes = sum(t["episodes"] for t in summaries)
+    successes = round(sum(t["success"]["mean"] * t["episodes"] for t in summaries))
+    floor = sum(t["solved_at_first_step"]["mean"] * t["episodes"] for t in summaries) / episodes
+    return episodes, successes, floor
+
+
+def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
+    """One row per task of the cell and one ``task: all`` row pooling them."""
+    rows = []
+    for task, summary in [*cell.per_task.items(), ("all", None)]:
+        summaries = list(cell.per_task.values()) if summary is None else [summary]
+        episodes, successes, floor = _pooled(summaries)
+        row = {"fold": cell.fold, "split": cell.split, "task": task, "policy": cell.policy, "demos": cell.demos,
+               "n": cell.n, "episodes": episodes, "success": successes / episodes,
+               "success_ci95": success_interval(successes, episodes), "floor": floor, "budget": cell.budget}  # fmt: skip
+        if cell.step is not None:
+            row["step"] = cell.step
+        if cell.demos == "other" and task != "all":
+            row["demo_task"] = derangement[task]
+        rows.append(row)
+    return rows
+
+
+def _find(cells: list[Cell], **keys) -> list[Cell]:
+    return [c for c in cells if all(getattr(c, k) == v for k, v in keys.items()) and c.step is None]
+
+
+def paired_claim(claim: str, a: list[Cell], b: list[Cell]) -> dict:
+    """ "A beats B" over the tasks both cover, pooled (McNemar) and task by task (sign test)."""
+    pairs, rates_a, rates_b = [], [], []
+    for cell_a, cell_b in zip(a, b, strict=True):
+        for task in cell_a.per_task:
+            success_a, success_b = paired_outcomes(
+                cell_a.per_task[task]["outcomes"], cell_b.per_task[task]["outcomes"]
+            )
+            pairs.append((success_a, success_b))
+            rates_a.append(success_a.mean())
+            rates_b.append(success_b.mean())
+    pooled = mcnemar(np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
+    across = sign_test(rates_a, rates_b)
+    return {"claim": claim, "test": pooled.test, "a_ahead": pooled.a_ahead, "b_ahead": pooled.b_ahead,
+            "p_value": pooled.p_value, "verdict": pooled.verdict, "tasks": len(rates_a),
+            "tasks_a_ahead": across.a_ahead, "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value,
+            "sign_test_verdict": across.verdict}  # fmt: skip
+
+
+def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
+    """ "The pooled success is at least ``level``": a two-sided binomial test against it, the same rule."""
+    from scipy.stats import binomtest
+
+    episodes, successes, _ = _pooled([t for c in cells for t in c.per_task.values()])
+    p_value = float(binomtest(successes, episodes, level).pvalue)
+    rate = successes / episodes
+    return {"claim": claim, "test": f"binomial test against {level:.0%}", "success": rate, "episodes": episodes,
+            "p_value": p_value, "verdict": verdict(p_value, int(np.sign(rate - level)))}  # fmt: skip
+
+
+def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict], dict]:
+    test = {"split": "test"}
+    claims = []
+    for policy in ("dcrl", "dcbc_mt"):
+        own1 = _find(cells, policy=policy, demos="own", n=1, **test)
+        other3 = _find(cells, policy=policy, demos="other", n=3, **test)
+        none = _find(cells, policy=policy, demos="none", **test)
+        claims.append(paired_claim(f"{policy}: own n=1 beats other n=3 (held out)", own1, other3))
+        claims.append(paired_claim(f"{policy}: own n=1 beats none (held out)", own1, none))
+        claims.append(level_claim(f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)", own1,
+                                  TARGET_OWN_MEAN))  # fmt: skip
+    claims.append(paired_claim("dcrl beats dcbc_mt with own n=1 (held out)", _find(cells, policy="dcrl", demos="own", n=1, **test),
+                               _find(cells, policy="dcbc_mt", demos="own", n=1, **test)))  # fmt: skip
+    train = _find(cells, split="train", policy="dcbc_mt", demos="own", n=1)
+    if train:
+        claims.append(paired_claim("dcbc_mt: own n=1 beats other n=1 (training tasks)", train,
+                                   _find(cells, split="train", policy="dcbc_mt", demos="other", n=1)))  # fmt: skip
+
+    def mean(policy: str, demos: str, n: int) -> float:
+        return float(np.mean([t["success"]["mean"] for c in _find(cells, policy=policy, demos=demos, n=n, **test)
+                              for t in c.per_task.values()]))  # fmt: skip
+
+    own_vs_other = claims[0]
+    summary = {
+        "folds": folds, "heldout_tasks": own_vs_other["tasks"], "policy": "dcrl",
+        "own_n1_mean": mean("dcrl", "own", 1), "other_n3_mean": mean("dcrl", "other", 3),
+        "none_mean": mean("dcrl", "none", 0), "no_demo_mean": mean("no_demo", "none", 0),
+        "tasks_own_beats_other": own_vs_other["tasks_a_ahead"], "p_own_vs_other": own_vs_other["p_value"],
+        "p_dcrl_vs_dcbc_mt": next(c for c in claims if c["claim"].startswith("dcrl beats"))["p_value"],
+        "dcbc_mt_own_n1_mean": mean("dcbc_mt", "own", 1), "paper": PAPER,
+    }  # fmt: skip
+    return claims, summary
+
+
+# -- writing ------------------------------------------------------------------------------------------------
+def _percent(row: dict | None) -> str:
+    if row is None:
+        return ""
+    low, high = row["success_ci95"]
+    return f"{row['success']:.1%} [{low:.1%}, {high:.1%}]"
+
+
+def markdown(report: dict) -> str:
+    rows, summary = report["rows"], report["summary"]
+    columns = [("dcrl", "own", 1), ("dcrl", "own", 3), ("dcrl", "other", 3), ("dcrl", "none", 0), ("dcbc_mt", "own", 1),
+               ("dcbc_mt", "other", 3), ("dcbc_mt", "none", 0), ("no_demo", "none", 0)]  # fmt: skip
+    lines = [
+        "# Few-shot imitation of held-out Meta-World tasks",
+        "",
+        f"Folds {', '.join(map(str, summary['folds']))} ({summary['heldout_tasks']} held-out tasks); scale "
+        f"`{report['budgets']['scale']}`: BC {report['budgets']['bc']['steps']} x {report['budgets']['bc']['batch_size']} "
+        f"({report['budgets']['paper_fraction_bc']:.1%} of the 100k x 256 we assume for the paper), RL "
+        f"{report['budgets']['rl']['frames']:,} frames; {report['budgets']['episodes_per_task']} episodes per "
+        "held-out task and condition, seeds 1000 + i in every condition (paired). Success with its 95% Wilson "
+        "interval; floor: episodes solved at their first step. `other` shows demonstrations of a task of another "
+        "family of the fold's held-out split (mapping below).",
+        "",
+        "| fold | task | floor | " + " | ".join(f"{p} {d} n={n}" for p, d, n in columns) + " |",
+        "|" + " --- |" * (len(columns) + 3),
+    ]
+    tasks = list(
+        dict.fromkeys((r["fold"], r["task"]) for r in rows if r["split"] == "test" and "step" not in r)
+    )
+    for fold, task in tasks:
+        found = {(r["policy"], r["demos"], r["n"]): r for r in rows
+                 if (r["fold"], r["task"], r["split"]) == (fold, task, "test") and "step" not in r}  # fmt: skip
+        floor = max(r["floor"] for r in found.values())
+        lines.append(
+            f"| {fold} | {task} | {floor:.1%} | " + " | ".join(_percent(found.get(c)) for c in columns) + " |"
+        )
+    lines += ["", "Claims (the project's rule: holds when the paired test gives p < 0.01 in the claimed direction, "
+              "contradicted when p < 0.01 against it, unresolved otherwise):", "",
+              "| claim | test | A ahead | B ahead | p | verdict | tasks A ahead / B ahead (sign test p, verdict) |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for c in report["claims"]:
+        if "a_ahead" in c:
+            lines.append(f"| {c['claim']} | {c['test']} | {c['a_ahead']} | {c['b_ahead']} | {c['p_value']:.3g} | "
+                         f"{c['verdict']} | {c['tasks_a_ahead']} / {c['tasks_b_ahead']} ({c['sign_test_p']:.3g}, "
+                         f"{c['sign_test_verdict']}) |")  # fmt: skip
+        else:
+            lines.append(f"| {c['claim']} | {c['test']} | {c['success']:.1%} of {c['episodes']} | | "
+                         f"{c['p_value']:.3g} | {c['verdict']} | |")  # fmt: skip
+    s = summary
+    lines += ["", f"Mean over the {s['heldout_tasks']} held-out tasks (DCRL): own n=1 {s['own_n1_mean']:.1%}, other "
+              f"n=3 {s['other_n3_mean']:.1%}, none {s['none_mean']:.1%}; the no-demonstration policy "
+              f"{s['no_demo_mean']:.1%}; DCBC+MT own n=1 {s['dcbc_mt_own_n1_mean']:.1%}. The paper: "
+              f"{PAPER['dcrl_own_n1_mean']:.0%} and {PAPER['no_demo_mean']:.0%} ({PAPER['source']}).", "",
+              "The unrelated-task mapping (`other`), per fold: " + "; ".join(
+                  f"fold {fold}: " + ", ".join(f"{a} <- {b}" for a, b in m.items())
+                  for fold, m in report["derangements"].items())]  # fmt: skip
+    curve = [r for r in rows if "step" in r and r["task"] == "all"]
+    if curve:
+        lines += ["", "Budget curve (fold 1's DCBC+MT, held-out tasks): " + "; ".join(
+            f"step {r['step']} {r['demos']} n={r['n']} {_percent(r)}" for r in sorted(curve, key=lambda r: (r["step"], r["demos"])))]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def figure(report: dict, png: Path) -> Path:
+    plt = pyplot()
+    rows = report["rows"]
+    test = [
+        r
+        for r in rows
+        if r["split"] == "test" and r["policy"] == "dcrl" and r["task"] != "all" and "step" not in r
+    ]
+    tasks = list(dict.fromkeys(r["task"] for r in test))
+    curve = sorted((r for r in rows if "step" in r and r["task"] == "all"), key=lambda r: r["step"])
+    fig, axes = plt.subplots(1, 2 if curve else 1, figsize=(14 if curve else 10, 4.5), squeeze=False,
+                             gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
+    ax = axes[0][0]
+    for i, (demos, n) in enumerate((("own", 1), ("other", 3), ("none", 0))):
+        found = {r["task"]: r for r in test if (r["demos"], r["n"]) == (demos, n)}
+        x = np.arange(len(tasks)) + (i - 1) * 0.27
+        values = [found[t]["success"] if t in found else 0.0 for t in tasks]
+        errors = [[v - found[t]["success_ci95"][0] if t in found else 0 for t, v in zip(tasks, values, strict=True)],
+                  [found[t]["success_ci95"][1] - v if t in found else 0 for t, v in zip(tasks, values, strict=True)]]  # fmt: skip
+        ax.bar(x, values, 0.27, yerr=errors, capsize=2, label=f"DCRL {demos} n={n}")
+    ax.set_xticks(
+        np.arange(len(tasks)), [t.removesuffix("-v3") for t in tasks], rotation=60, ha="right", fontsize=7
+    )
+    ax.set(
+        ylabel="success (95% interval)",
+        ylim=(0, 1),
+        title="held-out tasks: own vs unrelated-task vs no demonstration",
+    )
+    ax.legend(fontsize=7)
+    if curve:
+        ax = axes[0][1]
+        for demos, n in CURVE_CONDITIONS:
+            points = [r for r in curve if (r["demos"], r["n"]) == (demos, n)]
+            ax.errorbar([r["step"] for r in points], [r["success"] for r in points], fmt="-o", capsize=3,
+                        yerr=[[r["success"] - r["success_ci95"][0] for r in points],
+                              [r["success_ci95"][1] - r["success"] for r in points]], label=f"DCBC+MT {demos} n={n}")  # fmt: skip
+        ax.set(xlabel="BC steps (batch 256)", ylabel="success", ylim=(0, 1), title="fold 1: budget curve")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
+
+
+def write_results(settings: list[Setting], results: Path) -> dict:
+    cells = [cell for i, s in enumerate(settings) for cell in fold_cells(s, curve=i == 0)]
+    derangements = {s.fold: family_derangement(s.test_tasks, s.bench.task_family, 0) for s in settings}
+    if cells and any(c.split == "train" for c in cells):
+        s = settings[0]
+        derangements[f"{s.fold}-train"] = family_derangement(s.train_tasks, s.bench.task_family, 0)
+    rows = []
+    for cell in cells:
+        key = cell.fold if cell.split == "test" else f"{cell.fold}-train"
+        rows += rows_of(cell, derangements[key])
+    claims, summary = claims_and_summary(cells, [s.fold for s in settings])
+    s = settings[0]
+    budgets = {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
+               "episodes_per_task": EPISODES[s.scale.name][0], "train_episodes_per_task": EPISODES[s.scale.name][1],
+               "paper_fraction_bc": s.bc_samples() / (ASSUMED_PAPER_BC_STEPS * 256)}  # fmt: skip
+    report = {"rows": rows, "claims": claims, "summary": summary,
+              "derangements": {str(k): v for k, v in derangements.items()}, "budgets": budgets}  # fmt: skip
+    results.parent.mkdir(parents=True, exist_ok=True)
+    write_json(results.with_suffix(".json"), report)
+    results.with_suffix(".md").write_text(markdown(report))
+    figure(report, results.with_suffix(".png"))
+    return report
+
+
+@one_line_errors("few_shot_heldout")
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--folds", default="1,2,3", help="Meta-World folds (the first also gets the budget curve)"
+    )
+    parser.add_argument("--scale", default="cpu")
+    parser.add_argument("--work_root", type=Path, default=Path("outputs/experiments"))
+    parser.add_argument("--results", type=Path, default=Path("results/few_shot_metaworld"))
+    args = parser.parse_args(argv)
+    try:
+        folds = [int(f) for f in args.folds.split(",")]
+    except ValueError:
+        raise ValueError(f"--folds takes comma-separated fold numbers, got {args.folds!r}") from None
+    settings = [heldout_setting(fold, args.scale, args.work_root) for fold in folds]
+    print(markdown(write_results(settings, args.results)))
+
+
+if __name__ == "__main__":
+    main()
