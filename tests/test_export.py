@@ -255,6 +255,20 @@ def test_a_subset_never_replaces_its_source(exported_root):
     assert sorted(p.relative_to(exported_root) for p in exported_root.rglob("*")) == before
 
 
+def _assert_the_sources_frames_of(subset, source, task: str) -> None:
+    """The subset holds exactly the source's episodes of ``task``: its frames, in order, and its task string."""
+    cut, full = (LeRobotDataset(DEFAULT_REPO_ID, root=r) for r in (subset, source))
+    description = metaworld_tasks.task_description(task)
+    assert cut.meta.total_episodes == EXPORT_EPISODES and list(cut.meta.tasks.index) == [description]
+    frames = full.hf_dataset.with_format("numpy")[:]
+    task_rows = np.asarray(frames["task_index"]) == full.meta.tasks.loc[description, "task_index"]
+    np.testing.assert_array_equal(
+        np.stack(cut.hf_dataset.with_format("numpy")[:]["observation.state"]),
+        np.stack(frames["observation.state"])[task_rows],
+    )
+    assert cut[0]["task"] == description
+
+
 def test_a_subset_is_aggregated_from_the_sources_parts(exported_root, tmp_path, monkeypatch):
     """With the source's ``.parts`` there, the subset aggregates them (LeRobot's ``delete_episodes``, slow on a
     large dataset, is never called); its frames are the source's frames of the task."""
@@ -266,15 +280,7 @@ def test_a_subset_is_aggregated_from_the_sources_parts(exported_root, tmp_path, 
     monkeypatch.setattr(dataset_tools, "delete_episodes", lambda *a, **k: pytest.fail("cut from the dataset"))
     monkeypatch.setattr(export, "rollout_episode", lambda *a, **k: pytest.fail("rolled out again"))
     subset = subset_dataset(exported_root, ["push-v3"], tmp_path / "push")
-    cut, full = (LeRobotDataset(DEFAULT_REPO_ID, root=r) for r in (subset, exported_root))
-    description = metaworld_tasks.task_description("push-v3")
-    assert cut.meta.total_episodes == EXPORT_EPISODES and list(cut.meta.tasks.index) == [description]
-    frames = full.hf_dataset.with_format("numpy")[:]
-    task_rows = np.asarray(frames["task_index"]) == full.meta.tasks.loc[description, "task_index"]
-    np.testing.assert_array_equal(
-        np.stack(cut.hf_dataset.with_format("numpy")[:]["observation.state"]),
-        np.stack(frames["observation.state"])[task_rows],
-    )
+    _assert_the_sources_frames_of(subset, exported_root, "push-v3")
     provenance = json.loads((subset / PROVENANCE_FILE).read_text())
     assert list(provenance["tasks"]) == ["push-v3"] and provenance["subset_of"] == str(
         exported_root.resolve()
@@ -293,16 +299,7 @@ def test_a_subset_is_built_from_the_dataset_without_its_parts(exported_root, tmp
     monkeypatch.setattr(export, "rollout_episode", lambda *a, **k: pytest.fail("rolled out again"))
     subset = subset_dataset(source, ["push-v3"], tmp_path / "push")
     assert not export.parts_dir_for(source).exists() and not export.parts_dir_for(subset).exists()
-    cut, full = (LeRobotDataset(DEFAULT_REPO_ID, root=r) for r in (subset, source))
-    description = metaworld_tasks.task_description("push-v3")
-    assert cut.meta.total_episodes == EXPORT_EPISODES and list(cut.meta.tasks.index) == [description]
-    frames = full.hf_dataset.with_format("numpy")[:]
-    task_rows = np.asarray(frames["task_index"]) == full.meta.tasks.loc[description, "task_index"]
-    np.testing.assert_array_equal(
-        np.stack(cut.hf_dataset.with_format("numpy")[:]["observation.state"]),
-        np.stack(frames["observation.state"])[task_rows],
-    )
-    assert cut[0]["task"] == description
+    _assert_the_sources_frames_of(subset, source, "push-v3")
     provenance = json.loads((subset / PROVENANCE_FILE).read_text())
     assert list(provenance["tasks"]) == ["push-v3"] and provenance["subset_of"] == str(source.resolve())
     assert subset_dataset(source, ["push-v3"], tmp_path / "push") == subset  # complete: nothing redone

@@ -35,6 +35,7 @@ from pathlib import Path
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.report import save_figure
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
@@ -64,13 +65,12 @@ def evaluate_conditions(
 ) -> list[dict]:
     """Rows of one checkpoint on one split under its ``conditions``."""
     budget = condition_budget(s, tasks)
-    out = s.work / "eval" / "demos_matter" / policy_name / split
     rows = []
     for kind, ns in conditions(s, tasks, with_demos):
         other = ("--env.demos_of=other",) if kind == "other" else ()
-        cache = out / ("other_unrelated" if kind == "other" else kind)  # not the caches of the shift control
-        results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, ns, cache,
-                                  budget, *s.scale.env_options, *other, in_process=True)  # fmt: skip
+        results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, ns,
+                                  condition_dir(s, policy_name, split, kind), budget, *s.scale.env_options, *other,
+                                  in_process=True)  # fmt: skip
         rows += [_row(s, policy_name, split, "none" if n == 0 else kind, n, results) for n in ns]
     return rows
 
@@ -111,6 +111,14 @@ CHECKPOINTS = {
 }
 
 
+def condition_dir(s: Setting, policy: str, split: str, kind: str) -> Path:
+    """Where a checkpoint's evaluation under one condition is cached (``other``: the unrelated-task control,
+    in a directory of its own, so that no cache of the earlier shift control is taken for it)."""
+    return (
+        s.work / "eval" / "demos_matter" / policy / split / ("other_unrelated" if kind == "other" else kind)
+    )
+
+
 def cached_rows(s: Setting) -> tuple[list[dict], int]:
     """The rows whose evaluations are complete in the cache (every task of the split), in ``benchmark_rows``'
     order, without training or evaluating anything: what a run stopped midway has measured; and how many rows
@@ -119,9 +127,8 @@ def cached_rows(s: Setting) -> tuple[list[dict], int]:
     splits = (("train", s.train_tasks),) if s.benchmark == "metaworld" else (("train", s.train_tasks), ("test", s.test_tasks))  # fmt: skip
     for policy, with_demos in CHECKPOINTS[s.benchmark]:
         for split, tasks in splits:
-            out = s.work / "eval" / "demos_matter" / policy / split
             for kind, ns in conditions(s, tasks, with_demos):
-                path = out / kind / "protocol.json"
+                path = condition_dir(s, policy, split, kind) / "protocol.json"
                 results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
                 expected += len(ns)
                 for n in ns:
@@ -305,11 +312,7 @@ def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -
             title=f"{benchmark}: RL from the BC checkpoint", xlabel="RL frames", ylabel="success", ylim=(0, 1)
         )
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png, dpi=120)
 
 
 def write_results(

@@ -40,6 +40,7 @@ from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes, sign_test, verdict
 from lerobot_dcrl.experiments.protocol import success_interval
+from lerobot_dcrl.experiments.report import save_figure
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
@@ -348,11 +349,7 @@ def figure(report: dict, png: Path) -> Path:
                               [r["success_ci95"][1] - r["success"] for r in points]], label=f"DCBC+MT {demos} n={n}")  # fmt: skip
         ax.set(xlabel="BC steps (batch 256)", ylabel="success", ylim=(0, 1), title="fold 1: budget curve")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png, dpi=120)
 
 
 def write_results(settings: list[Setting], results: Path) -> dict:

@@ -77,11 +77,12 @@ def reference_curves(results: dict[str, dict]) -> dict[str, dict]:
 
 
 # -- figures ------------------------------------------------------------------------------------------------
-def _save(fig, png: Path) -> Path:
-    """Lay out, write (90 dpi) and close a figure."""
+def save_figure(fig, png: Path, dpi: int = 90) -> Path:
+    """Lay out, write (its folder made if needed) and close a figure: every figure of the experiments."""
     plt = pyplot()
     fig.tight_layout()
-    fig.savefig(png, dpi=90)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=dpi)
     plt.close(fig)
     return png
 
@@ -113,7 +114,7 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
                 ax.set_ylim(0, 1.05)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(title)
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def _bar(entry: dict, n: str, metric: str) -> tuple[float, float]:
@@ -144,7 +145,7 @@ def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str =
     ax.set_ylabel(f"{metric.replace('_', ' ')} (mean over tasks; bars: {bars})")
     ax.set_title(title)
     ax.legend(fontsize=7)
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
@@ -162,7 +163,7 @@ def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
     ax.set_ylabel("DCRL's discounted return (largest n)")
     ax.set_title(title)
     ax.legend(fontsize=7)
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def sigma_points(results: dict[str, dict]) -> list[tuple[float, float, float]]:
@@ -204,7 +205,7 @@ def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path
     ax.set_ylabel("success (mean over test tasks)")
     ax.set_title(title)
     ax.legend(fontsize=7)
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def tsne_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
@@ -227,7 +228,7 @@ def tsne_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
         ax.set_yticks([])
     axes[0].legend(fontsize=6)
     fig.suptitle(title)
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 def attention_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
@@ -251,7 +252,7 @@ def attention_figure(results: dict[str, dict], png: Path, title: str) -> Path | 
         ax.set_title(f"first {name.replace('_', '-')} layer")
         ax.axis("off")
     fig.suptitle(f"{title}: {attention['task']}, {len(demos)} demonstrations")
-    return _save(fig, png)
+    return save_figure(fig, png)
 
 
 # -- tables ---------------------------------------------------------------------------------------------------
