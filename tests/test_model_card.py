@@ -3,6 +3,7 @@ training data and budget, the BibTeX (offline: nothing here reaches the Hub)."""
 
 from types import SimpleNamespace
 
+import torch
 from huggingface_hub import ModelCard
 from lerobot.policies.factory import make_pre_post_processors
 
@@ -48,7 +49,9 @@ def test_the_plugins_own_checkpoints_get_the_card_beside_their_weights(tmp_path)
     assert (
         "RL stage: 1,000 frames on MAP01." in card.text and "--env.demo_repo_id=local/dcrl_maze" in card.text
     )
-    assert DcrlPolicy.from_pretrained(tmp_path / "rl") is not None  # the card does not disturb loading
+    loaded = DcrlPolicy.from_pretrained(tmp_path / "rl").state_dict()  # the card does not disturb loading
+    saved = policy.state_dict()
+    assert loaded.keys() == saved.keys() and all(torch.equal(loaded[k], v) for k, v in saved.items())
 
 
 def test_push_uploads_the_checkpoint_with_its_card_in_one_commit(monkeypatch):
