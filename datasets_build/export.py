@@ -620,7 +620,13 @@ def main(argv: list[str] | None = None) -> None:
         seed=args.seed,
         max_attempts_factor=args.max_attempts_factor,
     )
-    tasks = bench.benchmark.resolve_tasks(args.tasks or bench.default_tasks)
+    if args.tasks is not None and not args.tasks.strip(" ,"):  # '' would otherwise mean the default fold
+        raise ValueError(
+            "--tasks is empty: name tasks (reach-v3,push-v3), a group or fold (fold1-train), or all"
+        )
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1 (leave it out for one per core), got {args.workers}")
+    tasks = bench.benchmark.resolve_tasks(args.tasks if args.tasks is not None else bench.default_tasks)
     repo_id = args.repo_id or bench.benchmark.repo_id
     command = shlex.join(["lerobot-dcrl-export", *(sys.argv[1:] if argv is None else argv)])
     if args.hold_out_share and args.subset_of is None:
