@@ -1,11 +1,13 @@
 # The two commands a new user needs (see README):
-#   make quickstart   set up (if needed), then export -> lerobot-train dcrl -> lerobot-eval (smoke scale)
-#   make test         set up (if needed), lint, and run the test suite
+#   make quickstart   set up (if needed), then few-shot imitation with a committed checkpoint (~5 min)
+#   make pipeline     set up (if needed), then export -> lerobot-train dcrl -> lerobot-dcrl-rl -> lerobot-eval (smoke scale)
+#   make test         set up (if needed), lint, and run the fast tests (no process started; the quick loop)
+#   make test-all     set up (if needed), lint, and run every test (the slow end-to-end ones too; CI runs this)
 VENV ?= .venv
 BIN := $(VENV)/bin
 export HF_HUB_OFFLINE := 1
 
-.PHONY: setup quickstart test lint format benchmark
+.PHONY: setup quickstart pipeline test test-all lint format benchmark
 
 setup:
 	bash scripts/setup.sh
@@ -13,12 +15,18 @@ setup:
 quickstart: setup
 	bash scripts/quickstart.sh
 
+pipeline: setup
+	bash scripts/pipeline.sh
+
 lint: setup
 	$(BIN)/ruff format --check .
 	$(BIN)/ruff check .
 
 test: lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -m "not slow" --durations=15
+
+test-all: lint
+	$(BIN)/pytest -q --durations=15
 
 format: setup
 	$(BIN)/ruff format .

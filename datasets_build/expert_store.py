@@ -17,6 +17,7 @@ from torch import nn
 
 from datasets_build.benchmarks import Demonstrators, get_benchmark
 from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.paths import package_data
 from lerobot_dcrl.returns import DISCOUNT
 
@@ -52,6 +53,9 @@ class PPOSettings:
     seed: int = 0
     selection_episodes: int = 20  # model selection during PPO (0: off), on seeds apart from the gate's
     selection_every: int = 50_000  # PPO frames between selection evaluations
+
+    def __post_init__(self):
+        require_finite_numbers(self)
 
 
 # Per-benchmark departures from the defaults above. Mazes: more behaviour-cloning data (400 planner episodes:
@@ -137,7 +141,8 @@ def load_policy(directory: Path):
         env.observation_space, env.action_space, lambda _: 0.0, **policy_kwargs(settings)
     )
     env.close()
-    policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
+    with readable_weights(directory / WEIGHTS_FILE):
+        policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
     return policy.eval()
 
 

@@ -44,7 +44,8 @@ from datasets_build.experts import (
     make_expert,
     rollout_episode,
 )
-from lerobot_dcrl.atomic import building, exclusive, remove_stale, write_json
+from lerobot_dcrl.atomic import STAGING_MARKER, building, exclusive, remove_stale, write_json
+from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
@@ -76,6 +77,7 @@ class ExportSettings:
     max_attempts_factor: int = 3
 
     def __post_init__(self):
+        require_finite_numbers(self)
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if self.action_noise_std < 0 or not np.isfinite(self.action_noise_std):
@@ -404,6 +406,31 @@ def export_dataset(
     return root
 
 
+def remove_parts(root: Path) -> int:
+    """Delete ``<root>.parts`` once the dataset at ``root`` is final (``--remove_parts``); returns the bytes freed.
+
+    The parts are a second copy of the data, kept so that a rerun resumes and more tasks can be added, and so that
+    ``--subset_of`` aggregates them (minutes) instead of deleting episodes from the whole (hours). Removed only
+    when everything in them is the exporter's own (finished parts, their settings, marked staging)."""
+    root = Path(root).resolve()
+    parts_dir = parts_dir_for(root)
+    if not (root / PROVENANCE_FILE).is_file():
+        raise ValueError(
+            f"--remove_parts: {root} is not a finished export; its parts are what a rerun resumes from"
+        )
+    with exclusive(lock_file_for(root), f"the dataset root {root}"):
+        if not parts_dir.is_dir():
+            return 0
+        foreign = [p.name for p in parts_dir.iterdir()
+                   if p.name != PART_SETTINGS_FILE and not (p / PART_RECORD_FILE).is_file() and not (p / STAGING_MARKER).is_file()]  # fmt: skip
+        if foreign:
+            raise FileExistsError(f"--remove_parts: {parts_dir} holds {sorted(foreign)}, not written by lerobot-dcrl-export; "
+                                  "delete it yourself if you mean to")  # fmt: skip
+        freed = sum(p.stat().st_size for p in parts_dir.rglob("*") if p.is_file())
+        shutil.rmtree(parts_dir)
+    return freed
+
+
 def lock_file_for(root: Path) -> Path:
     """The advisory lock of a dataset root: one export or subset writes it at a time."""
     return root.with_name(root.name + ".lock")
@@ -587,6 +614,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_bool(parser, "--state_only", "demonstrations are state sequences only")
     add_bool(parser, "--keep_failures", "also keep unsuccessful episodes")
+    add_bool(
+        parser, "--remove_parts",
+        "once the dataset is final, delete <root>.parts (a second copy of the data, kept to resume and add tasks, "
+        "and from which --subset_of builds a subset in minutes instead of hours)",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each task's first attempt")
     parser.add_argument(
         "--max_attempts_factor", type=int, default=ExportSettings.max_attempts_factor,
@@ -634,11 +666,18 @@ def main(argv: list[str] | None = None) -> None:
             "--hold_out_share holds episodes out of a subset: give --subset_of=<exported dataset>"
         )
     check_push(args.push_to_hub, repo_id, "dataset")
+    if args.remove_parts and args.subset_of is not None:
+        raise ValueError(
+            "--remove_parts deletes the parts of the dataset an export writes; a subset has none (to free the "
+            "source's, rerun its export command with --remove_parts: a finished export only removes them)"
+        )
     if args.subset_of is not None:
         root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command, args.hold_out_share)
     else:
         root = export_dataset(tasks, args.root, settings, repo_id, args.workers, command=command)
     print(summarize(root, repo_id))
+    if args.remove_parts:
+        print(f"removed {parts_dir_for(root)} ({remove_parts(root) / 2**20:.1f} MiB)")
     if args.push_to_hub:
         push_to_hub(root, repo_id)
 

@@ -48,6 +48,7 @@ from datasets_build.expert_store import (
 )
 from datasets_build.experts import make_expert, rollout_episode
 from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
+from lerobot_dcrl.checks import readable_weights
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.returns import returns_to_go
@@ -299,7 +300,8 @@ def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
         "settings": dataclasses.asdict(settings), "phase": "new", "frames": {"bc": 0, "ppo": 0}, "wall_s": 0.0,
     }  # fmt: skip
     if manifest["phase"] != "new":
-        model.policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
+        with readable_weights(directory / WEIGHTS_FILE):
+            model.policy.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
 
     def checkpoint(phase: str, ppo_frames: int | None = None) -> None:
         manifest["phase"] = phase

@@ -61,10 +61,33 @@ def one_line_errors(prog: str) -> Iterator[None]:
         raise SystemExit(2) from None
 
 
+_LEROBOT_COMMAND: str | None = None  # the LeRobot command this process runs (set by install_excepthook)
+
+
+@contextmanager
+def policy_config_checks() -> Iterator[None]:
+    """Around a policy config's ``__post_init__`` checks. ``lerobot-train --policy.type=dcrl`` decodes the policy
+    as an optional choice type, and draccus then replaces the error of a failing ``__post_init__`` by
+    ``Couldn't instantiate class DcrlConfig using the given arguments``, dropping its message; under LeRobot's
+    commands the error therefore ends the process here with its one line and exit code 2, as the excepthook
+    would. Elsewhere (the plugin's own commands, library use, tests) it is raised as usual."""
+    try:
+        yield
+    except USER_ERRORS as error:
+        if _LEROBOT_COMMAND is None or project_error(error) is None:
+            raise
+        print(one_line(_LEROBOT_COMMAND, error), file=sys.stderr)
+        sys.stderr.flush()
+        os._exit(2)
+
+
 def install_excepthook() -> None:
     """For LeRobot's commands: the project's input errors end the process with one line and exit code 2."""
+    global _LEROBOT_COMMAND
     previous = sys.excepthook
     prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "lerobot"
+    if prog.startswith("lerobot-"):
+        _LEROBOT_COMMAND = prog
 
     def hook(kind, error, tb):
         ours = project_error(error)

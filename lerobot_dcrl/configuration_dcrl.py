@@ -14,10 +14,12 @@ from lerobot.optim import AdamWConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_dcrl.behaviour_cloning import BATCH_LAYOUTS
+from lerobot_dcrl.checks import require_finite_numbers
+from lerobot_dcrl.cli_errors import policy_config_checks
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.demos.training import HISTORIES_PER_COLLECTION
-from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM
 from lerobot_dcrl.network.dcrl_network import DcrlArchitecture
+from lerobot_dcrl.state_selection import registered_state_selection, registered_state_sizes
 
 HISTORY_MODES = ("full", "last_k")
 BC_HISTORIES = ("whole", "prefix")
@@ -39,9 +41,11 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     History: ``full`` (the paper's default) or ``last_k`` (the last ``history_k`` = 4 observations, the
     paper's no-history variant).
 
-    State: with ``use_paper_state`` the policy selects the paper's 13-dim Meta-World state (hand, object 1,
-    object 2, goal, gripper) from the 39-dim observation, in the history and in the demonstrations; unset, it
-    applies exactly to 39-dim states, so the defaults build on any LeRobot dataset's features.
+    State: the policy reads the dims ``state_indices`` of ``observation.state`` (all of them when unset), in the
+    history and in the demonstrations. ``use_paper_state`` fills them with the paper's selection that the
+    benchmark registry registers for the state's size (``lerobot_dcrl.state_selection``: 13 of Meta-World's 39,
+    hand, object 1, object 2, goal, gripper); unset, it applies exactly to a size with a registered selection, so
+    the defaults build on any LeRobot dataset's features. The config knows no benchmark itself.
 
     Normalization: states are standardized INSIDE the policy with the training dataset's
     ``observation.state`` mean and std (``min_state_std`` floors the std, so that a coordinate that never
@@ -74,10 +78,13 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     history: str = "full"
     # Observations a `last_k` history keeps.
     history_k: int = 4
-    # Select the paper's 13-dim Meta-World state (hand, object 1, object 2, goal, gripper) from the 39-dim
-    # observation, in the history and the demonstrations. Unset: on exactly when observation.state is 39-dim
-    # (Meta-World's), off for any other state; true on another state size is an error.
+    # Select the paper's state, the selection the benchmark registry gives for observation.state's size (13 of
+    # Meta-World's 39 dims: hand, object 1, object 2, goal, gripper), in the history and the demonstrations.
+    # Unset: on exactly when the size has one (Meta-World's 39), off otherwise; true on another size is an error.
     use_paper_state: bool | None = None
+    # The dims of observation.state the policy reads, in order (unset: filled from use_paper_state when the
+    # policy meets its features: the selection, or all dims). Saved with the checkpoint; give it to choose others.
+    state_indices: list[int] | None = None
     # Floor of the training dataset's state std used to standardize states (a coordinate that never moves in
     # the training tasks cannot explode on a new one).
     min_state_std: float = 0.01
@@ -118,20 +125,26 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
 
     def __post_init__(self):
         super().__post_init__()
-        if self.history not in HISTORY_MODES:
-            raise ValueError(f"history must be one of {HISTORY_MODES}, got {self.history!r}")
-        if self.batch_layout not in BATCH_LAYOUTS:
-            raise ValueError(f"batch_layout must be one of {BATCH_LAYOUTS}, got {self.batch_layout!r}")
-        if self.demo_content not in DEMO_CONTENTS:
-            raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
-        if self.bc_history not in BC_HISTORIES:
-            raise ValueError(f"bc_history must be one of {BC_HISTORIES}, got {self.bc_history!r}")
-        if self.histories_per_collection < 1:
-            raise ValueError(f"histories_per_collection must be >= 1, got {self.histories_per_collection}")
-        if self.max_demos < 0:
-            raise ValueError(f"max_demos must be >= 0 (0: the no-demonstration policy), got {self.max_demos}")
-        if self.n_obs_steps != 1:
-            raise ValueError("dcrl keeps its own history of observations: n_obs_steps must be 1")
+        with policy_config_checks():
+            require_finite_numbers(self, "policy.")
+            if self.history not in HISTORY_MODES:
+                raise ValueError(f"history must be one of {HISTORY_MODES}, got {self.history!r}")
+            if self.batch_layout not in BATCH_LAYOUTS:
+                raise ValueError(f"batch_layout must be one of {BATCH_LAYOUTS}, got {self.batch_layout!r}")
+            if self.demo_content not in DEMO_CONTENTS:
+                raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
+            if self.bc_history not in BC_HISTORIES:
+                raise ValueError(f"bc_history must be one of {BC_HISTORIES}, got {self.bc_history!r}")
+            if self.histories_per_collection < 1:
+                raise ValueError(
+                    f"histories_per_collection must be >= 1, got {self.histories_per_collection}"
+                )
+            if self.max_demos < 0:
+                raise ValueError(
+                    f"max_demos must be >= 0 (0: the no-demonstration policy), got {self.max_demos}"
+                )
+            if self.n_obs_steps != 1:
+                raise ValueError("dcrl keeps its own history of observations: n_obs_steps must be 1")
 
     def validate_features(self) -> None:
         if self.robot_state_feature is None:
@@ -139,17 +152,31 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
         if self.action_feature is None:
             raise ValueError(f"dcrl needs an {ACTION!r} output feature")
         (state_dim,) = self.robot_state_feature.shape
-        if self.use_paper_state is None:
-            self.use_paper_state = state_dim == FULL_STATE_DIM
-            logging.info(
-                "dcrl: use_paper_state=%s (observation.state has %d dims; the paper's 13-dim selection is for "
-                "Meta-World's %d)", self.use_paper_state, state_dim, FULL_STATE_DIM,
-            )  # fmt: skip
-        if self.use_paper_state and state_dim != FULL_STATE_DIM:
+        self.resolve_state_indices(state_dim)
+
+    def resolve_state_indices(self, state_dim: int) -> list[int]:
+        """The dims of ``state_dim``-dim states the policy reads; fills ``use_paper_state`` and ``state_indices``
+        when unset (the paper's selection from the benchmark registry, or all dims)."""
+        selection = registered_state_selection(state_dim)
+        if self.state_indices is None:
+            if self.use_paper_state is None:
+                self.use_paper_state = selection is not None
+                logging.info(
+                    "dcrl: use_paper_state=%s (observation.state has %d dims)",
+                    self.use_paper_state,
+                    state_dim,
+                )
+            if self.use_paper_state and selection is None:
+                raise ValueError(
+                    f"use_paper_state selects the paper's state, registered for {registered_state_sizes()}-dim "
+                    f"states (Meta-World's), but {OBS_STATE} has {state_dim} dims; pass --policy.use_paper_state=false"
+                )  # fmt: skip
+            self.state_indices = list(selection) if self.use_paper_state else list(range(state_dim))
+        if not self.state_indices or not all(0 <= i < state_dim for i in self.state_indices):
             raise ValueError(
-                f"use_paper_state selects the paper's 13-dim state from Meta-World's {FULL_STATE_DIM}-dim "
-                f"observation, but {OBS_STATE} has {state_dim} dims; pass --policy.use_paper_state=false"
+                f"state_indices must name dims of the {state_dim}-dim {OBS_STATE}, got {self.state_indices}"
             )
+        return self.state_indices
 
     @property
     def history_window(self) -> int | None:

@@ -30,11 +30,11 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_dcrl.behaviour_cloning import DcrlInputs, behaviour_cloning_loss, sample_actions, sample_features
+from lerobot_dcrl.checks import readable_weights
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
 from lerobot_dcrl.demos.keys import OBS_DEMO_LENGTHS, OBS_DEMOS
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
-from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
 from lerobot_dcrl.network.decoder import DemonstrationMemory, HistoryCache
 
@@ -95,7 +95,7 @@ class DcrlPolicy(PreTrainedPolicy):
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _state_indices(self) -> list[int]:
-        return list(PAPER_STATE_INDICES if self.config.use_paper_state else range(self.state_dim))
+        return self.config.resolve_state_indices(self.state_dim)
 
     @property
     def state_mean(self) -> Tensor:
@@ -194,6 +194,12 @@ class DcrlPolicy(PreTrainedPolicy):
         return batch[OBS_DEMOS], lengths.long()
 
     # -- LeRobot policy API -----------------------------------------------------------------------------
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """LeRobot's loading, with a damaged or incomplete weights file named in a one-line error."""
+        with readable_weights(model_file):
+            return super()._load_as_safetensor(model, model_file, map_location, strict)
+
     def get_optim_params(self) -> dict:
         return self.parameters()
 

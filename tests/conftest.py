@@ -1,6 +1,9 @@
 """Shared fixtures. Nothing is downloaded: datasets are exported locally and loaded with ``root=``."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 os.environ["HF_HUB_OFFLINE"] = "1"
 
@@ -28,3 +31,42 @@ def maze_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("maze") / "dcrl_maze"
     settings = ExportSettings(episodes=2, benchmark="maze", expert="planner")
     return export_dataset(["MAP01", "MAP51"], root, settings, MAZE_REPO_ID)
+
+
+# -- the marker split: `make test` runs the tests not marked slow, `make test-all` all of them -------------------
+SLOW_MARKER = "slow"
+_fast_test_running: str | None = None  # the node id of the running test when it is not marked slow
+_popen_init = subprocess.Popen.__init__
+_PROJECT_DIRS = tuple(str(Path(__file__).resolve().parent.parent / name) + os.sep for name in ("tests", "lerobot_dcrl", "datasets_build"))  # fmt: skip
+
+
+def pytest_runtest_setup(item):
+    global _fast_test_running
+    _fast_test_running = None if item.get_closest_marker(SLOW_MARKER) else item.nodeid
+
+
+def pytest_runtest_teardown(item, nextitem):
+    global _fast_test_running
+    _fast_test_running = None
+
+
+def _started_by_the_project() -> bool:
+    """Whether the code that asked for the process is the project's (a test, the plugin, the exporter), not a
+    library probing its system (ctypes' ``ldconfig``, glfw's version check)."""
+    frame = sys._getframe(2)
+    while frame is not None and frame.f_code.co_filename == subprocess.__file__:
+        frame = frame.f_back
+    return frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PROJECT_DIRS)
+
+
+def _fast_tests_start_no_process(self, args, *rest, **kwargs):
+    """`make test` is the quick loop: a test that starts a process of the project (a CLI, a training run, a
+    helper script) is marked slow. Checked here, at every ``subprocess.Popen``, for the test and the fixtures it
+    sets up."""
+    if _fast_test_running is not None and _started_by_the_project():
+        raise RuntimeError(f"{_fast_test_running} is not marked slow but started a process ({args!r}): mark it "
+                           f"@pytest.mark.{SLOW_MARKER} (make test runs only unmarked tests)")  # fmt: skip
+    _popen_init(self, args, *rest, **kwargs)
+
+
+subprocess.Popen.__init__ = _fast_tests_start_no_process

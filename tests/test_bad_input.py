@@ -44,6 +44,7 @@ def test_every_row_names_a_test_that_exists():
     assert not missing, f"{TABLE.name} names tests that do not exist: {missing}"
 
 
+@pytest.mark.slow
 def test_the_command_line_rows_print_one_line_and_exit_2(tmp_path):
     (tmp_path / "empty").mkdir()
     cli = [(_first_code(given), _first_code(seen)) for given, seen, test in _rows() if test == "cli"]
@@ -80,3 +81,27 @@ def test_a_bug_keeps_its_traceback(prog, monkeypatch, capsys):
         check_n_demos(9)
     assert stop.value.code == 2
     assert capsys.readouterr().err == f"{prog}: error: n_demos must be between 0 and 5, got 9\n"
+
+
+def test_a_damaged_checkpoint_names_its_weights_file(tmp_path, capsys):
+    """A truncated ``model.safetensors`` (a copy that stopped) is refused naming the file, in one line on the
+    command line; the intact copy loads."""
+    import shutil
+
+    from lerobot_dcrl.cli_errors import one_line_errors
+    from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+
+    checkpoint = shutil.copytree(REPO / "pretrained" / "dcrl_maze_cpu", tmp_path / "checkpoint")
+    DcrlPolicy.from_pretrained(checkpoint)  # the intact copy loads
+    weights = checkpoint / "model.safetensors"
+    for size in (weights.stat().st_size // 2, 5):
+        with weights.open("r+b") as file:
+            file.truncate(size)
+        with pytest.raises(ValueError, match=f"cannot read the weights {re.escape(str(weights))}.*damaged"):
+            DcrlPolicy.from_pretrained(checkpoint)
+    with pytest.raises(SystemExit) as stop, one_line_errors("lerobot-eval"):
+        DcrlPolicy.from_pretrained(checkpoint)
+    assert stop.value.code == 2
+    assert (
+        capsys.readouterr().err.strip().startswith(f"lerobot-eval: error: cannot read the weights {weights}")
+    )

@@ -4,9 +4,13 @@ import json
 import subprocess
 from pathlib import Path
 
+import pytest
+
 from datasets_build.export import DEFAULT_REPO_ID
 from tests.cli import BIN, lerobot_eval, lerobot_train
 from tests.conftest import MAZE_REPO_ID
+
+pytestmark = pytest.mark.slow  # every test here starts a process
 
 
 def test_lerobot_train_then_lerobot_eval(exported_root, tmp_path):

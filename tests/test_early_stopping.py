@@ -29,6 +29,7 @@ def maze_four(tmp_path_factory):
                           MAZE.repo_id)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_behaviour_cloning_with_early_stopping_trains_without_the_held_out_episodes_and_picks_the_best(
     maze_four, tmp_path
 ):

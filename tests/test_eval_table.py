@@ -11,6 +11,7 @@ from tests.cli import lerobot_eval
 PRETRAINED_MAZE = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
 
 
+@pytest.mark.slow
 def test_a_group_of_mazes_is_printed_maze_by_maze(tmp_path, capsys):
     """``--env.task=test`` is one lerobot-eval group of 10 mazes (task_id 0-9): with ``--benchmark maze`` each row
     names its maze, without it each row names its index in the group, never the group alone."""

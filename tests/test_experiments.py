@@ -36,6 +36,7 @@ def _results(root, setting: str, experiment: str) -> dict:
     return json.loads((root / setting / "results" / f"{experiment}.json").read_text())
 
 
+@pytest.mark.slow
 def test_every_experiment_writes_protocol_results_for_its_test_tasks(work_root):
     for experiment in EXPERIMENTS:
         results = _results(work_root, METAWORLD, experiment)
@@ -53,6 +54,7 @@ def test_every_experiment_writes_protocol_results_for_its_test_tasks(work_root):
     assert set(no_demo["protocol"]["per_n"]) == {"0"}
 
 
+@pytest.mark.slow
 def test_the_no_demonstration_policy_is_trained_without_demonstrations(work_root):
     for name in ("no_demonstration_bc", "no_demonstration"):
         config = (
@@ -68,6 +70,7 @@ def test_the_no_demonstration_policy_is_trained_without_demonstrations(work_root
         assert json.loads(config.read_text())["max_demos"] == 0
 
 
+@pytest.mark.slow
 def test_finetuning_stops_under_its_threshold_or_at_its_cap(work_root):
     for finetuned in (work_root / METAWORLD / "finetune").glob("*/k1/reach-v3/finetune.json"):
         record = json.loads(finetuned.read_text())
@@ -78,6 +81,7 @@ def test_finetuning_stops_under_its_threshold_or_at_its_cap(work_root):
         assert record["updates"] == len(losses) - record["reached_threshold"] <= 3
 
 
+@pytest.mark.slow
 def test_variants_change_what_the_policy_sees(work_root):
     shifted = _results(work_root, METAWORLD, "domain_shift")["results"]["shifted"]
     noisy = _results(work_root, METAWORLD, "suboptimal")["results"]["1.0"]
@@ -92,6 +96,7 @@ def test_variants_change_what_the_policy_sees(work_root):
     assert state_only["demo_content"] == "state"
 
 
+@pytest.mark.slow
 def test_a_rerun_reruns_nothing(work_root):
     logs = {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")}
     experiment_main(
@@ -100,6 +105,7 @@ def test_a_rerun_reruns_nothing(work_root):
     assert {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")} == logs
 
 
+@pytest.mark.slow
 def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_path):
     out = tmp_path / "report"
     demos_matter = tmp_path / "results" / "demos_matter.md"
@@ -129,6 +135,7 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
         assert heading in text
 
 
+@pytest.mark.slow
 def test_attention_received_sums_to_the_attending_steps(work_root):
     """Each query's weights sum to one, so a demonstration's steps receive, over a temporal layer's heads,
     heads x its length in all; at each time step, the demonstrations receive heads x those still running."""
@@ -168,6 +175,7 @@ def test_bad_settings_are_clear_errors(tmp_path, capsys):
         assert err.startswith("lerobot-dcrl-experiment: error: ") and message in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     """The demonstration conditions on the few-shot checkpoints (cached: only evaluations run here)."""
     from lerobot_dcrl.experiments import demos_matter
@@ -303,6 +311,7 @@ def test_wandb_flags_reach_every_training_stage(tmp_path, monkeypatch):
         cli.main(["run", "few_shot", "--benchmark", "maze", "--bogus=1"])
 
 
+@pytest.mark.slow
 def test_a_stage_shows_its_tools_progress_bar_and_fails_with_its_log(tmp_path, capsys):
     from lerobot_dcrl.experiments.stages import last_progress, run
 

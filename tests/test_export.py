@@ -305,6 +305,38 @@ def test_a_subset_is_built_from_the_dataset_without_its_parts(exported_root, tmp
     assert subset_dataset(source, ["push-v3"], tmp_path / "push") == subset  # complete: nothing redone
 
 
+def test_remove_parts_frees_the_second_copy_and_nothing_else(exported_root, tmp_path):
+    """``--remove_parts`` deletes a finished export's ``.parts`` (the dataset still loads, to the same frames) and
+    refuses, deleting nothing, when the parts hold something the exporter did not write or the root is not a
+    finished export."""
+    import shutil
+
+    from datasets_build.export import remove_parts
+
+    root = tmp_path / "copy"
+    shutil.copytree(exported_root, root)
+    shutil.copytree(export.parts_dir_for(exported_root), export.parts_dir_for(root))
+    (export.parts_dir_for(root) / "my_notes.txt").write_text("mine")
+    with pytest.raises(
+        FileExistsError, match=r"holds \['my_notes.txt'\], not written by lerobot-dcrl-export"
+    ):
+        remove_parts(root)
+    assert (export.parts_dir_for(root) / "my_notes.txt").is_file()
+    assert all((export.parts_dir_for(root) / t / export.PART_RECORD_FILE).is_file() for t in EXPORT_TASKS)
+    (export.parts_dir_for(root) / "my_notes.txt").unlink()
+    size = sum(f.stat().st_size for f in export.parts_dir_for(root).rglob("*") if f.is_file())
+    assert remove_parts(root) == size > 0
+    assert not export.parts_dir_for(root).exists()
+    kept, source = (
+        LeRobotDataset(DEFAULT_REPO_ID, root=r).hf_dataset.with_format("numpy")[:]
+        for r in (root, exported_root)
+    )
+    np.testing.assert_array_equal(np.stack(kept["observation.state"]), np.stack(source["observation.state"]))
+    assert remove_parts(root) == 0  # nothing left to remove
+    with pytest.raises(ValueError, match="is not a finished export"):
+        remove_parts(tmp_path / "nothing_here")
+
+
 def test_the_exporter_deletes_only_the_staging_it_made(exported_root, tmp_path):
     """A user's ``R.incomplete/``, ``R.old/`` and an unmarked look-alike survive an export to ``R``; the marked
     staging a killed export left behind is removed."""
@@ -333,6 +365,7 @@ def test_the_exporter_deletes_only_the_staging_it_made(exported_root, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_a_second_export_to_a_root_in_use_refuses_at_once(tmp_path):
     """Another live process holds the root's lock: the export refuses without writing; once that process is
     gone (killed, as a crash would), the lock is free again."""

@@ -11,10 +11,13 @@ import time
 from pathlib import Path
 
 import psutil
+import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from datasets_build.export import DEFAULT_REPO_ID, PART_RECORD_FILE
 from tests.cli import BIN
+
+pytestmark = pytest.mark.slow  # every test here starts a process
 
 KILL_FRACTIONS = (0.2, 0.35, 0.5, 0.65, 0.8)  # of an uninterrupted run's wall time, from each rerun's start
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}

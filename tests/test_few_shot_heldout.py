@@ -9,6 +9,8 @@ from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.experiments import few_shot_heldout
 from lerobot_dcrl.experiments.paired import VERDICTS
 
+pytestmark = pytest.mark.slow  # every test here starts a process
+
 ROW_KEYS = {
     "fold",
     "split",

@@ -42,6 +42,7 @@ def test_finetuning_samples_use_only_the_k_demonstrations(bank):
     )
 
 
+@pytest.mark.slow
 def test_finetuning_stops_at_the_first_step_under_the_threshold(policy, bank):
     k_rows = bank.episodes_of(bank.tasks[0])
     never = FinetuneSettings(batch_size=4, loss_threshold=-1.0, max_steps=6)

@@ -14,6 +14,8 @@ from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.experiments import gpu_path
 from tests.cli import lerobot_eval
 
+pytestmark = pytest.mark.slow  # every test here starts a process
+
 SCRIPT = gpu_path.__file__.replace("lerobot_dcrl/experiments/gpu_path.py", "scripts/gpu_train_dcbc.py")
 WITHOUT_LEROBOT = "import sys, runpy; sys.modules['lerobot'] = None; sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
 

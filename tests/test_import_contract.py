@@ -112,3 +112,11 @@ def test_the_forkserver_module_imports_nothing_of_the_project():
     """``lerobot_dcrl_forkserver`` arms a forkserver before it imports anything heavy: it must import only the
     standard library (a module of ``lerobot_dcrl`` would import that whole package first)."""
     assert import_graph(project_modules())["lerobot_dcrl_forkserver"] == set()
+
+
+def test_the_policy_knows_no_benchmark():
+    """The policy's configuration and model (as LeRobot's in-tree ones) import nothing of the envs: the state
+    selection is data the benchmark registry gives them (``lerobot_dcrl.state_selection``)."""
+    graph = import_graph(project_modules())
+    for module in ("lerobot_dcrl.configuration_dcrl", "lerobot_dcrl.modeling_dcrl"):
+        assert not [t for t in graph[module] if _is(t, "lerobot_dcrl.envs")], graph[module]

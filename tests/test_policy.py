@@ -358,3 +358,35 @@ def test_uniform_frames_are_uniform_over_frames_not_episodes(exported_root):
     assert (frames >= 0).all() and (frames < bank.lengths[rows]).all()
     share = np.bincount(rows, minlength=len(bank.lengths)) / len(rows)
     np.testing.assert_allclose(share, bank.lengths / bank.lengths.sum(), atol=0.02)
+
+
+def test_the_state_selection_round_trips_through_a_checkpoint(tmp_path):
+    """The paper's selection reaches the policy as data (the registry's, by state size), is saved with the
+    checkpoint and read back; a checkpoint saved before ``state_indices`` existed loads to the same selection,
+    and an explicit selection is the one the network reads."""
+    import json
+
+    from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM, PAPER_STATE_INDICES
+
+    features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(FULL_STATE_DIM,))}
+    policy = DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features,
+                                           output_features=FEATURES["output_features"]))  # fmt: skip
+    assert policy.config.state_indices == list(PAPER_STATE_INDICES)
+    policy.save_pretrained(tmp_path / "new")
+    saved = json.loads((tmp_path / "new" / "config.json").read_text())
+    assert saved["state_indices"] == list(PAPER_STATE_INDICES)
+    assert DcrlPolicy.from_pretrained(tmp_path / "new").config.state_indices == list(PAPER_STATE_INDICES)
+
+    saved.pop("state_indices")  # as written before the field existed (use_paper_state: true)
+    (tmp_path / "new" / "config.json").write_text(json.dumps(saved))
+    old = DcrlPolicy.from_pretrained(tmp_path / "new")
+    assert old.config.state_indices == list(PAPER_STATE_INDICES)
+    for name, value in policy.state_dict().items():
+        assert torch.equal(old.state_dict()[name], value), name
+
+    chosen = DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features, state_indices=[0, 1, 2],
+                                           output_features=FEATURES["output_features"]))  # fmt: skip
+    assert chosen.inputs.observation_dim != policy.inputs.observation_dim
+    with pytest.raises(ValueError, match="state_indices must name dims of the 39-dim"):
+        DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features, state_indices=[39],
+                                      output_features=FEATURES["output_features"]))  # fmt: skip

@@ -61,6 +61,7 @@ def test_the_gate_rejects_a_random_policy():
     assert success < ppo.gate_success(get_benchmark("metaworld"))
 
 
+@pytest.mark.slow
 def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_path, monkeypatch):
     root, manifest = reach_expert
     monkeypatch.setattr(ppo, "make_ppo", lambda *a, **k: pytest.fail("a finished expert was trained again"))
@@ -97,6 +98,7 @@ def test_other_settings_on_an_existing_expert_are_refused(reach_expert):
         train_expert("metaworld", "reach-v3", PPOSettings(), root)
 
 
+@pytest.mark.slow
 def test_a_second_trainer_of_the_same_expert_refuses_at_once(tmp_path):
     with (
         lock_held_elsewhere(ppo.expert_lock_file("metaworld", "reach-v3", tmp_path)),
@@ -227,6 +229,7 @@ def test_the_committed_expert_table_matches_the_manifests():
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("committed_success", [-1.0, 2.0])  # below and above any attempt's figure
 def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, committed_success):
     import shutil

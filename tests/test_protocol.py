@@ -52,6 +52,7 @@ def maze_checkpoint(maze_root, tmp_path_factory):
     return lerobot_train(MAZE_REPO_ID, maze_root, output, "--policy.use_paper_state=false")
 
 
+@pytest.mark.slow
 def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint, maze_root, tmp_path):
     env_args = ["--env.type=dcrl_maze", "--env.task=MAP01,MAP51", f"--env.demo_root={maze_root}",
                 "--env.episode_length=40", "--env.render_size=32"]  # fmt: skip

@@ -82,6 +82,7 @@ def test_the_readme_has_commands():
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", COMMANDS, ids=[" ".join(c)[:60] for c in COMMANDS])
 def test_each_readme_command_is_an_installed_tool_with_flags_it_takes(command):
     if command[0] == "make":
@@ -92,6 +93,7 @@ def test_each_readme_command_is_an_installed_tool_with_flags_it_takes(command):
     assert unknown_flags(command) == [], f"{command[0]} does not take these flags"
 
 
+@pytest.mark.slow
 def test_the_check_catches_a_wrong_flag():
     assert unknown_flags(["lerobot-eval", "--env.type=dcrl_maze", "--env.n_demo=3"]) == ["--env.n_demo"]
     assert unknown_flags(["lerobot-dcrl-rl", "--ppo.clip=0.1"]) == ["--ppo.clip"]

@@ -123,6 +123,7 @@ def test_multitask_env_draws_tasks_from_its_seed():
     env.close()
 
 
+@pytest.mark.slow
 def test_workers_killed_while_they_build_their_envs_die_with_the_main_process(tmp_path):
     """Workers build their envs (seconds, under load more) before they first read their pipe; a main process
     killed then must not leave them running. Here building takes 5 minutes: unarmed (``lerobot_dcrl_forkserver``),
@@ -249,6 +250,7 @@ def rl_cli(exported_root, output_dir, *extra: str) -> list:
     ]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_path):
     bc = lerobot_train(DEFAULT_REPO_ID, exported_root, tmp_path / "bc")
     out = tmp_path / "rl"
@@ -275,6 +277,7 @@ def _optimizer_steps(checkpoint) -> float:
     return load_file(checkpoint / "training_state" / "optimizer_state.safetensors")["state/0/step"].item()
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
     out = tmp_path / "rl"
     args = rl_cli(exported_root, out, "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2",
@@ -322,6 +325,7 @@ def test_the_collection_size_is_the_policys_and_never_above_it(exported_root):
         rl_config(exported_root, policy=DcrlConfig(max_demos=2), max_demos=3)
 
 
+@pytest.mark.slow
 def test_another_policy_type_is_refused(exported_root, tmp_path):
     with pytest.raises(ValueError, match=r"trains a dcrl policy.*'act'"):
         rl_config(exported_root, policy=ACTConfig())
@@ -359,6 +363,7 @@ def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):
         prepare_run(rl_config(exported_root, policy=DcrlConfig(), output_dir=tmp_path / "out"))
 
 
+@pytest.mark.slow
 def test_a_second_run_in_the_same_output_dir_refuses_at_once(exported_root, tmp_path):
     from lerobot_dcrl.rl.trainer import run_lock_file, train
 
@@ -397,6 +402,7 @@ def test_advantages_are_normalized_over_the_whole_update():
     assert (normalized[0] > 0).all() and (normalized[1] < 0).all()  # a bad episode stays bad
 
 
+@pytest.mark.slow
 def test_data_parallel_processes_share_updates(exported_root, tmp_path):
     """Two CPU processes under torchrun (gloo): each runs its own rollouts, gradients are averaged, and the
     trainer checks after every update that the replicas' weights agree (it raises otherwise)."""
@@ -468,6 +474,7 @@ def _wandb_records(run_dir: Path) -> tuple[str, list[str], list[dict]]:
     return run_id, config, history
 
 
+@pytest.mark.slow
 def test_wandb_logs_every_update_at_its_frame_count_and_a_resume_continues_the_run(exported_root, tmp_path):
     """The real wandb, offline: the run's log under --output_dir holds the config and each metrics row (step =
     frames); --resume=true continues the same run (its id)."""

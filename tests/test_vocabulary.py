@@ -55,6 +55,7 @@ def test_argparse_tools_take_draccus_style_flags_each_explained(main, monkeypatc
             assert action.help, f"{parser.prog} {action.option_strings or action.dest}: no help text"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tool", ["rl", "eval"])
 def test_draccus_tools_flags_are_in_the_same_style(tool):
     result = subprocess.run(

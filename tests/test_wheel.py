@@ -69,6 +69,7 @@ def wheel(tmp_path_factory) -> Path:
     return built
 
 
+@pytest.mark.slow
 def test_wheel_holds_the_data_files(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     for path in ("lerobot_dcrl/configs/metaworld_folds.json", "lerobot_dcrl/configs/maze_layouts.json",
@@ -83,6 +84,7 @@ def test_wheel_holds_the_data_files(wheel):
     assert not [n for n in names if n.startswith("tests/") or ".staging" in n]
 
 
+@pytest.mark.slow
 def test_installed_wheel_builds_both_env_types_and_exports_outside_the_checkout(wheel, tmp_path):
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", venv], check=True)

@@ -30,6 +30,7 @@ import torch
 from tqdm import tqdm
 
 from lerobot_dcrl.atomic import building, remove_stale
+from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_push_flags, add_settings, settings_from
 from lerobot_dcrl.demos.dataset import DemonstrationBank
@@ -51,6 +52,9 @@ class FinetuneSettings:
     loss_threshold: float | None = None  # None: by the action kind (0.05 squared error, 0.2 cross-entropy)
     max_steps: int = 2000
     seed: int = 0
+
+    def __post_init__(self):
+        require_finite_numbers(self)
 
 
 SETTINGS_HELP = {

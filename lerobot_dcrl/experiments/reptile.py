@@ -25,6 +25,7 @@ import torch
 from tqdm import tqdm
 
 from lerobot_dcrl.atomic import building, remove_stale
+from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_push_flags, add_settings, parse_bool, settings_from
 from lerobot_dcrl.demos.dataset import DemonstrationBank
@@ -48,6 +49,9 @@ class ReptileSettings:
     batch_size: int = 256
     save_every: int = 50  # outer updates between checkpoints (and at the end)
     seed: int = 0
+
+    def __post_init__(self):
+        require_finite_numbers(self)
 
 
 SETTINGS_HELP = {
@@ -147,7 +151,9 @@ def meta_train(
             raise ValueError(
                 f"{output_dir} holds a REPTILE run with other settings; use another --output_dir"
             )
-        load_model(policy, str(checkpoint / "pretrained_model" / "model.safetensors"))
+        weights = checkpoint / "pretrained_model" / "model.safetensors"
+        with readable_weights(weights):
+            load_model(policy, str(weights))
         start = stored["outer_update"]
     policy.train()
     bar = tqdm(range(start, settings.outer_updates), desc="reptile", unit="outer update", initial=start)

@@ -15,6 +15,7 @@ from lerobot.configs import PreTrainedConfig, parser
 from lerobot.configs.default import EvalConfig, WandBConfig
 from lerobot.envs.configs import EnvConfig
 
+from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
@@ -80,6 +81,7 @@ class PPOConfig:
     normalize_rewards: bool = False
 
     def __post_init__(self):
+        require_finite_numbers(self, "ppo.")
         for name in ("n_epochs", "n_steps", "batch_size", "bc_batch_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"ppo.{name} must be >= 1, got {getattr(self, name)}")
@@ -170,6 +172,7 @@ class RLTrainConfig:
 
     def validate(self) -> None:
         """Clear errors for a run that cannot work, before any env or worker starts."""
+        require_finite_numbers(self)
         if not isinstance(self.env, DcrlMetaworldEnvConfig | DcrlMazeEnvConfig):
             raise ValueError(
                 f"the RL stage runs on this plugin's env types (dcrl_metaworld, dcrl_maze), got {self.env.type!r}"
