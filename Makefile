@@ -1,4 +1,4 @@
-# The two commands a new user needs (see README):
+# The commands a new user needs (see README):
 #   make quickstart   set up (if needed), then few-shot imitation with a committed checkpoint (~5 min)
 #   make pipeline     set up (if needed), then export -> lerobot-train dcrl -> lerobot-dcrl-rl -> lerobot-eval (smoke scale)
 #   make test         set up (if needed), lint, and run the fast tests (no process started; the quick loop)

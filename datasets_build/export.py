@@ -18,7 +18,6 @@ replaces ``<root>``. An interrupted run therefore never leaves an unreadable dat
 Tasks run in parallel worker processes (``--workers``, default: all cores).
 """
 
-import argparse
 import contextlib
 import dataclasses
 import json
@@ -47,7 +46,7 @@ from datasets_build.experts import (
 from lerobot_dcrl.atomic import STAGING_MARKER, building, exclusive, remove_stale, write_json
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import add_bool
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
 from lerobot_dcrl.early_stopping import held_out_episodes
 from lerobot_dcrl.hub import check_push
@@ -65,15 +64,25 @@ FEATURES = BENCHMARKS["metaworld"].features
 class ExportSettings:
     """Everything that determines a task's exported episodes (stored with the parts to guard resumes)."""
 
+    # Episodes kept per task.
     episodes: int = 10
+    # The benchmark: metaworld or maze.
     benchmark: str = "metaworld"
+    # The demonstrator: ppo (the committed expert of each task, experts/); metaworld: scripted; maze: planner.
     expert: str = "ppo"
+    # Gaussian demonstrator noise sigma, added to each action (then clipped to [-1, 1]).
     action_noise_std: float = 0.0
+    # Domain-shifted demonstrator: the gain on its actions.
     action_scale: float = 1.0
+    # Domain-shifted demonstrator: steps of delay of its actions.
     action_delay: int = 0
+    # Demonstrations are state sequences only (no actions).
     state_only: bool = False
+    # Also keep the unsuccessful episodes (dropped by default).
     keep_failures: bool = False
+    # Seed of each task's first attempt (attempt i: seed + i; far from lerobot-eval's 1000 + i).
     seed: int = DEFAULT_SEED
+    # Give up on a task after this many attempts per kept episode.
     max_attempts_factor: int = 3
 
     def __post_init__(self):
@@ -576,109 +585,76 @@ def push_to_hub(root: str | Path, hub_repo_id: str) -> None:
     dataset.push_to_hub(tags=card_tags(root), **card_kwargs(root, hub_repo_id))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lerobot-dcrl-export", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--benchmark", default="metaworld", choices=sorted(BENCHMARKS), help="the benchmark")
-    parser.add_argument(
-        "--tasks", default=None,
-        help="Meta-World: names, difficulty groups, all, fold<k>[-train] (default fold1); "
-        "mazes: MAP01.., train, test, all (default all)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--dataset.root", dest="root", required=True, type=Path, help="the dataset's directory"
-    )
-    parser.add_argument(
-        "--dataset.repo_id", dest="repo_id", default=None,
-        help="its id: to load it with, and the Hub repository of --dataset.push_to_hub (default local/dcrl_<benchmark>)",
-    )  # fmt: skip
-    add_bool(
-        parser,
-        "--dataset.push_to_hub",
-        "upload it to --dataset.repo_id, with its card (huggingface-cli login)",
-    )
-    parser.add_argument(
-        "--episodes", type=int, default=ExportSettings.episodes, help="episodes kept per task"
-    )
-    parser.add_argument(
-        "--expert", default=ExportSettings.expert,
-        help="ppo (default: the committed expert of each task, experts/); metaworld: scripted; maze: planner",
-    )  # fmt: skip
-    parser.add_argument(
-        "--action_noise_std", type=float, default=0.0, help="Gaussian demonstrator noise sigma"
-    )
-    parser.add_argument(
-        "--action_scale", type=float, default=1.0, help="domain-shifted demonstrator: action gain"
-    )
-    parser.add_argument(
-        "--action_delay", type=int, default=0, help="domain-shifted demonstrator: steps of delay"
-    )
-    add_bool(parser, "--state_only", "demonstrations are state sequences only")
-    add_bool(parser, "--keep_failures", "also keep unsuccessful episodes")
-    add_bool(
-        parser, "--remove_parts",
-        "once the dataset is final, delete <root>.parts (a second copy of the data, kept to resume and add tasks, "
-        "and from which --subset_of builds a subset in minutes instead of hours)",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each task's first attempt")
-    parser.add_argument(
-        "--max_attempts_factor", type=int, default=ExportSettings.max_attempts_factor,
-        help="give up on a task after this many attempts per kept episode",
-    )  # fmt: skip
-    parser.add_argument("--workers", type=int, default=None, help="parallel processes (default: all cores)")
-    parser.add_argument(
-        "--subset_of", type=Path, default=None, metavar="SOURCE_ROOT",
-        help="write only --tasks of this exported dataset (e.g. a fold's training tasks), from its parts",
-    )  # fmt: skip
-    parser.add_argument(
-        "--hold_out_share", type=float, default=0.0, metavar="SHARE",
-        help="with --subset_of: leave out the last SHARE of each task's episodes (early stopping's validation set)",
-    )  # fmt: skip
-    return parser
+@dataclasses.dataclass
+class ExportDatasetConfig:
+    # The dataset's directory (required).
+    root: Path | None = None
+    # Its id: to load it with, and the Hub repository of --dataset.push_to_hub (default local/dcrl_<benchmark>).
+    repo_id: str | None = None
+    # Upload it to --dataset.repo_id, with its card (the token of huggingface-cli login).
+    push_to_hub: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class ExportConfig(ExportSettings):
+    """``lerobot-dcrl-export``'s flags: the export settings above, and the command's own."""
+
+    dataset: ExportDatasetConfig = dataclasses.field(default_factory=ExportDatasetConfig)
+    # Meta-World: names, difficulty groups, all, fold<k>[-train] (default fold1); mazes: MAP01.., train, test,
+    # all (default all).
+    tasks: str | None = None
+    # Parallel worker processes (default: one per core).
+    workers: int | None = None
+    # Write only --tasks of this exported dataset (e.g. a fold's training tasks), from its parts.
+    subset_of: Path | None = None
+    # With --subset_of: leave out the last SHARE of each task's episodes (early stopping's validation set).
+    hold_out_share: float = 0.0
+    # Once the dataset is final, delete <root>.parts (a second copy of the data, kept to resume and add tasks,
+    # and from which --subset_of builds a subset in minutes instead of hours; docs/datasets.md).
+    remove_parts: bool = False
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.dataset.root is None:
+            raise ValueError("--dataset.root is required: the directory to write the dataset to")
+        if self.tasks is not None and not self.tasks.strip(" ,"):  # '' would otherwise mean the default fold
+            raise ValueError(
+                "--tasks is empty: name tasks (reach-v3,push-v3), a group or fold (fold1-train), or all"
+            )
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"--workers must be >= 1 (leave it out for one per core), got {self.workers}")
+        if self.hold_out_share and self.subset_of is None:
+            raise ValueError(
+                "--hold_out_share holds episodes out of a subset: give --subset_of=<exported dataset>"
+            )
+        if self.remove_parts and self.subset_of is not None:
+            raise ValueError(
+                "--remove_parts deletes the parts of the dataset an export writes; a subset has none (to free the "
+                "source's, rerun its export command with --remove_parts=true: a finished export only removes them)"
+            )
+
+    def settings(self) -> ExportSettings:
+        """The settings that determine the episodes (what the parts store)."""
+        return ExportSettings(**{f.name: getattr(self, f.name) for f in dataclasses.fields(ExportSettings)})
 
 
 @one_line_errors("lerobot-dcrl-export")
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    bench = get_benchmark(args.benchmark)
-    settings = ExportSettings(
-        episodes=args.episodes,
-        benchmark=bench.name,
-        expert=args.expert,
-        action_noise_std=args.action_noise_std,
-        action_scale=args.action_scale,
-        action_delay=args.action_delay,
-        state_only=args.state_only,
-        keep_failures=args.keep_failures,
-        seed=args.seed,
-        max_attempts_factor=args.max_attempts_factor,
-    )
-    if args.tasks is not None and not args.tasks.strip(" ,"):  # '' would otherwise mean the default fold
-        raise ValueError(
-            "--tasks is empty: name tasks (reach-v3,push-v3), a group or fold (fold1-train), or all"
-        )
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1 (leave it out for one per core), got {args.workers}")
-    tasks = bench.benchmark.resolve_tasks(args.tasks if args.tasks is not None else bench.default_tasks)
-    repo_id = args.repo_id or bench.benchmark.repo_id
+    config = parse_config(ExportConfig, argv, "lerobot-dcrl-export")
+    bench = get_benchmark(config.benchmark)
+    tasks = bench.benchmark.resolve_tasks(config.tasks if config.tasks is not None else bench.default_tasks)
+    repo_id = config.dataset.repo_id or bench.benchmark.repo_id
     command = shlex.join(["lerobot-dcrl-export", *(sys.argv[1:] if argv is None else argv)])
-    if args.hold_out_share and args.subset_of is None:
-        raise ValueError(
-            "--hold_out_share holds episodes out of a subset: give --subset_of=<exported dataset>"
-        )
-    check_push(args.push_to_hub, repo_id, "dataset")
-    if args.remove_parts and args.subset_of is not None:
-        raise ValueError(
-            "--remove_parts deletes the parts of the dataset an export writes; a subset has none (to free the "
-            "source's, rerun its export command with --remove_parts: a finished export only removes them)"
-        )
-    if args.subset_of is not None:
-        root = subset_dataset(args.subset_of, tasks, args.root, repo_id, command, args.hold_out_share)
+    check_push(config.dataset.push_to_hub, repo_id, "dataset")
+    root = config.dataset.root
+    if config.subset_of is not None:
+        root = subset_dataset(config.subset_of, tasks, root, repo_id, command, config.hold_out_share)
     else:
-        root = export_dataset(tasks, args.root, settings, repo_id, args.workers, command=command)
+        root = export_dataset(tasks, root, config.settings(), repo_id, config.workers, command=command)
     print(summarize(root, repo_id))
-    if args.remove_parts:
+    if config.remove_parts:
         print(f"removed {parts_dir_for(root)} ({remove_parts(root) / 2**20:.1f} MiB)")
-    if args.push_to_hub:
+    if config.dataset.push_to_hub:
         push_to_hub(root, repo_id)
 
 

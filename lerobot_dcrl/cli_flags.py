@@ -1,13 +1,55 @@
-"""Flags of the project's argparse commands in LeRobot's (draccus's) vocabulary.
+"""Flags of the project's commands in LeRobot's (draccus's) vocabulary.
 
 LeRobot's commands take ``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``, and
-booleans as ``--flag=true``. The project's commands that are plain ``argparse`` (the exporter, the experts'
-trainer, fine-tuning, REPTILE) use the same names and the same boolean syntax, through these helpers.
+booleans as ``--flag=true``, parsed by draccus from a config dataclass whose field comments are the ``--help``.
+The project's commands do the same through ``parse_config``. (The argparse helpers below serve the commands
+not yet moved to a config dataclass.)
 """
 
 import argparse
 import dataclasses
 import typing
+from collections.abc import Sequence
+from pathlib import Path
+
+
+@dataclasses.dataclass
+class DatasetFlags:
+    # The dataset's directory (a dataset of lerobot-dcrl-export; required).
+    root: Path | None = None
+    # Its id (default: the benchmark's, local/dcrl_metaworld or local/dcrl_maze).
+    repo_id: str | None = None
+
+
+@dataclasses.dataclass
+class HubPushFlags:
+    # Upload the result, with its model card, to --policy.repo_id (the token of huggingface-cli login).
+    push_to_hub: bool = False
+    # The Hub model repository <user>/<name> of --policy.push_to_hub.
+    repo_id: str | None = None
+    # Make a new Hub repository private (default: the Hub's default).
+    private: bool | None = None
+
+
+def required(value, flag: str, what: str):
+    """``value`` of a required flag, or a one-line error naming it."""
+    if value is None:
+        raise ValueError(f"--{flag} is required: {what}")
+    return value
+
+
+def parse_config(config_class: type, argv: Sequence[str] | None, prog: str):
+    """``config_class`` from the command line (``argv``; None: ``sys.argv[1:]``), as draccus parses LeRobot's
+    commands; a value draccus cannot decode (``--episodes=x``) is a ``ValueError`` naming the flag, so that the
+    command's ``one_line_errors`` prints it in one line (a config's own checks keep their messages)."""
+    import draccus
+    from draccus.utils import DecodingError
+
+    try:
+        return draccus.parse(config_class, args=argv, prog=prog)
+    except DecodingError as error:
+        raise ValueError(" ".join(str(error).split())) from None
+
 
 TRUE, FALSE = ("true", "1", "yes"), ("false", "0", "no")
 

@@ -58,7 +58,7 @@ def test_finetuning_stops_at_the_first_step_under_the_threshold(policy, bank):
     np.testing.assert_allclose(result.losses, reference.losses[: first_best + 1])
 
     untouched = copy.deepcopy(policy)
-    at_once = finetune(untouched, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=np.inf))
+    at_once = finetune(untouched, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=1e9))
     assert at_once.updates == 0 and len(at_once.losses) == 1
     for before, after in zip(policy.parameters(), untouched.parameters(), strict=True):
         torch.testing.assert_close(before, after)

@@ -3,9 +3,11 @@
 and every flag of the argparse tools explained in their ``--help``."""
 
 import argparse
+import dataclasses
 import re
 import subprocess
 import tomllib
+import typing
 from pathlib import Path
 
 import pytest
@@ -43,8 +45,7 @@ def _parsers(main, monkeypatch) -> list[argparse.ArgumentParser]:
     return parsers
 
 
-@pytest.mark.parametrize("main", [export.main, ppo_experts.main, finetune.main, reptile.main, cli.main],
-                         ids=["export", "train-experts", "finetune", "reptile", "experiment"])  # fmt: skip
+@pytest.mark.parametrize("main", [ppo_experts.main, cli.main], ids=["train-experts", "experiment"])
 def test_argparse_tools_take_draccus_style_flags_each_explained(main, monkeypatch):
     for parser in _parsers(main, monkeypatch):
         for action in parser._actions:
@@ -69,3 +70,38 @@ def test_draccus_tools_flags_are_in_the_same_style(tool):
     expected = {"rl": {"--env_eval_freq", "--eval.n_episodes", "--output_dir"},
                 "eval": {"--eval.n_episodes", "--eval.batch_size", "--output_dir"}}[tool]  # fmt: skip
     assert expected <= flags
+
+
+def _leaf_flags(config_class: type, prefix: str = "") -> list[str]:
+    flags = []
+    for field in dataclasses.fields(config_class):
+        kind = typing.get_type_hints(config_class)[field.name]
+        if dataclasses.is_dataclass(kind):
+            flags += _leaf_flags(kind, f"{prefix}{field.name}.")
+        else:
+            flags.append(f"{prefix}{field.name}")
+    return flags
+
+
+DRACCUS_COMMANDS = {
+    "export": (export.ExportConfig, "lerobot-dcrl-export"),
+    "finetune": (finetune.FinetuneConfig, "lerobot-dcrl-finetune"),
+    "reptile": (reptile.ReptileConfig, "lerobot-dcrl-reptile"),
+}
+
+
+@pytest.mark.parametrize("command", sorted(DRACCUS_COMMANDS))
+def test_every_field_of_a_commands_config_is_in_its_help_with_its_comment(command, capsys):
+    """The project's commands parse a draccus config: ``--help`` lists every field, each with the comment
+    written above it in the dataclass (its only documentation), and their flags are in LeRobot's style."""
+    from lerobot_dcrl.cli_flags import parse_config
+
+    config_class, prog = DRACCUS_COMMANDS[command]
+    with pytest.raises(SystemExit) as stop:
+        parse_config(config_class, ["--help"], prog)
+    assert stop.value.code == 0
+    out = capsys.readouterr().out
+    for flag in _leaf_flags(config_class):
+        assert FLAG.match(f"--{flag}"), flag
+        found = re.search(rf"^  --{re.escape(flag)} \S+\s+(.*?)\(default:", out, re.S | re.M)
+        assert found and found.group(1).strip(), f"{prog} --help: --{flag} has no comment\n{out}"

@@ -19,7 +19,6 @@ fine-tunes on all demonstrations of ``--task`` (a task name: ``reach-v3``, ``MAP
 renamed into place when complete; an existing result is kept.
 """
 
-import argparse
 import dataclasses
 import json
 from dataclasses import dataclass
@@ -32,7 +31,7 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import add_push_flags, add_settings, settings_from
+from lerobot_dcrl.cli_flags import DatasetFlags, HubPushFlags, parse_config, required
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
 from lerobot_dcrl.envs.benchmarks import benchmark_of_task
@@ -46,26 +45,22 @@ CROSS_ENTROPY_THRESHOLD = 0.2
 
 @dataclass(frozen=True)
 class FinetuneSettings:
+    # Demonstration frames a step.
     batch_size: int = 256
-    lr: float = 1e-4  # Table 3
-    weight_decay: float = 1e-2  # Table 3
-    loss_threshold: float | None = None  # None: by the action kind (0.05 squared error, 0.2 cross-entropy)
+    # AdamW learning rate (Table 3).
+    lr: float = 1e-4
+    # AdamW weight decay (Table 3).
+    weight_decay: float = 1e-2
+    # Stop when the training loss first goes below it (unset: by the action kind, 0.05 squared error, 0.2
+    # cross-entropy).
+    loss_threshold: float | None = None
+    # Stop after this many steps at the latest (the paper has no cap).
     max_steps: int = 2000
+    # Seed of the batches.
     seed: int = 0
 
     def __post_init__(self):
         require_finite_numbers(self)
-
-
-SETTINGS_HELP = {
-    "batch_size": "demonstration frames a step",
-    "lr": "learning rate (Table 3)",
-    "weight_decay": "AdamW weight decay (Table 3)",
-    "loss_threshold": "stop when the training loss first goes below it (default by the action kind: 0.05 squared "
-    "error, 0.2 cross-entropy)",
-    "max_steps": "stop after this many steps at the latest",
-    "seed": "seed of the batches",
-}
 
 
 @dataclass
@@ -151,31 +146,47 @@ def finetune_checkpoint(
     return summary
 
 
+@dataclass
+class FinetunePolicyFlags(HubPushFlags):
+    # The dcrl checkpoint to fine-tune (<run>/checkpoints/last/pretrained_model; required).
+    path: Path | None = None
+
+
+@dataclass(frozen=True)
+class FinetuneConfig(FinetuneSettings):
+    """``lerobot-dcrl-finetune``'s flags: the settings above, and what to fine-tune on what."""
+
+    policy: FinetunePolicyFlags = dataclasses.field(default_factory=FinetunePolicyFlags)
+    dataset: DatasetFlags = dataclasses.field(default_factory=DatasetFlags)
+    # The task, by name: reach-v3, MAP51, ... (required).
+    task: str | None = None
+    # Where the fine-tuned checkpoint is written (required).
+    output_dir: Path | None = None
+
+    def settings(self) -> FinetuneSettings:
+        return FinetuneSettings(
+            **{f.name: getattr(self, f.name) for f in dataclasses.fields(FinetuneSettings)}
+        )
+
+
 @one_line_errors("lerobot-dcrl-finetune")
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="lerobot-dcrl-finetune", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--policy.path", dest="policy_path", type=Path, required=True,
-                        help="the dcrl checkpoint to fine-tune (<run>/checkpoints/last/pretrained_model)")  # fmt: skip
-    parser.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True,
-                        help="the dataset holding the task's k demonstrations")  # fmt: skip
-    parser.add_argument("--dataset.repo_id", dest="repo_id", default=None,
-                        help="its id (default: the benchmark's, local/dcrl_metaworld or local/dcrl_maze)")  # fmt: skip
-    parser.add_argument("--task", required=True, help="the task, by name: reach-v3, MAP51, ...")
-    parser.add_argument(
-        "--output_dir", type=Path, required=True, help="where the fine-tuned checkpoint is written"
+    config = parse_config(FinetuneConfig, argv, "lerobot-dcrl-finetune")
+    policy_path = required(config.policy.path, "policy.path", "the dcrl checkpoint to fine-tune")
+    dataset_root = required(
+        config.dataset.root, "dataset.root", "the dataset holding the task's demonstrations"
     )
-    add_settings(parser, FinetuneSettings, SETTINGS_HELP)
-    add_push_flags(parser)
-    args = parser.parse_args(argv)
-    check_push(args.push_to_hub, args.hub_repo_id)
-    bench = benchmark_of_task(args.task)
+    task = required(config.task, "task", "the task to fine-tune on, by name (reach-v3, MAP51, ...)")
+    output_dir = required(config.output_dir, "output_dir", "where the fine-tuned checkpoint is written")
+    check_push(config.policy.push_to_hub, config.policy.repo_id)
+    bench = benchmark_of_task(task)
     summary = finetune_checkpoint(
-        args.policy_path, args.repo_id or bench.repo_id, args.dataset_root, bench.task_description(args.task),
-        settings_from(args, FinetuneSettings), args.output_dir,
+        policy_path, config.dataset.repo_id or bench.repo_id, dataset_root, bench.task_description(task),
+        config.settings(), output_dir,
     )  # fmt: skip
     print(f"{summary['updates']} updates, threshold reached: {summary['reached_threshold']}")
-    if args.push_to_hub:
-        push_pretrained_model(args.output_dir / "pretrained_model", args.hub_repo_id, args.private)
+    if config.policy.push_to_hub:
+        push_pretrained_model(output_dir / "pretrained_model", config.policy.repo_id, config.policy.private)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ Checkpoints ``<output-dir>/checkpoints/<outer:06d>/pretrained_model`` (what ``le
 loads), each written under a temporary name and renamed; a rerun resumes from the newest.
 """
 
-import argparse
 import dataclasses
 import json
 from dataclasses import dataclass
@@ -27,8 +26,9 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import add_push_flags, add_settings, parse_bool, settings_from
-from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.cli_flags import DatasetFlags, HubPushFlags, parse_config, required
+from lerobot_dcrl.demos.dataset import DemonstrationBank, read_provenance
+from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.hub import check_push, push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.optimizer import adamw
@@ -41,29 +41,25 @@ STATE_FILE = "reptile_state.json"
 class ReptileSettings:
     """Table 4."""
 
+    # REPTILE's outer (meta) step size (Table 4).
     meta_lr: float = 1e-3
+    # AdamW steps on one task per outer update (Table 4).
     inner_updates: int = 250
+    # Outer updates (Table 4).
     outer_updates: int = 1000
+    # The inner steps' learning rate (Table 4).
     lr: float = 1e-4
+    # The inner steps' AdamW weight decay (Table 4).
     weight_decay: float = 1e-2
+    # Demonstration frames an inner step (Table 4).
     batch_size: int = 256
-    save_every: int = 50  # outer updates between checkpoints (and at the end)
+    # Outer updates between checkpoints (and at the end).
+    save_every: int = 50
+    # Seed of the tasks and batches drawn.
     seed: int = 0
 
     def __post_init__(self):
         require_finite_numbers(self)
-
-
-SETTINGS_HELP = {
-    "meta_lr": "REPTILE's outer (meta) step size (Table 4)",
-    "inner_updates": "AdamW steps on one task per outer update (Table 4)",
-    "outer_updates": "outer updates (Table 4)",
-    "lr": "the inner steps' learning rate (Table 4)",
-    "weight_decay": "the inner steps' AdamW weight decay (Table 4)",
-    "batch_size": "demonstration frames an inner step (Table 4)",
-    "save_every": "outer updates between checkpoints (and at the end)",
-    "seed": "seed of the tasks and batches drawn",
-}
 
 
 def task_frames(
@@ -182,27 +178,42 @@ def build_policy(repo_id: str, root: Path, use_paper_state: bool | None = None):
     return make_policy(config, ds_meta=meta), make_pre_post_processors(config, dataset_stats=meta.stats)
 
 
+@dataclass
+class ReptilePolicyFlags(HubPushFlags):
+    # The paper's 13-dim Meta-World state (unset: exactly for 39-dim states, as lerobot-train).
+    use_paper_state: bool | None = None
+
+
+@dataclass(frozen=True)
+class ReptileConfig(ReptileSettings):
+    """``lerobot-dcrl-reptile``'s flags: Table 4's settings above, and the run's data and place."""
+
+    dataset: DatasetFlags = dataclasses.field(default_factory=DatasetFlags)
+    policy: ReptilePolicyFlags = dataclasses.field(default_factory=ReptilePolicyFlags)
+    # Where the checkpoints are written (required; a rerun resumes there).
+    output_dir: Path | None = None
+
+    def settings(self) -> ReptileSettings:
+        return ReptileSettings(**{f.name: getattr(self, f.name) for f in dataclasses.fields(ReptileSettings)})
+
+
 @one_line_errors("lerobot-dcrl-reptile")
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="lerobot-dcrl-reptile", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True,
-                        help="the training tasks' demonstrations (a dataset of lerobot-dcrl-export)")  # fmt: skip
-    parser.add_argument("--dataset.repo_id", dest="repo_id", default="local/dcrl_metaworld", help="its id")
-    parser.add_argument("--output_dir", type=Path, required=True, help="where the checkpoints are written")
-    parser.add_argument(
-        "--policy.use_paper_state", dest="use_paper_state", type=parse_bool, default=None, metavar="{true,false}",
-        help="the paper's 13-dim Meta-World state (default: exactly for 39-dim states)",
-    )  # fmt: skip
-    add_settings(parser, ReptileSettings, SETTINGS_HELP)
-    add_push_flags(parser)
-    args = parser.parse_args(argv)
-    check_push(args.push_to_hub, args.hub_repo_id)
-    settings = settings_from(args, ReptileSettings)
-    policy, processors = build_policy(args.repo_id, args.dataset_root, args.use_paper_state)
-    checkpoint = meta_train(policy, processors, settings, args.output_dir, args.repo_id)
+    config = parse_config(ReptileConfig, argv, "lerobot-dcrl-reptile")
+    dataset_root = required(
+        config.dataset.root, "dataset.root", "the training tasks' demonstrations (lerobot-dcrl-export)"
+    )
+    output_dir = required(config.output_dir, "output_dir", "where the checkpoints are written")
+    check_push(config.policy.push_to_hub, config.policy.repo_id)
+    repo_id = (
+        config.dataset.repo_id
+        or get_benchmark(read_provenance(dataset_root).get("benchmark", "metaworld")).repo_id
+    )
+    policy, processors = build_policy(repo_id, dataset_root, config.policy.use_paper_state)
+    checkpoint = meta_train(policy, processors, config.settings(), output_dir, repo_id)
     print(f"wrote {checkpoint}")
-    if args.push_to_hub:
-        push_pretrained_model(checkpoint / "pretrained_model", args.hub_repo_id, args.private)
+    if config.policy.push_to_hub:
+        push_pretrained_model(checkpoint / "pretrained_model", config.policy.repo_id, config.policy.private)
 
 
 if __name__ == "__main__":

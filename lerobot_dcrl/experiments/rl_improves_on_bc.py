@@ -59,7 +59,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
     )
     if not (data / "meta" / "info.json").is_file():
         run([BIN / "lerobot-dcrl-export", f"--tasks={s.tasks}", "--expert=ppo", f"--episodes={s.episodes}",
-             f"--action_noise_std={s.noise_std}", "--keep_failures", f"--dataset.root={data}", f"--dataset.repo_id={REPO_ID}"],
+             f"--action_noise_std={s.noise_std}", "--keep_failures=true", f"--dataset.root={data}", f"--dataset.repo_id={REPO_ID}"],
             work / "export.log")  # fmt: skip
     bc_checkpoint = bc / "checkpoints" / "last" / "pretrained_model"
     if not bc_checkpoint.is_dir():

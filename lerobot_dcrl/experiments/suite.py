@@ -182,7 +182,7 @@ def no_history(s: Setting) -> dict:
 
 def state_only(s: Setting) -> dict:
     """Demonstrations of states only, no actions (a variant of the main paper; the supplementary has no section on it), in training and at test time."""
-    data, train = s.demos("state_only", "--state_only"), s.train_demos("state_only", "--state_only")
+    data, train = s.demos("state_only", "--state_only=true"), s.train_demos("state_only", "--state_only=true")
     policy, frames = s.dcrl("state_only", train)
     return {"state_only": {"protocol": s.evaluate("state_only", policy, data), "frames": frames}}
 
@@ -207,7 +207,7 @@ def domain_shift(s: Setting) -> dict:
     options = (
         f"--action_scale={s.scale.action_scale}",
         f"--action_delay={s.scale.action_delay}",
-        "--keep_failures",
+        "--keep_failures=true",
     )
     shifted = s.demos("shifted", *options, tasks=s.test_tasks)
     return {
@@ -224,7 +224,7 @@ def suboptimal(s: Setting) -> dict:
     demonstrations (failures kept); DCRL's return against the demonstrators'."""
     results = {}
     for sigma in s.scale.sigmas:
-        options = (f"--action_noise_std={sigma}", "--keep_failures")
+        options = (f"--action_noise_std={sigma}", "--keep_failures=true")
         variant = f"sigma{sigma}"
         policy, frames = s.dcrl(variant, s.train_demos(variant, *options))
         data = s.demos(variant, *options)
