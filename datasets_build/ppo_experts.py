@@ -48,9 +48,9 @@ from datasets_build.expert_store import (
 )
 from datasets_build.experts import make_expert, rollout_episode
 from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
-from lerobot_dcrl.checks import readable_weights
+from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import add_bool
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.returns import returns_to_go
 
 GATE_SEED = 200_000  # far from the export (100000+) and lerobot-eval (1000+) seeds
@@ -388,47 +388,49 @@ def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
     return kept
 
 
+@dataclasses.dataclass
+class TrainExpertsConfig:
+    """``lerobot-dcrl-train-experts``'s flags: which experts, where, and the settings that differ from Table 5's."""
+
+    # The benchmark: metaworld or maze.
+    benchmark: str = "metaworld"
+    # Task spec, as for lerobot-dcrl-export (default: all the benchmark's tasks).
+    tasks: str | None = None
+    # PPO budget per task in frames (default: the benchmark's, 200k for Meta-World).
+    ppo_frames: int | None = None
+    # Parallel env processes.
+    n_envs: int = PPOSettings.n_envs
+    # Where the experts are written (default: the package's experts/).
+    experts_root: Path = EXPERTS_DIR
+    # PPO learning rate, linearly annealed to 0 (default 3e-4, Table 5).
+    learning_rate: float | None = None
+    # Warm-start episodes of the scripted policy (default: the benchmark's).
+    bc_episodes: int | None = None
+    # A fresh attempt, with these settings, at every rejected expert of --tasks (the better one is kept).
+    retry_rejected: bool = False
+
+    def __post_init__(self):
+        require_finite_numbers(self)
+        get_benchmark(self.benchmark)  # an unknown one fails here, in one line
+
+
 @one_line_errors("lerobot-dcrl-train-experts")
 def main(argv: list[str] | None = None) -> None:
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="lerobot-dcrl-train-experts", description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--benchmark", default="metaworld", choices=["metaworld", "maze"], help="the benchmark"
-    )
-    parser.add_argument(
-        "--tasks", default=None, help="task spec (as for lerobot-dcrl-export); default: all tasks"
-    )
-    parser.add_argument("--ppo_frames", type=int, default=None, help="PPO budget per task (default 200k)")
-    parser.add_argument("--n_envs", type=int, default=PPOSettings.n_envs, help="parallel env processes")
-    parser.add_argument(
-        "--experts_root",
-        dest="root",
-        type=Path,
-        default=EXPERTS_DIR,
-        help="where experts are written (default: the package's experts/)",
-    )
-    parser.add_argument("--learning_rate", type=float, default=None, help="PPO learning rate (default 3e-4)")
-    parser.add_argument("--bc_episodes", type=int, default=None, help="warm-start episodes of the script")
-    add_bool(
-        parser, "--retry_rejected",
-        "a fresh attempt, with these settings, at every rejected expert of --tasks (the better is kept)",
-    )  # fmt: skip
-    args = parser.parse_args(argv)
-    bench = get_benchmark(args.benchmark)
+    config = parse_config(TrainExpertsConfig, argv, "lerobot-dcrl-train-experts")
+    bench = get_benchmark(config.benchmark)
     flags = {
-        "ppo_frames": args.ppo_frames,
-        "learning_rate": args.learning_rate,
-        "bc_episodes": args.bc_episodes,
+        "ppo_frames": config.ppo_frames,
+        "learning_rate": config.learning_rate,
+        "bc_episodes": config.bc_episodes,
     }
     changes = {name: value for name, value in flags.items() if value is not None}
-    settings = default_settings(args.benchmark, n_envs=args.n_envs, **changes)
-    train = retry_expert if args.retry_rejected else train_expert
-    tasks = bench.benchmark.resolve_tasks(args.tasks or "all")
-    bar = tqdm(tasks, desc=f"{args.benchmark} experts", unit="task")
+    settings = default_settings(config.benchmark, n_envs=config.n_envs, **changes)
+    train = retry_expert if config.retry_rejected else train_expert
+    tasks = bench.benchmark.resolve_tasks(config.tasks or "all")
+    bar = tqdm(tasks, desc=f"{config.benchmark} experts", unit="task")
     for task in bar:
         bar.set_postfix_str(task)
-        manifest = train(args.benchmark, task, settings, args.root)
+        manifest = train(config.benchmark, task, settings, config.experts_root)
         if manifest is None:
             tqdm.write(f"{task}: no committed expert to retry; train it first")
             continue

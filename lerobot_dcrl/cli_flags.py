@@ -2,13 +2,12 @@
 
 LeRobot's commands take ``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``, and
 booleans as ``--flag=true``, parsed by draccus from a config dataclass whose field comments are the ``--help``.
-The project's commands do the same through ``parse_config``. (The argparse helpers below serve the commands
-not yet moved to a config dataclass.)
+The project's commands do the same through ``parse_config``. (``add_bool`` serves the ``python -m`` scripts
+of the experiments, which are argparse.)
 """
 
 import argparse
 import dataclasses
-import typing
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -67,38 +66,4 @@ def add_bool(parser: argparse.ArgumentParser, flag: str, help: str, default: boo
     parser.add_argument(
         flag, dest=flag.lstrip("-").split(".")[-1], type=parse_bool, nargs="?", const=True, default=default, metavar="{true,false}",
         help=f"{help} (default {str(default).lower()})",
-    )  # fmt: skip
-
-
-def add_settings(parser: argparse.ArgumentParser, settings: type, helps: dict[str, str]) -> None:
-    """One ``--<field>`` per field of the ``settings`` dataclass, typed and defaulted by it; ``helps``: the
-    meaning of every field (a missing one is a bug: every flag is documented in ``--help``)."""
-    hints = typing.get_type_hints(settings)
-    for field in dataclasses.fields(settings):  # `float | None` parses as a float
-        kind = next(
-            t for t in typing.get_args(hints[field.name]) or [hints[field.name]] if t is not type(None)
-        )
-        parser.add_argument(f"--{field.name}", type=kind, default=field.default,
-                            help=f"{helps[field.name]} (default {field.default})")  # fmt: skip
-
-
-def settings_from(args: argparse.Namespace, settings: type):
-    """The ``settings`` dataclass of the parsed ``add_settings`` flags."""
-    return settings(**{f.name: getattr(args, f.name) for f in dataclasses.fields(settings)})
-
-
-def add_push_flags(parser: argparse.ArgumentParser) -> None:
-    """``--policy.push_to_hub``, ``--policy.repo_id``, ``--policy.private``: as ``lerobot-train``'s (read as
-    ``args.push_to_hub``, ``args.hub_repo_id``, ``args.private``)."""
-    add_bool(
-        parser,
-        "--policy.push_to_hub",
-        "upload the trained checkpoint, with its model card, to --policy.repo_id",
-    )
-    parser.add_argument(
-        "--policy.repo_id", dest="hub_repo_id", default=None, help="the Hub model repository <user>/<name>"
-    )
-    parser.add_argument(
-        "--policy.private", dest="private", type=parse_bool, default=None, metavar="{true,false}",
-        help="make a new Hub repository private (default: the Hub's default)",
     )  # fmt: skip

@@ -111,7 +111,7 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
     demos_matter = tmp_path / "results" / "demos_matter.md"
     demos_matter.parent.mkdir()
     demos_matter.write_text("# Do the policies read the task from their demonstrations?\n")
-    experiment_main(["report", "--work_dir", str(work_root / METAWORLD), str(work_root / MAZE), "--out", str(out),
+    experiment_main(["report", f"--work_dirs=[{work_root / METAWORLD},{work_root / MAZE}]", "--out", str(out),
                      f"--demos_matter={demos_matter}"])  # fmt: skip
     text = (out / "report.md").read_text()
     assert "[demos_matter.md](../results/demos_matter.md)" in text  # linked, relative to the report
@@ -166,7 +166,9 @@ def test_bad_settings_are_clear_errors(tmp_path, capsys):
         setting_for("maze", None, "huge", tmp_path, "cpu")
     for argv, message in (
         (["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work_root={tmp_path}"], "is for Meta-World"),
-        (["report", "--work_dir", str(tmp_path), "--out", str(tmp_path / "r")], "no results under"),
+        (["report", f"--work_dirs=[{tmp_path}]", "--out", str(tmp_path / "r")], "no results under"),
+        (["run", "bogus"], "run needs the experiment first"),
+        (["run", "few_shot", "--fold=x"], "`fold`"),
     ):
         with pytest.raises(SystemExit) as stop:  # the command line: one line, exit code 2
             experiment_main(argv)

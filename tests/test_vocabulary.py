@@ -2,7 +2,6 @@
 (``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``; no dashes inside a name),
 and every flag of the argparse tools explained in their ``--help``."""
 
-import argparse
 import dataclasses
 import re
 import subprocess
@@ -26,34 +25,22 @@ def test_console_scripts_are_named_like_lerobots():
     assert set(scripts) == {f"lerobot-dcrl-{tool}" for tool in TOOLS}
 
 
-def _parsers(main, monkeypatch) -> list[argparse.ArgumentParser]:
-    """The parser ``main`` builds (and its subcommands' parsers), caught when it parses."""
-    caught = []
+def test_no_console_script_builds_its_flags_with_argparse():
+    """Every console script's ``main`` parses a draccus config (LeRobot's way): none imports argparse."""
+    import ast
+    import importlib
 
-    def catch(self, *args, **kwargs):
-        caught.append(self)
-        raise SystemExit(0)
-
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", catch)  # parse_args calls it
-    with pytest.raises(SystemExit):
-        main([])
-    parsers = list(caught)
-    for parser in caught:
-        for action in parser._actions:
-            if isinstance(action, argparse._SubParsersAction):
-                parsers += list(action.choices.values())
-    return parsers
-
-
-@pytest.mark.parametrize("main", [ppo_experts.main, cli.main], ids=["train-experts", "experiment"])
-def test_argparse_tools_take_draccus_style_flags_each_explained(main, monkeypatch):
-    for parser in _parsers(main, monkeypatch):
-        for action in parser._actions:
-            if isinstance(action, argparse._HelpAction | argparse._SubParsersAction):
-                continue
-            for option in action.option_strings:
-                assert FLAG.match(option), f"{parser.prog} {option}: not in LeRobot's flag style"
-            assert action.help, f"{parser.prog} {action.option_strings or action.dest}: no help text"
+    scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
+    for script, target in scripts.items():
+        module = importlib.import_module(target.split(":")[0])
+        tree = ast.parse(Path(module.__file__).read_text())
+        imported = {
+            alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names
+        }
+        imported |= {
+            node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module
+        }
+        assert "argparse" not in imported, f"{script} ({target}) imports argparse"
 
 
 @pytest.mark.slow
@@ -76,6 +63,8 @@ def _leaf_flags(config_class: type, prefix: str = "") -> list[str]:
     flags = []
     for field in dataclasses.fields(config_class):
         kind = typing.get_type_hints(config_class)[field.name]
+        if dataclasses.is_dataclass(kind) and kind.__module__.startswith("lerobot."):
+            continue  # LeRobot's own config (--wandb.*), documented by LeRobot
         if dataclasses.is_dataclass(kind):
             flags += _leaf_flags(kind, f"{prefix}{field.name}.")
         else:
@@ -87,6 +76,9 @@ DRACCUS_COMMANDS = {
     "export": (export.ExportConfig, "lerobot-dcrl-export"),
     "finetune": (finetune.FinetuneConfig, "lerobot-dcrl-finetune"),
     "reptile": (reptile.ReptileConfig, "lerobot-dcrl-reptile"),
+    "train-experts": (ppo_experts.TrainExpertsConfig, "lerobot-dcrl-train-experts"),
+    "experiment run": (cli.RunConfig, "lerobot-dcrl-experiment run"),
+    "experiment report": (cli.ReportConfig, "lerobot-dcrl-experiment report"),
 }
 
 

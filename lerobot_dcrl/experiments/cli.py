@@ -2,22 +2,26 @@
 
     lerobot-dcrl-experiment run few_shot --benchmark metaworld --fold 3 --scale cpu
     lerobot-dcrl-experiment run all --benchmark maze --scale smoke
-    lerobot-dcrl-experiment report --work_dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
+    lerobot-dcrl-experiment report --work_dirs='[outputs/experiments/metaworld_fold3_cpu,outputs/experiments/maze_cpu]' \
         --out reports/cpu
 
 ``run`` works in ``<work-root>/<benchmark>[_fold<k>]_<scale>`` (default work root ``outputs/experiments``);
 every stage there is cached, so rerunning the same command resumes a killed run and reruns nothing done.
 Experiments: few_shot, finetuning, n_train_tasks, suboptimal, domain_shift, dropout, no_demonstration,
-no_history, state_only (``all``: every one the benchmark has, few-shot first).
+no_history, state_only (``all``: every one the benchmark has, few-shot first). Each command's flags are a draccus
+config (``RunConfig``, ``ReportConfig``; ``lerobot-dcrl-experiment run --help``).
 """
 
-import argparse
+import dataclasses
+import sys
 from pathlib import Path
 
+from lerobot.configs.default import WandBConfig
 from tqdm import tqdm
 
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.experiments.scales import SCALES, get_scale
+from lerobot_dcrl.cli_flags import parse_config, required
+from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import (
     EXPERIMENTS,
     METAWORLD_ONLY,
@@ -47,58 +51,90 @@ def experiments_for(name: str, benchmark: str) -> list[str]:
     return [e for e in EXPERIMENTS if benchmark == "metaworld" or e not in METAWORLD_ONLY]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lerobot-dcrl-experiment", description=__doc__.split("\n\n")[0])
-    commands = parser.add_subparsers(dest="command", required=True)
-    run = commands.add_parser("run", help="run (or resume) experiments")
-    run.add_argument(
-        "experiment", choices=[*EXPERIMENTS, "all"], help="the experiment (all: every one the benchmark has)"
-    )
-    run.add_argument("--benchmark", choices=["metaworld", "maze"], default="metaworld", help="the benchmark")
-    run.add_argument(
-        "--fold", type=int, default=None, help="Meta-World fold 1..10 (its 5 tasks are the test set)"
-    )
-    run.add_argument(
-        "--scale",
-        choices=sorted(SCALES),
-        default="smoke",
-        help="the budgets (lerobot_dcrl.experiments.scales)",
-    )
-    run.add_argument("--work_root", type=Path, default=Path("outputs/experiments"),
-                     help="where each setting's work directory (datasets, checkpoints, results) goes")  # fmt: skip
-    run.add_argument("--device", default="cpu", help="torch device of the behaviour-cloning stages")
-    run.add_argument(
-        "--wandb.*", dest="_wandb_help", default=None, metavar="VALUE",
-        help="W&B flags passed to every training stage (lerobot-train, lerobot-dcrl-rl), e.g. --wandb.enable=true "
-        "--wandb.project=dcrl (default: W&B off)",
-    )  # fmt: skip
-    report = commands.add_parser("report", help="write the Markdown report with its figures")
-    report.add_argument("--work_dir", type=Path, nargs="+", required=True, help="settings' work directories")
-    report.add_argument(
-        "--out", type=Path, required=True, help="the report's directory (report.md and its PNGs)"
-    )
-    report.add_argument("--demos_matter", type=Path, default=None,
-                        help="demos_matter's Markdown result to link from the report (e.g. results/demos_matter.md)")  # fmt: skip
-    return parser
+@dataclasses.dataclass
+class RunConfig:
+    """``lerobot-dcrl-experiment run <experiment>``: run (or resume) experiments."""
+
+    # The benchmark: metaworld or maze.
+    benchmark: str = "metaworld"
+    # Meta-World fold 1..10 (its 5 tasks are the test set); the mazes have one split (MAP01-50 / MAP51-60).
+    fold: int | None = None
+    # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
+    scale: str = "smoke"
+    # Where each setting's work directory (datasets, checkpoints, results) goes.
+    work_root: Path = Path("outputs/experiments")
+    # Torch device of the behaviour-cloning stages.
+    device: str = "cpu"
+    # W&B of every training stage (lerobot-train, lerobot-dcrl-rl), as lerobot-train's --wandb.* (default off).
+    wandb: WandBConfig = dataclasses.field(default_factory=WandBConfig)
+
+    def __post_init__(self):
+        if self.benchmark not in ("metaworld", "maze"):
+            raise ValueError(f"--benchmark is metaworld or maze, got {self.benchmark!r}")
+        get_scale(self.scale)  # an unknown scale fails here, in one line
+
+    def wandb_flags(self) -> tuple[str, ...]:
+        """The ``--wandb.*`` flags the training stages get: the fields set away from LeRobot's defaults."""
+        default = WandBConfig()
+        return tuple(
+            f"--wandb.{f.name}={str(value).lower() if isinstance(value, bool) else value}"
+            for f in dataclasses.fields(WandBConfig)
+            if (value := getattr(self.wandb, f.name)) != getattr(default, f.name)
+        )
+
+
+@dataclasses.dataclass
+class ReportConfig:
+    """``lerobot-dcrl-experiment report``: write the Markdown report with its figures."""
+
+    # The settings' work directories, as a list: --work_dirs='[outputs/experiments/maze_cpu,...]' (required).
+    work_dirs: list[Path] = dataclasses.field(default_factory=list)
+    # The report's directory: report.md and its PNGs (required).
+    out: Path | None = None
+    # demos_matter's Markdown result to link from the report (e.g. results/demos_matter.md).
+    demos_matter: Path | None = None
+
+
+COMMANDS = {"run": RunConfig, "report": ReportConfig}
+USAGE = (
+    "lerobot-dcrl-experiment run <experiment|all> [--benchmark=...] [--fold=...] [--scale=...] | "
+    "lerobot-dcrl-experiment report --work_dirs='[DIR,...]' --out=DIR (--help after a command lists its flags)"
+)
 
 
 @one_line_errors("lerobot-dcrl-experiment")
 def main(argv: list[str] | None = None) -> None:
-    args, extra = build_parser().parse_known_args(argv)
-    wandb = tuple(a for a in extra if a.startswith("--wandb."))
-    if len(wandb) != len(extra) or (wandb and args.command != "run"):
-        raise ValueError(
-            f"unrecognized arguments: {' '.join(a for a in extra if a not in wandb or args.command != 'run')}"
-        )
-    if args.command == "report":
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] in (["-h"], ["--help"]):
+        print(f"usage: {USAGE}\n\n{__doc__}")
+        return
+    if not argv or argv[0] not in COMMANDS:
+        raise ValueError(f"name a command (run or report), got {' '.join(argv[:1]) or 'none'}: {USAGE}")
+    command, rest = argv[0], argv[1:]
+    if command == "report":
+        config = parse_config(ReportConfig, rest, "lerobot-dcrl-experiment report")
         from lerobot_dcrl.experiments.report import write_report
 
-        if args.demos_matter is not None and not args.demos_matter.is_file():
-            raise FileNotFoundError(f"no demos_matter result at {args.demos_matter}")
-        print(f"wrote {write_report(args.work_dir, args.out, args.demos_matter)}")
+        if not config.work_dirs:
+            raise ValueError("--work_dirs is required: the settings' work directories, as '[DIR,...]'")
+        out = required(config.out, "out", "the report's directory")
+        if config.demos_matter is not None and not config.demos_matter.is_file():
+            raise FileNotFoundError(f"no demos_matter result at {config.demos_matter}")
+        print(f"wrote {write_report(config.work_dirs, out, config.demos_matter)}")
         return
-    setting = setting_for(args.benchmark, args.fold, args.scale, args.work_root, args.device, wandb)
-    names = experiments_for(args.experiment, args.benchmark)
+    if rest[:1] in (["-h"], ["--help"]):
+        parse_config(RunConfig, rest, "lerobot-dcrl-experiment run <experiment>")
+    choices = [*EXPERIMENTS, "all"]
+    if not rest or rest[0] not in choices:
+        raise ValueError(
+            f"run needs the experiment first: one of {', '.join(choices)}; got {' '.join(rest[:1]) or 'none'}"
+        )
+    experiment, rest = rest[0], rest[1:]
+    config = parse_config(RunConfig, rest, f"lerobot-dcrl-experiment run {experiment}")
+    setting = setting_for(
+        config.benchmark, config.fold, config.scale, config.work_root, config.device, config.wandb_flags()
+    )
+    names = experiments_for(experiment, config.benchmark)
     for name in names:  # refused before the bar is drawn: a bad one prints its one line alone
         check_experiment(name, setting)
     with tqdm(names, desc=f"[{setting.label}] experiments", unit="experiment") as bar:

@@ -1,6 +1,6 @@
 """The experiment report: Markdown tables and PNG figures from the results of ``lerobot-dcrl-experiment run``.
 
-    lerobot-dcrl-experiment report --work_dir outputs/experiments/metaworld_fold3_cpu outputs/experiments/maze_cpu \
+    lerobot-dcrl-experiment report --work_dirs='[outputs/experiments/metaworld_fold3_cpu,outputs/experiments/maze_cpu]' \
         --out reports/cpu
 
 For each setting (benchmark split at a scale): per-task bars of success and discounted return for each method
@@ -40,7 +40,7 @@ def load_results(work: Path) -> dict[str, dict]:
     files = sorted((work / "results").glob("*.json"))
     if not files:
         raise FileNotFoundError(
-            f"no results under {work / 'results'}: run `lerobot-dcrl-experiment run ... --work_dir`"
+            f"no results under {work / 'results'}: run `lerobot-dcrl-experiment run ...` (its --work_root holds the setting's directory)"
         )
     return {f.stem: json.loads(f.read_text()) for f in files}
 
