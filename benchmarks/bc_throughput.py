@@ -34,6 +34,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +58,7 @@ RUNS = {
 
 
 def last_log_values(log: str) -> dict[str, float]:
-    lines = [line for line in log.splitlines() if "demo_prep_s:" in line]
+    lines = [line for line in log.splitlines() if "updt_s:" in line]
     if not lines:
         raise RuntimeError("lerobot-train printed no training log line:\n" + log[-3000:])
     pairs = re.findall(r"([\w/]+):([0-9.eE+-]+[KM]?)", lines[-1])
@@ -120,7 +121,12 @@ def main() -> None:
         )
         logs = {run: train_log(root, run, args.steps, args.batch_size, scratch) for run in RUNS}
         bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, root)
-    batches = {run: draw_batches(bank, args.batch_size, 8, run) for run in ("new", "old")}
+    batches, sampling_s = {}, {}
+    for run in ("new", "old"):  # the policy's sampler alone, in this process: what a step spends drawing
+        start = time.perf_counter()
+        batches[run] = draw_batches(bank, args.batch_size, 8, run)
+        sampling_s[run] = (time.perf_counter() - start) / 8
+    sampling_s["padded"] = sampling_s["new"]
     history = {run: np.mean([len(b.history) / b.size for b in batches[run]]) for run in batches}
     encoded = {
         run: sum(len(b.demo_steps) for b in bs) / sum(len(b.history) for b in bs)
@@ -145,8 +151,8 @@ def main() -> None:
     rows = int(np.mean([len(b.demo_steps) + len(b.history) for b in batches["new"]]))
     peak = matmul_flops_per_s(rows)
     print(
-        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({logs['new']['torch_threads']:.0f} torch threads "
-        f"in lerobot-train, {os.cpu_count()} cores), fold 1's {len(bank.tasks)} training tasks, "
+        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({torch.get_num_threads()} torch threads "
+        f"by default, {os.cpu_count()} cores), fold 1's {len(bank.tasks)} training tasks, "
         f"{len(bank.lengths)} PPO-expert episodes (mean {bank.lengths.mean():.0f} steps, max {bank.lengths.max()}); "
         f"average of the last {args.steps // 2} of {args.steps} steps:"
     )
@@ -154,7 +160,7 @@ def main() -> None:
         v = logs[run]
         print(
             f"  {run:>6}: {v['smp/s']:6.1f} samples/s = {supervised[run]:7.0f} supervised steps/s, update "
-            f"{v['updt_s']:.2f} s/step, data {v['data_s']:.3f} s, demonstration sampling {v['demo_prep_s']:.3f} s; "
+            f"{v['updt_s']:.2f} s/step, data {v['data_s']:.3f} s, demonstration sampling {sampling_s[run]:.3f} s; "
             f"real steps {100 * shares[run]:.0f}%"
         )
     step_s = args.batch_size / logs["new"]["smp/s"]

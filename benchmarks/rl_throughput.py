@@ -36,9 +36,10 @@ from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
 from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network import ragged
 from lerobot_dcrl.rl import trainer
+from lerobot_dcrl.rl.checkpoint import METRICS_FILE
 from lerobot_dcrl.rl.configuration_rl import PPOConfig, RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
-from lerobot_dcrl.rl.trainer import METRICS_FILE, pack_episodes, train
+from lerobot_dcrl.rl.trainer import pack_episodes, train
 
 TASKS = ["reach-v3", "push-v3", "drawer-close-v3"]
 

@@ -20,7 +20,6 @@ Every training computation (behaviour cloning, fine-tuning, REPTILE, PPO updates
 ``lerobot_dcrl.network.ragged``) or ``padded`` (the reference).
 """
 
-import time
 from typing import Any
 
 import numpy as np
@@ -238,13 +237,8 @@ class DcrlPolicy(PreTrainedPolicy):
             raise RuntimeError(
                 "dcrl training needs its dataset: build the policy with dataset_meta (lerobot-train does)"
             )
-        prep_start = time.perf_counter()
-        sample = self._training_sample(batch)
-        prep_s = time.perf_counter() - prep_start
-        per_sample, info = self.behaviour_cloning_loss(sample)
+        per_sample, info = self.behaviour_cloning_loss(self._training_sample(batch))
         loss = per_sample.mean() if reduction == "mean" else per_sample
-        info["demo_prep_s"] = prep_s  # drawing collections and histories from the bank (see benchmarks/)
-        info["torch_threads"] = torch.get_num_threads()  # intra-op threads the step ran on (see benchmarks/)
         return loss, info
 
     def sample_features(self, sample: TrainingBatch) -> Tensor:

@@ -54,8 +54,7 @@ def test_clipped_objective_value_loss_and_kl_by_hand():
     advantages = torch.tensor([[1.0, 1.0, -2.0]])
     values, returns = torch.tensor([[1.0, 2.0, 0.0]]), torch.tensor([[0.0, 2.0, 2.0]])
     entropy = torch.tensor([[1.0, 2.0, 3.0]])
-    valid = torch.tensor([[True, True, True]])
-    losses = ppo_losses(new, old, advantages, values, returns, entropy, valid, clip=0.2)
+    losses = ppo_losses(new, old, advantages, values, returns, entropy, clip=0.2)
     # min(r A, clip(r) A): 1.2 (clipped above), 0.5 (unclipped is smaller), -2.2 (1.1 * -2)
     assert losses.policy.item() == pytest.approx(-(1.2 + 0.5 - 2.2) / 3)
     assert losses.value.item() == pytest.approx(0.5 * (1 + 0 + 4) / 3)
@@ -66,11 +65,6 @@ def test_clipped_objective_value_loss_and_kl_by_hand():
     assert losses.total(0.5, 0.01).item() == pytest.approx(
         losses.policy.item() + 0.5 * losses.value.item() - 0.01 * 2.0
     )
-    # padded steps do not count
-    masked = ppo_losses(
-        new, old, advantages, values, returns, entropy, torch.tensor([[True, False, False]]), 0.2
-    )
-    assert masked.policy.item() == pytest.approx(-1.2) and masked.value.item() == pytest.approx(0.5)
 
 
 @pytest.fixture(scope="module")
@@ -340,7 +334,7 @@ def test_another_policy_type_is_refused(exported_root, tmp_path):
 
 def test_a_torn_last_metrics_line_does_not_stop_a_resume(tmp_path):
     """A kill while metrics.jsonl is being written leaves half a line; resuming drops it (and redone updates)."""
-    from lerobot_dcrl.rl.trainer import METRICS_FILE, append_metrics
+    from lerobot_dcrl.rl.checkpoint import METRICS_FILE, append_metrics
 
     rows = [json.dumps({"update": u, "return": 1.0}) for u in (1, 2, 3)]
     (tmp_path / METRICS_FILE).write_text("\n".join(rows) + '\n{"update": 4, "ret')
@@ -357,7 +351,7 @@ def test_a_torn_last_metrics_line_does_not_stop_a_resume(tmp_path):
 def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "metrics.jsonl").write_text("")
-    from lerobot_dcrl.rl.trainer import prepare_run
+    from lerobot_dcrl.rl.checkpoint import prepare_run
 
     with pytest.raises(FileExistsError, match="--resume=true"):
         prepare_run(rl_config(exported_root, policy=DcrlConfig(), output_dir=tmp_path / "out"))

@@ -1,4 +1,5 @@
-"""RL checkpoints in LeRobot's layout, written so that a kill never leaves a half-written one.
+"""The files of an RL run in its ``--output_dir``: checkpoints in LeRobot's layout (written so that a kill never
+leaves a half-written one), the trainer's state, ``metrics.jsonl`` and the run's lock.
 
     checkpoints/<update:06d>/pretrained_model/   policy (config.json, model.safetensors), pre/post-processors,
                                                  rl_config.json: what ``lerobot-eval --policy.path`` loads
@@ -6,22 +7,48 @@
                                                  ``save_training_state``), rl_state.json (counters, trainer RNG)
     checkpoints/last -> <update:06d>
 
+    metrics.jsonl                                one row per update (a resumed run first drops the rows it redoes)
+    .lock                                        the advisory lock: one lerobot-dcrl-rl writes the run at a time
+
 A checkpoint is written under a hidden temporary name and renamed into place; resuming takes the newest
 complete one. Only every ``save_freq``-th checkpoint and the newest are kept.
 """
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
 
 import draccus
 from lerobot.common.train_utils import load_training_state, save_training_state, update_last_checkpoint
+from lerobot.configs import PreTrainedConfig
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR, TRAINING_STATE_DIR
 
 from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, RLTrainConfig
 
 RL_STATE_FILE = "rl_state.json"
+METRICS_FILE = "metrics.jsonl"
+RUN_LOCK_FILE = ".lock"  # the advisory lock of a run in its --output_dir
+
+
+@dataclasses.dataclass
+class TrainerState:
+    """What a resumed run continues from: ``rl_state.json`` beside the optimizer's state."""
+
+    update: int = 0  # PPO updates done
+    frames: int = 0  # env frames of the updates done, all processes together
+    rounds: int = 0  # rollout rounds of this process (its episodes' seeds continue after them)
+    wall_s: float = 0.0  # seconds of rollouts and updates so far
+    rng: dict | None = None  # the trainer's numpy bit generator state (minibatches, collections)
+    return_stats: dict | None = (
+        None  # the running return statistics that scale rewards (ppo.normalize_rewards)
+    )
+
+    @classmethod
+    def from_json(cls, stored: dict) -> "TrainerState":
+        """From ``rl_state.json`` (earlier runs wrote the same keys, ``return_stats`` only when used)."""
+        return cls(**{f.name: stored[f.name] for f in dataclasses.fields(cls) if f.name in stored})
 
 
 def checkpoints_dir(output_dir: Path) -> Path:
@@ -48,21 +75,24 @@ def save_pretrained_model(
 
 
 def save_checkpoint(
-    cfg: RLTrainConfig, update: int, state: dict, policy, optimizer, preprocessor, postprocessor
+    cfg: RLTrainConfig, state: TrainerState, policy, optimizer, preprocessor, postprocessor
 ) -> Path:
-    """Write checkpoint ``update`` atomically; ``state`` (JSON) holds the trainer's counters and RNG."""
+    """Write checkpoint ``state.update`` atomically, with the trainer's ``state``."""
+    update = state.update
     root = checkpoints_dir(cfg.output_dir)
     final = root / f"{update:06d}"
     remove_stale(final)
     with building(final) as staging:
         pretrained = staging / PRETRAINED_MODEL_DIR
-        training = (f"RL stage (`lerobot-dcrl-rl`, PPO with the settings of `rl_config.json`): {state['frames']:,} "
+        training = (f"RL stage (`lerobot-dcrl-rl`, PPO with the settings of `rl_config.json`): {state.frames:,} "
                     f"frames on `--env.task={cfg.env.task}` ({cfg.env.type}), from `{cfg.policy.pretrained_path or 'scratch'}`.")  # fmt: skip
         save_pretrained_model(pretrained, policy, preprocessor, postprocessor, training, cfg.env.demo_repo_id)
         with open(pretrained / RL_CONFIG_NAME, "w") as f, draccus.config_type("json"):
             draccus.dump(cfg, f, indent=4)
         save_training_state(staging, update, optimizer)
-        (staging / TRAINING_STATE_DIR / RL_STATE_FILE).write_text(json.dumps(state, indent=2))
+        (staging / TRAINING_STATE_DIR / RL_STATE_FILE).write_text(
+            json.dumps(dataclasses.asdict(state), indent=2)
+        )
     update_last_checkpoint(final)
     for old in complete_checkpoints(cfg.output_dir)[:-1]:
         if int(old.name) % cfg.save_freq != 0:
@@ -87,7 +117,49 @@ def latest_checkpoint(output_dir: Path) -> Path:
     return checkpoints[-1]
 
 
-def load_checkpoint_state(checkpoint: Path, optimizer) -> dict:
+def load_checkpoint_state(checkpoint: Path, optimizer) -> TrainerState:
     """Restore the optimizer and RNG states in place; returns the trainer's state (rl_state.json)."""
     load_training_state(checkpoint, optimizer, None)
-    return json.loads((checkpoint / TRAINING_STATE_DIR / RL_STATE_FILE).read_text())
+    return TrainerState.from_json(json.loads((checkpoint / TRAINING_STATE_DIR / RL_STATE_FILE).read_text()))
+
+
+def prepare_run(cfg: RLTrainConfig) -> Path | None:
+    """The checkpoint to resume from (None for a new run); refuses to overwrite an existing run."""
+    output_dir = Path(cfg.output_dir)
+    if cfg.resume:
+        checkpoint = latest_checkpoint(output_dir)
+        cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
+        cfg.policy.pretrained_path = checkpoint / "pretrained_model"
+        cfg.validate()  # now that the policy is known (its max_demos)
+        return checkpoint
+    if output_dir.exists() and any(p.name != RUN_LOCK_FILE for p in output_dir.iterdir()):
+        raise FileExistsError(f"{output_dir} already holds a run; pass --resume=true or another --output_dir")
+    return None
+
+
+def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -> None:
+    """Append a row to metrics.jsonl (``keep_up_to``: first drop rows of updates a resumed run redoes)."""
+    path = Path(output_dir) / METRICS_FILE
+    if keep_up_to is not None and path.is_file():
+        lines = path.read_text().splitlines()
+        rows = []
+        for i, line in enumerate(lines):
+            try:
+                update = json.loads(line)["update"]
+            except json.JSONDecodeError:
+                if i == len(lines) - 1:  # a kill during the last write: the checkpoint is what counts
+                    continue
+                raise ValueError(
+                    f"{path}: line {i + 1} is not JSON (only a torn last line is expected)"
+                ) from None
+            if update <= keep_up_to:
+                rows.append(line)
+        path.write_text("".join(f"{line}\n" for line in rows))
+    if row:
+        with open(path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+def run_lock_file(output_dir: Path) -> Path:
+    """The advisory lock of a run's ``--output_dir``: one ``lerobot-dcrl-rl`` writes it at a time."""
+    return Path(output_dir) / RUN_LOCK_FILE

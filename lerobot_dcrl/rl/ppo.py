@@ -1,8 +1,9 @@
 """PPO's pieces (Schulman et al., 2017), written out as CleanRL does: GAE, the clipped surrogate, the value
 loss, the entropy bonus and the diagnostics (approximate KL, clip fraction).
 
-The trainer works on whole episodes, so advantages are computed per episode and the losses take padded
-(B, T) tensors with a ``valid`` mask. No value clipping (supplementary Table 2).
+The trainer works on whole episodes: advantages are computed per episode, and the losses take the packed
+steps of a minibatch's episodes (every element a real step, so plain means). No value clipping (supplementary
+Table 2).
 """
 
 from dataclasses import dataclass
@@ -46,10 +47,6 @@ def scale_rewards(
     return [np.clip(episode * scale, -clip, clip).astype(np.float32) for episode in rewards]
 
 
-def masked_mean(x: Tensor, valid: Tensor) -> Tensor:
-    return (x * valid).sum() / valid.sum().clamp_min(1)
-
-
 def normalize_advantages(advantages: list[np.ndarray]) -> list[np.ndarray]:
     """Zero mean, unit standard deviation over every step of an update's episodes.
 
@@ -80,21 +77,20 @@ def ppo_losses(
     values: Tensor,
     returns: Tensor,
     entropy: Tensor,
-    valid: Tensor,
     clip: float,
 ) -> PPOLosses:
-    """The PPO losses over the valid steps of (B, T) tensors (``advantages`` already normalized if wanted)."""
-    valid = valid.to(log_probs.dtype)
+    """The PPO losses, means over the steps (tensors of one shape: the minibatch's steps; ``advantages``
+    already normalized if wanted)."""
     log_ratio = log_probs - old_log_probs
     ratio = log_ratio.exp()
     surrogate = torch.min(ratio * advantages, ratio.clamp(1 - clip, 1 + clip) * advantages)
     with torch.no_grad():
-        approx_kl = masked_mean((ratio - 1) - log_ratio, valid)
-        clip_fraction = masked_mean(((ratio - 1).abs() > clip).to(valid.dtype), valid)
+        approx_kl = ((ratio - 1) - log_ratio).mean()
+        clip_fraction = ((ratio - 1).abs() > clip).to(log_probs.dtype).mean()
     return PPOLosses(
-        policy=-masked_mean(surrogate, valid),
-        value=0.5 * masked_mean((values - returns).pow(2), valid),
-        entropy=masked_mean(entropy, valid),
+        policy=-surrogate.mean(),
+        value=0.5 * (values - returns).pow(2).mean(),
+        entropy=entropy.mean(),
         approx_kl=approx_kl,
         clip_fraction=clip_fraction,
     )

@@ -11,6 +11,9 @@ tasks, each episode given a fresh collection of demonstrations of its task. Read
                 a log line and metrics.jsonl row, a checkpoint, every env_eval_freq updates LeRobot's eval loop
                 on the held-out tasks
 
+The run's files (checkpoints, the typed trainer state, metrics.jsonl, the lock) are ``lerobot_dcrl.rl.checkpoint``'s;
+its log line and W&B, ``lerobot_dcrl.rl.run_logging``'s.
+
 Data-parallel scale-out: under ``torchrun`` or ``accelerate launch``, every process starts from the same
 weights, runs its own envs and rollouts (seeds offset by the process index) and gradients are averaged across
 processes before each optimizer step (``check_replicas_agree`` verifies the weights stay equal); the main
@@ -19,7 +22,6 @@ process logs, evaluates and writes checkpoints.
 
 import contextlib
 import dataclasses
-import json
 import logging
 import os
 import time
@@ -28,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from accelerate import Accelerator
-from lerobot.configs import PreTrainedConfig, parser
+from lerobot.configs import parser
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from tqdm import tqdm
@@ -42,40 +44,52 @@ from lerobot_dcrl.hub import push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.optimizer import adamw
 from lerobot_dcrl.returns import episode_metrics, mean_metrics
-from lerobot_dcrl.rl.checkpoint import latest_checkpoint, load_checkpoint_state, save_checkpoint
+from lerobot_dcrl.rl.checkpoint import (
+    TrainerState,
+    append_metrics,
+    load_checkpoint_state,
+    prepare_run,
+    run_lock_file,
+    save_checkpoint,
+)
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
 from lerobot_dcrl.rl.ppo import generalized_advantages, normalize_advantages, ppo_losses, scale_rewards
 from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
+from lerobot_dcrl.rl.run_logging import finish_wandb, log_line, log_to_wandb, wandb_logger
 
 TRAIN_SEED_OFFSET = 1_000_000  # training episodes never reuse lerobot-eval's seeds (cfg.seed + i)
-METRICS_FILE = "metrics.jsonl"
-RUN_LOCK_FILE = ".lock"  # the advisory lock of a run in its --output_dir
 
 
 # -- setup --------------------------------------------------------------------------------------------------
-def make_rl_policy(cfg: RLTrainConfig) -> DcrlPolicy:
-    """The policy to train: a dcrl checkpoint (its own config and weights), or a new one whose features and
-    state statistics come from the demonstration dataset."""
+def dataset_metadata(cfg: RLTrainConfig):
+    """The demonstration dataset's LeRobot metadata, read once for a new policy's features and processors'
+    statistics (None when the policy comes from a checkpoint, which carries both)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    if cfg.policy.pretrained_path:
+        return None
+    return LeRobotDatasetMetadata(cfg.env.demo_repo_id, root=cfg.env.demo_root)
+
+
+def make_rl_policy(cfg: RLTrainConfig, meta=None) -> DcrlPolicy:
+    """The policy to train: a dcrl checkpoint (its own config and weights), or a new one whose features and
+    state statistics come from the demonstration dataset (``meta``: its metadata, read if not given)."""
     from lerobot.policies.factory import make_policy
 
     if cfg.policy.pretrained_path:
         return make_policy(cfg.policy, env_cfg=cfg.env)
-    meta = LeRobotDatasetMetadata(cfg.env.demo_repo_id, root=cfg.env.demo_root)
-    return make_policy(cfg.policy, ds_meta=meta)
+    return make_policy(cfg.policy, ds_meta=meta or dataset_metadata(cfg))
 
 
-def make_processors(cfg: RLTrainConfig):
+def make_processors(cfg: RLTrainConfig, meta=None):
     """LeRobot pre/post-processors saved with every checkpoint (the rollouts feed the policy raw states: it
     standardizes them itself and its processors' normalization is the identity)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
     from lerobot.policies.factory import make_pre_post_processors
 
     if cfg.policy.pretrained_path:
         return make_pre_post_processors(cfg.policy, pretrained_path=str(cfg.policy.pretrained_path))
-    stats = LeRobotDatasetMetadata(cfg.env.demo_repo_id, root=cfg.env.demo_root).stats
-    return make_pre_post_processors(cfg.policy, dataset_stats=stats)
+    return make_pre_post_processors(cfg.policy, dataset_stats=(meta or dataset_metadata(cfg)).stats)
 
 
 def load_bank(cfg: RLTrainConfig, tasks: list[str]) -> DemonstrationBank:
@@ -133,19 +147,19 @@ def collect_update(
     bank,
     description_of,
     rng,
-    state: dict,
+    state: TrainerState,
     accelerator: Accelerator,
     timing: dict[str, float] | None = None,
 ) -> list[RolloutEpisode]:
     """Rollout rounds until the update's frames are reached (each round's seeds are new, on every process)."""
     episodes: list[RolloutEpisode] = []
     while sum(e.length for e in episodes) < cfg.ppo.n_steps * envs.num_envs:
-        first = (state["rounds"] * accelerator.num_processes + accelerator.process_index) * envs.num_envs
+        first = (state.rounds * accelerator.num_processes + accelerator.process_index) * envs.num_envs
         seeds = [cfg.seed + TRAIN_SEED_OFFSET + first + i for i in range(envs.num_envs)]
         episodes += collect_round(
             envs, policy, bank, description_of, cfg.max_demos, seeds, rng, cfg.fixed_n_demos, timing=timing
         )
-        state["rounds"] += 1
+        state.rounds += 1
     return episodes
 
 
@@ -229,8 +243,7 @@ def ppo_update(
             )
             old_log_probs, adv, ret = (t.to(accelerator.device) for t in per_step)
             log_probs, entropy, values = policy.evaluate_actions(sample)
-            valid = torch.ones_like(adv, dtype=torch.bool)
-            losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, valid, ppo.clip_range)
+            losses = ppo_losses(log_probs, old_log_probs, adv, values, ret, entropy, ppo.clip_range)
             if ppo.target_kl is not None and not warm_up_value and minibatches:  # the first always steps
                 kl = losses.approx_kl.detach().reshape(1)
                 if accelerator.num_processes > 1:  # every process stops at the same minibatch
@@ -313,48 +326,6 @@ def evaluate_held_out(cfg: RLTrainConfig, policy, preprocessor, postprocessor) -
 
 
 # -- the run ------------------------------------------------------------------------------------------------
-def prepare_run(cfg: RLTrainConfig) -> Path | None:
-    """The checkpoint to resume from (None for a new run); refuses to overwrite an existing run."""
-    output_dir = Path(cfg.output_dir)
-    if cfg.resume:
-        checkpoint = latest_checkpoint(output_dir)
-        cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
-        cfg.policy.pretrained_path = checkpoint / "pretrained_model"
-        cfg.validate()  # now that the policy is known (its max_demos)
-        return checkpoint
-    if output_dir.exists() and any(p.name != RUN_LOCK_FILE for p in output_dir.iterdir()):
-        raise FileExistsError(f"{output_dir} already holds a run; pass --resume=true or another --output_dir")
-    return None
-
-
-def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -> None:
-    """Append a row to metrics.jsonl (``keep_up_to``: first drop rows of updates a resumed run redoes)."""
-    path = Path(output_dir) / METRICS_FILE
-    if keep_up_to is not None and path.is_file():
-        lines = path.read_text().splitlines()
-        rows = []
-        for i, line in enumerate(lines):
-            try:
-                update = json.loads(line)["update"]
-            except json.JSONDecodeError:
-                if i == len(lines) - 1:  # a kill during the last write: the checkpoint is what counts
-                    continue
-                raise ValueError(
-                    f"{path}: line {i + 1} is not JSON (only a torn last line is expected)"
-                ) from None
-            if update <= keep_up_to:
-                rows.append(line)
-        path.write_text("".join(f"{line}\n" for line in rows))
-    if row:
-        with open(path, "a") as f:
-            f.write(json.dumps(row) + "\n")
-
-
-def run_lock_file(output_dir: Path) -> Path:
-    """The advisory lock of a run's ``--output_dir``: one ``lerobot-dcrl-rl`` writes it at a time."""
-    return Path(output_dir) / RUN_LOCK_FILE
-
-
 def train(cfg: RLTrainConfig) -> Path:
     """Run (or resume) the RL stage; returns the last checkpoint. A second run in the same ``--output_dir``
     refuses at once while this one runs (the main process holds the lock; accelerate's others do not)."""
@@ -370,23 +341,23 @@ def _train(cfg: RLTrainConfig) -> Path:
     torch.manual_seed(cfg.seed)  # the same initial weights in every process
     tasks = task_names(cfg.env)
     bank = load_bank(cfg, tasks)
-    policy = make_rl_policy(cfg).to(accelerator.device).train()
+    meta = dataset_metadata(cfg)
+    policy = make_rl_policy(cfg, meta).to(accelerator.device).train()
     torch.manual_seed(cfg.seed + accelerator.process_index)  # then each process samples its own actions
     rng = np.random.default_rng([cfg.seed, accelerator.process_index])
     check_policy_fits(policy, bank, cfg)
-    preprocessor, postprocessor = make_processors(cfg)
+    preprocessor, postprocessor = make_processors(cfg, meta)
     optimizer = make_optimizer(policy, cfg)
-    state = {"update": 0, "frames": 0, "rounds": 0, "wall_s": 0.0}
+    state = TrainerState()
     return_stats = RunningMeanStd() if cfg.ppo.normalize_rewards else None
     if resume_from is not None:
         state = load_checkpoint_state(resume_from, optimizer)
-        rng.bit_generator.state = state.pop("rng")
-        saved_stats = state.pop("return_stats", None)
-        if return_stats is not None and saved_stats is not None:
+        rng.bit_generator.state = state.rng
+        if return_stats is not None and state.return_stats is not None:
             return_stats.mean, return_stats.var, return_stats.count = (
-                np.float64(saved_stats[k]) for k in ("mean", "var", "count")
+                np.float64(state.return_stats[k]) for k in ("mean", "var", "count")
             )
-        append_metrics(cfg.output_dir, {}, keep_up_to=state["update"])
+        append_metrics(cfg.output_dir, {}, keep_up_to=state.update)
     elif cfg.ppo.initial_log_std is not None and not policy.config.discrete_actions:
         policy.network.action_head.log_std.data.fill_(cfg.ppo.initial_log_std)
     Path(cfg.output_dir).mkdir(parents=True, exist_ok=True)
@@ -394,17 +365,13 @@ def _train(cfg: RLTrainConfig) -> Path:
     envs = make_training_envs(
         tasks, cfg.env.env_factory(n_demos=None), cfg.n_envs, cfg.use_async_envs, cfg.n_workers
     )
-    bar = tqdm(total=cfg.total_frames, initial=state["frames"], unit="frame", desc="dcrl rl",
+    bar = tqdm(total=cfg.total_frames, initial=state.frames, unit="frame", desc="dcrl rl",
                disable=not accelerator.is_main_process)  # fmt: skip
     checkpoint = resume_from
-    wandb_logger = None
-    if cfg.wandb.enable and accelerator.is_main_process:
-        from lerobot.common.wandb_utils import WandBLogger
-
-        wandb_logger = WandBLogger(cfg)
+    wandb = wandb_logger(cfg, accelerator.is_main_process)
     try:
-        while state["frames"] < cfg.total_frames:
-            lr = anneal_learning_rate(optimizer, cfg, state["frames"])
+        while state.frames < cfg.total_frames:
+            lr = anneal_learning_rate(optimizer, cfg, state.frames)
             start = time.perf_counter()
             policy.eval()  # no dropout while acting
             timing: dict[str, float] = {}
@@ -414,18 +381,18 @@ def _train(cfg: RLTrainConfig) -> Path:
                 )
             policy.train()
             rollout_s = time.perf_counter() - start
-            warm_up = state["update"] < cfg.ppo.value_warmup_updates
+            warm_up = state.update < cfg.ppo.value_warmup_updates
             losses = ppo_update(
                 cfg, policy, optimizer, episodes, bank, rng, warm_up, accelerator, return_stats
             )
             check_replicas_agree(policy, accelerator)
             update_s = time.perf_counter() - start - rollout_s
             frames = sum(e.length for e in episodes)
-            state["update"] += 1
-            state["frames"] += int(accelerator.reduce(torch.tensor(frames), reduction="sum"))
-            state["wall_s"] = round(state["wall_s"] + rollout_s + update_s, 2)
+            state.update += 1
+            state.frames += int(accelerator.reduce(torch.tensor(frames), reduction="sum"))
+            state.wall_s = round(state.wall_s + rollout_s + update_s, 2)
             row = {
-                "update": state["update"], "frames": state["frames"], "update_frames": frames, **update_metrics(episodes, cfg.ppo.gamma),
+                "update": state.update, "frames": state.frames, "update_frames": frames, **update_metrics(episodes, cfg.ppo.gamma),
                 **losses, "lr": lr, "warm_up_value": warm_up,
                 "rollout_s": round(rollout_s, 2), "update_s": round(update_s, 2),
                 "inference_s": round(timing["inference_s"], 2), "env_s": round(timing["env_s"], 2),
@@ -435,52 +402,29 @@ def _train(cfg: RLTrainConfig) -> Path:
                 if (
                     cfg.eval_task
                     and cfg.env_eval_freq > 0
-                    and (state["update"] % cfg.env_eval_freq == 0 or state["frames"] >= cfg.total_frames)
+                    and (state.update % cfg.env_eval_freq == 0 or state.frames >= cfg.total_frames)
                 ):
                     row.update(evaluate_held_out(cfg, policy, preprocessor, postprocessor))
                 append_metrics(cfg.output_dir, row)
-                if wandb_logger is not None:
-                    log_to_wandb(wandb_logger, row)
-                saved = {**state, "rng": rng.bit_generator.state}
+                if wandb is not None:
+                    log_to_wandb(wandb, row)
+                state.rng = rng.bit_generator.state
                 if return_stats is not None:
-                    saved["return_stats"] = {
+                    state.return_stats = {
                         k: float(getattr(return_stats, k)) for k in ("mean", "var", "count")
                     }
-                checkpoint = save_checkpoint(
-                    cfg, state["update"], saved, policy, optimizer, preprocessor, postprocessor
-                )
-                bar.update(state["frames"] - bar.n)
+                checkpoint = save_checkpoint(cfg, state, policy, optimizer, preprocessor, postprocessor)
+                bar.update(state.frames - bar.n)
                 bar.set_postfix(
                     ret=f"{row['return']:.1f}", success=f"{row['success']:.0%}", kl=f"{row['approx_kl']:.3f}"
                 )
-                tqdm.write(_log_line(row))
+                tqdm.write(log_line(row))
             accelerator.wait_for_everyone()
     finally:
         envs.close()
         bar.close()
-        if wandb_logger is not None:
-            import wandb
-
-            wandb.finish()
+        finish_wandb(wandb)
     return checkpoint
-
-
-def log_to_wandb(logger, row: dict) -> None:
-    """One metrics.jsonl row to W&B at step = frames: the training figures under train/, the held-out
-    evaluation's under eval/."""
-    numbers = {k: v for k, v in row.items() if isinstance(v, int | float)}
-    logger.log_dict({k: v for k, v in numbers.items() if not k.startswith("eval_")}, step=row["frames"])
-    held_out = {k.removeprefix("eval_"): v for k, v in numbers.items() if k.startswith("eval_")}
-    if held_out:
-        logger.log_dict(held_out, step=row["frames"], mode="eval")
-
-
-def _log_line(row: dict) -> str:
-    keys = ("update", "frames", "return", "success", "policy_loss", "value_loss", "entropy", "approx_kl", "fps",
-            "rollout_s", "update_s", "eval_success", "eval_return")  # fmt: skip
-    return " ".join(
-        f"{k}={row[k]:.4g}" if isinstance(row[k], float) else f"{k}={row[k]}" for k in keys if k in row
-    )
 
 
 @parser.wrap()
