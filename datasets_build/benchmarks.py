@@ -51,7 +51,7 @@ class Demonstrators:
         return self.benchmark.make_env(task, **self.env_options)
 
 
-BENCHMARKS = {
+DEMONSTRATORS = {
     "metaworld": Demonstrators(
         benchmark=METAWORLD,
         default_tasks="fold1",
@@ -70,7 +70,7 @@ BENCHMARKS = {
 }
 
 
-def get_benchmark(name: str) -> Demonstrators:
-    if name not in BENCHMARKS:
-        raise ValueError(f"unknown benchmark {name!r}; available: {sorted(BENCHMARKS)}")
-    return BENCHMARKS[name]
+def get_demonstrators(name: str) -> Demonstrators:
+    if name not in DEMONSTRATORS:
+        raise ValueError(f"unknown benchmark {name!r}; available: {sorted(DEMONSTRATORS)}")
+    return DEMONSTRATORS[name]

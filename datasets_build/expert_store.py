@@ -15,7 +15,7 @@ import numpy as np
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from datasets_build.benchmarks import Demonstrators, get_benchmark
+from datasets_build.benchmarks import Demonstrators, get_demonstrators
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.paths import package_data
@@ -70,7 +70,7 @@ BENCHMARK_SETTINGS: dict[str, dict] = {
 
 def default_settings(benchmark: str, **changes) -> PPOSettings:
     """The settings a benchmark's experts are trained with, with ``changes`` (e.g. the budget) applied."""
-    return PPOSettings(**{**BENCHMARK_SETTINGS[get_benchmark(benchmark).name], **changes})
+    return PPOSettings(**{**BENCHMARK_SETTINGS[get_demonstrators(benchmark).name], **changes})
 
 
 def input_name(bench: Demonstrators) -> str:
@@ -80,7 +80,7 @@ def input_name(bench: Demonstrators) -> str:
 
 def expert_input(benchmark: str, task: str) -> Callable[[np.ndarray], np.ndarray]:
     """The encoding of one state vector into ``task``'s expert's input (the identity for Meta-World)."""
-    encoder_of = get_benchmark(benchmark).expert_input
+    encoder_of = get_demonstrators(benchmark).expert_input
     return encoder_of(task) if encoder_of is not None else np.asarray
 
 
@@ -99,7 +99,7 @@ class ExpertObservation(gym.ObservationWrapper):
 
 
 def make_training_env(benchmark: str, task: str) -> gym.Env:
-    return ExpertObservation(get_benchmark(benchmark).make_env(task), benchmark, task)
+    return ExpertObservation(get_demonstrators(benchmark).make_env(task), benchmark, task)
 
 
 def policy_kwargs(settings: PPOSettings) -> dict:
@@ -124,12 +124,12 @@ def save_expert(policy, directory: Path, manifest: dict) -> None:
     write_json(directory / MANIFEST_FILE, manifest)
 
 
-def load_policy(directory: Path):
+def load_expert_policy(directory: Path):
     """Rebuild an expert's stable-baselines3 policy from its manifest and safetensors weights."""
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     manifest = json.loads((directory / MANIFEST_FILE).read_text())
-    expected = input_name(get_benchmark(manifest["benchmark"]))
+    expected = input_name(get_demonstrators(manifest["benchmark"]))
     if manifest.get("input", "state") != expected:
         raise ValueError(
             f"the expert at {directory} sees its state through {manifest.get('input')!r}, not the current "
@@ -189,9 +189,9 @@ class PPOExpert:
                 f"no PPO expert for {benchmark} task {task!r} at {directory}; train it first"
             )
         self.details = expert_details(directory)
-        self._act = deterministic_actor(load_policy(directory))
+        self._act = deterministic_actor(load_expert_policy(directory))
         self._encode = expert_input(benchmark, task)
-        self._discrete = get_benchmark(benchmark).benchmark.discrete_actions
+        self._discrete = get_demonstrators(benchmark).benchmark.discrete_actions
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         action = self._act(self._encode(observation))

@@ -7,7 +7,7 @@ A test checks the committed table is what the manifests say.
 import json
 from pathlib import Path
 
-from datasets_build.benchmarks import BENCHMARKS
+from datasets_build.benchmarks import DEMONSTRATORS
 from datasets_build.expert_store import EXPERTS_DIR, MANIFEST_FILE
 
 TABLE_FILE = "README.md"
@@ -29,9 +29,9 @@ def expert_table(root: Path = EXPERTS_DIR) -> str:
         "below it are listed in FAILURES.md.",
         "",
     ]
-    for benchmark in BENCHMARKS:
+    for benchmark in DEMONSTRATORS:
         done = [m for m in rows if m["benchmark"] == benchmark]
-        total = len(BENCHMARKS[benchmark].benchmark.resolve_tasks("all"))
+        total = len(DEMONSTRATORS[benchmark].benchmark.resolve_tasks("all"))
         accepted = sum(m["accepted"] for m in done)
         lines += [
             f"## {benchmark}: {len(done)} of {total} tasks trained, {accepted} accepted",

@@ -34,7 +34,7 @@ from queue import Empty
 import numpy as np
 from tqdm import tqdm
 
-from datasets_build.benchmarks import BENCHMARKS, Demonstrators, get_benchmark
+from datasets_build.benchmarks import DEMONSTRATORS, Demonstrators, get_demonstrators
 from datasets_build.card import card_kwargs, card_tags, write_card
 from datasets_build.experts import (
     DemonstratorVariant,
@@ -52,12 +52,12 @@ from lerobot_dcrl.early_stopping import held_out_episodes
 from lerobot_dcrl.hub import check_push
 from lerobot_dcrl.returns import episode_metrics
 
-DEFAULT_REPO_ID = BENCHMARKS["metaworld"].benchmark.repo_id
+DEFAULT_REPO_ID = DEMONSTRATORS["metaworld"].benchmark.repo_id
 DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
 PART_SETTINGS_FILE = "export_settings.json"
 PART_RECORD_FILE = "part_record.json"
 
-FEATURES = BENCHMARKS["metaworld"].features
+FEATURES = DEMONSTRATORS["metaworld"].features
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +93,7 @@ class ExportSettings:
             raise ValueError(f"action_noise_std must be a finite number >= 0, got {self.action_noise_std}")
         if self.max_attempts_factor < 1:
             raise ValueError(f"max_attempts_factor must be >= 1, got {self.max_attempts_factor}")
-        benchmark = get_benchmark(self.benchmark)
+        benchmark = get_demonstrators(self.benchmark)
         check_expert_kind(self.expert)
         if self.expert not in benchmark.expert_kinds:
             raise ValueError(
@@ -114,7 +114,7 @@ class ExportSettings:
 
     @property
     def bench(self) -> Demonstrators:
-        return get_benchmark(self.benchmark)
+        return get_demonstrators(self.benchmark)
 
     @property
     def demo_content(self) -> str:
@@ -251,7 +251,7 @@ _WORKER_PRELOAD = [
     "lerobot_dcrl_forkserver",  # first: the forkserver dies with the exporter, even while importing
     "datasets_build.export",
     "lerobot.datasets.lerobot_dataset",
-    *sorted({module for bench in BENCHMARKS.values() for module in bench.benchmark.simulator_modules}),
+    *sorted({module for bench in DEMONSTRATORS.values() for module in bench.benchmark.simulator_modules}),
 ]
 _worker_progress = None  # the progress queue of this worker process (set by the pool initializer)
 
@@ -641,7 +641,7 @@ class ExportConfig(ExportSettings):
 @one_line_errors("lerobot-dcrl-export")
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(ExportConfig, argv, "lerobot-dcrl-export")
-    bench = get_benchmark(config.benchmark)
+    bench = get_demonstrators(config.benchmark)
     tasks = bench.benchmark.resolve_tasks(config.tasks if config.tasks is not None else bench.default_tasks)
     repo_id = config.dataset.repo_id or bench.benchmark.repo_id
     command = shlex.join(["lerobot-dcrl-export", *(sys.argv[1:] if argv is None else argv)])

@@ -28,7 +28,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
-from datasets_build.benchmarks import Demonstrators, get_benchmark
+from datasets_build.benchmarks import Demonstrators, get_demonstrators
 from datasets_build.expert_store import (
     EXPERTS_DIR,
     MANIFEST_FILE,
@@ -93,7 +93,7 @@ def make_ppo(benchmark: str, task: str, settings: PPOSettings, n_envs: int | Non
 # -- warm start ---------------------------------------------------------------------------------------------
 def expert_demonstrations(benchmark: str, task: str, settings: PPOSettings) -> tuple[np.ndarray, ...]:
     """States, actions and discounted returns-to-go of the scripted/planner expert's episodes."""
-    bench = get_benchmark(benchmark)
+    bench = get_demonstrators(benchmark)
     env = bench.make_env(task)
     expert = make_expert(bench.teacher, task, benchmark)
     encode = expert_input(benchmark, task)
@@ -142,7 +142,7 @@ def warm_up_value(policy, states: np.ndarray, returns: np.ndarray, settings: PPO
 
 
 # -- evaluation, saving, loading ----------------------------------------------------------------------------
-def evaluate(
+def evaluate_expert(
     act, benchmark: str, task: str, episodes: int, seed: int = GATE_SEED, phase: str = "gate"
 ) -> tuple[float, float]:
     """Success rate and mean return of ``act(state) -> action`` over seeded episodes (``phase``: the bar's name)."""
@@ -224,7 +224,7 @@ class ModelSelection:
     def evaluate(self, ppo_frames: int) -> None:
         """Score the current weights; keep them if they are the best so far."""
         act = deterministic_actor(self.model.policy)
-        score = evaluate(
+        score = evaluate_expert(
             act,
             self.benchmark,
             self.task,
@@ -263,7 +263,7 @@ def train_expert(
     ``staging_dir``; the finished expert replaces ``expert_dir`` in one rename. A second trainer of the same
     task (and root) refuses at once while this one runs.
     """
-    get_benchmark(benchmark).benchmark.check_task(task)
+    get_demonstrators(benchmark).benchmark.check_task(task)
     settings = settings or default_settings(benchmark)
     with exclusive(expert_lock_file(benchmark, task, root), f"the {benchmark} expert of {task!r} in {root}"):
         return _train_expert(benchmark, task, settings, root)
@@ -275,7 +275,7 @@ def expert_lock_file(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Pat
 
 
 def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
-    bench = get_benchmark(benchmark)
+    bench = get_demonstrators(benchmark)
     final, directory = expert_dir(benchmark, task, root), staging_dir(benchmark, task, root)
     in_training = read_manifest(directory)
     manifest = in_training or read_manifest(final)
@@ -337,7 +337,7 @@ def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
     model.get_env().close()
     selection.restore_best()
     checkpoint("ppo", settings.ppo_frames)  # the selected weights: a kill during the gate resumes here
-    success, mean_return = evaluate(
+    success, mean_return = evaluate_expert(
         deterministic_actor(model.policy), benchmark, task, settings.gate_episodes
     )
     manifest.update(
@@ -411,13 +411,13 @@ class TrainExpertsConfig:
 
     def __post_init__(self):
         require_finite_numbers(self)
-        get_benchmark(self.benchmark)  # an unknown one fails here, in one line
+        get_demonstrators(self.benchmark)  # an unknown one fails here, in one line
 
 
 @one_line_errors("lerobot-dcrl-train-experts")
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(TrainExpertsConfig, argv, "lerobot-dcrl-train-experts")
-    bench = get_benchmark(config.benchmark)
+    bench = get_demonstrators(config.benchmark)
     flags = {
         "ppo_frames": config.ppo_frames,
         "learning_rate": config.learning_rate,

@@ -31,7 +31,7 @@ from lerobot_dcrl.experiments.protocol import success_interval
 SPLITS = {"train": "fold{fold}-train", "test": "fold{fold}"}
 
 
-def evaluate(arm: str, checkpoint: Path, args, split: str) -> dict:
+def evaluate_arm(arm: str, checkpoint: Path, args, split: str) -> dict:
     bench = get_benchmark("metaworld")
     tasks = bench.resolve_tasks(SPLITS[split].format(fold=args.fold))
     episodes = args.train_episodes if split == "train" else args.test_episodes
@@ -102,7 +102,7 @@ def main() -> None:
     if args.only:
         arms = {args.only: arms[args.only]}
     per_task = {
-        arm: {split: evaluate(arm, path, args, split) for split in SPLITS} for arm, path in arms.items()
+        arm: {split: evaluate_arm(arm, path, args, split) for split in SPLITS} for arm, path in arms.items()
     }
     if args.only:
         print(json.dumps({split: pooled(tasks) for split, tasks in per_task[args.only].items()}, indent=1))

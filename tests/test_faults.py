@@ -104,7 +104,7 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
 
 
 def test_an_expert_trainer_killed_anywhere_finishes_a_loadable_expert(tmp_path):
-    from datasets_build.expert_store import MANIFEST_FILE, expert_dir, load_policy
+    from datasets_build.expert_store import MANIFEST_FILE, expert_dir, load_expert_policy
 
     fractions = (0.3, 0.6, 0.85)
     code = (
@@ -119,9 +119,9 @@ def test_an_expert_trainer_killed_anywhere_finishes_a_loadable_expert(tmp_path):
     for fraction in fractions:
         kills += _run_killed_at([sys.executable, "-c", code, str(tmp_path / "killed")], fraction * wall, repo)
         if final.exists():  # the finished expert is moved into place whole, or not at all
-            load_policy(final)
+            load_expert_policy(final)
     assert kills >= 2
     print(f"expert trainer: {kills} of {len(fractions)} kills landed, the expert absent or loadable")
     _timed([sys.executable, "-c", code, str(tmp_path / "killed")], repo)
     assert json.loads((final / MANIFEST_FILE).read_text())["phase"] == "done"
-    load_policy(final)
+    load_expert_policy(final)

@@ -9,7 +9,7 @@ import torch
 from datasets_build.export import DEFAULT_REPO_ID
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
-from lerobot_dcrl.experiments.finetune import FinetuneSettings, finetune
+from lerobot_dcrl.experiments.finetune import FinetuneSettings, finetune_policy
 
 
 @pytest.fixture(scope="module")
@@ -46,19 +46,19 @@ def test_finetuning_samples_use_only_the_k_demonstrations(bank):
 def test_finetuning_stops_at_the_first_step_under_the_threshold(policy, bank):
     k_rows = bank.episodes_of(bank.tasks[0])
     never = FinetuneSettings(batch_size=4, loss_threshold=-1.0, max_steps=6)
-    reference = finetune(copy.deepcopy(policy), bank, k_rows, never)
+    reference = finetune_policy(copy.deepcopy(policy), bank, k_rows, never)
     assert not reference.reached_threshold and reference.updates == 6
     first_best = int(np.argmin(reference.losses))
     threshold = reference.losses[first_best] + 1e-9  # first crossed at step first_best
     tuned = copy.deepcopy(policy)
-    result = finetune(
+    result = finetune_policy(
         tuned, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=threshold, max_steps=6)
     )
     assert result.reached_threshold and len(result.losses) == first_best + 1 and result.updates == first_best
     np.testing.assert_allclose(result.losses, reference.losses[: first_best + 1])
 
     untouched = copy.deepcopy(policy)
-    at_once = finetune(untouched, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=1e9))
+    at_once = finetune_policy(untouched, bank, k_rows, FinetuneSettings(batch_size=4, loss_threshold=1e9))
     assert at_once.updates == 0 and len(at_once.losses) == 1
     for before, after in zip(policy.parameters(), untouched.parameters(), strict=True):
         torch.testing.assert_close(before, after)
@@ -72,4 +72,4 @@ def test_default_threshold_is_the_papers_squared_error_one(policy):
 
 def test_no_demonstration_is_a_clear_error(policy, bank):
     with pytest.raises(ValueError, match="at least one demonstration"):
-        finetune(policy, bank, np.array([], dtype=np.int64), FinetuneSettings())
+        finetune_policy(policy, bank, np.array([], dtype=np.int64), FinetuneSettings())

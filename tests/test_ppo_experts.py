@@ -7,9 +7,9 @@ import pytest
 
 import datasets_build.expert_store as store
 import datasets_build.ppo_experts as ppo
-from datasets_build.benchmarks import get_benchmark
+from datasets_build.benchmarks import get_demonstrators
 from datasets_build.expert_store import PPOExpert, PPOSettings
-from datasets_build.ppo_experts import evaluate, train_expert
+from datasets_build.ppo_experts import evaluate_expert, train_expert
 from tests.cli import lock_held_elsewhere
 
 TINY = PPOSettings(
@@ -34,20 +34,22 @@ def test_a_tiny_budget_expert_beats_a_random_policy(reach_expert):
     assert manifest["phase"] == "done" and manifest["frames"]["ppo"] == TINY.ppo_frames
     assert manifest["frames"]["bc"] > 0 and manifest["algorithm"].startswith("PPO")
     expert = PPOExpert("metaworld", "reach-v3", root)
-    expert_success, expert_return = evaluate(expert.act, "metaworld", "reach-v3", episodes=10, seed=7)
-    random_success, random_return = evaluate(_random_actor(), "metaworld", "reach-v3", episodes=10, seed=7)
+    expert_success, expert_return = evaluate_expert(expert.act, "metaworld", "reach-v3", episodes=10, seed=7)
+    random_success, random_return = evaluate_expert(
+        _random_actor(), "metaworld", "reach-v3", episodes=10, seed=7
+    )
     assert expert_return > random_return + 1.0 and expert_success > random_success
 
 
 def test_saved_expert_reloads_to_the_same_actions(reach_expert, tmp_path):
     root, _ = reach_expert
-    policy = store.load_policy(store.expert_dir("metaworld", "reach-v3", root))
+    policy = store.load_expert_policy(store.expert_dir("metaworld", "reach-v3", root))
     store.save_expert(
         policy,
         tmp_path / "copy",
         json.loads((store.expert_dir("metaworld", "reach-v3", root) / "manifest.json").read_text()),
     )
-    reloaded = store.load_policy(tmp_path / "copy")
+    reloaded = store.load_expert_policy(tmp_path / "copy")
     observations = np.random.default_rng(0).normal(size=(16, 39)).astype(np.float32)
     np.testing.assert_array_equal(
         policy.predict(observations, deterministic=True)[0],
@@ -57,8 +59,8 @@ def test_saved_expert_reloads_to_the_same_actions(reach_expert, tmp_path):
 
 
 def test_the_gate_rejects_a_random_policy():
-    success, _ = evaluate(_random_actor(), "metaworld", "reach-v3", episodes=10)
-    assert success < ppo.gate_success(get_benchmark("metaworld"))
+    success, _ = evaluate_expert(_random_actor(), "metaworld", "reach-v3", episodes=10)
+    assert success < ppo.gate_success(get_demonstrators("metaworld"))
 
 
 @pytest.mark.slow
@@ -75,7 +77,7 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
             raise KeyboardInterrupt
         return evaluate_for_real(act, benchmark, task, episodes, seed, phase)
 
-    monkeypatch.setattr(ppo, "evaluate", killed_at_the_gate)  # killed after PPO, during the gate
+    monkeypatch.setattr(ppo, "evaluate_expert", killed_at_the_gate)  # killed after PPO, during the gate
     with pytest.raises(KeyboardInterrupt):
         train_expert("metaworld", "push-v3", TINY, tmp_path)
     saved = json.loads((store.staging_dir("metaworld", "push-v3", tmp_path) / "manifest.json").read_text())
@@ -120,7 +122,7 @@ def test_an_expert_of_another_input_encoding_is_refused(reach_expert, tmp_path):
     shutil.copytree(store.expert_dir("metaworld", "reach-v3", root), tmp_path / "old")
     (tmp_path / "old" / "manifest.json").write_text(json.dumps({**manifest, "input": "an_old_encoding"}))
     with pytest.raises(ValueError, match="'an_old_encoding', not the current 'state'; retrain it"):
-        store.load_policy(tmp_path / "old")
+        store.load_expert_policy(tmp_path / "old")
 
 
 def test_every_committed_expert_passes_the_gate_or_is_listed_as_failed():
@@ -129,7 +131,7 @@ def test_every_committed_expert_passes_the_gate_or_is_listed_as_failed():
     assert manifests, "no committed expert"
     for path in manifests:
         manifest = json.loads(path.read_text())
-        gate = ppo.gate_success(get_benchmark(manifest["benchmark"]))
+        gate = ppo.gate_success(get_demonstrators(manifest["benchmark"]))
         assert manifest["phase"] == "done", path
         assert manifest["gate_success_rate"] >= gate or f"`{manifest['task']}`" in failures, path
 

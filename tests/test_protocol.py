@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_dcrl.experiments.protocol import across_tasks, episode_metrics, task_summary
+from lerobot_dcrl.experiments.protocol import across_tasks, rollout_metrics, task_summary
 from tests.cli import lerobot_eval, lerobot_train, run_cli
 from tests.conftest import MAZE_REPO_ID
 
@@ -18,13 +18,13 @@ def test_episode_metrics_stop_at_the_first_done():
         "done": torch.tensor([[False, True, True], [False, False, False]]),
         "success": torch.tensor([[False, True, False], [False, False, False]]),
     }
-    metrics = episode_metrics(data, gamma=0.5)
+    metrics = rollout_metrics(data, gamma=0.5)
     np.testing.assert_allclose(metrics["discounted_return"], [1.0 + 0.5 * 2.0, 0.5 + 0.25 + 0.125])
     np.testing.assert_allclose(metrics["return"], [3.0, 1.5])
     np.testing.assert_array_equal(metrics["success"], [1.0, 0.0])
     np.testing.assert_array_equal(metrics["solved_at_first_step"], [0.0, 0.0])
     data["success"][1, 0] = True  # a start within the goal radius: solved at the first step, the floor
-    np.testing.assert_array_equal(episode_metrics(data, gamma=0.5)["solved_at_first_step"], [0.0, 1.0])
+    np.testing.assert_array_equal(rollout_metrics(data, gamma=0.5)["solved_at_first_step"], [0.0, 1.0])
 
 
 def test_per_task_and_across_task_statistics():

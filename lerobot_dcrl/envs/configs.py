@@ -173,7 +173,7 @@ def demo_task_of(config) -> dict[str, str]:
     ``demos_of=other`` a task of another family of the split (``benchmarks.family_derangement``)."""
     if config.demos_of not in DEMOS_OF:
         raise ValueError(f"demos_of must be one of {DEMOS_OF}, got {config.demos_of!r}")
-    tasks = task_names(config)
+    tasks = config_tasks(config)
     if config.demos_of == "own":
         return {t: t for t in tasks}
     return family_derangement(tasks, config.benchmark.task_family, config.demo_derangement_seed)
@@ -194,7 +194,7 @@ def _with_demo_task(make_env: Callable[..., gym.Env], demo_tasks: dict[str, str]
     return make_env(task=task, demo_task=demo_tasks[task])
 
 
-def task_names(config) -> list[str]:
+def config_tasks(config) -> list[str]:
     """The distinct tasks of ``config.task``, in order."""
     return list(dict.fromkeys(t for tasks in config.task_groups().values() for t in tasks))
 

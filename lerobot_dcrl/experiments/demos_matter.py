@@ -202,7 +202,7 @@ def _cell(row: dict | None) -> str:
     return f"{row['success']:.1%} [{low:.1%}, {high:.1%}]"
 
 
-def summary_table(rows: list[dict]) -> list[str]:
+def summary_lines(rows: list[dict]) -> list[str]:
     """One line per (benchmark, policy, split): success (95% interval) under each condition, and the floor."""
     ns = sorted({r["n"] for r in rows if r["demos"] == "own"})
     head = ["benchmark", "policy", "split", "floor", "none", *[f"own n={n}" for n in ns], "other n=3"]
@@ -227,7 +227,7 @@ def markdown(report: dict) -> str:
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
              "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
              "goal radius), which any policy gets. `other`: 3 demonstrations of another task of the split.", "",
-             *summary_table(report["rows"]), "",
+             *summary_lines(report["rows"]), "",
              "Every row:", "",
              "| benchmark | policy | split | demos | n | episodes | success | 95% CI | floor | return | discounted return |",
              "|" + " --- |" * 11]  # fmt: skip

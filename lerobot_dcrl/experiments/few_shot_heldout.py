@@ -84,7 +84,9 @@ def heldout_setting(fold: int, scale: str, work_root: Path, device: str = "cpu")
     return Setting("metaworld", fold, chosen, work_root / name, device)
 
 
-def evaluate(s: Setting, policy: str, checkpoint: Path, split: str, demos: str, n: int, name: str) -> dict:
+def evaluate_cell(
+    s: Setting, policy: str, checkpoint: Path, split: str, demos: str, n: int, name: str
+) -> dict:
     tasks = s.test_tasks if split == "test" else s.train_tasks
     test_episodes, train_episodes = EPISODES[s.scale.name]
     episodes = test_episodes if split == "test" else train_episodes
@@ -137,18 +139,18 @@ def fold_cells(s: Setting, curve: bool) -> list[Cell]:
     cells = []
     for policy, (checkpoint, budget) in policies.items():
         for demos, n in TEST_CONDITIONS if policy != "no_demo" else (("none", 0),):
-            per_task = evaluate(s, policy, checkpoint, "test", demos, n, policy)
+            per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
             cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
     if curve:
         for demos, n in TRAIN_CONDITIONS:
-            per_task = evaluate(s, "dcbc_mt", dcbc_mt, "train", demos, n, "dcbc_mt")
+            per_task = evaluate_cell(s, "dcbc_mt", dcbc_mt, "train", demos, n, "dcbc_mt")
             cells.append(Cell(s.fold, "train", "dcbc_mt", demos, n, per_task, bc_budget))
         steps, every = s.scale.bc.steps, s.scale.bc.save_freq
         extended = continued_bc(s, dcbc_mt.parent.parent.parent, 2 * steps)
         for step in curve_steps(steps, every):
             checkpoint = extended / "checkpoints" / f"{step:06d}" / stages.PRETRAINED
             for demos, n in CURVE_CONDITIONS:
-                per_task = evaluate(s, "dcbc_mt", checkpoint, "test", demos, n, f"dcbc_mt_step{step}")
+                per_task = evaluate_cell(s, "dcbc_mt", checkpoint, "test", demos, n, f"dcbc_mt_step{step}")
                 cells.append(
                     Cell(s.fold, "test", "dcbc_mt", demos, n, per_task, {**bc_budget, "bc_steps": step}, step)
                 )

@@ -48,7 +48,7 @@ class FinetuneSettings:
     # Demonstration frames a step.
     batch_size: int = 256
     # AdamW learning rate (Table 3).
-    lr: float = 1e-4
+    learning_rate: float = 1e-4
     # AdamW weight decay (Table 3).
     weight_decay: float = 1e-2
     # Stop when the training loss first goes below it (unset: by the action kind, 0.05 squared error, 0.2
@@ -79,7 +79,7 @@ def loss_threshold(policy: DcrlPolicy, settings: FinetuneSettings) -> float:
     return CROSS_ENTROPY_THRESHOLD if policy.config.discrete_actions else SQUARED_ERROR_THRESHOLD
 
 
-def finetune(
+def finetune_policy(
     policy: DcrlPolicy, bank: DemonstrationBank, demo_rows: np.ndarray, settings: FinetuneSettings
 ) -> FinetuneResult:
     """Fine-tune ``policy`` in place on the bank rows ``demo_rows`` (the k demonstrations of one task)."""
@@ -87,7 +87,7 @@ def finetune(
         raise ValueError("fine-tuning needs at least one demonstration of the task")
     threshold = loss_threshold(policy, settings)
     rng = np.random.default_rng(settings.seed)
-    optimizer = adamw(policy.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    optimizer = adamw(policy.parameters(), lr=settings.learning_rate, weight_decay=settings.weight_decay)
     policy.train()
     losses: list[float] = []
     bar = tqdm(total=settings.max_steps, desc="fine-tuning", unit="step")
@@ -131,7 +131,7 @@ def finetune_checkpoint(
     policy = DcrlPolicy.from_pretrained(policy_path)
     processors = make_pre_post_processors(policy.config, pretrained_path=str(policy_path))
     bank = DemonstrationBank.from_dataset(repo_id, dataset_root, [task])
-    result = finetune(policy, bank, bank.episodes_of(task), settings)
+    result = finetune_policy(policy, bank, bank.episodes_of(task), settings)
     summary = {
         "task": task, "k": len(bank.episodes_of(task)), "updates": result.updates,
         "reached_threshold": result.reached_threshold, "threshold": loss_threshold(policy, settings),

@@ -37,7 +37,7 @@ import lerobot_dcrl  # noqa: F401  (registers the dcrl policy and env types with
 from lerobot_dcrl import returns
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.envs.configs import task_names
+from lerobot_dcrl.envs.configs import config_tasks
 
 RESULTS_FILE = "protocol.json"
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")
@@ -98,7 +98,7 @@ class ProtocolConfig:
 
 
 # -- statistics ---------------------------------------------------------------------------------------------
-def episode_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
+def rollout_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
     """Per episode of one LeRobot ``rollout`` batch: success, discounted and undiscounted return, and whether
     it succeeded at its first step.
 
@@ -159,7 +159,7 @@ def across_tasks(per_task: dict[str, dict]) -> dict[str, dict[str, float]]:
 
 
 # -- the run ------------------------------------------------------------------------------------------------
-def load_policy(cfg: ProtocolConfig):
+def load_protocol_policy(cfg: ProtocolConfig):
     """The policy and its saved processors, as ``lerobot-eval`` builds them."""
     from lerobot.envs.factory import make_env_pre_post_processors
     from lerobot.policies.factory import make_policy, make_pre_post_processors
@@ -182,7 +182,7 @@ def evaluate_task(
         with torch.no_grad():
             data = rollout(env, policy, *env_processors, *processors, seeds=seeds)
         episodes["seed"] += seeds
-        for metric, values in episode_metrics(data, cfg.gamma).items():
+        for metric, values in rollout_metrics(data, cfg.gamma).items():
             episodes[metric] += values.tolist()
         if bar is not None:
             bar.update(min(env.num_envs, cfg.eval.n_episodes - first))
@@ -201,8 +201,8 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
         "policy": str(cfg.policy.pretrained_path), "env": cfg.env.type, "task": cfg.env.task,
         "n_episodes": cfg.eval.n_episodes, "seed": cfg.seed, "gamma": cfg.gamma,
     }  # fmt: skip
-    policy, processors, env_processors = load_policy(cfg)
-    names = task_names(cfg.env)
+    policy, processors, env_processors = load_protocol_policy(cfg)
+    names = config_tasks(cfg.env)
     pairs = tqdm(total=len(cfg.n_demos) * len(names), desc="(n, task) pairs", unit="pair")
     episodes_bar = tqdm(total=len(cfg.n_demos) * len(names) * cfg.eval.n_episodes, desc="episodes", unit="ep")
     for n in cfg.n_demos:
@@ -233,7 +233,7 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
     return results
 
 
-def format_table(results: dict) -> str:
+def protocol_table(results: dict) -> str:
     """Markdown: per n, the mean of means (mean of standard deviations) of each metric over tasks, the 95%
     interval of success, and the episodes."""
     lines = ["| n | " + " | ".join(METRICS) + " | success 95% CI | tasks | episodes |",
@@ -252,7 +252,7 @@ def format_table(results: dict) -> str:
 @parser.wrap()
 def protocol_main(cfg: ProtocolConfig) -> None:
     logging.info("evaluating %s on %s", cfg.policy.pretrained_path, cfg.env.task)
-    print(format_table(run_protocol(cfg)))
+    print(protocol_table(run_protocol(cfg)))
 
 
 @one_line_errors("lerobot-dcrl-eval")

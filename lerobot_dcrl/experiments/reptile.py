@@ -4,7 +4,7 @@
 Each outer update draws one training task, copies the weights theta, runs ``inner_updates`` AdamW steps of
 behaviour cloning on that task's frames alone (samples as ``lerobot-train``'s: a frame of one of the task's
 episodes, its history up to that frame, a collection of n ~ U{1..max_demos} other demonstrations of the task),
-and moves theta toward the adapted weights: theta <- theta + meta_lr * (theta' - theta). The inner optimizer
+and moves theta toward the adapted weights: theta <- theta + meta_learning_rate * (theta' - theta). The inner optimizer
 starts afresh at every outer update (our choice; the paper does not say). Every outer update's randomness comes
 from (seed, outer update), so a run resumed from a checkpoint ends where an uninterrupted one does.
 
@@ -35,6 +35,10 @@ from lerobot_dcrl.optimizer import adamw
 from lerobot_dcrl.rl.checkpoint import save_pretrained_model
 
 STATE_FILE = "reptile_state.json"
+RENAMED_SETTINGS = {
+    "meta_lr": "meta_learning_rate",
+    "lr": "learning_rate",
+}  # a run saved before the rename resumes
 
 
 @dataclass(frozen=True)
@@ -42,13 +46,13 @@ class ReptileSettings:
     """Table 4."""
 
     # REPTILE's outer (meta) step size (Table 4).
-    meta_lr: float = 1e-3
+    meta_learning_rate: float = 1e-3
     # AdamW steps on one task per outer update (Table 4).
     inner_updates: int = 250
     # Outer updates (Table 4).
     outer_updates: int = 1000
     # The inner steps' learning rate (Table 4).
-    lr: float = 1e-4
+    learning_rate: float = 1e-4
     # The inner steps' AdamW weight decay (Table 4).
     weight_decay: float = 1e-2
     # Demonstration frames an inner step (Table 4).
@@ -74,7 +78,7 @@ def task_frames(
 
 def adapt_to_task(policy: DcrlPolicy, bank: DemonstrationBank, task: str, s: ReptileSettings, rng) -> float:
     """The inner loop: ``inner_updates`` AdamW steps of behaviour cloning on one task; returns the last loss."""
-    optimizer = adamw(policy.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+    optimizer = adamw(policy.parameters(), lr=s.learning_rate, weight_decay=s.weight_decay)
     loss = torch.tensor(float("nan"))
     for _ in range(s.inner_updates):
         episodes, frames = task_frames(bank, task, s.batch_size, rng)
@@ -97,7 +101,7 @@ def outer_update(policy: DcrlPolicy, bank: DemonstrationBank, s: ReptileSettings
     loss = adapt_to_task(policy, bank, task, s, rng)
     with torch.no_grad():
         for name, parameter in policy.named_parameters():
-            parameter.copy_(initial[name] + s.meta_lr * (parameter - initial[name]))
+            parameter.copy_(initial[name] + s.meta_learning_rate * (parameter - initial[name]))
     return {"outer_update": index + 1, "task": task, "inner_loss": loss}
 
 
@@ -143,7 +147,8 @@ def meta_train(
     start, checkpoint = 0, latest(output_dir)
     if checkpoint is not None:
         stored = json.loads((checkpoint / STATE_FILE).read_text())
-        if stored["settings"] != dataclasses.asdict(settings):
+        stored_settings = {RENAMED_SETTINGS.get(k, k): v for k, v in stored["settings"].items()}
+        if stored_settings != dataclasses.asdict(settings):
             raise ValueError(
                 f"{output_dir} holds a REPTILE run with other settings; use another --output_dir"
             )

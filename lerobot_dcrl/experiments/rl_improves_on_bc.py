@@ -83,7 +83,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
     }
 
 
-def evaluate(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict[str, dict]:
+def evaluate_proof(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict[str, dict]:
     """Both checkpoints through the evaluation protocol (LeRobot's eval loop): the same seeded episodes
     (1000 + i) with ``eval_n_demos`` demonstrations; task -> success, return, discounted return."""
     tasks = s.tasks.split(",")
@@ -153,7 +153,7 @@ def main() -> None:
     paths = train_stages(settings, args.work_dir)
     results = {
         "demonstrators": demonstrator_figures(paths["data"]),
-        **evaluate(settings, paths, args.work_dir),
+        **evaluate_proof(settings, paths, args.work_dir),
     }
     metrics = paths["rl_dir"] / "metrics.jsonl"
     text = table(settings, results, json.loads(metrics.read_text().splitlines()[-1])["frames"])

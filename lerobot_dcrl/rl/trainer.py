@@ -39,7 +39,7 @@ from lerobot_dcrl.atomic import exclusive
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, uniform_frames
-from lerobot_dcrl.envs.configs import check_demonstrations, task_names
+from lerobot_dcrl.envs.configs import check_demonstrations, config_tasks
 from lerobot_dcrl.hub import push_pretrained_model
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.optimizer import adamw
@@ -339,7 +339,7 @@ def _train(cfg: RLTrainConfig) -> Path:
     resume_from = prepare_run(cfg)
     accelerator = Accelerator(cpu=cfg.policy.device == "cpu")
     torch.manual_seed(cfg.seed)  # the same initial weights in every process
-    tasks = task_names(cfg.env)
+    tasks = config_tasks(cfg.env)
     bank = load_bank(cfg, tasks)
     meta = dataset_metadata(cfg)
     policy = make_rl_policy(cfg, meta).to(accelerator.device).train()
