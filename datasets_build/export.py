@@ -1,4 +1,4 @@
-"""Export expert demonstrations of Meta-World tasks as ONE LeRobot v3 dataset.
+"""Export expert demonstrations of Meta-World tasks or of the navigation mazes as ONE LeRobot v3 dataset.
 
     lerobot-dcrl-export --benchmark metaworld --tasks all --episodes 200 --dataset.root data/dcrl_metaworld
     lerobot-dcrl-export --benchmark maze --tasks all --episodes 200 --dataset.root data/dcrl_maze
@@ -479,10 +479,9 @@ def subset_dataset(
     with the 45 training tasks of fold 3 and no episode of its five test tasks. Nothing is rolled out again;
     episodes keep the source's order. Where the source's ``.parts`` still hold every wanted task (exported with
     the same settings) and nothing is held out, the subset aggregates those parts (LeRobot's
-    ``aggregate_datasets``, as the export did: about 3 minutes for 45 tasks of 100 episodes); otherwise it
-    is cut from the source dataset itself with LeRobot's ``delete_episodes``, which re-processes every kept
-    episode's metadata and slows with the dataset's size (measured: 0.3 to 2.4 s an episode on 4,500 episodes,
-    hours for a fold).
+    ``aggregate_datasets``, as the export did: minutes); otherwise it is cut from the source dataset itself
+    with LeRobot's ``delete_episodes``, which re-processes every kept episode's metadata and slows with the
+    dataset's size (hours for a fold's 4,500 episodes; the measurement is in docs/datasets.md).
     """
     from lerobot.datasets.dataset_tools import delete_episodes
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

@@ -1,7 +1,7 @@
 """Per-task PPO experts (supplementary Table 5), trained with stable-baselines3, warm-started from the script.
 
-From-scratch PPO does not reach high success on 110 tasks within 2 CPU cores (measured: reach-v3 at 10% after
-300k frames), so an expert is obtained in phases, each recorded in its manifest:
+From-scratch PPO does not reach high success on 110 tasks within 2 CPU cores (docs/experts.md), so an expert
+is obtained in phases, each recorded in its manifest:
   1. behaviour cloning of the scripted (Meta-World) or planner (maze) expert: maximum likelihood of the
      demonstrator's actions under the PPO policy (``bc_episodes`` episodes, ``bc_epochs`` passes);
   2. value warm-up: the value network alone regresses the discounted returns of those episodes, so that the

@@ -4,10 +4,9 @@
   (episodes are cut to 30 steps, one or two training and one test task, a few updates of each stage).
 - ``cpu``: a few hours on 2 cores per experiment and split (reduced budgets, documented here and in the
   report); every stage caches and resumes, so a run can be spread over several sittings. Each stage spends
-  about the wall time of the earlier, slower code on a larger budget (the speed-ups are measured by
-  ``benchmarks/``, docs/benchmarks.md): BC samples are whole demonstrations decoded 4 to an encoded
-  collection, a step at batch 256 taking 0.68 of the old sample's time (``benchmarks/bc_throughput.py``), so
-  1,200 steps take about the wall time 800 prefix steps took:
+  about the wall time of the earlier, slower code on a larger budget: BC samples are whole demonstrations
+  decoded 4 to an encoded collection, so 1,200 steps take about the wall time 800 of the earlier prefix
+  sample's took (the speed-ups and their dates: ``benchmarks/``, docs/benchmarks.md):
 
   ==========  =====================================  ==================  ========================
   stage       cpu budget                             paper's             fraction of the paper's
