@@ -26,7 +26,7 @@ from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes
-from lerobot_dcrl.experiments.protocol import success_interval
+from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 
 SPLITS = {"train": "fold{fold}-train", "test": "fold{fold}"}
 
@@ -37,20 +37,20 @@ def evaluate_arm(arm: str, checkpoint: Path, args, split: str) -> dict:
     episodes = args.train_episodes if split == "train" else args.test_episodes
     budget = stages.EvalBudget(episodes=episodes, batch_size=5)
     out = args.work / arm / split
-    return stages.protocol(bench, checkpoint, args.demos, tasks, [1], out, budget)["per_n"]["1"]["per_task"]
+    return (
+        ProtocolResult.from_json(stages.protocol(bench, checkpoint, args.demos, tasks, [1], out, budget))
+        .at(1)
+        .per_task
+    )
 
 
-def pooled(per_task: dict) -> dict:
-    episodes = sum(t["episodes"] for t in per_task.values())
-    successes = round(sum(t["success"]["mean"] * t["episodes"] for t in per_task.values()))
-    floor = sum(t["solved_at_first_step"]["mean"] * t["episodes"] for t in per_task.values()) / episodes
-    return {"episodes": episodes, "success": successes / episodes, "success_ci95": success_interval(successes, episodes),
-            "floor": floor}  # fmt: skip
+def pooled(per_task: dict[str, TaskResult]) -> dict:
+    return Measured.pooled(per_task.values()).row()
 
 
 def compare(old: dict, new: dict) -> dict:
     """New against old on the episodes of the same (task, seed), pooled over tasks."""
-    pairs = [paired_outcomes(new[t]["outcomes"], old[t]["outcomes"]) for t in sorted(new)]
+    pairs = [paired_outcomes(new[t].outcomes, old[t].outcomes) for t in sorted(new)]
     test = mcnemar(np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
     return {"claim": "the new sample beats the old", "test": test.test, "new_ahead": test.a_ahead,
             "old_ahead": test.b_ahead, "p_value": test.p_value, "verdict": test.verdict}  # fmt: skip

@@ -36,6 +36,7 @@ from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.report import save_figure
+from lerobot_dcrl.experiments.results import ProtocolResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
@@ -76,13 +77,12 @@ def evaluate_conditions(
 
 
 def _row(s: Setting, policy: str, split: str, demos: str, n: int, results: dict) -> dict:
-    across = results["per_n"][str(n)]["across_tasks"]
+    across = ProtocolResult.from_json(results).at(n).across_tasks
     return {
         "benchmark": s.benchmark, "policy": policy, "split": split, "demos": demos, "n": n,
-        "episodes": across["episodes"], "success": across["success"]["mean_of_means"],
-        "success_ci95": across["success"]["ci95"], "return": across["return"]["mean_of_means"],
-        "discounted_return": across["discounted_return"]["mean_of_means"],
-        "solved_at_first_step": across["solved_at_first_step"]["mean_of_means"],
+        "episodes": across.episodes, "success": across.success, "success_ci95": list(across.success_ci95),
+        "return": across.undiscounted_return, "discounted_return": across.discounted_return,
+        "solved_at_first_step": across.solved_at_first_step,
     }  # fmt: skip
 
 
@@ -132,7 +132,7 @@ def cached_rows(s: Setting) -> tuple[list[dict], int]:
                 results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
                 expected += len(ns)
                 for n in ns:
-                    if len(results["per_n"].get(str(n), {}).get("per_task", {})) == len(tasks):
+                    if ProtocolResult.from_json(results).covers(n, tasks):
                         rows.append(_row(s, policy, split, "none" if n == 0 else kind, n, results))
     return rows, expected
 

@@ -39,8 +39,8 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes, sign_test, verdict
-from lerobot_dcrl.experiments.protocol import success_interval
 from lerobot_dcrl.experiments.report import save_figure
+from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
@@ -68,7 +68,7 @@ class Cell:
     policy: str  # "dcbc_mt" | "dcrl" | "no_demo"
     demos: str  # "own" | "other" | "none"
     n: int
-    per_task: dict  # task -> the protocol's task summary (with per-episode outcomes)
+    per_task: dict[str, TaskResult]  # task -> the protocol's result (with per-episode outcomes)
     budget: dict
     step: int | None = None  # the budget curve's checkpoint step (None: the policy's final checkpoint)
 
@@ -95,7 +95,7 @@ def evaluate_cell(
     budget = stages.EvalBudget(episodes=episodes, batch_size=min(5, episodes))
     results = stages.protocol(s.bench, checkpoint, s.demos() if n else None, tasks, [n], out, budget,
                               *s.scale.env_options, *options, in_process=True)  # fmt: skip
-    return results["per_n"][str(n)]["per_task"]
+    return ProtocolResult.from_json(results).at(n).per_task
 
 
 def continued_bc(s: Setting, source: Path, steps: int) -> Path:
@@ -158,22 +158,13 @@ def fold_cells(s: Setting, curve: bool) -> list[Cell]:
 
 
 # -- rows, claims and the summary ---------------------------------------------------------------------------
-def _pooled(summaries: list[dict]) -> tuple[int, int, float]:
-    episodes = sum(t["episodes"] for t in summaries)
-    successes = round(sum(t["success"]["mean"] * t["episodes"] for t in summaries))
-    floor = sum(t["solved_at_first_step"]["mean"] * t["episodes"] for t in summaries) / episodes
-    return episodes, successes, floor
-
-
 def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
     """One row per task of the cell and one ``task: all`` row pooling them."""
     rows = []
     for task, summary in [*cell.per_task.items(), ("all", None)]:
-        summaries = list(cell.per_task.values()) if summary is None else [summary]
-        episodes, successes, floor = _pooled(summaries)
+        measured = Measured.pooled(cell.per_task.values() if summary is None else [summary])
         row = {"fold": cell.fold, "split": cell.split, "task": task, "policy": cell.policy, "demos": cell.demos,
-               "n": cell.n, "episodes": episodes, "success": successes / episodes,
-               "success_ci95": success_interval(successes, episodes), "floor": floor, "budget": cell.budget}  # fmt: skip
+               "n": cell.n, **measured.row(), "budget": cell.budget}  # fmt: skip
         if cell.step is not None:
             row["step"] = cell.step
         if cell.demos == "other" and task != "all":
@@ -192,7 +183,7 @@ def paired_claim(claim: str, a: list[Cell], b: list[Cell]) -> dict:
     for cell_a, cell_b in zip(a, b, strict=True):
         for task in cell_a.per_task:
             success_a, success_b = paired_outcomes(
-                cell_a.per_task[task]["outcomes"], cell_b.per_task[task]["outcomes"]
+                cell_a.per_task[task].outcomes, cell_b.per_task[task].outcomes
             )
             pairs.append((success_a, success_b))
             rates_a.append(success_a.mean())
@@ -209,7 +200,8 @@ def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
     """ "The pooled success is at least ``level``": a two-sided binomial test against it, the same rule."""
     from scipy.stats import binomtest
 
-    episodes, successes, _ = _pooled([t for c in cells for t in c.per_task.values()])
+    measured = Measured.pooled(t for c in cells for t in c.per_task.values())
+    episodes, successes = measured.episodes, measured.successes
     p_value = float(binomtest(successes, episodes, level).pvalue)
     rate = successes / episodes
     return {"claim": claim, "test": f"binomial test against {level:.0%}", "success": rate, "episodes": episodes,
@@ -235,7 +227,7 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
                                    _find(cells, split="train", policy="dcbc_mt", demos="other", n=1)))  # fmt: skip
 
     def mean(policy: str, demos: str, n: int) -> float:
-        return float(np.mean([t["success"]["mean"] for c in _find(cells, policy=policy, demos=demos, n=n, **test)
+        return float(np.mean([t.success.mean for c in _find(cells, policy=policy, demos=demos, n=n, **test)
                               for t in c.per_task.values()]))  # fmt: skip
 
     own_vs_other = claims[0]

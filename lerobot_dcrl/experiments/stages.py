@@ -20,6 +20,7 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark
+from lerobot_dcrl.experiments.results import ProtocolResult
 
 BIN = Path(sys.executable).parent
 PRETRAINED = "pretrained_model"
@@ -262,10 +263,7 @@ def protocol(
     """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns ``protocol.json``.
     ``in_process``: run it in this process (no second LeRobot start-up, ~10 s; for many short evaluations)."""
     results = out / "protocol.json"
-    complete = results.is_file() and all(
-        len(json.loads(results.read_text())["per_n"].get(str(n), {}).get("per_task", {})) == len(tasks)
-        for n in n_demos
-    )
+    complete = results.is_file() and all(ProtocolResult.load(results).covers(n, tasks) for n in n_demos)
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
         args = [f"--policy.path={policy}", *bench.env_args, f"--env.task={','.join(tasks)}", *demo_args,

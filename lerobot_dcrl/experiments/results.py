@@ -1,0 +1,186 @@
+"""Typed views of the results the experiments write: one home for their keys.
+
+``protocol.json`` (``lerobot-dcrl-eval``) and the rows of ``results/*.json`` stay JSON on disk; readers take
+them through these classes (``ProtocolResult.load(path).at(n).across_tasks.success``) instead of walking
+``["per_n"][str(n)]["across_tasks"]["success"]["mean_of_means"]`` by string, and pool episodes with one
+``Measured.pooled``.
+"""
+
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot_dcrl.experiments.protocol import success_interval
+
+
+@dataclass(frozen=True)
+class Statistic:
+    """A metric over one task's episodes: mean, standard deviation (success: also its 95% Wilson interval)."""
+
+    mean: float
+    std: float
+    ci95: tuple[float, float] | None = None
+
+    @classmethod
+    def from_json(cls, stored: Mapping) -> "Statistic":
+        ci95 = stored.get("ci95")
+        return cls(float(stored["mean"]), float(stored["std"]), None if ci95 is None else (ci95[0], ci95[1]))
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """One task evaluated at one number of demonstrations (``protocol.task_summary``)."""
+
+    episodes: int
+    success: Statistic
+    discounted_return: Statistic
+    undiscounted_return: Statistic  # "return" in the JSON
+    solved_at_first_step: Statistic  # the floor: episodes any policy solves
+    outcomes: Mapping[str, list] | None = None  # every episode's seed and figures (None in older files)
+
+    @property
+    def successes(self) -> int:
+        return round(self.success.mean * self.episodes)
+
+    @classmethod
+    def from_json(cls, stored: Mapping) -> "TaskResult":
+        return cls(
+            episodes=int(stored["episodes"]),
+            success=Statistic.from_json(stored["success"]),
+            discounted_return=Statistic.from_json(stored["discounted_return"]),
+            undiscounted_return=Statistic.from_json(stored["return"]),
+            solved_at_first_step=Statistic.from_json(stored["solved_at_first_step"]),
+            outcomes=stored.get("outcomes"),
+        )
+
+
+@dataclass(frozen=True)
+class AcrossTasks:
+    """The tasks of one n together (``protocol.across_tasks``): means of the per-task means; success also the
+    95% interval of all their episodes pooled."""
+
+    episodes: int
+    success: float
+    success_ci95: tuple[float, float]
+    discounted_return: float
+    undiscounted_return: float
+    solved_at_first_step: float
+
+    @classmethod
+    def from_json(cls, stored: Mapping) -> "AcrossTasks":
+        means = {m: float(stored[m]["mean_of_means"]) for m in ("success", "discounted_return", "return", "solved_at_first_step")}  # fmt: skip
+        low, high = stored["success"]["ci95"]
+        return cls(int(stored["episodes"]), means["success"], (low, high), means["discounted_return"],
+                   means["return"], means["solved_at_first_step"])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class NResult:
+    per_task: dict[str, TaskResult]
+    across_tasks: AcrossTasks
+
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """A ``protocol.json``: per number of demonstrations n, per task and across tasks."""
+
+    per_n: dict[int, NResult]
+    stored: Mapping = field(repr=False, default_factory=dict)  # the whole file (its settings, the policy)
+
+    @classmethod
+    def from_json(cls, stored: Mapping) -> "ProtocolResult":
+        per_n = {
+            int(n): NResult(
+                {task: TaskResult.from_json(t) for task, t in result["per_task"].items()},
+                AcrossTasks.from_json(result["across_tasks"]),
+            )
+            for n, result in stored["per_n"].items()
+            if result.get("per_task")
+        }
+        return cls(per_n, stored)
+
+    @classmethod
+    def load(cls, path: Path) -> "ProtocolResult":
+        return cls.from_json(json.loads(Path(path).read_text()))
+
+    def covers(self, n: int, tasks: Iterable[str]) -> bool:
+        """Whether n was evaluated on every one of ``tasks`` (a stopped evaluation holds fewer)."""
+        return n in self.per_n and set(tasks) <= set(self.per_n[n].per_task)
+
+    def at(self, n: int) -> NResult:
+        if n not in self.per_n:
+            raise KeyError(f"no result for n={n} demonstrations (evaluated: {sorted(self.per_n)})")
+        return self.per_n[n]
+
+
+@dataclass(frozen=True)
+class Measured:
+    """Episodes pooled over tasks: the numbers of one row of a results table."""
+
+    episodes: int
+    successes: int
+    floor: float  # the share solved at their first step
+
+    @property
+    def success(self) -> float:
+        return self.successes / self.episodes
+
+    @property
+    def success_ci95(self) -> list[float]:
+        return success_interval(self.successes, self.episodes)
+
+    @classmethod
+    def pooled(cls, results: Iterable[TaskResult]) -> "Measured":
+        results = list(results)
+        if not results:
+            raise ValueError("nothing to pool: no task results")
+        episodes = sum(r.episodes for r in results)
+        floor = sum(r.solved_at_first_step.mean * r.episodes for r in results) / episodes
+        return cls(episodes, sum(r.successes for r in results), floor)
+
+    def row(self) -> dict:
+        """The row keys the results files use: episodes, success, success_ci95, floor."""
+        return {"episodes": self.episodes, "success": self.success, "success_ci95": self.success_ci95,
+                "floor": self.floor}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """A row of a committed results table (``results/*.json``): its labels and its figures."""
+
+    labels: Mapping[str, object]  # benchmark, policy, split, demos, n, task, ... (what the row is of)
+    episodes: int
+    success: float
+    success_ci95: tuple[float, float]
+    floor: float | None  # "solved_at_first_step" or "floor" in the JSON
+    discounted_return: float | None = None
+    undiscounted_return: float | None = None
+
+    FIGURES = (
+        "episodes",
+        "success",
+        "success_ci95",
+        "solved_at_first_step",
+        "floor",
+        "discounted_return",
+        "return",
+    )
+
+    @classmethod
+    def from_json(cls, stored: Mapping) -> "ResultRow":
+        floor = stored.get("solved_at_first_step", stored.get("floor"))
+        low, high = stored["success_ci95"]
+        return cls(
+            labels={k: v for k, v in stored.items() if k not in cls.FIGURES},
+            episodes=int(stored["episodes"]),
+            success=float(stored["success"]),
+            success_ci95=(low, high),
+            floor=None if floor is None else float(floor),
+            discounted_return=stored.get("discounted_return"),
+            undiscounted_return=stored.get("return"),
+        )
+
+    @property
+    def successes(self) -> int:
+        return round(self.success * self.episodes)
