@@ -35,8 +35,9 @@ from pathlib import Path
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.paired import NOT_MEASURED, paired_claim
 from lerobot_dcrl.experiments.report import save_figure
-from lerobot_dcrl.experiments.results import ProtocolResult
+from lerobot_dcrl.experiments.results import ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
@@ -157,42 +158,82 @@ def _find(rows: list[dict], **keys) -> dict | None:
     return next((r for r in rows if all(r[k] == v for k, v in keys.items())), None)
 
 
-def _above(a: dict | None, b: dict | None) -> bool | None:
-    """a's success beats b's with non-overlapping 95% intervals (None: a condition is missing)."""
-    if a is None or b is None:
+def condition_results(
+    s: Setting, policy: str, split: str, demos: str, n: int
+) -> dict[str, TaskResult] | None:
+    """The cached per-task results of one (checkpoint, split, condition, n), with their per-episode outcomes;
+    None while not evaluated on every task of the split."""
+    tasks = s.train_tasks if split == "train" else s.test_tasks
+    path = condition_dir(s, policy, split, "other" if demos == "other" else "own") / "protocol.json"
+    if not path.is_file():
         return None
-    return a["success_ci95"][0] > b["success_ci95"][1]
+    result = ProtocolResult.load(path)
+    return result.at(n).per_task if result.covers(n, tasks) else None
 
 
-def claims(rows: list[dict]) -> list[tuple[str, bool | None]]:
-    """The paper's qualitative claims (supplementary 5.2.1 and 5.5) and whether these rows meet them."""
-    maze = [r for r in rows if r["benchmark"] == "maze"]
-    own = lambda policy, split, n: _find(maze, policy=policy, split=split, demos="own", n=n)  # noqa: E731
-    cond = lambda policy, split, demos: _find(maze, policy=policy, split=split, demos=demos)  # noqa: E731
+def claims(settings: list[Setting]) -> list[dict]:
+    """The paper's qualitative claims (supplementary 5.2.1 and 5.5, and in distribution on Meta-World), each a
+    paired comparison on the same seeds with its verdict by the one rule (``paired``): holds, contradicted,
+    unresolved, or not measured."""
     result = []
-    for policy in ("dcbc_mt", "dcrl"):
-        a = own(policy, "train", 3)
-        result.append((f"{policy}, training mazes: own n=3 beats none and other",
-                       None if a is None else bool(_above(a, cond(policy, "train", "none"))
-                                                   and _above(a, cond(policy, "train", "other")))))  # fmt: skip
-        best = [own(policy, "test", n) for n in (3, 4, 5)]
-        result.append((f"{policy}, test mazes: own with some n >= 3 beats other",
-                       None if None in best else any(_above(b, cond(policy, "test", "other")) for b in best)))  # fmt: skip
-        curve = [own(policy, "test", n) for n in (1, 2, 3, 4, 5)]
-        result.append((f"{policy}, test mazes: success does not fall as n rises 1 -> 5",
-                       None if None in curve else curve[-1]["success"] >= curve[0]["success"]))  # fmt: skip
-    result.append(("dcrl own n=5 beats the no-demonstration policy on the test mazes",
-                   _above(own("dcrl", "test", 5), cond("no_demo", "test", "none"))))  # fmt: skip
-    dcrl, bc = own("dcrl", "test", 5), own("dcbc_mt", "test", 5)
-    result.append(("dcrl is at least as good as dcbc_mt on the test mazes (n=5)",
-                   None if dcrl is None or bc is None else dcrl["success"] >= bc["success"]))  # fmt: skip
-    # Meta-World, in distribution: what the demonstrations add
-    metaworld = [r for r in rows if r["benchmark"] == "metaworld"]
-    a = _find(metaworld, policy="dcbc_mt", split="train", demos="own", n=3)
-    beats = [_above(a, _find(metaworld, policy="dcbc_mt", demos=d)) for d in ("none", "other")]
-    result.append(("metaworld dcbc_mt, training tasks: own n=3 beats none and other",
-                   None if None in beats else all(beats)))  # fmt: skip
-    return result
+
+    def claim(text: str, s: Setting, a: tuple, b: tuple) -> None:
+        found = [condition_results(s, *a), condition_results(s, *b)]
+        result.append(paired_claim(text, *([f] if f is not None else [] for f in found)))
+
+    for s in settings:
+        if s.benchmark == "maze":
+            for policy in ("dcbc_mt", "dcrl"):
+                claim(
+                    f"maze {policy}, training mazes: own n=3 beats none",
+                    s,
+                    (policy, "train", "own", 3),
+                    (policy, "train", "none", 0),
+                )
+                claim(
+                    f"maze {policy}, training mazes: own n=3 beats other n={OTHER_N}",
+                    s,
+                    (policy, "train", "own", 3),
+                    (policy, "train", "other", OTHER_N),
+                )
+                claim(
+                    f"maze {policy}, test mazes: own n=3 beats other n={OTHER_N}",
+                    s,
+                    (policy, "test", "own", 3),
+                    (policy, "test", "other", OTHER_N),
+                )
+                claim(
+                    f"maze {policy}, test mazes: own n=5 beats own n=1 (success rises with n)",
+                    s,
+                    (policy, "test", "own", 5),
+                    (policy, "test", "own", 1),
+                )
+            claim(
+                "maze: dcrl own n=5 beats the no-demonstration policy (test mazes)",
+                s,
+                ("dcrl", "test", "own", 5),
+                ("no_demo", "test", "none", 0),
+            )
+            claim(
+                "maze: dcrl beats dcbc_mt, own n=5 (test mazes)",
+                s,
+                ("dcrl", "test", "own", 5),
+                ("dcbc_mt", "test", "own", 5),
+            )
+        else:
+            claim(
+                f"metaworld fold {s.fold} dcbc_mt, training tasks: own n=3 beats none",
+                s,
+                ("dcbc_mt", "train", "own", 3),
+                ("dcbc_mt", "train", "none", 0),
+            )
+            claim(
+                f"metaworld fold {s.fold} dcbc_mt, training tasks: own n=3 beats other n={OTHER_N}",
+                s,
+                ("dcbc_mt", "train", "own", 3),
+                ("dcbc_mt", "train", "other", OTHER_N),
+            )
+    return result  # fmt: skip
 
 
 def _cell(row: dict | None) -> str:
@@ -223,7 +264,7 @@ def markdown(report: dict) -> str:
                 if report.get("measured_with") else "")
              + ". Budgets: " + json.dumps(report["budgets"]), "",
              *(["**Partial**: the run has not finished; these are the conditions measured so far (the claims "
-                "that need the others read `not measured`).", ""] if report.get("partial") else []),
+                f"that need the others read `{NOT_MEASURED}`).", ""] if report.get("partial") else []),
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
              "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
              "goal radius), which any policy gets. `other`: 3 demonstrations of another task of the split.", "",
@@ -236,9 +277,18 @@ def markdown(report: dict) -> str:
         lines.append(f"| {r['benchmark']} | {r['policy']} | {r['split']} | {r['demos']} | {r['n']} | {r['episodes']} | "
                      f"{r['success']:.3f} | [{low:.3f}, {high:.3f}] | {r['solved_at_first_step']:.3f} | "
                      f"{r['return']:.2f} | {r['discounted_return']:.2f} |")  # fmt: skip
-    lines += ["", "## The paper's claims", "", "| claim | met |", "| --- | --- |"]
-    for claim, met in claims(report["rows"]):
-        lines.append(f"| {claim} | {'not measured' if met is None else ('yes' if met else 'no')} |")
+    lines += ["", "## The paper's claims, paired", "",
+              "Each claim compares two conditions on the same seeds (exact McNemar test over the split's episodes "
+              "pooled; the sign test across its tasks beside it). THE RULE (lerobot_dcrl/experiments/paired.py): "
+              "holds when p < 0.01 in the claimed direction, contradicted when p < 0.01 against it, unresolved "
+              "otherwise; not measured when a condition is not evaluated (or lacks per-episode outcomes).", "",
+              "| claim | A ahead | B ahead | p | verdict | tasks A / B ahead |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for c in report.get("claims", []):
+        if c["verdict"] == NOT_MEASURED:
+            lines.append(f"| {c['claim']} | | | | {NOT_MEASURED} | |")
+        else:
+            lines.append(f"| {c['claim']} | {c['a_ahead']} | {c['b_ahead']} | {c['p_value']:.3g} | {c['verdict']} | "
+                         f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
@@ -329,7 +379,8 @@ def write_results(
             rows, missing = rows + cached, missing + expected - len(cached)
         else:
             rows += benchmark_rows(s)
-    report = {"rows": rows, "budgets": {s.benchmark: budgets(s) for s in settings}, "commit": git_commit()}
+    report = {"rows": rows, "claims": claims(settings), "budgets": {s.benchmark: budgets(s) for s in settings},
+              "commit": git_commit()}  # fmt: skip
     report["rl_training"] = {s.benchmark: rl_curves(s) for s in settings}
     if measured_with:
         report["measured_with"] = measured_with

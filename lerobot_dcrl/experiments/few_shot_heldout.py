@@ -37,8 +37,8 @@ import numpy as np
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.benchmarks import family_derangement
-from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes, sign_test, verdict
+from lerobot_dcrl.experiments import paired, stages
+from lerobot_dcrl.experiments.paired import verdict
 from lerobot_dcrl.experiments.report import save_figure
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
@@ -178,22 +178,8 @@ def _find(cells: list[Cell], **keys) -> list[Cell]:
 
 
 def paired_claim(claim: str, a: list[Cell], b: list[Cell]) -> dict:
-    """ "A beats B" over the tasks both cover, pooled (McNemar) and task by task (sign test)."""
-    pairs, rates_a, rates_b = [], [], []
-    for cell_a, cell_b in zip(a, b, strict=True):
-        for task in cell_a.per_task:
-            success_a, success_b = paired_outcomes(
-                cell_a.per_task[task].outcomes, cell_b.per_task[task].outcomes
-            )
-            pairs.append((success_a, success_b))
-            rates_a.append(success_a.mean())
-            rates_b.append(success_b.mean())
-    pooled = mcnemar(np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
-    across = sign_test(rates_a, rates_b)
-    return {"claim": claim, "test": pooled.test, "a_ahead": pooled.a_ahead, "b_ahead": pooled.b_ahead,
-            "p_value": pooled.p_value, "verdict": pooled.verdict, "tasks": len(rates_a),
-            "tasks_a_ahead": across.a_ahead, "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value,
-            "sign_test_verdict": across.verdict}  # fmt: skip
+    """ "A beats B" over the cells' tasks (``paired.paired_claim``)."""
+    return paired.paired_claim(claim, [c.per_task for c in a], [c.per_task for c in b])
 
 
 def level_claim(claim: str, cells: list[Cell], level: float) -> dict:

@@ -15,6 +15,7 @@ is ahead; ``contradicted`` when p < ``ALPHA`` and B is ahead; ``unresolved`` oth
 point estimate or by whether two intervals overlap.
 """
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,3 +89,35 @@ def verdict(p_value: float, direction: int) -> str:
     if p_value < ALPHA and direction < 0:
         return "contradicted"
     return "unresolved"
+
+
+NOT_MEASURED = (
+    "not measured"  # a claim whose conditions are not (all) evaluated, or lack per-episode outcomes
+)
+
+
+def paired_claim(claim: str, a: Sequence[Mapping], b: Sequence[Mapping]) -> dict:
+    """ "A beats B" over matching groups of per-task results (e.g. one per fold: task -> a result with
+    ``outcomes``, ``lerobot_dcrl.experiments.results.TaskResult``), pooled (``mcnemar``) and task by task
+    (``sign_test``); the verdict by the rule. A group missing on either side, or results without per-episode
+    outcomes (evaluated before they were recorded), give ``not measured``."""
+    if (
+        not a
+        or not b
+        or len(a) != len(b)
+        or any(r.outcomes is None for group in (*a, *b) for r in group.values())
+    ):
+        return {"claim": claim, "test": "exact McNemar", "p_value": None, "verdict": NOT_MEASURED}
+    pairs, rates_a, rates_b = [], [], []
+    for group_a, group_b in zip(a, b, strict=True):
+        for task in group_a:
+            success_a, success_b = paired_outcomes(group_a[task].outcomes, group_b[task].outcomes)
+            pairs.append((success_a, success_b))
+            rates_a.append(success_a.mean())
+            rates_b.append(success_b.mean())
+    pooled = mcnemar(np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
+    across = sign_test(rates_a, rates_b)
+    return {"claim": claim, "test": pooled.test, "a_ahead": pooled.a_ahead, "b_ahead": pooled.b_ahead,
+            "p_value": pooled.p_value, "verdict": pooled.verdict, "tasks": len(rates_a),
+            "tasks_a_ahead": across.a_ahead, "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value,
+            "sign_test_verdict": across.verdict}  # fmt: skip
