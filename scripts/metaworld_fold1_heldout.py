@@ -9,6 +9,7 @@ another test task's. The cpu scale's 10 episodes a task; ``Setting.evaluate`` (t
 from pathlib import Path
 
 from lerobot_dcrl.experiments.cli import setting_for
+from lerobot_dcrl.experiments.results import ProtocolResult
 
 s = setting_for("metaworld", 1, "cpu", Path("outputs/experiments"), "cpu")
 checkpoint = s.bc("dcrl_bc", s.train_demos())  # cached (trains it where it is not)
@@ -17,9 +18,8 @@ for name, n_demos, options in (
     ("heldout_controls/dcbc_mt/none", [0], ()),
     ("heldout_controls/dcbc_mt/other_unrelated", [3], ("--env.demos_of=other",)),
 ):
-    across = s.evaluate(name, checkpoint, s.demos(), n_demos, None, *options)["per_n"]
-    for n, summary in across.items():
-        success = summary["across_tasks"]["success"]
-        low, high = success["ci95"]
-        print(f"{name} n={n}: {success['mean_of_means']:.1%} [{low:.1%}, {high:.1%}], "
-              f"{summary['across_tasks']['episodes']} episodes")  # fmt: skip
+    result = ProtocolResult.from_json(s.evaluate(name, checkpoint, s.demos(), n_demos, None, *options))
+    for n, at_n in result.per_n.items():
+        across = at_n.across_tasks
+        low, high = across.success_ci95
+        print(f"{name} n={n}: {across.success:.1%} [{low:.1%}, {high:.1%}], {across.episodes} episodes")

@@ -9,6 +9,8 @@ import json
 import sys
 from pathlib import Path
 
+from lerobot_dcrl.experiments.results import ProtocolResult
+
 RUNS = {
     "bc": "BC checkpoint (start)",
     "rl_norm_true": "RL, rewards scaled",
@@ -25,13 +27,11 @@ def main() -> None:
     }
     evaluations = {}
     for name in RUNS:
-        across = json.loads((work / f"eval_{name}" / "protocol.json").read_text())["per_n"]["3"][
-            "across_tasks"
-        ]
+        across = ProtocolResult.load(work / f"eval_{name}" / "protocol.json").at(3).across_tasks
         evaluations[name] = {
-            "success": across["success"]["mean_of_means"], "success_ci95": across["success"]["ci95"],
-            "return": across["return"]["mean_of_means"], "discounted_return": across["discounted_return"]["mean_of_means"],
-            "solved_at_first_step": across["solved_at_first_step"]["mean_of_means"], "episodes": across["episodes"],
+            "success": across.success, "success_ci95": list(across.success_ci95), "return": across.undiscounted_return,
+            "discounted_return": across.discounted_return, "solved_at_first_step": across.solved_at_first_step,
+            "episodes": across.episodes,
         }  # fmt: skip
     lines = ["# Maze RL from a BC checkpoint: reward scaling", "",
              "Training mazes MAP01-50 (20 PPO-expert episodes each), BC 400 x 256 (`lerobot-train`), then "

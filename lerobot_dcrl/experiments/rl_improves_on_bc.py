@@ -26,6 +26,7 @@ from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import demonstrator_figures
 from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.experiments import stages
+from lerobot_dcrl.experiments.results import ProtocolResult
 from lerobot_dcrl.experiments.stages import BIN, run
 from lerobot_dcrl.extras import pyplot
 
@@ -93,8 +94,9 @@ def evaluate_proof(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict
             METAWORLD, paths[name], paths["data"], tasks, [s.eval_n_demos], work / "eval" / name,
             stages.EvalBudget(episodes=s.eval_episodes, batch_size=s.n_envs), in_process=True,
         )  # fmt: skip
-        per_task = protocol["per_n"][str(s.eval_n_demos)]["per_task"]
-        results[name] = {t: {m: per_task[t][m]["mean"] for m in METRICS} for t in tasks}
+        per_task = ProtocolResult.from_json(protocol).at(s.eval_n_demos).per_task
+        results[name] = {t: {"success": per_task[t].success.mean, "return": per_task[t].undiscounted_return.mean,
+                             "discounted_return": per_task[t].discounted_return.mean} for t in tasks}  # fmt: skip
     return results
 
 

@@ -270,7 +270,9 @@ def finetuning(s: Setting) -> dict:
                     s.scale.finetune_max_steps,
                 )
                 done = s.evaluate(f"finetune/{method}/k{k}/{task}", tuned, demos, [k], [task])
-                per_task[task] = done["per_n"][str(k)]["per_task"][task]
+                per_task[task] = done["per_n"][str(k)]["per_task"][
+                    task
+                ]  # the stored form: re-summarized below
                 updates[task] = json.loads((out / "finetune.json").read_text())["updates"]
             per_k[str(k)] = {"per_task": per_task, "across_tasks": across_tasks(per_task), "updates": updates}
         results[method] = {
