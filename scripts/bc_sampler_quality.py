@@ -27,6 +27,7 @@ from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success
 
 SPLITS = {"train": "fold{fold}-train", "test": "fold{fold}"}
 
@@ -63,24 +64,16 @@ def markdown(result: dict) -> str:
         f"old: {result['labels']['old']}",
         f"new: {result['labels']['new']}",
         "",
-        "| split | sample | episodes | floor | success [95% CI] |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    for split, rows in result["rows"].items():
-        for arm, row in rows.items():
-            low, high = row["success_ci95"]
-            lines.append(f"| {split} | {arm} | {row['episodes']} | {row['floor']:.1%} | "
-                         f"{row['success']:.1%} [{low:.1%}, {high:.1%}] |")  # fmt: skip
-    lines += [
+        *markdown_table(["split", "sample", "episodes", "floor", "success [95% CI]"],
+                        [[split, arm, row["episodes"], f"{row['floor']:.1%}", row_success(row)]
+                         for split, rows in result["rows"].items() for arm, row in rows.items()]),
         "",
-        "| split | claim | test | new ahead | old ahead | p | verdict |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for split, claim in result["claims"].items():
-        lines.append(f"| {split} | {claim['claim']} | {claim['test']} | {claim['new_ahead']} | {claim['old_ahead']} | "
-                     f"{claim['p_value']:.3g} | {claim['verdict']} |")  # fmt: skip
-    lines += ["", "Verdicts follow the project's rule (lerobot_dcrl/experiments/paired.py): holds when p < 0.01 in the "
-              "claimed direction, contradicted when p < 0.01 against it, unresolved otherwise."]  # fmt: skip
+        *markdown_table(["split", "claim", "test", "new ahead", "old ahead", "p", "verdict"],
+                        [[split, c["claim"], c["test"], c["new_ahead"], c["old_ahead"], f"{c['p_value']:.3g}", c["verdict"]]
+                         for split, c in result["claims"].items()]),
+        "",
+        f"Verdicts follow the project's rule: {RULE}.",
+    ]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

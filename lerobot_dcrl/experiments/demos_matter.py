@@ -36,10 +36,10 @@ from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import NOT_MEASURED, paired_claim
-from lerobot_dcrl.experiments.report import save_figure
 from lerobot_dcrl.experiments.results import ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
 from lerobot_dcrl.extras import pyplot
 
 OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
@@ -236,25 +236,18 @@ def claims(settings: list[Setting]) -> list[dict]:
     return result  # fmt: skip
 
 
-def _cell(row: dict | None) -> str:
-    if row is None:
-        return ""
-    low, high = row["success_ci95"]
-    return f"{row['success']:.1%} [{low:.1%}, {high:.1%}]"
-
-
 def summary_lines(rows: list[dict]) -> list[str]:
     """One line per (benchmark, policy, split): success (95% interval) under each condition, and the floor."""
     ns = sorted({r["n"] for r in rows if r["demos"] == "own"})
     head = ["benchmark", "policy", "split", "floor", "none", *[f"own n={n}" for n in ns], "other n=3"]
-    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    table = []
     for key in dict.fromkeys((r["benchmark"], r["policy"], r["split"]) for r in rows):
         mine = [r for r in rows if (r["benchmark"], r["policy"], r["split"]) == key]
         floor = max(r["solved_at_first_step"] for r in mine)
-        own = [_cell(_find(mine, demos="own", n=n)) for n in ns]
-        lines.append("| " + " | ".join([*key, f"{floor:.1%}", _cell(_find(mine, demos="none")), *own,
-                                          _cell(_find(mine, demos="other"))]) + " |")  # fmt: skip
-    return lines
+        own = [row_success(_find(mine, demos="own", n=n)) for n in ns]
+        table.append([*key, f"{floor:.1%}", row_success(_find(mine, demos="none")), *own,
+                      row_success(_find(mine, demos="other"))])  # fmt: skip
+    return markdown_table(head, table)
 
 
 def markdown(report: dict) -> str:
@@ -279,9 +272,8 @@ def markdown(report: dict) -> str:
                      f"{r['return']:.2f} | {r['discounted_return']:.2f} |")  # fmt: skip
     lines += ["", "## The paper's claims, paired", "",
               "Each claim compares two conditions on the same seeds (exact McNemar test over the split's episodes "
-              "pooled; the sign test across its tasks beside it). THE RULE (lerobot_dcrl/experiments/paired.py): "
-              "holds when p < 0.01 in the claimed direction, contradicted when p < 0.01 against it, unresolved "
-              "otherwise; not measured when a condition is not evaluated (or lacks per-episode outcomes).", "",
+              f"pooled; the sign test across its tasks beside it). THE RULE: {RULE}; not measured when a condition "
+              "is not evaluated (or lacks per-episode outcomes).", "",
               "| claim | A ahead | B ahead | p | verdict | tasks A / B ahead |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for c in report.get("claims", []):
         if c["verdict"] == NOT_MEASURED:

@@ -39,10 +39,10 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.experiments import paired, stages
 from lerobot_dcrl.experiments.paired import verdict
-from lerobot_dcrl.experiments.report import save_figure
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
 from lerobot_dcrl.extras import pyplot
 
 TEST_CONDITIONS = (("own", 1), ("own", 3), ("other", 3), ("none", 0))
@@ -229,13 +229,6 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
 
 
 # -- writing ------------------------------------------------------------------------------------------------
-def _percent(row: dict | None) -> str:
-    if row is None:
-        return ""
-    low, high = row["success_ci95"]
-    return f"{row['success']:.1%} [{low:.1%}, {high:.1%}]"
-
-
 def markdown(report: dict) -> str:
     rows, summary = report["rows"], report["summary"]
     columns = [("dcrl", "own", 1), ("dcrl", "own", 3), ("dcrl", "other", 3), ("dcrl", "none", 0), ("dcbc_mt", "own", 1),
@@ -251,21 +244,18 @@ def markdown(report: dict) -> str:
         "interval; floor: episodes solved at their first step. `other` shows demonstrations of a task of another "
         "family of the fold's held-out split (mapping below).",
         "",
-        "| fold | task | floor | " + " | ".join(f"{p} {d} n={n}" for p, d, n in columns) + " |",
-        "|" + " --- |" * (len(columns) + 3),
     ]
     tasks = list(
         dict.fromkeys((r["fold"], r["task"]) for r in rows if r["split"] == "test" and "step" not in r)
     )
+    table = []
     for fold, task in tasks:
         found = {(r["policy"], r["demos"], r["n"]): r for r in rows
                  if (r["fold"], r["task"], r["split"]) == (fold, task, "test") and "step" not in r}  # fmt: skip
         floor = max(r["floor"] for r in found.values())
-        lines.append(
-            f"| {fold} | {task} | {floor:.1%} | " + " | ".join(_percent(found.get(c)) for c in columns) + " |"
-        )
-    lines += ["", "Claims (the project's rule: holds when the paired test gives p < 0.01 in the claimed direction, "
-              "contradicted when p < 0.01 against it, unresolved otherwise):", "",
+        table.append([fold, task, f"{floor:.1%}", *(row_success(found.get(c)) for c in columns)])
+    lines += markdown_table(["fold", "task", "floor", *(f"{p} {d} n={n}" for p, d, n in columns)], table)
+    lines += ["", f"Claims (the project's rule: {RULE}):", "",
               "| claim | test | A ahead | B ahead | p | verdict | tasks A ahead / B ahead (sign test p, verdict) |",
               "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for c in report["claims"]:
@@ -287,7 +277,7 @@ def markdown(report: dict) -> str:
     curve = [r for r in rows if "step" in r and r["task"] == "all"]
     if curve:
         lines += ["", "Budget curve (fold 1's DCBC+MT, held-out tasks): " + "; ".join(
-            f"step {r['step']} {r['demos']} n={r['n']} {_percent(r)}" for r in sorted(curve, key=lambda r: (r["step"], r["demos"])))]  # fmt: skip
+            f"step {r['step']} {r['demos']} n={r['n']} {row_success(r)}" for r in sorted(curve, key=lambda r: (r["step"], r["demos"])))]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -19,6 +19,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import add_bool
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments.stages import benchmark_rl_options
+from lerobot_dcrl.experiments.tables import markdown_table, row_success
 from lerobot_dcrl.model_card import CARD_FILE, write_model_card
 
 POLICIES = {  # demos_matter's policy names: how each was trained
@@ -45,13 +46,12 @@ def measured_section(rows: list[dict], fold: int | None = None) -> str:
     lines = [f"The evaluation protocol (LeRobot's eval loop, seeds 1000 + i, deterministic actions), episodes spread "
              f"evenly over the split's {unit}; floor = episodes solved at their first step, which any policy gets; "
              f"`another` = demonstrations of another of the split's {unit} (the control). From "
-             "`results/demos_matter.json`:", "",
-             f"| {unit} | demonstrations | episodes | success [95% CI] | floor |", "| --- | --- | --- | --- | --- |"]  # fmt: skip
-    for r in rows:
-        split = SPLITS[r["benchmark"]][r["split"]].format(fold=fold)
-        low, high = r["success_ci95"]
-        lines.append(f"| {split} | {_demos(r)} | {r['episodes']} | {r['success']:.1%} [{low:.1%}, {high:.1%}] | "
-                     f"{r['solved_at_first_step']:.1%} |")  # fmt: skip
+             "`results/demos_matter.json`:", ""]  # fmt: skip
+    lines += markdown_table(
+        [unit, "demonstrations", "episodes", "success [95% CI]", "floor"],
+        [[SPLITS[r["benchmark"]][r["split"]].format(fold=fold), _demos(r), r["episodes"], row_success(r),
+          f"{r['solved_at_first_step']:.1%}"] for r in rows],
+    )  # fmt: skip
     return "\n".join(lines)
 
 

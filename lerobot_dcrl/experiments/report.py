@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_dcrl.experiments.protocol import METRICS
+from lerobot_dcrl.experiments.tables import save_figure
 from lerobot_dcrl.extras import pyplot
 
 PAPER_ROWS = [
@@ -77,16 +78,6 @@ def reference_curves(results: dict[str, dict]) -> dict[str, dict]:
 
 
 # -- figures ------------------------------------------------------------------------------------------------
-def save_figure(fig, png: Path, dpi: int = 90) -> Path:
-    """Lay out, write (its folder made if needed) and close a figure: every figure of the experiments."""
-    plt = pyplot()
-    fig.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=dpi)
-    plt.close(fig)
-    return png
-
-
 def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n") -> Path:
     """Per task, bars of each method's mean success and discounted return, one column per n; a method
     evaluated at n = 0 only (the no-demonstration policy) appears in every column."""

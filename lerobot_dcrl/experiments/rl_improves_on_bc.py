@@ -28,6 +28,7 @@ from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.results import ProtocolResult
 from lerobot_dcrl.experiments.stages import BIN, run
+from lerobot_dcrl.experiments.tables import markdown_table
 from lerobot_dcrl.extras import pyplot
 
 REPO_ID = "local/dcrl_rl_proof"
@@ -102,7 +103,6 @@ def evaluate_proof(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict
 
 def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
     columns = ("demonstrators", "bc", "rl")
-    header = " | ".join(f"{c} {m.replace('_', ' ')}" for c in columns for m in METRICS)
     lines = [
         f"Settings: {json.dumps(asdict(s))}. RL ran {rl_frames} frames. Demonstrators: the committed PPO experts "
         f"with action noise sigma = {s.noise_std}, every episode kept; BC and RL: the evaluation protocol (LeRobot's eval loop), the same "
@@ -110,17 +110,19 @@ def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
         "with gamma = 0.99 (the quantity PPO maximises; the modified reward's undiscounted return barely "
         "depends on speed).",
         "",
-        f"| task | {header} |",
-        "| --- |" + " --- |" * (len(columns) * len(METRICS)),
     ]
     tasks = list(results["bc"])
+    table = []
     for task in [*tasks, "mean"]:
         cells = []
         for c in columns:
             for m in METRICS:
                 value = np.mean([results[c][t][m] for t in tasks]) if task == "mean" else results[c][task][m]
                 cells.append(f"{value:.0%}" if m == "success" else f"{value:.2f}")
-        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+        table.append([task, *cells])
+    lines += markdown_table(
+        ["task", *(f"{c} {m.replace('_', ' ')}" for c in columns for m in METRICS)], table
+    )
     return "\n".join(lines) + "\n"
 
 

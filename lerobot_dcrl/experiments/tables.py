@@ -1,0 +1,45 @@
+"""The experiments' one reporting layer: Markdown tables, success cells with their intervals, the rule's
+sentence, and PNG figures. Every result writer (the report, demos_matter, the held-out experiment, the RL
+proof, the quality check, the model cards' "Measured" sections) formats through these."""
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+from lerobot_dcrl.experiments.paired import ALPHA
+from lerobot_dcrl.extras import pyplot
+
+RULE = (
+    f"holds when the paired test gives p < {ALPHA} in the claimed direction, contradicted when p < {ALPHA} "
+    "against it, unresolved otherwise (lerobot_dcrl/experiments/paired.py)"
+)
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence]) -> list[str]:
+    """A Markdown table's lines: the header, its rule, one line per row (cells as given, str()'d)."""
+    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + " --- |" * len(header)]
+    for row in rows:
+        if len(row) != len(header):
+            raise ValueError(f"a table row has {len(row)} cells for {len(header)} columns: {row}")
+        lines.append("| " + " | ".join(map(str, row)) + " |")
+    return lines
+
+
+def success_cell(success: float, ci95: Sequence[float]) -> str:
+    """``48.0% [34.8%, 61.5%]``: a success rate with its 95% interval."""
+    low, high = ci95
+    return f"{success:.1%} [{low:.1%}, {high:.1%}]"
+
+
+def row_success(row: Mapping | None) -> str:
+    """The success cell of a results row (``success``, ``success_ci95``); empty for a missing row."""
+    return "" if row is None else success_cell(row["success"], row["success_ci95"])
+
+
+def save_figure(fig, png: Path, dpi: int = 90) -> Path:
+    """Lay out, write (its folder made if needed) and close a figure: every figure of the experiments."""
+    plt = pyplot()
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=dpi)
+    plt.close(fig)
+    return png
