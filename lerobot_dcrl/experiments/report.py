@@ -18,18 +18,19 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_dcrl.experiments.protocol import METRICS
+from lerobot_dcrl.experiments.results import NResult, ProtocolResult
 from lerobot_dcrl.experiments.tables import save_figure
 from lerobot_dcrl.extras import pyplot
 
 PAPER_ROWS = [
     # (what, paper's figure, how to read ours: experiment, method, n, benchmark, statistic)
-    ("Meta-World few-shot, 1 demonstration: success (DCRL)", "48%", ("few_shot", "dcrl", "1", "metaworld", "mean")),
+    ("Meta-World few-shot, 1 demonstration: success (DCRL)", "48%", ("few_shot", "dcrl", 1, "metaworld", "mean")),
     ("Meta-World fine-tuned, 5 demonstrations: success (DCRL)", "90%",
-     ("finetuning", "dcrl", "5", "metaworld", "mean")),
+     ("finetuning", "dcrl", 5, "metaworld", "mean")),
     ("Meta-World no-demonstration policy: success", "45%",
-     ("no_demonstration", "no_demonstration", "0", "metaworld", "mean")),
+     ("no_demonstration", "no_demonstration", 0, "metaworld", "mean")),
     ("Navigation no-demonstration policy: success", "71%",
-     ("no_demonstration", "no_demonstration", "0", "maze", "mean")),
+     ("no_demonstration", "no_demonstration", 0, "maze", "mean")),
     ("Meta-World, 66% demonstration dropout: lowest success over n = 1..5 (DCRL)", "above 40%",
      ("dropout", "0.66", None, "metaworld", "min")),
 ]  # fmt: skip
@@ -52,12 +53,13 @@ def setting_id(results: dict[str, dict]) -> str:
     return f"{first['benchmark']}{fold}_{first['scale']['name']}"
 
 
-def per_n(entry: dict) -> dict[str, dict]:
-    return entry["protocol"]["per_n"]
+def per_n(entry: dict) -> dict[int, NResult]:
+    """An experiment entry's protocol result per number of demonstrations (typed: ``results``)."""
+    return ProtocolResult.from_json(entry["protocol"]).per_n
 
 
-def overall(entry: dict, n: str, metric: str = "success") -> float:
-    return per_n(entry)[n]["across_tasks"][metric]["mean_of_means"]
+def overall(entry: dict, n: int, metric: str = "success") -> float:
+    return per_n(entry)[n].across_tasks.mean(metric)
 
 
 def frames_used(entry: dict) -> int:
@@ -82,8 +84,8 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
     """Per task, bars of each method's mean success and discounted return, one column per n; a method
     evaluated at n = 0 only (the no-demonstration policy) appears in every column."""
     plt = pyplot()
-    ns = sorted({n for e in entries.values() for n in per_n(e) if n != "0"} or {"0"}, key=int)
-    tasks = list(dict.fromkeys(t for e in entries.values() for p in per_n(e).values() for t in p["per_task"]))
+    ns = sorted({n for e in entries.values() for n in per_n(e) if n != 0} or {0})
+    tasks = list(dict.fromkeys(t for e in entries.values() for p in per_n(e).values() for t in p.per_task))
     fig, axes = plt.subplots(2, len(ns), figsize=(max(4.0, 0.5 * len(tasks) * len(entries)) * len(ns), 7),
                              squeeze=False)  # fmt: skip
     width = 0.8 / len(entries)
@@ -92,9 +94,11 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
         for row, metric in enumerate(("success", "discounted_return")):
             ax = axes[row][column]
             for i, (method, entry) in enumerate(entries.items()):
-                summary = per_n(entry).get(n if list(per_n(entry)) != ["0"] else "0", {}).get("per_task", {})
-                means = [summary[t][metric]["mean"] if t in summary else np.nan for t in tasks]
-                stds = [summary[t][metric]["std"] if t in summary else 0.0 for t in tasks]
+                results = per_n(entry)
+                at_n = results.get(n if list(results) != [0] else 0)
+                summary = at_n.per_task if at_n is not None else {}
+                means = [summary[t].metric(metric).mean if t in summary else np.nan for t in tasks]
+                stds = [summary[t].metric(metric).std if t in summary else 0.0 for t in tasks]
                 ax.bar(
                     x + (i - (len(entries) - 1) / 2) * width, means, width, yerr=stds, label=method, capsize=2
                 )
@@ -108,12 +112,14 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
     return save_figure(fig, png)
 
 
-def _bar(entry: dict, n: str, metric: str) -> tuple[float, float]:
-    """The error bar's (low, high): success's 95% interval where recorded, else the mean of the per-task stds."""
-    across = per_n(entry)[n]["across_tasks"][metric]
-    if "ci95" in across:
-        return tuple(across["ci95"])
-    return across["mean_of_means"] - across["mean_of_stds"], across["mean_of_means"] + across["mean_of_stds"]
+def _bar(entry: dict, n: int, metric: str) -> tuple[float, float]:
+    """The error bar's (low, high): success's 95% interval, else the mean of the per-task stds."""
+    across = per_n(entry)[n].across_tasks
+    if metric == "success":
+        return across.success_ci95
+    return across.mean(metric) - across.mean_of_stds[metric], across.mean(metric) + across.mean_of_stds[
+        metric
+    ]
 
 
 def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str = "success") -> Path:
@@ -121,14 +127,14 @@ def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str =
     evaluated at a single n (the no-demonstration policy, n = 0) is a horizontal line."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    all_ns = sorted({int(n) for e in entries.values() for n in per_n(e) if n != "0"})
+    all_ns = sorted({n for e in entries.values() for n in per_n(e) if n != 0})
     for label, entry in entries.items():
-        ns = sorted(per_n(entry), key=int)
-        if ns == ["0"]:
-            ax.axhline(overall(entry, "0", metric), linestyle="--", color="grey", label=label)
+        ns = sorted(per_n(entry))
+        if ns == [0]:
+            ax.axhline(overall(entry, 0, metric), linestyle="--", color="grey", label=label)
             continue
         means = [overall(entry, n, metric) for n in ns]
-        ax.errorbar([int(n) for n in ns], means, yerr=np.abs(np.array([_bar(entry, n, metric) for n in ns]).T - means),
+        ax.errorbar(ns, means, yerr=np.abs(np.array([_bar(entry, n, metric) for n in ns]).T - means),
                     marker="o", capsize=3, label=label)  # fmt: skip
     ax.set_xticks(all_ns or [0])
     ax.set_xlabel("demonstrations n")
@@ -164,7 +170,7 @@ def sigma_points(results: dict[str, dict]) -> list[tuple[float, float, float]]:
         entries["0.0"] = {**results["few_shot"]["results"]["dcrl"], "demonstrators": None}
     points = []
     for sigma, entry in sorted(entries.items(), key=lambda item: float(item[0])):
-        n = max(per_n(entry), key=int)
+        n = max(per_n(entry))
         demonstrators = entry["demonstrators"]
         if demonstrators is None:
             demonstrators = clean_demonstrators(results)
@@ -188,7 +194,7 @@ def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path
         entries[str(len(results["few_shot"]["train_tasks"]))] = results["few_shot"]["results"]["dcrl"]
     counts = sorted(entries, key=int)
     fig, ax = plt.subplots(figsize=(6, 4))
-    for n in sorted({n for e in entries.values() for n in per_n(e)}, key=int):
+    for n in sorted({n for e in entries.values() for n in per_n(e)}):
         ax.plot(
             [int(c) for c in counts], [overall(entries[c], n) for c in counts], marker="o", label=f"n = {n}"
         )
@@ -254,16 +260,13 @@ def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
     lines = [f"| method | {n_label} | " + " | ".join(m.replace("_", " ") for m in METRICS)
              + " | success 95% CI | episodes | frames |", "|" + " --- |" * (len(METRICS) + 5)]  # fmt: skip
     for label, entry in entries.items():
-        for n in sorted(per_n(entry), key=int):
-            across = per_n(entry)[n]["across_tasks"]
-            cells = [
-                f"{across[m]['mean_of_means']:.3f} ({across[m]['mean_of_stds']:.3f})" if m in across else "-"
-                for m in METRICS
-            ]
-            low, high = across["success"].get("ci95", (float("nan"), float("nan")))
+        for n, at_n in sorted(per_n(entry).items()):
+            across = at_n.across_tasks
+            cells = [f"{across.mean(m):.3f} ({across.mean_of_stds[m]:.3f})" for m in METRICS]
+            low, high = across.success_ci95
             lines.append(
                 f"| {label} | {n} | " + " | ".join(cells) + f" | [{low:.3f}, {high:.3f}] | "
-                f"{across.get('episodes', '-')} | {frames_used(entry):,} |"
+                f"{across.episodes} | {frames_used(entry):,} |"
             )
     return "\n".join(lines)
 
@@ -274,8 +277,8 @@ def finetuning_budget(finetuning: dict) -> str:
     lines = [f"Fine-tuned at most {scale['finetune_max_steps']} updates (stopping at the loss threshold); "
              "updates per test task:", ""]  # fmt: skip
     for method, entry in finetuning["results"].items():
-        for k, at_k in sorted(per_n(entry).items(), key=lambda item: int(item[0])):
-            updates = ", ".join(f"{task} {n}" for task, n in at_k["updates"].items())
+        for k, at_k in sorted(entry["protocol"]["per_n"].items(), key=lambda item: int(item[0])):
+            updates = ", ".join(f"{task} {n}" for task, n in at_k["updates"].items())  # fine-tuning's own key
             lines.append(f"- {method}, k = {k}: {updates}")
     return "\n".join(lines)
 

@@ -13,6 +13,10 @@ from pathlib import Path
 
 from lerobot_dcrl.experiments.protocol import success_interval
 
+METRICS = ("success", "discounted_return", "return", "solved_at_first_step")  # their names in the JSON
+_ATTRIBUTES = {"success": "success", "discounted_return": "discounted_return", "return": "undiscounted_return",
+               "solved_at_first_step": "solved_at_first_step"}  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Statistic:
@@ -43,6 +47,10 @@ class TaskResult:
     def successes(self) -> int:
         return round(self.success.mean * self.episodes)
 
+    def metric(self, name: str) -> Statistic:
+        """A metric by its JSON name (``success``, ``discounted_return``, ``return``, ``solved_at_first_step``)."""
+        return getattr(self, _ATTRIBUTES[name])
+
     @classmethod
     def from_json(cls, stored: Mapping) -> "TaskResult":
         return cls(
@@ -66,13 +74,19 @@ class AcrossTasks:
     discounted_return: float
     undiscounted_return: float
     solved_at_first_step: float
+    mean_of_stds: Mapping[str, float] = field(default_factory=dict)  # metric -> the mean of the per-task stds
+
+    def mean(self, name: str) -> float:
+        """A metric's mean of the per-task means, by its JSON name."""
+        return getattr(self, _ATTRIBUTES[name])
 
     @classmethod
     def from_json(cls, stored: Mapping) -> "AcrossTasks":
-        means = {m: float(stored[m]["mean_of_means"]) for m in ("success", "discounted_return", "return", "solved_at_first_step")}  # fmt: skip
+        means = {m: float(stored[m]["mean_of_means"]) for m in METRICS}
         low, high = stored["success"]["ci95"]
         return cls(int(stored["episodes"]), means["success"], (low, high), means["discounted_return"],
-                   means["return"], means["solved_at_first_step"])  # fmt: skip
+                   means["return"], means["solved_at_first_step"],
+                   {m: float(stored[m]["mean_of_stds"]) for m in METRICS})  # fmt: skip
 
 
 @dataclass(frozen=True)
