@@ -328,3 +328,22 @@ def test_a_stage_shows_its_tools_progress_bar_and_fails_with_its_log(tmp_path, c
     assert f"(log: {log})" in status and "training:" in status
     with pytest.raises(RuntimeError, match=r"failed \(exit 3\); see .*stage\.log"):
         run([sys.executable, "-c", "import sys; print('the end of the log'); sys.exit(3)"], log, poll_s=0.1)
+
+
+@pytest.mark.slow
+def test_a_stage_run_twice_at_once_refuses_the_second(tmp_path):
+    """lerobot-train has no lock: the stage holds ``<out>.lock`` so that a second run of the same stage (another
+    lane, a script started twice) refuses at once, before it trains or deletes anything of the first's."""
+    from lerobot_dcrl.envs.benchmarks import METAWORLD
+    from tests.cli import lock_held_elsewhere
+
+    out = tmp_path / "train" / "dcrl_bc"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "mine").write_text("the first run's")
+    budget = stages.BCBudget(steps=4, batch_size=4, save_freq=4)
+    with (
+        lock_held_elsewhere(out.with_name("dcrl_bc.lock")),
+        pytest.raises(RuntimeError, match="in use by another"),
+    ):
+        stages.behaviour_cloning(METAWORLD, tmp_path / "no_dataset_needed", out, budget, "cpu")
+    assert (out / "checkpoints" / "mine").read_text() == "the first run's"

@@ -20,7 +20,7 @@ def _fresh(root):
     return build_policy(DEFAULT_REPO_ID, root)
 
 
-def test_the_outer_update_moves_meta_lr_of_the_way_to_the_adapted_weights(exported_root):
+def test_the_outer_update_moves_meta_learning_rate_of_the_way_to_the_adapted_weights(exported_root):
     policy, _ = _fresh(exported_root)
     by_hand = copy.deepcopy(policy)
     before = {n: p.detach().clone() for n, p in policy.named_parameters()}

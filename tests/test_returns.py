@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_dcrl.experiments.protocol import episode_metrics as protocol_episode_metrics
+from lerobot_dcrl.experiments.protocol import rollout_metrics
 from lerobot_dcrl.returns import discounted_return, episode_metrics, mean_metrics, returns_to_go
 
 
@@ -37,7 +37,7 @@ def test_the_protocol_counts_an_episode_up_to_its_first_done():
         "done": torch.tensor([[False, True, True], [False, False, False]]),
         "success": torch.tensor([[False, True, True], [True, False, False]]),
     }
-    figures = protocol_episode_metrics(data, gamma=0.5)
+    figures = rollout_metrics(data, gamma=0.5)
     np.testing.assert_allclose(figures["return"], [2.0, 4.0])
     np.testing.assert_allclose(figures["discounted_return"], [1.5, 1.5])
     np.testing.assert_allclose(figures["success"], [1.0, 1.0])

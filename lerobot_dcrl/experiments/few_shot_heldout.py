@@ -103,6 +103,12 @@ def continued_bc(s: Setting, source: Path, steps: int) -> Path:
     run, resumed by ``lerobot-train`` (the learning rate is constant, Table 3, so the copy's checkpoints are
     the curve's first points)."""
     out = s.work / "train" / "dcbc_mt_budget"
+    with stages.stage_lock(out):
+        _continue_bc(source, out, steps)
+    return out
+
+
+def _continue_bc(source: Path, out: Path, steps: int) -> None:
     if not (out / "done").is_file():
         if not (out / "checkpoints").is_dir():
             shutil.rmtree(out, ignore_errors=True)
@@ -114,7 +120,6 @@ def continued_bc(s: Setting, source: Path, steps: int) -> Path:
         stages.run([stages.BIN / "lerobot-train", f"--config_path={config}", "--resume=true"],
                    out.with_name(out.name + ".log"))  # fmt: skip
         (out / "done").write_text("")
-    return out
 
 
 def curve_steps(steps: int, save_freq: int) -> list[int]:

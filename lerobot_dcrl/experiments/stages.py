@@ -17,7 +17,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.atomic import exclusive, write_json
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark
 from lerobot_dcrl.experiments.results import ProtocolResult
@@ -123,6 +123,13 @@ class BCBudget:
     early_stopping_share: float = 0.0  # held out of each task's episodes; 0: the last checkpoint, no stopping
 
 
+def stage_lock(out: Path):
+    """The advisory lock of a stage's output directory (``<out>.lock``, an OS lock freed when its process dies):
+    a second run of the same stage (another lane, a script run twice) refuses at once instead of training or
+    deleting the first one's directory."""
+    return exclusive(out.with_name(out.name + ".lock"), f"the stage {out}")
+
+
 def behaviour_cloning(
     bench: Benchmark, dataset: Path, out: Path, budget: BCBudget, device: str, *policy_options: str,
     wandb: tuple[str, ...] = (),
@@ -139,21 +146,23 @@ def behaviour_cloning(
             else checkpoint
         )
     fit = fitting_set(bench, dataset, budget.early_stopping_share)
-    if (checkpoint / "train_config.json").is_file():
-        command = [
-            BIN / "lerobot-train",
-            f"--config_path={checkpoint / 'train_config.json'}",
-            "--resume=true",
-        ]
-    else:
-        shutil.rmtree(out, ignore_errors=True)  # lerobot-train refuses an existing output dir
-        command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
-                   *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={fit}",
-                   f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
-                   "--env_eval_freq=0", *(wandb or ["--wandb.enable=false"]), f"--save_freq={budget.save_freq}",
-                   f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
-    run(command, out.with_name(out.name + ".log"))
-    done.write_text("")
+    with stage_lock(out):  # lerobot-train has no lock of its own: a second run would train the same directory
+        if not done.is_file():
+            if (checkpoint / "train_config.json").is_file():
+                command = [
+                    BIN / "lerobot-train",
+                    f"--config_path={checkpoint / 'train_config.json'}",
+                    "--resume=true",
+                ]
+            else:
+                shutil.rmtree(out, ignore_errors=True)  # lerobot-train refuses an existing output dir
+                command = [BIN / "lerobot-train", "--policy.type=dcrl", f"--policy.device={device}", "--policy.push_to_hub=false",
+                           *policy_options, f"--dataset.repo_id={bench.repo_id}", f"--dataset.root={fit}",
+                           f"--steps={budget.steps}", f"--batch_size={budget.batch_size}", "--num_workers=0",
+                           "--env_eval_freq=0", *(wandb or ["--wandb.enable=false"]), f"--save_freq={budget.save_freq}",
+                           f"--log_freq={max(1, budget.save_freq // 4)}", f"--output_dir={out}"]  # fmt: skip
+            run(command, out.with_name(out.name + ".log"))
+            done.write_text("")
     return (
         early_stop(bench, dataset, out, budget.early_stopping_share)
         if budget.early_stopping_share
