@@ -31,7 +31,8 @@ for CONDITION in own other none; do
     rm -rf "$OUT/eval_$CONDITION"
     $BIN/lerobot-eval --policy.path="$CHECKPOINT" --env.type=dcrl_metaworld --env.task="$TASKS" "${FLAGS[@]}" \
         --env.demo_root="$OUT/heldout_demos" --env.render_frames=false \
-        --eval.n_episodes="$EPISODES" --eval.batch_size="$EPISODES" --output_dir="$OUT/eval_$CONDITION"
+        --eval.n_episodes="$EPISODES" --eval.batch_size="$EPISODES" --eval.use_async_envs=false \
+        --output_dir="$OUT/eval_$CONDITION"
 done
 
 echo "== $CHECKPOINT on held-out fold-1 tasks it never trained on ($EPISODES episodes a cell, the same seeds) =="
