@@ -70,7 +70,7 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
     assert train_expert("metaworld", "reach-v3", TINY, root) == manifest
     monkeypatch.undo()
 
-    evaluate_for_real = ppo.evaluate
+    evaluate_for_real = ppo.evaluate_expert
 
     def killed_at_the_gate(act, benchmark, task, episodes, seed=ppo.GATE_SEED, phase="gate"):
         if seed == ppo.GATE_SEED:
