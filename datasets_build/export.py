@@ -46,7 +46,7 @@ from datasets_build.experts import (
 from lerobot_dcrl.atomic import STAGING_MARKER, building, exclusive, remove_stale, write_json
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.cli_flags import parse_config, settings_of
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
 from lerobot_dcrl.early_stopping import held_out_episodes
 from lerobot_dcrl.hub import check_push
@@ -634,7 +634,7 @@ class ExportConfig(ExportSettings):
 
     def settings(self) -> ExportSettings:
         """The settings that determine the episodes (what the parts store)."""
-        return ExportSettings(**{f.name: getattr(self, f.name) for f in dataclasses.fields(ExportSettings)})
+        return settings_of(self, ExportSettings)
 
 
 @one_line_errors("lerobot-dcrl-export")

@@ -30,6 +30,12 @@ class HubPushFlags:
     private: bool | None = None
 
 
+def settings_of(config, settings_class: type):
+    """The ``settings_class`` part of a command's ``config`` (a config that extends the settings with the
+    command's own flags): what the run stores and compares on resume."""
+    return settings_class(**{f.name: getattr(config, f.name) for f in dataclasses.fields(settings_class)})
+
+
 def required(value, flag: str, what: str):
     """``value`` of a required flag, or a one-line error naming it."""
     if value is None:

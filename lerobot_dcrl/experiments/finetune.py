@@ -31,7 +31,7 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import DatasetFlags, HubPushFlags, parse_config, required
+from lerobot_dcrl.cli_flags import DatasetFlags, HubPushFlags, parse_config, required, settings_of
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
 from lerobot_dcrl.envs.benchmarks import benchmark_of_task
@@ -164,9 +164,7 @@ class FinetuneConfig(FinetuneSettings):
     output_dir: Path | None = None
 
     def settings(self) -> FinetuneSettings:
-        return FinetuneSettings(
-            **{f.name: getattr(self, f.name) for f in dataclasses.fields(FinetuneSettings)}
-        )
+        return settings_of(self, FinetuneSettings)
 
 
 @one_line_errors("lerobot-dcrl-finetune")

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import building, remove_stale
 from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import DatasetFlags, HubPushFlags, parse_config, required
+from lerobot_dcrl.cli_flags import DatasetFlags, HubPushFlags, parse_config, required, settings_of
 from lerobot_dcrl.demos.dataset import DemonstrationBank, read_provenance
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.hub import check_push, push_pretrained_model
@@ -199,7 +199,7 @@ class ReptileConfig(ReptileSettings):
     output_dir: Path | None = None
 
     def settings(self) -> ReptileSettings:
-        return ReptileSettings(**{f.name: getattr(self, f.name) for f in dataclasses.fields(ReptileSettings)})
+        return settings_of(self, ReptileSettings)
 
 
 @one_line_errors("lerobot-dcrl-reptile")
