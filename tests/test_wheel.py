@@ -49,8 +49,19 @@ print(json.dumps({"shapes": shapes, "manifest": expert.details["manifest"]}))
 """
 
 
+def _tree_state(folder: Path) -> set | None:
+    """Every file below ``folder`` with its size and modification time (None: no folder)."""
+    if not folder.exists():
+        return None
+    return {(str(f.relative_to(folder)), f.stat().st_size, f.stat().st_mtime_ns) for f in folder.rglob("*")}
+
+
+BUILD_BEFORE: dict[str, set | None] = {}  # the checkout's build/ as the wheel fixture found it
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    BUILD_BEFORE["build"] = _tree_state(REPO / "build")  # a user's own `pip wheel .` may have left one
     work = tmp_path_factory.mktemp("wheel")
     files = subprocess.run(
         ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO, capture_output=True, check=True
@@ -117,7 +128,7 @@ def test_installed_wheel_builds_both_env_types_and_exports_outside_the_checkout(
     assert export.returncode == 0, export.stderr[-3000:]
     info = json.loads((root / "meta" / "info.json").read_text())
     assert info["total_episodes"] == 1
-    assert not (REPO / "build").exists()  # the build ran in the copy
+    assert _tree_state(REPO / "build") == BUILD_BEFORE["build"]  # the build ran in the copy: build/ as it was
 
 
 def test_a_missing_extra_names_the_extra_to_install(monkeypatch):
