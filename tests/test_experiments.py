@@ -318,8 +318,10 @@ def test_a_stage_shows_its_tools_progress_bar_and_fails_with_its_log(tmp_path, c
     from lerobot_dcrl.experiments.stages import last_progress, run
 
     log = tmp_path / "stage.log"
-    bar = "from tqdm import tqdm; import time\nfor _ in tqdm(range(3), desc='training'): time.sleep(0.3)"
-    run([sys.executable, "-c", bar], log, poll_s=0.1)
+    bar = "from tqdm import tqdm\nfor _ in tqdm(range(3), desc='training'): pass"
+    run(
+        [sys.executable, "-c", bar], log, poll_s=5
+    )  # the one poll is at the start: only the last update can show it
     assert "training: 100%|" in last_progress(log) and "3/3" in last_progress(log)
     crafted = tmp_path / "crafted.log"  # a log line written right after a redraw, on the same line
     crafted.write_text("rl:   0%|          | 0/64 [00:00<?, ?frame/s]INFO 12:00 starting workers\n")

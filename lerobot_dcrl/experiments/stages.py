@@ -52,6 +52,7 @@ def run(command: list, log: Path, poll_s: float = 2.0) -> None:
             while process.poll() is None:
                 status.set_postfix_str(last_progress(log), refresh=True)
                 time.sleep(poll_s)
+            status.set_postfix_str(last_progress(log), refresh=True)  # its last bar, however short the run
         except BaseException:  # interrupted: the tool stops with us (as subprocess.run does)
             process.kill()
             process.wait()
