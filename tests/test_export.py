@@ -84,13 +84,24 @@ def test_loads_through_lerobot_trains_dataset_factory_and_sampler(exported_root)
     assert batch["observation.state"].shape == (4, 39) and len(batch["task"]) == 4
 
 
-def test_rerun_skips_finished_work(exported_root, monkeypatch):
+def test_rerun_skips_finished_work(exported_root, tmp_path, monkeypatch):
+    """A finished dataset is left as it is, and a root whose tasks' parts are finished is aggregated from them:
+    nothing is rolled out again (one worker: the rollouts run in this process, where the patch is)."""
+    import shutil
+
     def fail(*args, **kwargs):
         raise AssertionError("a finished task was rolled out again")
 
     monkeypatch.setattr(export, "rollout_episode", fail)
+    before = {str(f): f.stat().st_mtime_ns for f in exported_root.rglob("*")}
+    settings = ExportSettings(episodes=EXPORT_EPISODES)
+    assert export_dataset(EXPORT_TASKS, exported_root, settings, workers=1) == exported_root
+    assert {str(f): f.stat().st_mtime_ns for f in exported_root.rglob("*")} == before
+    root = tmp_path / "from_parts"  # the parts only: a killed export after its last task, before the merge
+    shutil.copytree(export.parts_dir_for(exported_root), export.parts_dir_for(root))
+    export_dataset(EXPORT_TASKS, root, settings, workers=1)
     assert (
-        export_dataset(EXPORT_TASKS, exported_root, ExportSettings(episodes=EXPORT_EPISODES)) == exported_root
+        LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.total_episodes == len(EXPORT_TASKS) * EXPORT_EPISODES
     )
 
 
@@ -119,11 +130,24 @@ def test_interrupted_export_leaves_the_previous_dataset_readable_and_resumes(
         export_dataset(tasks, root, settings, workers=1)
     assert LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.total_episodes == 4  # the old dataset, intact
 
-    monkeypatch.setattr(export, "rollout_episode", real_rollout)
+    finished = {
+        t: (export.parts_dir_for(root) / t / export.PART_RECORD_FILE).stat().st_mtime_ns for t in EXPORT_TASKS
+    }
+    rolled_out = []  # the task of every episode the resume rolls out
+
+    def counting(env, *args, **kwargs):
+        rolled_out.append(env.unwrapped.task)
+        return real_rollout(env, *args, **kwargs)
+
+    monkeypatch.setattr(export, "rollout_episode", counting)
     export_dataset(tasks, root, settings, workers=1)
     resumed = LeRobotDataset(DEFAULT_REPO_ID, root=root)
     assert resumed.meta.total_episodes == 6
-    assert calls["n"] == 2  # the first two tasks were not rolled out again
+    # only the interrupted task is rolled out again, from its start; the finished tasks' parts are untouched
+    assert set(rolled_out) == {"button-press-v3"} and len(rolled_out) >= EXPORT_EPISODES
+    assert {
+        t: (export.parts_dir_for(root) / t / export.PART_RECORD_FILE).stat().st_mtime_ns for t in EXPORT_TASKS
+    } == finished
     assert list(json.loads((root / PROVENANCE_FILE).read_text())["tasks"]) == tasks
 
 
