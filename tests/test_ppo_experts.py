@@ -254,3 +254,21 @@ def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, commit
     assert committed_success in (kept["gate_success_rate"], other["gate_success_rate"])
     assert not (tmp_path / store.STAGING_DIR / "retries" / "metaworld" / "reach-v3").exists()
     assert ppo.retry_expert("metaworld", "reach-v3", lower_lr, tmp_path) == kept  # tried: left as it is
+
+
+def test_a_committed_experts_gate_figure_is_re_measured():
+    """The committed reach-v3 expert passed its gate at 100% over the gate's seeds 200000.. (its manifest): its first
+    10 gate episodes, measured again here with the real simulator, all succeed, and their mean return is that of
+    the manifest's 100 within the spread of a 10-episode mean."""
+    import json
+
+    from datasets_build.expert_store import EXPERTS_DIR, MANIFEST_FILE, expert_dir
+
+    manifest = json.loads((expert_dir("metaworld", "reach-v3", EXPERTS_DIR) / MANIFEST_FILE).read_text())
+    assert manifest["gate_success_rate"] == 1.0 and manifest["gate_episodes"] == 100
+    expert = PPOExpert("metaworld", "reach-v3")
+    success, mean_return = evaluate_expert(
+        expert.act, "metaworld", "reach-v3", episodes=10, seed=ppo.GATE_SEED
+    )
+    assert success == 1.0
+    assert abs(mean_return - manifest["gate_mean_return"]) < 1.0, (mean_return, manifest["gate_mean_return"])
