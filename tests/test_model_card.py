@@ -1,6 +1,7 @@
 """Every dcrl checkpoint's model card: what it is, how to install and evaluate it with demonstrations, its
 training data and budget, the BibTeX (offline: nothing here reaches the Hub)."""
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import torch
@@ -85,3 +86,48 @@ def test_push_uploads_the_checkpoint_with_its_card_in_one_commit(monkeypatch):
     assert upload["allow_patterns"] == list(UPLOADED)
     with pytest.raises(ValueError, match=r"needs --policy\.repo_id=<user>/<name>"):
         push_pretrained_model(Path(PRETRAINED_MAZE), "local/dcrl_maze")
+
+
+def test_a_held_out_experiments_policy_is_published_with_its_measured_tasks(tmp_path):
+    """``pretrained`` publishes a fold's policy of few_shot_heldout: its weights unchanged, a card whose Measured
+    section is the result's held-out rows of that fold and policy (not another's), and its budgets."""
+    import json
+    import shutil
+
+    from lerobot_dcrl.experiments import pretrained
+
+    source = Path(__file__).resolve().parent.parent / "pretrained" / "dcbc_mt_metaworld_fold1_cpu"
+    checkpoint = shutil.copytree(source, tmp_path / "checkpoint")
+
+    def row(fold, policy, task, demos, n, successes, **extra):
+        return {"fold": fold, "split": "test", "task": task, "policy": policy, "demos": demos, "n": n, "episodes": 50,
+                "success": successes / 50, "success_ci95": [0.1, 0.9], "floor": 0.0, **extra}  # fmt: skip
+
+    report = {
+        "rows": [row(1, "dcrl", "plate-slide-side-v3", "own", 1, 50), row(1, "dcrl", "plate-slide-side-v3", "other", 3, 5,
+                 demo_task="pick-out-of-hole-v3"), row(1, "dcrl", "all", "none", 0, 3), row(2, "dcrl", "reach-v3", "own", 1, 7),
+                 row(1, "dcbc_mt", "reach-v3", "own", 1, 9), {**row(1, "dcrl", "all", "own", 1, 11), "step": 300}],
+        "claims": [], "summary": {}, "derangements": {"1": {}},
+        "budgets": {"scale": "cpu", "bc": {"steps": 1200, "batch_size": 256}, "rl": {"frames": 180000, "n_envs": 16},
+                    "paper_fraction_bc": 0.012},
+    }  # fmt: skip
+    results = tmp_path / "few_shot_metaworld.json"
+    results.write_text(json.dumps(report))
+    out = tmp_path / "published"
+    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy=dcrl",
+                     f"--results={results}", f"--output_dir={out}", "--code=commit abc1234"])  # fmt: skip
+    card = (out / "README.md").read_text()
+    assert "| plate-slide-side-v3 | 1 of its own | 50 | 100.0% [10.0%, 90.0%] | 0.0% |" in card
+    assert "| plate-slide-side-v3 | 3 of pick-out-of-hole-v3 | 50 | 10.0% [10.0%, 90.0%] | 0.0% |" in card
+    assert "| all | none | 50 | 6.0% [10.0%, 90.0%] | 0.0% |" in card
+    assert (
+        "reach-v3" not in card.split("Measured")[-1]
+    )  # another fold's and another policy's rows are not its
+    assert (
+        "behaviour cloning 1200 steps at batch 256" in card
+        and "180,000 frames" in card
+        and "commit abc1234" in card
+    )
+    loaded, saved = DcrlPolicy.from_pretrained(out), DcrlPolicy.from_pretrained(source)
+    for name, value in saved.state_dict().items():
+        assert torch.equal(loaded.state_dict()[name], value), name

@@ -1,5 +1,6 @@
-"""Publish a checkpoint of ``demos_matter`` under ``pretrained/``: its files, and a model card that says how it was
-trained (the budgets and the code recorded in the result) and what it measured (its rows of the result).
+"""Publish a checkpoint of ``demos_matter`` or of ``few_shot_heldout`` under ``pretrained/``: its files, and a model
+card that says how it was trained (the budgets and the code recorded in the result) and what it measured (its rows
+of the result: demos_matter's splits and conditions, or one fold's held-out tasks).
 
     python -m lerobot_dcrl.experiments.pretrained --policy.path=outputs/experiments/maze_cpu/train/dcrl/checkpoints/last/pretrained_model \\
         --benchmark=maze --policy=dcrl --results=results/demos_matter.json --output_dir=pretrained/dcrl_maze_cpu
@@ -102,6 +103,59 @@ def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, po
     return output_dir
 
 
+def heldout_measured_section(rows: list[dict], fold: int) -> str:
+    """The card's ``Measured`` section from ``few_shot_heldout``'s rows of one fold and policy: per held-out task
+    (and all of them pooled) and demonstration condition, success with its 95% interval and the floor."""
+    lines = ["The evaluation protocol (LeRobot's eval loop, seeds 1000 + i in every condition, deterministic actions) on "
+             f"fold {fold}'s held-out tasks, never trained on; `other` = demonstrations of a task of another family "
+             "(`--env.demos_of=other`); floor = episodes solved at their first step. From "
+             "`results/few_shot_metaworld.json`:", ""]  # fmt: skip
+    rows = sorted(rows, key=lambda r: (r["task"] == "all", r["task"], r["demos"], r["n"]))
+    lines += markdown_table(
+        ["task", "demonstrations", "episodes", "success [95% CI]", "floor"],
+        [[r["task"], "none" if r["demos"] == "none" else f"{r['n']} of {'its own' if r['demos'] == 'own' else r.get('demo_task', 'another family')}",
+          r["episodes"], row_success(r), f"{r['floor']:.1%}"] for r in rows],
+    )  # fmt: skip
+    return "\n".join(lines)
+
+
+def heldout_training_text(report: dict, policy: str, fold: int, code: str) -> str:
+    """How a policy of ``few_shot_heldout`` was trained, from the budgets its result records."""
+    budgets = report["budgets"]
+    bc, rl = budgets["bc"], budgets["rl"]
+    text = (f"{POLICIES[policy]} at the `{budgets['scale']}` scale (`python -m "
+            f"lerobot_dcrl.experiments.few_shot_heldout --folds {fold} --scale {budgets['scale']}`) on fold {fold}'s 45 "
+            f"training tasks of Meta-World: behaviour cloning {bc['steps']} steps at batch {bc['batch_size']} "
+            f"({budgets['paper_fraction_bc']:.1%} of the 100k x 256 we assume for the paper, whose Table 3 gives no "
+            "step count)")  # fmt: skip
+    if policy != "dcbc_mt":
+        text += f"; then `lerobot-dcrl-rl`, {rl['frames']:,} frames in {rl['n_envs']} sub-envs"
+    return f"{text}. Code: {code}."
+
+
+def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: str, fold: int, code: str,
+                    overwrite: bool = False) -> Path:  # fmt: skip
+    """Publish a policy of ``few_shot_heldout`` (one fold's) with a card measured on its held-out tasks."""
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+
+    checkpoint, output_dir = Path(checkpoint), Path(output_dir)
+    if not (checkpoint / "config.json").is_file():
+        raise FileNotFoundError(f"no dcrl checkpoint at {checkpoint} (config.json is missing)")
+    if output_dir.exists() and not overwrite:
+        raise FileExistsError(f"{output_dir} exists; pass --overwrite=true to replace it")
+    rows = [r for r in report["rows"] if r["fold"] == fold and r["policy"] == policy and r["split"] == "test" and "step" not in r]  # fmt: skip
+    if not rows:
+        raise ValueError(
+            f"the result has no held-out rows of fold {fold}'s {policy}; run few_shot_heldout first"
+        )
+    config = DcrlConfig.from_pretrained(checkpoint)
+    with building(output_dir) as staging:
+        shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+        write_model_card(staging, config, get_benchmark("metaworld").repo_id,
+                         heldout_training_text(report, policy, fold, code), heldout_measured_section(rows, fold))  # fmt: skip
+    return output_dir
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="lerobot_dcrl.experiments.pretrained", description=__doc__.split("\n\n")[0]
@@ -114,8 +168,9 @@ def main(argv: list[str] | None = None) -> None:
         "--policy", choices=tuple(POLICIES), required=True, help="its name in the result's rows"
     )
     parser.add_argument(
-        "--results", type=Path, default=Path("results/demos_matter.json"), help="demos_matter's result"
-    )
+        "--results", type=Path, default=Path("results/demos_matter.json"),
+        help="the result that measured it: demos_matter's, or few_shot_heldout's (results/few_shot_metaworld.json)",
+    )  # fmt: skip
     parser.add_argument(
         "--output_dir", type=Path, required=True, help="where to publish it (pretrained/<name>)"
     )
@@ -129,8 +184,18 @@ def main(argv: list[str] | None = None) -> None:
                 f"no result at {args.results}; run lerobot_dcrl.experiments.demos_matter first"
             )
         report = json.loads(args.results.read_text())
-        out = publish(args.checkpoint, args.output_dir, report, args.benchmark, args.policy, args.fold,
-                      args.overwrite, args.code)  # fmt: skip
+        if "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
+            if args.benchmark != "metaworld" or args.fold is None:
+                raise ValueError(
+                    "a few_shot_heldout result is Meta-World's: give --benchmark=metaworld --fold=<k>"
+                )
+            code = args.code or f"the code that wrote {args.results}"
+            out = publish_heldout(
+                args.checkpoint, args.output_dir, report, args.policy, args.fold, code, args.overwrite
+            )
+        else:
+            out = publish(args.checkpoint, args.output_dir, report, args.benchmark, args.policy, args.fold,
+                          args.overwrite, args.code)  # fmt: skip
         print(f"published {args.checkpoint} to {out} with its card")
 
 
