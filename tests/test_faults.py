@@ -1,6 +1,8 @@
 """Kill anywhere: the exporter, ``lerobot-dcrl-rl`` and the expert trainer, SIGKILLed at points spread over
-their run (real processes), then rerun. After every kill the output is absent or loadable, no worker outlives
-its parent, and the finished result is an uninterrupted run's (exports bit for bit)."""
+their run (real processes), then rerun. Each kill is triggered by a progress event of the run (the n-th finished
+part, checkpoint or phase on disk), not by elapsed time, so it lands whatever the machine's load: a rerun that
+resumes past an event ends early and a late kill would otherwise miss. After every kill the output is absent or
+loadable, no worker outlives its parent, and the finished result is an uninterrupted run's (exports bit for bit)."""
 
 import json
 import os
@@ -8,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import psutil
@@ -19,22 +22,20 @@ from tests.cli import BIN
 
 pytestmark = pytest.mark.slow  # every test here starts a process
 
-KILL_FRACTIONS = (0.2, 0.35, 0.5, 0.65, 0.8)  # of an uninterrupted run's wall time, from each rerun's start
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}
 
 
-def _run_killed_at(args: list, delay: float, cwd: Path) -> bool:
-    """Start ``args``; SIGKILL it after ``delay`` s if still running (True if it was killed). Its worker
-    processes must be gone within seconds of the kill."""
+def _run_killed_when(args: list, event: Callable[[], bool], cwd: Path) -> bool:
+    """Start ``args``; SIGKILL it as soon as ``event()`` holds (True if it was killed, False if the run ended
+    first). Its worker processes must be gone within seconds of the kill."""
     process = subprocess.Popen(args, cwd=cwd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + delay
     descendants: set[psutil.Process] = set()
-    while time.time() < deadline and process.poll() is None:
+    while process.poll() is None and not event():
         try:
             descendants |= set(psutil.Process(process.pid).children(recursive=True))
         except psutil.NoSuchProcess:
             break
-        time.sleep(0.1)
+        time.sleep(0.05)
     if process.poll() is not None:
         assert process.returncode == 0, process.stderr.read().decode()[-3000:]
         return False
@@ -61,18 +62,28 @@ def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
             "--workers", "2"]  # fmt: skip
     reference, killed = tmp_path / "reference", tmp_path / "killed"
     reference.mkdir(), killed.mkdir()
-    wall = _timed(args, reference)  # the same relative --dataset.root: the same recorded command
+    _timed(args, reference)  # the same relative --dataset.root: the same recorded command
+    parts = killed / "data.parts"
+
+    def finished_parts() -> int:
+        return len(list(parts.glob(f"*/{PART_RECORD_FILE}")))
+
+    events = [
+        parts.is_dir,
+        lambda: finished_parts() >= 1,
+        lambda: finished_parts() >= 2,
+    ]  # before, between tasks
     kills = 0
-    for fraction in KILL_FRACTIONS:
-        kills += _run_killed_at(args, fraction * wall, killed)
+    for event in events:
+        kills += _run_killed_when(args, event, killed)
         root = killed / "data"
         if root.exists():
             assert LeRobotDataset(DEFAULT_REPO_ID, root=root).meta.total_episodes == 6
         for part in (killed / "data.parts").glob("*-v3"):  # finished parts only, each a loadable dataset
             assert (part / PART_RECORD_FILE).is_file()
             LeRobotDataset(f"parts/{part.name}", root=part)
-    assert kills >= 3, f"only {kills} of the kills landed before the export ended"
-    print(f"export: {kills} of {len(KILL_FRACTIONS)} kills landed, every output readable")
+    assert kills == len(events), f"only {kills} of the kills landed before the export ended"
+    print(f"export: {kills} kills landed, every output readable")
     _timed(args, killed)
     assert _files(killed / "data") == _files(reference / "data")
     leftovers = sorted(p.name for p in killed.iterdir())
@@ -87,15 +98,25 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
             f"--env.demo_root={exported_root}", "--env.episode_length=20", "--env.render_frames=false",
             "--policy.type=dcrl", "--policy.device=cpu", "--n_envs=4", "--n_workers=2", "--ppo.n_steps=10",
             "--ppo.n_epochs=1", "--total_frames=1600", "--save_freq=5", f"--output_dir={out}"]  # fmt: skip
-    wall = _timed([*args[:-1], f"--output_dir={tmp_path / 'reference'}"], tmp_path)
+
+    def newest_checkpoint() -> int:  # the newest complete checkpoint's update (0: none yet)
+        return max((int(p.name) for p in (out / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
+
+    events = [
+        lambda: (
+            newest_checkpoint() >= 1
+        ),  # a kill before the first checkpoint leaves a run --resume cannot take
+        lambda: newest_checkpoint() >= 8,
+        lambda: newest_checkpoint() >= 20,
+    ]  # of ~40
     kills = 0
-    for fraction in KILL_FRACTIONS[:3]:
+    for event in events:
         resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
-        kills += _run_killed_at([*args, *resume], fraction * wall, tmp_path)
+        kills += _run_killed_when([*args, *resume], event, tmp_path)
         for checkpoint in sorted((out / "checkpoints").glob("[0-9]*")) if out.exists() else []:
             DcrlPolicy.from_pretrained(checkpoint / "pretrained_model")  # every complete checkpoint loads
-    assert kills >= 2
-    print(f"lerobot-dcrl-rl: {kills} of 3 kills landed, every checkpoint loadable")
+    assert kills == len(events)
+    print(f"lerobot-dcrl-rl: {kills} kills landed, every checkpoint loadable")
     resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
     _timed([*args, *resume], tmp_path)
     last = out / "checkpoints" / "last"
@@ -104,24 +125,38 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
 
 
 def test_an_expert_trainer_killed_anywhere_finishes_a_loadable_expert(tmp_path):
-    from datasets_build.expert_store import MANIFEST_FILE, expert_dir, load_expert_policy
+    from datasets_build.expert_store import (
+        MANIFEST_FILE,
+        expert_dir,
+        load_expert_policy,
+        read_manifest,
+        staging_dir,
+    )
 
-    fractions = (0.3, 0.6, 0.85)
     code = (
         "import sys; from pathlib import Path; import datasets_build.ppo_experts as ppo\n"
         "from tests.test_ppo_experts import TINY\n"
         "ppo.train_expert('metaworld', 'reach-v3', TINY, Path(sys.argv[1]))"
     )
     repo = Path(__file__).resolve().parent.parent
-    wall = _timed([sys.executable, "-c", code, str(tmp_path / "reference")], repo)
     final = expert_dir("metaworld", "reach-v3", tmp_path / "killed")
+    staging = staging_dir("metaworld", "reach-v3", tmp_path / "killed")
+
+    def phase() -> str | None:
+        try:
+            return (read_manifest(staging) or {}).get("phase")
+        except (OSError, ValueError):  # being written
+            return None
+
+    # during behaviour cloning, during PPO (warm start saved), during the gate (PPO saved)
+    events = [staging.is_dir, lambda: phase() == "warm_started", lambda: phase() == "ppo"]
     kills = 0
-    for fraction in fractions:
-        kills += _run_killed_at([sys.executable, "-c", code, str(tmp_path / "killed")], fraction * wall, repo)
+    for event in events:
+        kills += _run_killed_when([sys.executable, "-c", code, str(tmp_path / "killed")], event, repo)
         if final.exists():  # the finished expert is moved into place whole, or not at all
             load_expert_policy(final)
-    assert kills >= 2
-    print(f"expert trainer: {kills} of {len(fractions)} kills landed, the expert absent or loadable")
+    assert kills == len(events)
+    print(f"expert trainer: {kills} kills landed, the expert absent or loadable")
     _timed([sys.executable, "-c", code, str(tmp_path / "killed")], repo)
     assert json.loads((final / MANIFEST_FILE).read_text())["phase"] == "done"
     load_expert_policy(final)
