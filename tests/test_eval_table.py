@@ -31,6 +31,12 @@ def test_a_group_of_mazes_is_printed_maze_by_maze(tmp_path, capsys):
         "pretrained:0",
     ]
     assert lines[-1].split()[-1] == "20"
+    from lerobot_dcrl.experiments.protocol import success_interval
+
+    cells = lines[-1].split()  # all tasks, label, success%, [low, high], return, episodes
+    successes = round(float(cells[3].rstrip("%")) / 100 * 20)
+    low, high = success_interval(successes, 20)
+    assert cells[4:6] == [f"[{100 * low:.1f},", f"{100 * high:.1f}]"]  # the pooled episodes' 95% interval
 
 
 def test_a_bad_argument_is_refused_in_one_line(tmp_path, capsys):

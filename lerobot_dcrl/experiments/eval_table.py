@@ -14,6 +14,7 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.benchmarks import BENCHMARKS, Benchmark
+from lerobot_dcrl.experiments.protocol import success_interval
 
 
 def task_name(group: str, task_id: int, benchmark: Benchmark | None) -> str:
@@ -50,19 +51,28 @@ def rows(
 
 
 def format_table(all_rows: list[tuple[str, str, float, float, int]]) -> str:
-    """Per task and label, then per label over its tasks (success and return weighted by episodes)."""
+    """Per task and label, then per label over its tasks (success and return weighted by episodes); success with
+    its 95% Wilson interval (``protocol.success_interval``)."""
     width = max([5] + [len(d) for _, d, _, _, _ in all_rows])
-    lines = [f"{'task':<24} {'demos':>{width}} {'success':>8} {'return':>9} {'episodes':>8}"]
-    lines += [f"{t:<24} {d:>{width}} {s:>7.0f}% {r:>9.3f} {n:>8}" for t, d, s, r, n in sorted(all_rows)]
+
+    def line(task: str, label: str, success: float, mean_return: float, episodes: int) -> str:
+        low, high = success_interval(round(success * episodes / 100), episodes)
+        interval = f"[{100 * low:.1f}, {100 * high:.1f}]"
+        return (
+            f"{task:<24} {label:>{width}} {success:>7.0f}% {interval:>14} {mean_return:>9.3f} {episodes:>8}"
+        )
+
+    lines = [
+        f"{'task':<24} {'demos':>{width}} {'success':>8} {'95% interval':>14} {'return':>9} {'episodes':>8}"
+    ]
+    lines += [line(*row) for row in sorted(all_rows)]
     for label in dict.fromkeys(d for _, d, _, _, _ in all_rows):
         mine = [(s, r, n) for _, d, s, r, n in all_rows if d == label]
         if len(mine) > 1:
             episodes = sum(n for _, _, n in mine)
             success = sum(s * n for s, _, n in mine) / episodes
             mean_return = sum(r * n for _, r, n in mine) / episodes
-            lines.append(
-                f"{'all tasks':<24} {label:>{width}} {success:>7.0f}% {mean_return:>9.3f} {episodes:>8}"
-            )
+            lines.append(line("all tasks", label, success, mean_return, episodes))
     return "\n".join(lines)
 
 
