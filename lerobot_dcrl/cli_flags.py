@@ -2,11 +2,11 @@
 
 LeRobot's commands take ``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``, and
 booleans as ``--flag=true``, parsed by draccus from a config dataclass whose field comments are the ``--help``.
-The project's commands do the same through ``parse_config``. (``add_bool`` serves the ``python -m`` scripts
-of the experiments, which are argparse.)
+The project's commands, and the experiments' ``python -m`` scripts, do the same through ``parse_config``. (The
+exceptions are scripts for other machines or measurements: ``experiments/gpu_path.py`` runs where LeRobot and
+draccus are not installed; ``benchmarks/`` and ``scripts/`` are standalone.)
 """
 
-import argparse
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
@@ -54,22 +54,3 @@ def parse_config(config_class: type, argv: Sequence[str] | None, prog: str):
         return draccus.parse(config_class, args=argv, prog=prog)
     except DecodingError as error:
         raise ValueError(" ".join(str(error).split())) from None
-
-
-TRUE, FALSE = ("true", "1", "yes"), ("false", "0", "no")
-
-
-def parse_bool(text: str) -> bool:
-    """``true``/``false`` (also 1/0, yes/no; any case), as draccus reads a boolean flag."""
-    lowered = str(text).lower()
-    if lowered not in TRUE + FALSE:
-        raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-    return lowered in TRUE
-
-
-def add_bool(parser: argparse.ArgumentParser, flag: str, help: str, default: bool = False) -> None:
-    """``--flag``, ``--flag=true`` or ``--flag=false`` (read as ``args.<last part of the flag>``)."""
-    parser.add_argument(
-        flag, dest=flag.lstrip("-").split(".")[-1], type=parse_bool, nargs="?", const=True, default=default, metavar="{true,false}",
-        help=f"{help} (default {str(default).lower()})",
-    )  # fmt: skip

@@ -105,7 +105,11 @@ def main() -> None:
         "checkpoints": {arm: str(path) for arm, path in arms.items()},
         "rows": {split: {arm: pooled(per_task[arm][split]) for arm in arms} for split in SPLITS},
         "claims": {split: compare(per_task["old"][split], per_task["new"][split]) for split in SPLITS},
-    }
+        # per task: what a re-measurement of one task is checked against (tests/test_cli_end_to_end.py)
+        "per_task": {split: {arm: {task: {"episodes": t.episodes, "successes": t.successes}
+                                   for task, t in per_task[arm][split].items()} for arm in arms}
+                     for split in SPLITS},
+    }  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_json(args.out.with_suffix(".json"), result)
     args.out.with_suffix(".md").write_text(markdown(result))

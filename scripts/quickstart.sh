@@ -5,11 +5,13 @@
 #   own    one demonstration of the task itself,
 #   other  one demonstration of an unrelated task (the other task's, of another family: --env.demos_of=other),
 #   none   no demonstration;
-# then a table of success per task and condition. A policy that imitates succeeds with `own` where it fails
-# with `other` and `none`. Steps:
+# then a table of success per task and condition, and its figure. A policy that imitates succeeds with `own`
+# where it fails with `other` and `none`. Steps:
 #   1. lerobot-dcrl-export: 5 demonstrations of each of the two tasks by their committed PPO experts;
 #   2. lerobot-eval under each condition (10 episodes a task);
-#   3. the table (lerobot_dcrl.experiments.eval_table).
+#   3. the table and outputs/quickstart/few_shot.png (lerobot_dcrl.experiments.eval_table);
+#   4. the same tools from scratch, tiny, so that each command is seen once: 20 lerobot-train steps of a new
+#      dcrl policy on the exported demonstrations, then lerobot-eval of it (it learns nothing in 20 steps).
 # The whole path from scratch (export -> lerobot-train -> lerobot-dcrl-rl -> lerobot-eval) at smoke scale is
 # `make pipeline` (scripts/pipeline.sh, ~30 minutes). Re-running reuses the export (delete outputs/quickstart).
 set -euo pipefail
@@ -36,4 +38,16 @@ for CONDITION in own other none; do
 done
 
 echo "== $CHECKPOINT on held-out fold-1 tasks it never trained on ($EPISODES episodes a cell, the same seeds) =="
-$BIN/python -m lerobot_dcrl.experiments.eval_table own:1="$OUT/eval_own" other:1="$OUT/eval_other" none:0="$OUT/eval_none"
+$BIN/python -m lerobot_dcrl.experiments.eval_table --png="$OUT/few_shot.png" \
+    --evals="[own:1=$OUT/eval_own,other:1=$OUT/eval_other,none:0=$OUT/eval_none]"
+
+echo "== the tools from scratch, tiny: lerobot-train (20 steps of a new dcrl policy), then lerobot-eval =="
+rm -rf "$OUT/train" "$OUT/eval_train"
+$BIN/lerobot-train --policy.type=dcrl --policy.device=cpu \
+    --dataset.repo_id=local/dcrl_metaworld --dataset.root="$OUT/heldout_demos" --steps=20 --batch_size=8 \
+    --num_workers=0 --save_freq=20 --log_freq=5 --wandb.enable=false --output_dir="$OUT/train"
+$BIN/lerobot-eval --policy.path="$OUT/train/checkpoints/last/pretrained_model" --env.type=dcrl_metaworld \
+    --env.task="$TASKS" --env.n_demos=1 --env.demo_root="$OUT/heldout_demos" --env.render_frames=false \
+    --env.episode_length=100 --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false \
+    --output_dir="$OUT/eval_train"
+$BIN/python -m lerobot_dcrl.experiments.eval_table --evals="[new:1=$OUT/eval_train]"

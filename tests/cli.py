@@ -5,9 +5,11 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 BIN = Path(sys.executable).parent
+REPO = Path(__file__).resolve().parent.parent
 
 
 def run_cli(args: list[str], timeout: int = 600) -> subprocess.CompletedProcess:
@@ -15,6 +17,26 @@ def run_cli(args: list[str], timeout: int = 600) -> subprocess.CompletedProcess:
     result = subprocess.run(args, capture_output=True, text=True, timeout=timeout, env=env)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     return result
+
+
+def run_forked(
+    commands: list[list[str]], cwd: Path, timeout: int = 1200
+) -> list[subprocess.CompletedProcess]:
+    """Each command line in its own process, forked from one that imported the tools' libraries once
+    (``tests/forked_commands.py``): exit codes and output as the installed scripts give them, without a start-up
+    per command. Programs are console-script names (a path's last part is taken)."""
+    with tempfile.TemporaryDirectory() as work:
+        commands_file, results_file = Path(work) / "commands.json", Path(work) / "results.json"
+        commands_file.write_text(
+            json.dumps([{"argv": [str(a) for a in c], "cwd": str(cwd)} for c in commands])
+        )
+        env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+        runner = [sys.executable, "-m", "tests.forked_commands", str(commands_file), str(results_file)]
+        done = subprocess.run(runner, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+        assert done.returncode == 0, done.stderr[-3000:]
+        results = json.loads(results_file.read_text())
+    return [subprocess.CompletedProcess([str(a) for a in c], r["returncode"], r["stdout"], r["stderr"])
+            for c, r in zip(commands, results, strict=True)]  # fmt: skip
 
 
 def lerobot_train(repo_id: str, root: Path, output_dir: Path, *extra: str) -> Path:

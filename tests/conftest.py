@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 os.environ["HF_HUB_OFFLINE"] = "1"
@@ -31,6 +32,27 @@ def maze_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("maze") / "dcrl_maze"
     settings = ExportSettings(episodes=2, benchmark="maze", expert="planner")
     return export_dataset(["MAP01", "MAP51"], root, settings, MAZE_REPO_ID)
+
+
+@pytest.fixture(scope="session")
+def experiments_root(tmp_path_factory):
+    """Every experiment on Meta-World fold 1 and the mazes' few-shot and no-demonstration ones, at the smoke scale,
+    through the real ``lerobot-dcrl-experiment`` (shared by tests/test_experiments.py and test_few_shot_heldout.py,
+    whose held-out experiment reuses these stages). The few-shot experiment first (it builds the stages the others
+    share), then the rest of Meta-World's beside the mazes': two chains of processes, one per core."""
+    from tests.cli import BIN, run_cli
+
+    root = tmp_path_factory.mktemp("experiments")
+
+    def experiment(name: str, *flags: str) -> list:
+        return [BIN / "lerobot-dcrl-experiment", "run", name, *flags, "--scale=smoke", f"--work_root={root}"]
+
+    run_cli(experiment("few_shot", "--benchmark=metaworld", "--fold=1"), timeout=900)
+    chains = [[experiment("all", "--benchmark=metaworld", "--fold=1")],
+              [experiment(name, "--benchmark=maze") for name in ("few_shot", "no_demonstration")]]  # fmt: skip
+    with ThreadPoolExecutor(len(chains)) as pool:
+        list(pool.map(lambda chain: [run_cli(command, timeout=1200) for command in chain], chains))
+    return root
 
 
 # -- the marker split: `make test` runs the tests not marked slow, `make test-all` all of them -------------------

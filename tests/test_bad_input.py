@@ -3,13 +3,11 @@ line with exit code 2; every other row names a test that exists."""
 
 import re
 import shlex
-import subprocess
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 
-from tests.cli import BIN
+from tests.cli import run_forked
 
 REPO = Path(__file__).resolve().parent.parent
 TABLE = REPO / "docs" / "bad-input.md"
@@ -50,16 +48,12 @@ def test_the_command_line_rows_print_one_line_and_exit_2(tmp_path):
     cli = [(_first_code(given), _first_code(seen)) for given, seen, test in _rows() if test == "cli"]
     assert len(cli) >= 10
 
-    def run(index_row):
-        index, (command, expected) = index_row
+    commands, expectations = [], []
+    for index, (command, expected) in enumerate(cli):
         places = {"R": str(tmp_path / f"out{index}"), "D": str(tmp_path / "empty")}
-        args = [_substitute(a, places) for a in shlex.split(command)]
-        args[0] = str(BIN / args[0])
-        result = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=600)
-        return command, expected.replace(" D ", f" {places['D']} "), result
-
-    with ThreadPoolExecutor(2) as pool:
-        results = list(pool.map(run, enumerate(cli)))
+        commands.append([_substitute(a, places) for a in shlex.split(command)])
+        expectations.append((command, expected.replace(" D ", f" {places['D']} ")))
+    results = [(*e, r) for e, r in zip(expectations, run_forked(commands, cwd=REPO), strict=True)]
     for command, expected, result in results:
         last = result.stderr.strip().splitlines()[-1] if result.stderr.strip() else ""
         assert result.returncode == 2, f"{command}: rc {result.returncode}\n{result.stderr[-2000:]}"

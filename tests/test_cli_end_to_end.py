@@ -2,12 +2,12 @@
 
 import json
 import subprocess
-from pathlib import Path
 
 import pytest
 
 from datasets_build.export import DEFAULT_REPO_ID
-from tests.cli import BIN, lerobot_eval, lerobot_train
+from tests.bounds import fewest_successes
+from tests.cli import BIN, REPO, lerobot_eval, lerobot_train, run_cli
 from tests.conftest import MAZE_REPO_ID
 
 pytestmark = pytest.mark.slow  # every test here starts a process
@@ -44,18 +44,29 @@ def test_maze_lerobot_train_then_lerobot_eval(maze_root, tmp_path):
     assert (tmp_path / "eval" / "videos" / "MAP51_0" / "eval_episode_0.mp4").is_file()
 
 
-def test_the_committed_pretrained_maze_checkpoint_loads_and_acts(maze_root, tmp_path):
-    """``pretrained/dcrl_maze_cpu`` (what the quickstart evaluates) runs under lerobot-eval, with and without
-    demonstrations of the held-out maze."""
-    checkpoint = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
+def test_the_committed_pretrained_maze_checkpoint_loads_acts_and_re_measures_its_result(maze_root, tmp_path):
+    """``pretrained/dcrl_maze_cpu`` runs under lerobot-eval with demonstrations of a held-out maze, and, re-measured
+    with none on 3 episodes of each held-out maze (the protocol's first seeds), succeeds at least as often as its
+    committed result (results/demos_matter.json: dcrl, test, none, 200 episodes) allows (``tests.bounds``)."""
+    checkpoint = REPO / "pretrained" / "dcrl_maze_cpu"
     assert (checkpoint / "README.md").is_file() and json.loads((checkpoint / "config.json").read_text())[
         "type"
     ] == "dcrl"
-    for n in (0, 1):
-        info = lerobot_eval(checkpoint, tmp_path / f"eval{n}", "--env.type=dcrl_maze", "--env.task=MAP51",
-                            f"--env.n_demos={n}", "--env.demo_repo_id=local/dcrl_maze", f"--env.demo_root={maze_root}",
-                            "--env.episode_length=20", "--env.render_size=32")  # fmt: skip
-        assert info["overall"]["n_episodes"] == 2
+    info = lerobot_eval(checkpoint, tmp_path / "eval1", "--env.type=dcrl_maze", "--env.task=MAP51",
+                        "--env.n_demos=1", "--env.demo_repo_id=local/dcrl_maze", f"--env.demo_root={maze_root}",
+                        "--env.episode_length=20", "--env.render_size=32")  # fmt: skip
+    assert info["overall"]["n_episodes"] == 2
+    committed = next(r for r in json.loads((REPO / "results" / "demos_matter.json").read_text())["rows"]
+                     if (r["benchmark"], r["policy"], r["split"], r["demos"]) == ("maze", "dcrl", "test", "none"))  # fmt: skip
+    run_cli([BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_maze", "--env.task=test",
+             "--env.n_demos=0", "--env.render_size=32", "--eval.n_episodes=3", "--eval.batch_size=3",
+             "--eval.use_async_envs=false", f"--output_dir={tmp_path / 'remeasured'}"])  # fmt: skip
+    remeasured = json.loads((tmp_path / "remeasured" / "eval_info.json").read_text())
+    successes = sum(sum(task["metrics"]["successes"]) for task in remeasured["per_task"])
+    bound = fewest_successes(round(committed["success"] * committed["episodes"]), committed["episodes"], 30)
+    assert remeasured["overall"]["n_episodes"] == 30 and successes >= bound, (
+        f"{successes}/30 held-out-maze successes, under the {bound} its committed {committed['success']:.1%} allows"
+    )
     forgot = subprocess.run(
         [BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_maze", "--env.task=MAP51",
          "--env.episode_length=20", "--env.render_size=32", "--eval.n_episodes=1", "--eval.batch_size=1",
@@ -70,16 +81,35 @@ def test_the_committed_pretrained_maze_checkpoint_loads_and_acts(maze_root, tmp_
     assert not (tmp_path / "forgot" / "eval_info.json").exists()
 
 
-def test_the_committed_pretrained_metaworld_checkpoint_loads_and_acts(exported_root, tmp_path):
-    """``pretrained/dcbc_mt_metaworld_fold1_cpu`` runs under lerobot-eval on a fold-1 test task, with and without
-    demonstrations."""
-    checkpoint = Path(__file__).resolve().parent.parent / "pretrained" / "dcbc_mt_metaworld_fold1_cpu"
+def test_the_committed_pretrained_metaworld_checkpoint_acts_and_re_measures_its_result(
+    exported_root, tmp_path
+):
+    """``pretrained/dcbc_mt_metaworld_fold1_cpu`` runs under lerobot-eval without demonstrations, and, re-measured on
+    the held-out plate-slide-side-v3 with one demonstration of its own (10 episodes, the protocol's first seeds,
+    demonstrations freshly exported by its committed expert), succeeds at least as often as its committed result
+    allows (results/bc_sampler_quality.json: 43 of 50, the old arm is this checkpoint; ``tests.bounds``). With
+    none or another task's it succeeded 0 of 10 (the quickstart), so a policy that stopped reading its
+    demonstration fails here."""
+    from datasets_build.export import ExportSettings, export_dataset
+
+    checkpoint = REPO / "pretrained" / "dcbc_mt_metaworld_fold1_cpu"
     config = json.loads((checkpoint / "config.json").read_text())
     assert (
         (checkpoint / "README.md").is_file() and config["type"] == "dcrl" and not config["discrete_actions"]
     )
-    for n in (0, 2):
-        info = lerobot_eval(checkpoint, tmp_path / f"eval{n}", "--env.type=dcrl_metaworld", "--env.task=reach-v3",
-                            f"--env.n_demos={n}", f"--env.demo_root={exported_root}", "--env.episode_length=30",
-                            "--env.render_frames=false", "--env.render_size=32")  # fmt: skip
-        assert info["overall"]["n_episodes"] == 2
+    info = lerobot_eval(checkpoint, tmp_path / "eval0", "--env.type=dcrl_metaworld", "--env.task=reach-v3",
+                        "--env.n_demos=0", f"--env.demo_root={exported_root}", "--env.episode_length=30",
+                        "--env.render_frames=false", "--env.render_size=32")  # fmt: skip
+    assert info["overall"]["n_episodes"] == 2
+    task = "plate-slide-side-v3"
+    committed = json.loads((REPO / "results" / "bc_sampler_quality.json").read_text())["per_task"]["test"][
+        "old"
+    ][task]
+    demos = export_dataset([task], tmp_path / "demos", ExportSettings(episodes=3))
+    run_cli([BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_metaworld", f"--env.task={task}",
+             "--env.n_demos=1", f"--env.demo_root={demos}", "--env.render_frames=false", "--eval.n_episodes=10",
+             "--eval.batch_size=10", "--eval.use_async_envs=false", f"--output_dir={tmp_path / 'remeasured'}"])  # fmt: skip
+    (remeasured,) = json.loads((tmp_path / "remeasured" / "eval_info.json").read_text())["per_task"]
+    successes = int(sum(remeasured["metrics"]["successes"]))
+    bound = fewest_successes(committed["successes"], committed["episodes"], 10)
+    assert successes >= bound, f"{successes}/10 on {task}, under the {bound} its committed {committed} allows"

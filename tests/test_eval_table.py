@@ -23,8 +23,13 @@ def test_a_group_of_mazes_is_printed_maze_by_maze(tmp_path, capsys):
     assert all(episodes == 2 for *_, episodes in named)
     assert [name for name, *_ in eval_table.rows("0", eval_dir)] == [f"test #{i}" for i in range(10)]
 
-    eval_table.main(["--benchmark", "maze", f"pretrained:0={eval_dir}"])
+    eval_table.main(
+        ["--benchmark=maze", f"--evals=[pretrained:0={eval_dir}]", f"--png={tmp_path / 'table.png'}"]
+    )
     lines = capsys.readouterr().out.splitlines()
+    assert (
+        lines.pop() == f"figure: {tmp_path / 'table.png'}" and (tmp_path / "table.png").stat().st_size > 5000
+    )
     assert lines[1].split()[:2] == ["MAP51", "pretrained:0"] and lines[-1].split()[:3] == [
         "all",
         "tasks",
@@ -41,8 +46,8 @@ def test_a_group_of_mazes_is_printed_maze_by_maze(tmp_path, capsys):
 
 def test_a_bad_argument_is_refused_in_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
-        eval_table.main(["outputs/eval_3demo"])
+        eval_table.main(["--evals=[outputs/eval_3demo]"])
     assert "'outputs/eval_3demo' is not LABEL=DIR" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        eval_table.main([f"3={tmp_path}"])
+        eval_table.main([f"--evals=[3={tmp_path}]"])
     assert f"eval_table: error: {tmp_path / 'eval_info.json'} is missing" in capsys.readouterr().err

@@ -10,26 +10,20 @@ import pytest
 import torch
 
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
+from lerobot_dcrl.envs.metaworld_tasks import fold_test_tasks
 from lerobot_dcrl.experiments import analysis, stages
 from lerobot_dcrl.experiments.cli import main as experiment_main
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY
-from tests.cli import BIN, run_cli
 
 METAWORLD = "metaworld_fold1_smoke"
 MAZE = "maze_smoke"
 
 
 @pytest.fixture(scope="module")
-def work_root(tmp_path_factory):
+def work_root(experiments_root):
     """Every experiment on Meta-World fold 1, and the mazes' few-shot and no-demonstration ones (smoke)."""
-    root = tmp_path_factory.mktemp("experiments")
-    run_cli([BIN / "lerobot-dcrl-experiment", "run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke",
-             f"--work_root={root}"], timeout=1200)  # fmt: skip
-    for experiment in ("few_shot", "no_demonstration"):
-        run_cli([BIN / "lerobot-dcrl-experiment", "run", experiment, "--benchmark=maze", "--scale=smoke",
-                 f"--work_root={root}"], timeout=900)  # fmt: skip
-    return root
+    return experiments_root
 
 
 def _results(root, setting: str, experiment: str) -> dict:
@@ -38,12 +32,13 @@ def _results(root, setting: str, experiment: str) -> dict:
 
 @pytest.mark.slow
 def test_every_experiment_writes_protocol_results_for_its_test_tasks(work_root):
+    test_tasks = fold_test_tasks(1)[:2]  # the smoke scale's two, of two families
     for experiment in EXPERIMENTS:
         results = _results(work_root, METAWORLD, experiment)
-        assert results["test_tasks"] == ["reach-v3"] and len(results["train_tasks"]) == 2
+        assert results["test_tasks"] == test_tasks and len(results["train_tasks"]) == 2
         for entry in results["results"].values():
             for n, summary in entry["protocol"]["per_n"].items():
-                assert set(summary["per_task"]) == {"reach-v3"}, (experiment, n)
+                assert set(summary["per_task"]) == set(test_tasks), (experiment, n)
                 success = summary["across_tasks"]["success"]["mean_of_means"]
                 assert 0.0 <= success <= 1.0
     few = _results(work_root, METAWORLD, "few_shot")["results"]
@@ -207,7 +202,13 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     assert results.with_suffix(".png").stat().st_size > 10_000
     partial = tmp_path / "partial"  # a run stopped midway: what the cache holds, nothing trained or evaluated
     demos_matter.main(
-        ["--scale=smoke", "--fold=1", f"--work_root={work_root}", f"--results={partial}", "--cached_only"]
+        [
+            "--scale=smoke",
+            "--fold=1",
+            f"--work_root={work_root}",
+            f"--results={partial}",
+            "--cached_only=true",
+        ]
     )
     cached = json.loads(partial.with_suffix(".json").read_text())
     assert "partial" not in cached and cached["rows"] == report["rows"]  # every condition is in the cache
@@ -221,7 +222,7 @@ def _publish_the_metaworld_checkpoint(work_root: Path, results: Path, out: Path)
     from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 
     checkpoint = work_root / METAWORLD / "train" / "dcrl_bc" / "checkpoints" / "last" / "pretrained_model"
-    argv = [f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy=dcbc_mt",
+    argv = [f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy.name=dcbc_mt",
             f"--results={results}", f"--output_dir={out}"]  # fmt: skip
     pretrained.main(argv)
     card = (out / "README.md").read_text()

@@ -102,23 +102,24 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
     def newest_checkpoint() -> int:  # the newest complete checkpoint's update (0: none yet)
         return max((int(p.name) for p in (out / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
 
-    events = [
-        lambda: (
-            newest_checkpoint() >= 1
-        ),  # a kill before the first checkpoint leaves a run --resume cannot take
+    events = [  # of ~40 updates: before the first checkpoint (update 5), then after the 8th and the 20th
+        lambda: (out / "metrics.jsonl").is_file(),
         lambda: newest_checkpoint() >= 8,
         lambda: newest_checkpoint() >= 20,
-    ]  # of ~40
+    ]
     kills = 0
-    for event in events:
-        resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
+    for i, event in enumerate(events):
+        resume = (
+            ["--resume=true"] if out.exists() else []
+        )  # with no checkpoint yet: starts again (prepare_run)
         kills += _run_killed_when([*args, *resume], event, tmp_path)
+        if i == 0:
+            assert newest_checkpoint() == 0  # the kill came before any checkpoint
         for checkpoint in sorted((out / "checkpoints").glob("[0-9]*")) if out.exists() else []:
             DcrlPolicy.from_pretrained(checkpoint / "pretrained_model")  # every complete checkpoint loads
     assert kills == len(events)
     print(f"lerobot-dcrl-rl: {kills} kills landed, every checkpoint loadable")
-    resume = ["--resume=true"] if (out / "checkpoints" / "last").exists() else []
-    _timed([*args, *resume], tmp_path)
+    _timed([*args, "--resume=true"], tmp_path)
     last = out / "checkpoints" / "last"
     assert json.loads((last / "training_state" / "rl_state.json").read_text())["frames"] >= 1600
     DcrlPolicy.from_pretrained(last / "pretrained_model")

@@ -29,8 +29,9 @@ SUMMARY_KEYS = {"folds", "heldout_tasks", "own_n1_mean", "other_n3_mean", "none_
 
 
 @pytest.fixture(scope="module")
-def heldout(tmp_path_factory):
-    root = tmp_path_factory.mktemp("heldout")
+def heldout(experiments_root):
+    """The held-out experiment on the experiments' smoke stages (it trains only the budget curve's continuation)."""
+    root = experiments_root
     results = root / "results" / "few_shot_metaworld"
     few_shot_heldout.main(["--folds=1", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
     return root, results

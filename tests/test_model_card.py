@@ -114,7 +114,7 @@ def test_a_held_out_experiments_policy_is_published_with_its_measured_tasks(tmp_
     results = tmp_path / "few_shot_metaworld.json"
     results.write_text(json.dumps(report))
     out = tmp_path / "published"
-    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy=dcrl",
+    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy.name=dcrl",
                      f"--results={results}", f"--output_dir={out}", "--code=commit abc1234"])  # fmt: skip
     card = (out / "README.md").read_text()
     assert "| plate-slide-side-v3 | 1 of its own | 50 | 100.0% [10.0%, 90.0%] | 0.0% |" in card

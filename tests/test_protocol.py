@@ -85,6 +85,12 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
         assert outcomes["return"] == pytest.approx(task["metrics"]["sum_rewards"], abs=1e-4)
         assert outcomes["success"] == pytest.approx([float(s) for s in task["metrics"]["successes"]])
 
+    # the experiments' in-process path: the config built from the same flags evaluates the same episodes
+    from lerobot_dcrl.experiments.protocol import protocol_config, run_protocol
+
+    flags = [*protocol[4:-1], f"--output_dir={tmp_path / 'in_process'}"]
+    assert run_protocol(protocol_config(maze_checkpoint, flags))["per_n"] == results["per_n"]
+
     before = (tmp_path / "protocol.json").stat().st_mtime_ns
     run_cli(protocol)  # every (n, task) pair is done: nothing is evaluated again
     assert json.loads((tmp_path / "protocol.json").read_text())["per_n"] == results["per_n"]

@@ -4,15 +4,15 @@ config, and for the rest what the tool's ``--help`` lists. (What the commands do
 quickstart runs its own.)"""
 
 import dataclasses
-import os
 import re
 import shlex
-import subprocess
 import sys
 from functools import cache
 from pathlib import Path
 
 import pytest
+
+from tests.cli import run_forked
 
 REPO = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -30,12 +30,25 @@ def readme_commands(path: Path = REPO / "README.md") -> list[list[str]]:
     return commands
 
 
+def _help_command(command: list[str]) -> tuple[str, ...]:
+    """The ``--help`` command line of a README command's tool (with its subcommand, if any)."""
+    subcommand = command[1:2] if len(command) > 1 and not command[1].startswith("-") else []
+    return (command[0], *subcommand, "--help")
+
+
 @cache
-def help_flags(program: str, *subcommand: str) -> frozenset[str]:
-    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    command = [str(BIN / program), *subcommand, "--help"]
-    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
-    return frozenset(re.findall(r"--[A-Za-z0-9_.-]+", result.stdout + result.stderr))
+def _all_help_flags() -> dict[tuple[str, ...], frozenset[str]]:
+    """Every README tool's ``--help``, each in its own process forked from one start-up (``tests.cli.run_forked``)."""
+    helps = sorted({_help_command(c) for c in COMMANDS if c[0] != "make"})
+    results = run_forked([list(h) for h in helps], cwd=REPO)
+    return {
+        h: frozenset(re.findall(r"--[A-Za-z0-9_.-]+", r.stdout + r.stderr))
+        for h, r in zip(helps, results, strict=True)
+    }
+
+
+def help_flags(command: list[str]) -> frozenset[str]:
+    return _all_help_flags()[_help_command(command)]
 
 
 def _fields(cls) -> set[str]:
@@ -48,8 +61,7 @@ def unknown_flags(command: list[str]) -> list[str]:
     from lerobot_dcrl.configuration_dcrl import DcrlConfig
     from lerobot_dcrl.rl.configuration_rl import PPOConfig
 
-    program, flags = command[0], [a.split("=")[0] for a in command[1:] if a.startswith("--")]
-    subcommand = command[1:2] if len(command) > 1 and not command[1].startswith("-") else []
+    flags = [a.split("=")[0] for a in command[1:] if a.startswith("--")]
     env_type = next((a.split("=", 1)[1] for a in command if a.startswith("--env.type=")), None)
     wrong = []
     for flag in flags:
@@ -63,7 +75,7 @@ def unknown_flags(command: list[str]) -> list[str]:
         elif group == "ppo" and name:
             known = _fields(PPOConfig)
         else:
-            known, name = {f[2:] for f in help_flags(program, *subcommand)}, flag[2:]
+            known, name = {f[2:] for f in help_flags(command)}, flag[2:]
         if name not in known:
             wrong.append(flag)
     return wrong

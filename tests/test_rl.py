@@ -245,6 +245,22 @@ def rl_cli(exported_root, output_dir, *extra: str) -> list:
 
 
 @pytest.mark.slow
+def test_the_rl_stage_raises_the_return(exported_root, tmp_path):
+    """A result check: PPO learns. From a new dcrl policy on reach-v3 (dense reward, 30-step episodes, seeded),
+    10 updates of 16 episodes each: the mean return of the last three updates is well above that of the first
+    three (measured 2026-12-18: 1.2 -> 4.5; a policy that did not learn stays near its first figure)."""
+    out = tmp_path / "rl"
+    run_cli([BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3", f"--env.demo_root={exported_root}",
+             "--env.episode_length=30", "--env.render_frames=false", "--policy.type=dcrl", "--policy.device=cpu",
+             "--n_envs=8", "--n_workers=1", "--use_async_envs=false", "--ppo.n_steps=60", "--total_frames=4800",
+             "--ppo.learning_rate=1e-3", "--save_freq=100", "--env_eval_freq=0", f"--output_dir={out}"])  # fmt: skip
+    returns = [json.loads(line)["return"] for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert len(returns) == 10
+    first, last = np.mean(returns[:3]), np.mean(returns[-3:])
+    assert last > first + 1.0, f"the return went from {first:.2f} to {last:.2f} over 10 updates: {returns}"
+
+
+@pytest.mark.slow
 def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_path):
     bc = lerobot_train(DEFAULT_REPO_ID, exported_root, tmp_path / "bc")
     out = tmp_path / "rl"
@@ -346,6 +362,21 @@ def test_a_torn_last_metrics_line_does_not_stop_a_resume(tmp_path):
     (tmp_path / METRICS_FILE).write_text('{"upd\n' + rows[0] + "\n")
     with pytest.raises(ValueError, match="line 1 is not JSON"):
         append_metrics(tmp_path, {}, keep_up_to=2)
+
+
+def test_a_run_stopped_before_its_first_checkpoint_starts_again_on_resume(exported_root, tmp_path):
+    """``--resume=true`` with no complete checkpoint yet (a kill before the first): with a policy given, a new run
+    whose redone updates' metrics rows are dropped; with none, a clear error. (End to end: test_faults.)"""
+    from lerobot_dcrl.rl.checkpoint import METRICS_FILE, checkpoints_dir, prepare_run
+
+    out = tmp_path / "rl"
+    checkpoints_dir(out).mkdir(parents=True)  # a checkpoint was being written when the run stopped
+    (out / METRICS_FILE).write_text(json.dumps({"update": 1, "return": 1.0}) + "\n")
+    env = DcrlMetaworldEnvConfig(task="reach-v3", demo_root=str(exported_root))
+    with pytest.raises(FileNotFoundError, match=r"holds no complete checkpoint .* give the policy too"):
+        prepare_run(RLTrainConfig(env=env, resume=True, output_dir=out))
+    cfg = RLTrainConfig(env=env, policy=DcrlConfig(device="cpu"), resume=True, output_dir=out)
+    assert prepare_run(cfg) is None and (out / METRICS_FILE).read_text() == ""
 
 
 def test_an_existing_run_is_not_overwritten(exported_root, tmp_path):

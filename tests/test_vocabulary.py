@@ -12,7 +12,16 @@ from pathlib import Path
 import pytest
 
 from datasets_build import export, ppo_experts
-from lerobot_dcrl.experiments import cli, finetune, reptile
+from lerobot_dcrl.experiments import (
+    cli,
+    demos_matter,
+    eval_table,
+    few_shot_heldout,
+    finetune,
+    pretrained,
+    reptile,
+    rl_improves_on_bc,
+)
 from tests.cli import BIN
 
 REPO = Path(__file__).resolve().parent.parent
@@ -79,7 +88,30 @@ DRACCUS_COMMANDS = {
     "train-experts": (ppo_experts.TrainExpertsConfig, "lerobot-dcrl-train-experts"),
     "experiment run": (cli.RunConfig, "lerobot-dcrl-experiment run"),
     "experiment report": (cli.ReportConfig, "lerobot-dcrl-experiment report"),
+    "few_shot_heldout": (few_shot_heldout.FewShotHeldoutConfig, "lerobot_dcrl.experiments.few_shot_heldout"),
+    "demos_matter": (demos_matter.DemosMatterConfig, "lerobot_dcrl.experiments.demos_matter"),
+    "pretrained": (pretrained.PublishConfig, "lerobot_dcrl.experiments.pretrained"),
+    "eval_table": (eval_table.EvalTableConfig, "lerobot_dcrl.experiments.eval_table"),
+    "rl_improves_on_bc": (rl_improves_on_bc.ProofSettings, "lerobot_dcrl.experiments.rl_improves_on_bc"),
 }
+ARGPARSE_ALLOWED = {"gpu_path"}  # runs on the GPU machine, where LeRobot (and draccus) are not installed
+
+
+def test_no_experiment_script_builds_its_flags_with_argparse():
+    """The experiments' ``python -m`` scripts parse draccus configs too (listed above, so their --help is checked)."""
+    import ast
+
+    scripts = {
+        p.stem for p in (REPO / "lerobot_dcrl" / "experiments").glob("*.py") if "def main(" in p.read_text()
+    }
+    consoles = {"cli", "protocol", "finetune", "reptile"}  # console scripts, checked above
+    assert scripts - ARGPARSE_ALLOWED - consoles == {
+        name for name, (_, prog) in DRACCUS_COMMANDS.items() if prog.startswith("lerobot_dcrl.experiments.")
+    }
+    for name in scripts - ARGPARSE_ALLOWED:
+        tree = ast.parse((REPO / "lerobot_dcrl" / "experiments" / f"{name}.py").read_text())
+        imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert "argparse" not in imported, f"lerobot_dcrl.experiments.{name} imports argparse"
 
 
 @pytest.mark.parametrize("command", sorted(DRACCUS_COMMANDS))

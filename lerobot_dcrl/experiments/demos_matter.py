@@ -18,14 +18,14 @@ beating ``other`` shows that the policy reads the task from the demonstrations.
 Every evaluation is the protocol (LeRobot's eval loop, seeds 1000 + i, episodes spread evenly over the split's
 tasks, at least the scale's ``condition_episodes`` per condition), cached per (checkpoint, split, condition).
 
-    python -m lerobot_dcrl.experiments.demos_matter --scale cpu --fold 1 --results results/demos_matter
+    python -m lerobot_dcrl.experiments.demos_matter --scale=cpu --fold=1 --results=results/demos_matter
 
 Writes ``<results>.json`` (``{"rows": [...], "budgets": {...}, "commit": ...}``, one row per benchmark, policy,
 split, condition and n), ``<results>.md`` (the table, the floor and the paper's claims checked) and
 ``<results>.png``.
 """
 
-import argparse
+import dataclasses
 import json
 import math
 import subprocess
@@ -34,10 +34,11 @@ from pathlib import Path
 
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import NOT_MEASURED, paired_claim
 from lerobot_dcrl.experiments.results import ProtocolResult, TaskResult
-from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS
+from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
 from lerobot_dcrl.extras import pyplot
@@ -385,29 +386,42 @@ def write_results(
     return report
 
 
+@dataclasses.dataclass
+class DemosMatterConfig:
+    """``python -m lerobot_dcrl.experiments.demos_matter``: evaluate (or resume) the conditions, write the result."""
+
+    # The budgets of the cached stages: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
+    scale: str = "cpu"
+    # The Meta-World fold (its training tasks are the in-distribution check; its test tasks the held-out one).
+    fold: int = 1
+    # The benchmarks, as a list: --benchmarks='[maze,metaworld]'.
+    benchmarks: list[str] = dataclasses.field(default_factory=lambda: ["maze", "metaworld"])
+    # Where the settings' work directories are (those of lerobot-dcrl-experiment run).
+    work_root: Path = Path("outputs/experiments")
+    # The result's path without its suffix: <results>.json, .md and .png.
+    results: Path = Path("results/demos_matter")
+    # Write what is measured so far (a run stopped midway), training and evaluating nothing.
+    cached_only: bool = False
+    # What code ran the cached stages (a run from a frozen checkout: its commit).
+    measured_with: str | None = None
+
+    def __post_init__(self):
+        get_scale(self.scale)  # an unknown scale fails here, in one line
+        unknown = sorted(set(self.benchmarks) - {"maze", "metaworld"})
+        if unknown or not self.benchmarks:
+            raise ValueError(f"--benchmarks takes maze and/or metaworld, got {self.benchmarks}")
+
+
 @one_line_errors("demos_matter")
 def main(argv: list[str] | None = None) -> None:
     from lerobot_dcrl.experiments.cli import setting_for
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scale", default="cpu")
-    parser.add_argument("--fold", type=int, default=1, help="the Meta-World fold (in-distribution check)")
-    parser.add_argument("--benchmarks", default="maze,metaworld")
-    parser.add_argument("--work_root", type=Path, default=Path("outputs/experiments"))
-    parser.add_argument("--results", type=Path, default=Path("results/demos_matter"))
-    parser.add_argument(
-        "--cached_only",
-        action="store_true",
-        help="write what is measured so far (a run stopped midway), training and evaluating nothing",
-    )
-    parser.add_argument("--measured_with", default=None, metavar="TEXT",
-                        help="what code ran the cached stages (a run from a frozen checkout: its commit)")  # fmt: skip
-    args = parser.parse_args(argv)
+    config = parse_config(DemosMatterConfig, argv, "lerobot_dcrl.experiments.demos_matter")
     settings = [
-        setting_for(b, args.fold if b == "metaworld" else None, args.scale, args.work_root, "cpu")
-        for b in args.benchmarks.split(",")
+        setting_for(b, config.fold if b == "metaworld" else None, config.scale, config.work_root, "cpu")
+        for b in config.benchmarks
     ]
-    report = write_results(settings, args.results, args.cached_only, args.measured_with)
+    report = write_results(settings, config.results, config.cached_only, config.measured_with)
     print(markdown(report))
 
 

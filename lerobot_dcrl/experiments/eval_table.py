@@ -1,20 +1,50 @@
-"""Print a table (task, demonstrations, success rate, mean return) from lerobot-eval's ``eval_info.json`` files.
+"""Print a table (task, demonstrations, success rate, mean return) from lerobot-eval's ``eval_info.json`` files,
+and plot it (``--png``).
 
-    python -m lerobot_dcrl.experiments.eval_table [--benchmark maze|metaworld] NAME=outputs/eval_1demo [NAME=...]
+    python -m lerobot_dcrl.experiments.eval_table --evals='[own:1=outputs/eval_own,none:0=outputs/eval_none]' \
+        [--benchmark=maze|metaworld] [--png=outputs/table.png]
 
-Each argument is ``label=directory``; the label (e.g. the number of demonstrations) fills the second column.
+Each item of ``--evals`` is ``label=directory``; the label (e.g. the number of demonstrations) fills the second
+column.
 ``lerobot-eval`` reports tasks as (group, index in the group): a group of one task (``--env.task=reach-v3``) is
 named by the group; a group of several (``--env.task=test``) needs ``--benchmark`` to name its tasks
 (``MAP51``, ...), and is otherwise printed as ``group #index``.
 """
 
-import argparse
+import dataclasses
 import json
 from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import BENCHMARKS, Benchmark
 from lerobot_dcrl.experiments.protocol import success_interval
+from lerobot_dcrl.experiments.tables import save_figure
+from lerobot_dcrl.extras import pyplot
+
+
+@dataclasses.dataclass
+class EvalTableConfig:
+    """``python -m lerobot_dcrl.experiments.eval_table``: the table of lerobot-eval runs, and its figure."""
+
+    # lerobot-eval output directories with their labels: --evals='[own:1=outputs/eval_own,none:0=outputs/eval_none]'.
+    evals: list[str] = dataclasses.field(default_factory=list)
+    # Names the tasks of a multi-task group (--env.task=test): maze or metaworld (default: the group and index).
+    benchmark: str | None = None
+    # Also draw the table as bars (success per task and label, with 95-percent Wilson intervals) to this PNG.
+    png: Path | None = None
+
+    def __post_init__(self):
+        if not self.evals:
+            raise ValueError(
+                "--evals is empty: give label=directory items, e.g. --evals='[1=outputs/eval_1demo]'"
+            )
+        for item in self.evals:
+            label, separator, directory = item.partition("=")
+            if not separator or not label or not directory:
+                raise ValueError(f"{item!r} is not LABEL=DIR (e.g. 3=outputs/eval_3demo)")
+        if self.benchmark is not None and self.benchmark not in BENCHMARKS:
+            raise ValueError(f"--benchmark is one of {sorted(BENCHMARKS)}, got {self.benchmark!r}")
 
 
 def task_name(group: str, task_id: int, benchmark: Benchmark | None) -> str:
@@ -76,24 +106,40 @@ def format_table(all_rows: list[tuple[str, str, float, float, int]]) -> str:
     return "\n".join(lines)
 
 
+def figure(all_rows: list[tuple[str, str, float, float, int]], png: Path) -> Path:
+    """Bars of success per task (groups) and label (bars), each with its 95% Wilson interval."""
+    plt = pyplot()
+    tasks = sorted(dict.fromkeys(task for task, *_ in all_rows))
+    labels = list(dict.fromkeys(label for _, label, *_ in all_rows))
+    width = 0.8 / len(labels)
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(tasks) * len(labels) / 3 + 2), 3.6))
+    for i, label in enumerate(labels):
+        mine = {task: (success, episodes) for task, lab, success, _, episodes in all_rows if lab == label}
+        xs = [j + (i - (len(labels) - 1) / 2) * width for j, task in enumerate(tasks) if task in mine]
+        rates = [mine[task][0] / 100 for task in tasks if task in mine]
+        intervals = [
+            success_interval(round(mine[t][0] * mine[t][1] / 100), mine[t][1]) for t in tasks if t in mine
+        ]
+        errors = [[r - lo for r, (lo, _) in zip(rates, intervals, strict=True)],
+                  [hi - r for r, (_, hi) in zip(rates, intervals, strict=True)]]  # fmt: skip
+        ax.bar(xs, rates, width, yerr=errors, capsize=3, label=label)
+    ax.set_xticks(range(len(tasks)), tasks, rotation=20, ha="right")
+    ax.set(ylabel="success (95% interval)", ylim=(0, 1.05))
+    ax.legend(title="demonstrations", fontsize=8)
+    return save_figure(fig, png)
+
+
 @one_line_errors("eval_table")
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--benchmark", choices=sorted(BENCHMARKS), help="names the tasks of multi-task groups"
-    )
-    parser.add_argument(
-        "evals", nargs="+", metavar="LABEL=DIR", help="a label and a lerobot-eval output directory"
-    )
-    arguments = parser.parse_args(argv)
-    benchmark = BENCHMARKS[arguments.benchmark] if arguments.benchmark else None
+    config = parse_config(EvalTableConfig, argv, "eval_table")
+    benchmark = BENCHMARKS[config.benchmark] if config.benchmark else None
     all_rows = []
-    for argument in arguments.evals:
-        label, separator, directory = argument.partition("=")
-        if not separator or not label or not directory:
-            parser.error(f"{argument!r} is not LABEL=DIR (e.g. 3=outputs/eval_3demo)")
+    for item in config.evals:
+        label, _, directory = item.partition("=")
         all_rows += rows(label, Path(directory), benchmark)
     print(format_table(all_rows))
+    if config.png is not None:
+        print(f"figure: {figure(all_rows, config.png)}")
 
 
 if __name__ == "__main__":

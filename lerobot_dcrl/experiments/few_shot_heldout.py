@@ -20,24 +20,25 @@ the claims are exact McNemar tests pooled over tasks and sign tests across tasks
 verdicts follow the one rule written there (p < 0.01). Every stage and evaluation is cached; a rerun evaluates
 only the (policy, task, condition) cells not yet done.
 
-    python -m lerobot_dcrl.experiments.few_shot_heldout --folds 1,2,3 --scale cpu --results results/few_shot_metaworld
+    python -m lerobot_dcrl.experiments.few_shot_heldout --folds='[1,2,3]' --scale=cpu --results=results/few_shot_metaworld
 
 Writes ``<results>.json`` (``rows``, ``claims``, ``summary``, ``derangements``, ``budgets``), ``<results>.md`` and
 ``<results>.png`` (per-task bars of own n = 1, other n = 3 and none with their intervals; the budget curve).
 """
 
-import argparse
 import json
 import shutil
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.experiments import paired, stages
+from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.paired import verdict
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
@@ -71,17 +72,6 @@ class Cell:
     per_task: dict[str, TaskResult]  # task -> the protocol's result (with per-episode outcomes)
     budget: dict
     step: int | None = None  # the budget curve's checkpoint step (None: the policy's final checkpoint)
-
-
-def heldout_setting(fold: int, scale: str, work_root: Path, device: str = "cpu") -> Setting:
-    """Fold ``fold`` at ``scale``. A scale that keeps one test task (``smoke``) keeps two here, of two families:
-    the unrelated-task control needs another family in the split (its own work directory, not the few-shot
-    experiment's)."""
-    chosen = get_scale(scale)
-    name = f"metaworld_fold{fold}_{scale}"
-    if chosen.test_tasks is not None and chosen.test_tasks < 2:
-        chosen, name = replace(chosen, test_tasks=2), f"{name}_heldout"
-    return Setting("metaworld", fold, chosen, work_root / name, device)
 
 
 def evaluate_cell(
@@ -351,22 +341,33 @@ def write_results(settings: list[Setting], results: Path) -> dict:
     return report
 
 
+@dataclass
+class FewShotHeldoutConfig:
+    """``python -m lerobot_dcrl.experiments.few_shot_heldout``: run (or resume) the experiment and write its result."""
+
+    # Meta-World folds, as a list: --folds='[1,2,3]' (the first also gets the training tasks and the budget curve).
+    folds: list[int] = field(default_factory=lambda: [1, 2, 3])
+    # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
+    scale: str = "cpu"
+    # Where the folds' work directories go (those of lerobot-dcrl-experiment run --fold=k: the stages are shared).
+    work_root: Path = Path("outputs/experiments")
+    # The result's path without its suffix: <results>.json, .md and .png.
+    results: Path = Path("results/few_shot_metaworld")
+
+    def __post_init__(self):
+        if not self.folds:
+            raise ValueError("--folds is empty: give Meta-World folds, e.g. --folds='[1,2,3]'")
+        get_scale(self.scale)  # an unknown scale fails here, in one line
+
+
 @one_line_errors("few_shot_heldout")
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--folds", default="1,2,3", help="Meta-World folds (the first also gets the budget curve)"
-    )
-    parser.add_argument("--scale", default="cpu")
-    parser.add_argument("--work_root", type=Path, default=Path("outputs/experiments"))
-    parser.add_argument("--results", type=Path, default=Path("results/few_shot_metaworld"))
-    args = parser.parse_args(argv)
-    try:
-        folds = [int(f) for f in args.folds.split(",")]
-    except ValueError:
-        raise ValueError(f"--folds takes comma-separated fold numbers, got {args.folds!r}") from None
-    settings = [heldout_setting(fold, args.scale, args.work_root) for fold in folds]
-    print(markdown(write_results(settings, args.results)))
+    config = parse_config(FewShotHeldoutConfig, argv, "lerobot_dcrl.experiments.few_shot_heldout")
+    # the work directories of `lerobot-dcrl-experiment run --fold=k`: their cached stages serve both
+    settings = [
+        setting_for("metaworld", fold, config.scale, config.work_root, "cpu") for fold in config.folds
+    ]
+    print(markdown(write_results(settings, config.results)))
 
 
 if __name__ == "__main__":

@@ -3,21 +3,21 @@ card that says how it was trained (the budgets and the code recorded in the resu
 of the result: demos_matter's splits and conditions, or one fold's held-out tasks).
 
     python -m lerobot_dcrl.experiments.pretrained --policy.path=outputs/experiments/maze_cpu/train/dcrl/checkpoints/last/pretrained_model \\
-        --benchmark=maze --policy=dcrl --results=results/demos_matter.json --output_dir=pretrained/dcrl_maze_cpu
+        --benchmark=maze --policy.name=dcrl --results=results/demos_matter.json --output_dir=pretrained/dcrl_maze_cpu
 
 The card is the plugin's model card (``lerobot_dcrl.model_card``) with a ``Measured`` section: one line per
 (split, demonstration condition) of the result, with its episodes, 95% interval and floor. An existing
 ``--output_dir`` is replaced only with ``--overwrite=true``; the new one is built beside it and renamed into place.
 """
 
-import argparse
+import dataclasses
 import json
 import shutil
 from pathlib import Path
 
 from lerobot_dcrl.atomic import building
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import add_bool
+from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments.stages import benchmark_rl_options
 from lerobot_dcrl.experiments.tables import markdown_table, row_success
@@ -124,7 +124,7 @@ def heldout_training_text(report: dict, policy: str, fold: int, code: str) -> st
     budgets = report["budgets"]
     bc, rl = budgets["bc"], budgets["rl"]
     text = (f"{POLICIES[policy]} at the `{budgets['scale']}` scale (`python -m "
-            f"lerobot_dcrl.experiments.few_shot_heldout --folds {fold} --scale {budgets['scale']}`) on fold {fold}'s 45 "
+            f"lerobot_dcrl.experiments.few_shot_heldout --folds='[{fold}]' --scale={budgets['scale']}`) on fold {fold}'s 45 "
             f"training tasks of Meta-World: behaviour cloning {bc['steps']} steps at batch {bc['batch_size']} "
             f"({budgets['paper_fraction_bc']:.1%} of the 100k x 256 we assume for the paper, whose Table 3 gives no "
             "step count)")  # fmt: skip
@@ -156,47 +156,65 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
     return output_dir
 
 
+@dataclasses.dataclass
+class PublishedPolicy:
+    # The checkpoint's pretrained_model directory (required).
+    path: Path | None = None
+    # Its name in the result's rows: dcbc_mt, dcrl or no_demo (required).
+    name: str | None = None
+
+
+@dataclasses.dataclass
+class PublishConfig:
+    """``python -m lerobot_dcrl.experiments.pretrained``: publish a measured checkpoint with its model card."""
+
+    # --policy.path (the checkpoint) and --policy.name (its name in the result's rows).
+    policy: PublishedPolicy = dataclasses.field(default_factory=PublishedPolicy)
+    # Its benchmark: maze or metaworld (required).
+    benchmark: str | None = None
+    # Its Meta-World fold (the card names it).
+    fold: int | None = None
+    # The result that measured it: demos_matter's, or few_shot_heldout's (results/few_shot_metaworld.json).
+    results: Path = Path("results/demos_matter.json")
+    # Where to publish it: pretrained/<name> (required).
+    output_dir: Path | None = None
+    # Which code trained and evaluated the checkpoint (default: the result's measured_with or commit).
+    code: str | None = None
+    # Replace an existing --output_dir.
+    overwrite: bool = False
+
+    def __post_init__(self):
+        required(self.policy.path, "policy.path", "the checkpoint's pretrained_model directory")
+        required(self.policy.name, "policy.name", f"its name in the result's rows ({', '.join(POLICIES)})")
+        if self.policy.name not in POLICIES:
+            raise ValueError(f"--policy.name is one of {', '.join(POLICIES)}, got {self.policy.name!r}")
+        if required(self.benchmark, "benchmark", "maze or metaworld") not in ("maze", "metaworld"):
+            raise ValueError(f"--benchmark is maze or metaworld, got {self.benchmark!r}")
+        required(self.output_dir, "output_dir", "where to publish it (pretrained/<name>)")
+
+
+@one_line_errors("lerobot_dcrl.experiments.pretrained")
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        prog="lerobot_dcrl.experiments.pretrained", description=__doc__.split("\n\n")[0]
-    )
-    parser.add_argument("--policy.path", dest="checkpoint", type=Path, required=True,
-                        help="the checkpoint's pretrained_model directory")  # fmt: skip
-    parser.add_argument("--benchmark", choices=("maze", "metaworld"), required=True, help="its benchmark")
-    parser.add_argument("--fold", type=int, default=None, help="its Meta-World fold (the card names it)")
-    parser.add_argument(
-        "--policy", choices=tuple(POLICIES), required=True, help="its name in the result's rows"
-    )
-    parser.add_argument(
-        "--results", type=Path, default=Path("results/demos_matter.json"),
-        help="the result that measured it: demos_matter's, or few_shot_heldout's (results/few_shot_metaworld.json)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--output_dir", type=Path, required=True, help="where to publish it (pretrained/<name>)"
-    )
-    parser.add_argument("--code", default=None,
-                        help="which code trained and evaluated the checkpoint (default: the result's measured_with or commit)")  # fmt: skip
-    add_bool(parser, "--overwrite", "replace an existing --output_dir")
-    args = parser.parse_args(argv)
-    with one_line_errors(parser.prog):
-        if not args.results.is_file():
-            raise FileNotFoundError(
-                f"no result at {args.results}; run lerobot_dcrl.experiments.demos_matter first"
+    config = parse_config(PublishConfig, argv, "lerobot_dcrl.experiments.pretrained")
+    checkpoint, policy = config.policy.path, config.policy.name
+    if not config.results.is_file():
+        raise FileNotFoundError(
+            f"no result at {config.results}; run lerobot_dcrl.experiments.demos_matter first"
+        )
+    report = json.loads(config.results.read_text())
+    if "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
+        if config.benchmark != "metaworld" or config.fold is None:
+            raise ValueError(
+                "a few_shot_heldout result is Meta-World's: give --benchmark=metaworld --fold=<k>"
             )
-        report = json.loads(args.results.read_text())
-        if "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
-            if args.benchmark != "metaworld" or args.fold is None:
-                raise ValueError(
-                    "a few_shot_heldout result is Meta-World's: give --benchmark=metaworld --fold=<k>"
-                )
-            code = args.code or f"the code that wrote {args.results}"
-            out = publish_heldout(
-                args.checkpoint, args.output_dir, report, args.policy, args.fold, code, args.overwrite
-            )
-        else:
-            out = publish(args.checkpoint, args.output_dir, report, args.benchmark, args.policy, args.fold,
-                          args.overwrite, args.code)  # fmt: skip
-        print(f"published {args.checkpoint} to {out} with its card")
+        code = config.code or f"the code that wrote {config.results}"
+        out = publish_heldout(
+            checkpoint, config.output_dir, report, policy, config.fold, code, config.overwrite
+        )
+    else:
+        out = publish(checkpoint, config.output_dir, report, config.benchmark, policy, config.fold,
+                      config.overwrite, config.code)  # fmt: skip
+    print(f"published {checkpoint} to {out} with its card")
 
 
 if __name__ == "__main__":

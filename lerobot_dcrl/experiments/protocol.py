@@ -97,6 +97,18 @@ class ProtocolConfig:
         return ["policy"]
 
 
+def protocol_config(policy: Path, flags: list[str]) -> ProtocolConfig:
+    """The config ``lerobot-dcrl-eval --policy.path=<policy> <flags>`` runs, built here (for the experiments, which
+    run many short evaluations in one process): ``flags`` are the command's other flags (``--env.*``, ``--n_demos``,
+    ``--eval.*``, ``--output_dir``), parsed by draccus as the command parses them."""
+    import draccus
+
+    cfg = draccus.parse(ProtocolConfig, args=[str(flag) for flag in flags])
+    cfg.policy = PreTrainedConfig.from_pretrained(policy)
+    cfg.policy.pretrained_path = Path(policy)
+    return cfg
+
+
 # -- statistics ---------------------------------------------------------------------------------------------
 def rollout_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
     """Per episode of one LeRobot ``rollout`` batch: success, discounted and undiscounted return, and whether

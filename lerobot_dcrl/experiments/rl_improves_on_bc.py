@@ -10,12 +10,11 @@ of Meta-World training tasks with suboptimal (Gaussian-noise) demonstrations, wi
 Prints and writes (``--results``: markdown + PNG) the table per task: demonstrators, BC and RL (the paper's
 section 4.5 claim: DCRL improves on suboptimal demonstrations).
 
-    .venv/bin/python -m lerobot_dcrl.experiments.rl_improves_on_bc --work_dir outputs/rl_proof \
-        --results results/rl_improves_on_bc
+    .venv/bin/python -m lerobot_dcrl.experiments.rl_improves_on_bc --work_dir=outputs/rl_proof \
+        --results=results/rl_improves_on_bc
 Every stage is skipped when its output exists, so a killed run resumes.
 """
 
-import argparse
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,6 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.checks import require_finite_numbers
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.demos.dataset import demonstrator_figures
 from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.experiments import stages
@@ -35,20 +37,39 @@ REPO_ID = "local/dcrl_rl_proof"
 METRICS = ("success", "return", "discounted_return")
 
 
-@dataclass(frozen=True)
+@dataclass
 class ProofSettings:
+    """``python -m lerobot_dcrl.experiments.rl_improves_on_bc``: the proof's stages and where they go."""
+
+    # The Meta-World training tasks, comma-separated.
     tasks: str = "reach-v3,door-close-v3,faucet-open-v3"
+    # The demonstrators' Gaussian action noise sigma (suboptimal demonstrations, failures kept).
     noise_std: float = 1.0
+    # Demonstrations per task.
     episodes: int = 20
+    # Behaviour-cloning steps (lerobot-train) and their batch size.
     bc_steps: int = 300
     bc_batch_size: int = 32
+    # RL frames (lerobot-dcrl-rl) from the BC checkpoint.
     frames: int = 120_000
-    lr: float = 1e-4  # fine-tuning a BC checkpoint (a run at Table 2's 3e-4 degraded it; see README)
+    # The RL learning rate: fine-tuning a BC checkpoint (a run at Table 2's 3e-4 degraded it; docs/results.md).
+    learning_rate: float = 1e-4
+    # --ppo.bc_coef: the behaviour-cloning term beside PPO's.
     bc_coef: float = 0.0
+    # --ppo.initial_log_std: the Gaussian head's log-std before RL.
     initial_log_std: float = -1.0
+    # RL sub-envs.
     n_envs: int = 2
+    # Evaluation episodes per task and the demonstrations each is shown.
     eval_episodes: int = 20
     eval_n_demos: int = 3
+    # The stages' directory (every stage is skipped when its output exists).
+    work_dir: Path = Path("outputs/rl_proof")
+    # Write <results>.md, .json and .png (default: print only).
+    results: Path | None = None
+
+    def __post_init__(self):
+        require_finite_numbers(self)
 
 
 def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
@@ -57,7 +78,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
     data, bc, rl = (
         work / "demos",
         work / "bc",
-        work / f"rl_{s.frames}_lr{s.lr}_bc{s.bc_coef}_std{s.initial_log_std}",
+        work / f"rl_{s.frames}_lr{s.learning_rate}_bc{s.bc_coef}_std{s.initial_log_std}",
     )
     if not (data / "meta" / "info.json").is_file():
         run([BIN / "lerobot-dcrl-export", f"--tasks={s.tasks}", "--expert=ppo", f"--episodes={s.episodes}",
@@ -73,7 +94,7 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
         start = ["--resume=true"] if (rl / "checkpoints").is_dir() else [f"--policy.path={bc_checkpoint}"]
         run([BIN / "lerobot-dcrl-rl", *start, "--env.type=dcrl_metaworld", f"--env.task={s.tasks}",
              f"--env.demo_repo_id={REPO_ID}", f"--env.demo_root={data}", "--env.render_frames=false",
-             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", f"--ppo.learning_rate={s.lr}", f"--ppo.bc_coef={s.bc_coef}",
+             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", f"--ppo.learning_rate={s.learning_rate}", f"--ppo.bc_coef={s.bc_coef}",
              "--ppo.value_warmup_updates=2", f"--ppo.initial_log_std={s.initial_log_std}", f"--output_dir={rl}"],
             work / f"{rl.name}.log")  # fmt: skip
         (rl / "done").write_text("")
@@ -103,8 +124,9 @@ def evaluate_proof(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict
 
 def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
     columns = ("demonstrators", "bc", "rl")
+    settings = {k: v for k, v in asdict(s).items() if k not in ("work_dir", "results")}  # the stages' own
     lines = [
-        f"Settings: {json.dumps(asdict(s))}. RL ran {rl_frames} frames. Demonstrators: the committed PPO experts "
+        f"Settings: {json.dumps(settings)}. RL ran {rl_frames} frames. Demonstrators: the committed PPO experts "
         f"with action noise sigma = {s.noise_std}, every episode kept; BC and RL: the evaluation protocol (LeRobot's eval loop), the same "
         f"{s.eval_episodes} seeded episodes per task with {s.eval_n_demos} demonstrations; discounted return "
         "with gamma = 0.99 (the quantity PPO maximises; the modified reward's undiscounted return barely "
@@ -146,27 +168,22 @@ def plot(results: dict[str, dict], metrics: Path, png: Path) -> None:
     fig.savefig(png, dpi=100)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--work_dir", type=Path, default=Path("outputs/rl_proof"))
-    parser.add_argument("--results", type=Path, default=None, help="write <results>.md and <results>.png")
-    for name, spec in ProofSettings.__dataclass_fields__.items():
-        parser.add_argument(f"--{name}", type=type(spec.default), default=spec.default)
-    args = parser.parse_args()
-    settings = ProofSettings(**{name: getattr(args, name) for name in ProofSettings.__dataclass_fields__})
-    paths = train_stages(settings, args.work_dir)
+@one_line_errors("lerobot_dcrl.experiments.rl_improves_on_bc")
+def main(argv: list[str] | None = None) -> None:
+    settings = parse_config(ProofSettings, argv, "lerobot_dcrl.experiments.rl_improves_on_bc")
+    paths = train_stages(settings, settings.work_dir)
     results = {
         "demonstrators": demonstrator_figures(paths["data"]),
-        **evaluate_proof(settings, paths, args.work_dir),
+        **evaluate_proof(settings, paths, settings.work_dir),
     }
     metrics = paths["rl_dir"] / "metrics.jsonl"
     text = table(settings, results, json.loads(metrics.read_text().splitlines()[-1])["frames"])
     print(text)
-    if args.results:
-        args.results.parent.mkdir(parents=True, exist_ok=True)
-        args.results.with_suffix(".md").write_text(f"# RL from a BC checkpoint\n\n{text}")
-        write_json(args.results.parent / f"{args.results.name}.json", results)
-        plot(results, metrics, args.results.with_suffix(".png"))
+    if settings.results:
+        settings.results.parent.mkdir(parents=True, exist_ok=True)
+        settings.results.with_suffix(".md").write_text(f"# RL from a BC checkpoint\n\n{text}")
+        write_json(settings.results.parent / f"{settings.results.name}.json", results)
+        plot(results, metrics, settings.results.with_suffix(".png"))
 
 
 if __name__ == "__main__":

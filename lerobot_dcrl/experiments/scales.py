@@ -1,7 +1,7 @@
 """The three scales every experiment runs at: budgets of each stage, task counts and the swept values.
 
 - ``smoke``: minutes on 2 cores, what the tests run; numbers mean nothing, they show the pipeline works
-  (episodes are cut to 30 steps, one or two training and one test task, a few updates of each stage).
+  (episodes are cut to 30 steps, two training and two test tasks, a few updates of each stage).
 - ``cpu``: a few hours on 2 cores per experiment and split (reduced budgets, documented here and in the
   report); every stage caches and resumes, so a run can be spread over several sittings. Each stage spends
   about the wall time of the earlier, slower code on a larger budget: BC samples are whole demonstrations
@@ -63,8 +63,9 @@ class Scale:
 
 
 SCALES = {
+    # two test tasks, of two families: the unrelated-task control (few_shot_heldout) needs another family
     "smoke": Scale(
-        name="smoke", train_tasks=2, test_tasks=1, episodes=3,
+        name="smoke", train_tasks=2, test_tasks=2, episodes=3,
         bc=BCBudget(steps=4, batch_size=4, save_freq=4),
         rl=RLBudget(frames=64, n_envs=2, n_steps=32, learning_rate=1e-4, value_warmup_updates=0, async_envs=False),
         reptile=ReptileBudget(outer_updates=2, inner_updates=2, batch_size=4, save_every=2),

@@ -201,7 +201,8 @@ def reinforcement_learning(
     ``dataset``; resumed from its newest checkpoint."""
     done = out / "done"
     if not done.is_file():
-        first = ["--resume=true"] if (out / "checkpoints").is_dir() else [f"--policy.path={start}"]
+        # a run that stopped before its first checkpoint starts again from ``start`` (rl.checkpoint.prepare_run)
+        first = [f"--policy.path={start}", *(["--resume=true"] if out.is_dir() else [])]
         benchmark_options = benchmark_rl_options(bench.name)
         run([BIN / "lerobot-dcrl-rl", *first, *bench.env_args, f"--env.task={','.join(tasks)}",
              f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
@@ -276,17 +277,16 @@ def protocol(
     complete = results.is_file() and all(ProtocolResult.load(results).covers(n, tasks) for n in n_demos)
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
-        args = [f"--policy.path={policy}", *bench.env_args, f"--env.task={','.join(tasks)}", *demo_args,
-                f"--n_demos={json.dumps(n_demos)}", f"--eval.n_episodes={budget.episodes}",
-                f"--eval.batch_size={budget.batch_size}", *options, f"--output_dir={out}"]  # fmt: skip
+        flags = [*bench.env_args, f"--env.task={','.join(tasks)}", *demo_args, f"--n_demos={json.dumps(n_demos)}",
+                 f"--eval.n_episodes={budget.episodes}", f"--eval.batch_size={budget.batch_size}", *options,
+                 f"--output_dir={out}"]  # fmt: skip
         if in_process:
-            from lerobot_dcrl.experiments.protocol import protocol_main
+            from lerobot_dcrl.experiments.protocol import protocol_config, run_protocol
 
-            argv, sys.argv = sys.argv, ["protocol", *[str(a) for a in args]]
-            try:
-                protocol_main()
-            finally:
-                sys.argv = argv
+            run_protocol(protocol_config(policy, flags))
         else:
-            run([BIN / "lerobot-dcrl-eval", *args], out.with_name(out.name + ".log"))
+            run(
+                [BIN / "lerobot-dcrl-eval", f"--policy.path={policy}", *flags],
+                out.with_name(out.name + ".log"),
+            )
     return json.loads(results.read_text())

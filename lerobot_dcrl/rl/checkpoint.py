@@ -124,9 +124,19 @@ def load_checkpoint_state(checkpoint: Path, optimizer) -> TrainerState:
 
 
 def prepare_run(cfg: RLTrainConfig) -> Path | None:
-    """The checkpoint to resume from (None for a new run); refuses to overwrite an existing run."""
+    """The checkpoint to resume from (None for a new run); refuses to overwrite an existing run. ``--resume=true``
+    on a run that stopped before its first checkpoint starts it again from the policy given (``--policy.path`` or
+    ``--policy.type``; its metrics rows are dropped: every update is redone), or, without one, says so."""
     output_dir = Path(cfg.output_dir)
     if cfg.resume:
+        if not complete_checkpoints(output_dir):
+            if cfg.policy is None:
+                raise FileNotFoundError(
+                    f"--resume=true but {checkpoints_dir(output_dir)} holds no complete checkpoint (the run stopped "
+                    "before its first): give the policy too (--policy.path or --policy.type), to start it again"
+                )
+            append_metrics(output_dir, {}, keep_up_to=0)
+            return None
         checkpoint = latest_checkpoint(output_dir)
         cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
         cfg.policy.pretrained_path = checkpoint / "pretrained_model"
