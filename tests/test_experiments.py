@@ -80,7 +80,7 @@ def test_finetuning_stops_under_its_threshold_or_at_its_cap(work_root):
 def test_variants_change_what_the_policy_sees(work_root):
     shifted = _results(work_root, METAWORLD, "domain_shift")["results"]["shifted"]
     noisy = _results(work_root, METAWORLD, "suboptimal")["results"]["1.0"]
-    assert set(shifted["demonstrators"]) == set(noisy["demonstrators"]) == {"reach-v3"}
+    assert set(shifted["demonstrators"]) == set(noisy["demonstrators"]) == set(fold_test_tasks(1)[:2])
     provenance = json.loads(
         (work_root / METAWORLD / "data" / "shifted" / "meta" / "dcrl_provenance.json").read_text()
     )
@@ -124,7 +124,11 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
         updates = entry["protocol"]["per_n"]["1"]["updates"]["reach-v3"]
         assert f"- {method}, k = 1: reach-v3 {updates}" in text
     row = next(line for line in text.splitlines() if line.startswith("| Navigation no-demonstration policy"))
-    assert "| 71% |" in row and "(1 setting(s)) | smoke |" in row  # our figure, from the maze run
+    no_demo = _results(work_root, MAZE, "no_demonstration")["results"]["no_demonstration"]["protocol"]
+    ours = no_demo["per_n"]["0"]["across_tasks"]["success"]["mean_of_means"]
+    assert (
+        f"| 71% | {ours:.0%} (1 setting(s)) | smoke |" in row
+    )  # the paper's figure, then ours (the maze run)
     for heading in ("Few-shot imitation", "fine-tuning", "Demonstration dropout", "Domain-shifted",
                     "Suboptimal demonstrators", "Number of training tasks", "No history", "State-only"):  # fmt: skip
         assert heading in text

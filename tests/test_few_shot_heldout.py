@@ -33,7 +33,7 @@ def heldout(experiments_root):
     """The held-out experiment on the experiments' smoke stages (it trains only the budget curve's continuation)."""
     root = experiments_root
     results = root / "results" / "few_shot_metaworld"
-    few_shot_heldout.main(["--folds=1", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
+    few_shot_heldout.main(["--folds=[1]", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
     return root, results
 
 
@@ -85,5 +85,5 @@ def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):
     monkeypatch.setattr(protocol, "protocol_main", lambda: pytest.fail("a finished cell was evaluated again"))
     monkeypatch.setattr(stages, "run", lambda *a, **k: pytest.fail("a finished stage ran again"))
     before = results.with_suffix(".json").read_text()
-    few_shot_heldout.main(["--folds=1", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
+    few_shot_heldout.main(["--folds=[1]", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
     assert json.loads(results.with_suffix(".json").read_text()) == json.loads(before)

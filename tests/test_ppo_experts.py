@@ -256,19 +256,30 @@ def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, commit
     assert ppo.retry_expert("metaworld", "reach-v3", lower_lr, tmp_path) == kept  # tried: left as it is
 
 
-def test_a_committed_experts_gate_figure_is_re_measured():
-    """The committed reach-v3 expert passed its gate at 100% over the gate's seeds 200000.. (its manifest): its first
-    10 gate episodes, measured again here with the real simulator, all succeed, and their mean return is that of
-    the manifest's 100 within the spread of a 10-episode mean."""
+@pytest.mark.parametrize(
+    ("benchmark", "task", "return_tolerance"), [("metaworld", "reach-v3", 1.0), ("maze", "MAP51", None)]
+)
+def test_a_committed_experts_gate_figure_is_re_measured(benchmark, task, return_tolerance):
+    """Two committed experts (a Meta-World one and a maze one) passed their gate at 100% over the gate's seeds
+    200000.. (their manifests): their first 10 gate episodes, measured again here with the real simulator,
+    succeed at least as often as that result allows (``tests.bounds``: all 10), and reach-v3's mean return is
+    the manifest's within the spread of a 10-episode mean."""
     import json
 
-    from datasets_build.expert_store import EXPERTS_DIR, MANIFEST_FILE, expert_dir
-
-    manifest = json.loads((expert_dir("metaworld", "reach-v3", EXPERTS_DIR) / MANIFEST_FILE).read_text())
-    assert manifest["gate_success_rate"] == 1.0 and manifest["gate_episodes"] == 100
-    expert = PPOExpert("metaworld", "reach-v3")
-    success, mean_return = evaluate_expert(
-        expert.act, "metaworld", "reach-v3", episodes=10, seed=ppo.GATE_SEED
+    from datasets_build.expert_store import (
+        EXPERTS_DIR,
+        MANIFEST_FILE,
+        deterministic_actor,
+        expert_dir,
+        load_expert_policy,
     )
-    assert success == 1.0
-    assert abs(mean_return - manifest["gate_mean_return"]) < 1.0, (mean_return, manifest["gate_mean_return"])
+    from tests.bounds import fewest_successes
+
+    directory = expert_dir(benchmark, task, EXPERTS_DIR)
+    manifest = json.loads((directory / MANIFEST_FILE).read_text())
+    assert manifest["gate_success_rate"] == 1.0 and manifest["gate_episodes"] == 100
+    act = deterministic_actor(load_expert_policy(directory))  # as the gate measured it, on its training env
+    success, mean_return = evaluate_expert(act, benchmark, task, episodes=10, seed=ppo.GATE_SEED)
+    assert round(success * 10) >= fewest_successes(100, 100, 10)
+    if return_tolerance is not None:
+        assert abs(mean_return - manifest["gate_mean_return"]) < return_tolerance, (mean_return, manifest)

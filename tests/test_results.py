@@ -48,6 +48,9 @@ def test_a_protocol_result_reads_as_written_and_pools_its_episodes():
     assert result.covers(1, ["reach-v3", "push-v3"]) and not result.covers(1, ["reach-v3", "door-open-v3"])
     with pytest.raises(KeyError, match=r"no result for n=3 demonstrations \(evaluated: \[1\]\)"):
         result.at(3)
+    assert result.at(1).updates is None  # the protocol's; the fine-tuning experiment's carry their updates
+    stored["per_n"]["1"]["updates"] = {"reach-v3": 7, "push-v3": 3}
+    assert ProtocolResult.from_json(stored).at(1).updates == {"reach-v3": 7, "push-v3": 3}
 
 
 @pytest.mark.parametrize("name", ["demos_matter", "maze_reward_scaling"])

@@ -277,8 +277,8 @@ def finetuning_budget(finetuning: dict) -> str:
     lines = [f"Fine-tuned at most {scale['finetune_max_steps']} updates (stopping at the loss threshold); "
              "updates per test task:", ""]  # fmt: skip
     for method, entry in finetuning["results"].items():
-        for k, at_k in sorted(entry["protocol"]["per_n"].items(), key=lambda item: int(item[0])):
-            updates = ", ".join(f"{task} {n}" for task, n in at_k["updates"].items())  # fine-tuning's own key
+        for k, at_k in sorted(per_n(entry).items()):
+            updates = ", ".join(f"{task} {n}" for task, n in (at_k.updates or {}).items())
             lines.append(f"- {method}, k = {k}: {updates}")
     return "\n".join(lines)
 

@@ -93,6 +93,7 @@ class AcrossTasks:
 class NResult:
     per_task: dict[str, TaskResult]
     across_tasks: AcrossTasks
+    updates: dict[str, int] | None = None  # the fine-tuning experiment's: updates taken per task (else None)
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,7 @@ class ProtocolResult:
             int(n): NResult(
                 {task: TaskResult.from_json(t) for task, t in result["per_task"].items()},
                 AcrossTasks.from_json(result["across_tasks"]),
+                {task: int(u) for task, u in result["updates"].items()} if "updates" in result else None,
             )
             for n, result in stored["per_n"].items()
             if result.get("per_task")
