@@ -22,11 +22,13 @@ lint: setup
 	$(BIN)/ruff format --check .
 	$(BIN)/ruff check .
 
+# -n auto: one pytest worker per core (pytest-xdist); --dist loadgroup keeps the tests sharing the smoke
+# experiments' fixture on one worker (@pytest.mark.xdist_group("experiments"))
 test: lint
-	$(BIN)/pytest -q -m "not slow" --durations=15
+	$(BIN)/pytest -q -n auto --dist loadgroup -m "not slow" --durations=15
 
 test-all: lint
-	$(BIN)/pytest -q --durations=15
+	$(BIN)/pytest -q -n auto --dist loadgroup --durations=15
 
 format: setup
 	$(BIN)/ruff format .

@@ -16,6 +16,8 @@ from lerobot_dcrl.experiments.cli import main as experiment_main
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY
 
+pytestmark = pytest.mark.xdist_group("experiments")  # one worker builds and reads experiments_root
+
 METAWORLD = "metaworld_fold1_smoke"
 MAZE = "maze_smoke"
 

@@ -9,7 +9,7 @@ from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.experiments import few_shot_heldout
 from lerobot_dcrl.experiments.paired import VERDICTS
 
-pytestmark = pytest.mark.slow  # every test here starts a process
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("experiments")]  # processes; the experiments' fixture
 
 ROW_KEYS = {
     "fold",
