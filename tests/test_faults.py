@@ -92,6 +92,7 @@ def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
 
 def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp_path):
     from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+    from lerobot_dcrl.rl.checkpoint import run_lock_file
 
     out = tmp_path / "rl"
     args = [BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
@@ -102,8 +103,10 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
     def newest_checkpoint() -> int:  # the newest complete checkpoint's update (0: none yet)
         return max((int(p.name) for p in (out / "checkpoints").glob("[0-9]*") if p.name.isdigit()), default=0)
 
-    events = [  # of ~40 updates: before the first checkpoint (update 5), then after the 8th and the 20th
-        lambda: (out / "metrics.jsonl").is_file(),
+    events = [  # of ~40 updates: before the first checkpoint (the run holds its lock, its envs are starting; a
+        # checkpoint is written after every update, so "after the first update" would race it), then after the
+        # 8th and the 20th
+        lambda: run_lock_file(out).is_file(),
         lambda: newest_checkpoint() >= 8,
         lambda: newest_checkpoint() >= 20,
     ]
