@@ -41,3 +41,4 @@ benchmark: setup
 	$(BIN)/python benchmarks/bc_throughput.py
 	$(BIN)/python benchmarks/maze_speed.py
 	$(BIN)/python benchmarks/rl_throughput.py
+	$(BIN)/python benchmarks/eval_batch.py
