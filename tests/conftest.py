@@ -55,6 +55,19 @@ def experiments_root(tmp_path_factory):
     return root
 
 
+def pytest_collection_modifyitems(config, items):
+    """The tests sharing the smoke experiments' fixture (``xdist_group("experiments")``, ~15 minutes on one worker)
+    go first, so that under ``-n auto`` the other worker runs the rest beside them instead of after them."""
+
+    def shares_the_experiments(item) -> bool:
+        group = item.get_closest_marker("xdist_group")
+        return group is not None and group.args[:1] == ("experiments",)
+
+    items.sort(
+        key=lambda item: not shares_the_experiments(item)
+    )  # stable: the order within each part is kept
+
+
 # -- the marker split: `make test` runs the tests not marked slow, `make test-all` all of them -------------------
 SLOW_MARKER = "slow"
 _fast_test_running: str | None = None  # the node id of the running test when it is not marked slow
