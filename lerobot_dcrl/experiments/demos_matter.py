@@ -40,7 +40,7 @@ from lerobot_dcrl.experiments.paired import NOT_MEASURED, paired_claim
 from lerobot_dcrl.experiments.results import ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_errors, row_success, save_figure
 from lerobot_dcrl.extras import pyplot
 
 OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
@@ -316,13 +316,12 @@ def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -
             ]
             own = sorted((r for r in mine if r["demos"] == "own"), key=lambda r: r["n"])
             if own:
-                ax.errorbar([r["n"] for r in own], [r["success"] for r in own], fmt="-o", capsize=3, label=f"{policy} own",
-                            yerr=[[r["success"] - r["success_ci95"][0] for r in own],
-                                  [r["success_ci95"][1] - r["success"] for r in own]])  # fmt: skip
+                ax.errorbar([r["n"] for r in own], [r["success"] for r in own], fmt="-o", capsize=3,
+                            label=f"{policy} own", yerr=row_errors(own))  # fmt: skip
             for demos, marker in (("none", "s"), ("other", "x")):
                 for r in (r for r in mine if r["demos"] == demos):
                     ax.errorbar([r["n"]], [r["success"]], fmt=marker, capsize=3, label=f"{policy} {demos}",
-                                yerr=[[r["success"] - r["success_ci95"][0]], [r["success_ci95"][1] - r["success"]]])  # fmt: skip
+                                yerr=row_errors([r]))  # fmt: skip
         floor = [
             r["solved_at_first_step"] for r in rows if (r["benchmark"], r["split"]) == (benchmark, split)
         ]

@@ -19,7 +19,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import BENCHMARKS, Benchmark
 from lerobot_dcrl.experiments.protocol import success_interval
-from lerobot_dcrl.experiments.tables import save_figure
+from lerobot_dcrl.experiments.tables import save_figure, success_bars
 from lerobot_dcrl.extras import pyplot
 
 
@@ -80,17 +80,20 @@ def rows(
     return result
 
 
+def interval(success_percent: float, episodes: int) -> list[float]:
+    """The 95% Wilson interval of a success rate given in percent over ``episodes``."""
+    return success_interval(round(success_percent * episodes / 100), episodes)
+
+
 def format_table(all_rows: list[tuple[str, str, float, float, int]]) -> str:
     """Per task and label, then per label over its tasks (success and return weighted by episodes); success with
     its 95% Wilson interval (``protocol.success_interval``)."""
     width = max([5] + [len(d) for _, d, _, _, _ in all_rows])
 
     def line(task: str, label: str, success: float, mean_return: float, episodes: int) -> str:
-        low, high = success_interval(round(success * episodes / 100), episodes)
-        interval = f"[{100 * low:.1f}, {100 * high:.1f}]"
-        return (
-            f"{task:<24} {label:>{width}} {success:>7.0f}% {interval:>14} {mean_return:>9.3f} {episodes:>8}"
-        )
+        low, high = interval(success, episodes)
+        cell = f"[{100 * low:.1f}, {100 * high:.1f}]"
+        return f"{task:<24} {label:>{width}} {success:>7.0f}% {cell:>14} {mean_return:>9.3f} {episodes:>8}"
 
     lines = [
         f"{'task':<24} {'demos':>{width}} {'success':>8} {'95% interval':>14} {'return':>9} {'episodes':>8}"
@@ -111,20 +114,10 @@ def figure(all_rows: list[tuple[str, str, float, float, int]], png: Path) -> Pat
     plt = pyplot()
     tasks = sorted(dict.fromkeys(task for task, *_ in all_rows))
     labels = list(dict.fromkeys(label for _, label, *_ in all_rows))
-    width = 0.8 / len(labels)
+    series = {label: {task: (success / 100, interval(success, episodes))
+                      for task, lab, success, _, episodes in all_rows if lab == label} for label in labels}  # fmt: skip
     fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(tasks) * len(labels) / 3 + 2), 3.6))
-    for i, label in enumerate(labels):
-        mine = {task: (success, episodes) for task, lab, success, _, episodes in all_rows if lab == label}
-        xs = [j + (i - (len(labels) - 1) / 2) * width for j, task in enumerate(tasks) if task in mine]
-        rates = [mine[task][0] / 100 for task in tasks if task in mine]
-        intervals = [
-            success_interval(round(mine[t][0] * mine[t][1] / 100), mine[t][1]) for t in tasks if t in mine
-        ]
-        errors = [[r - lo for r, (lo, _) in zip(rates, intervals, strict=True)],
-                  [hi - r for r, (_, hi) in zip(rates, intervals, strict=True)]]  # fmt: skip
-        ax.bar(xs, rates, width, yerr=errors, capsize=3, label=label)
-    ax.set_xticks(range(len(tasks)), tasks, rotation=20, ha="right")
-    ax.set(ylabel="success (95% interval)", ylim=(0, 1.05))
+    success_bars(ax, tasks, series)
     ax.legend(title="demonstrations", fontsize=8)
     return save_figure(fig, png)
 

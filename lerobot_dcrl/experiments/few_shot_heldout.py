@@ -43,7 +43,14 @@ from lerobot_dcrl.experiments.paired import verdict
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
+from lerobot_dcrl.experiments.tables import (
+    RULE,
+    markdown_table,
+    row_errors,
+    row_success,
+    save_figure,
+    success_bars,
+)
 from lerobot_dcrl.extras import pyplot
 
 TEST_CONDITIONS = (("own", 1), ("own", 3), ("other", 3), ("none", 0))
@@ -289,29 +296,18 @@ def figure(report: dict, png: Path) -> Path:
     fig, axes = plt.subplots(1, 2 if curve else 1, figsize=(14 if curve else 10, 4.5), squeeze=False,
                              gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
     ax = axes[0][0]
-    for i, (demos, n) in enumerate((("own", 1), ("other", 3), ("none", 0))):
-        found = {r["task"]: r for r in test if (r["demos"], r["n"]) == (demos, n)}
-        x = np.arange(len(tasks)) + (i - 1) * 0.27
-        values = [found[t]["success"] if t in found else 0.0 for t in tasks]
-        errors = [[v - found[t]["success_ci95"][0] if t in found else 0 for t, v in zip(tasks, values, strict=True)],
-                  [found[t]["success_ci95"][1] - v if t in found else 0 for t, v in zip(tasks, values, strict=True)]]  # fmt: skip
-        ax.bar(x, values, 0.27, yerr=errors, capsize=2, label=f"DCRL {demos} n={n}")
-    ax.set_xticks(
-        np.arange(len(tasks)), [t.removesuffix("-v3") for t in tasks], rotation=60, ha="right", fontsize=7
-    )
-    ax.set(
-        ylabel="success (95% interval)",
-        ylim=(0, 1),
-        title="held-out tasks: own vs unrelated-task vs no demonstration",
-    )
+    series = {f"DCRL {demos} n={n}": {r["task"]: (r["success"], r["success_ci95"]) for r in test
+                                      if (r["demos"], r["n"]) == (demos, n)}
+              for demos, n in (("own", 1), ("other", 3), ("none", 0))}  # fmt: skip
+    success_bars(ax, tasks, series, [t.removesuffix("-v3") for t in tasks], rotation=60)
+    ax.set(title="held-out tasks: own vs unrelated-task vs no demonstration")
     ax.legend(fontsize=7)
     if curve:
         ax = axes[0][1]
         for demos, n in CURVE_CONDITIONS:
             points = [r for r in curve if (r["demos"], r["n"]) == (demos, n)]
             ax.errorbar([r["step"] for r in points], [r["success"] for r in points], fmt="-o", capsize=3,
-                        yerr=[[r["success"] - r["success_ci95"][0] for r in points],
-                              [r["success_ci95"][1] - r["success"] for r in points]], label=f"DCBC+MT {demos} n={n}")  # fmt: skip
+                        yerr=row_errors(points), label=f"DCBC+MT {demos} n={n}")  # fmt: skip
         ax.set(xlabel="BC steps (batch 256)", ylabel="success", ylim=(0, 1), title="fold 1: budget curve")
         ax.legend(fontsize=7)
     return save_figure(fig, png, dpi=120)

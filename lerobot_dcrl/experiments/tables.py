@@ -35,6 +35,32 @@ def row_success(row: Mapping | None) -> str:
     return "" if row is None else success_cell(row["success"], row["success_ci95"])
 
 
+def interval_errors(rates: Sequence[float], intervals: Iterable[Sequence[float]]) -> list[list[float]]:
+    """matplotlib's asymmetric ``yerr`` for success rates with their 95% intervals."""
+    intervals = list(intervals)
+    return [[rate - low for rate, (low, _) in zip(rates, intervals, strict=True)],
+            [high - rate for rate, (_, high) in zip(rates, intervals, strict=True)]]  # fmt: skip
+
+
+def row_errors(rows: Sequence[Mapping]) -> list[list[float]]:
+    """``interval_errors`` of results rows (``success``, ``success_ci95``)."""
+    return interval_errors([r["success"] for r in rows], [r["success_ci95"] for r in rows])
+
+
+def success_bars(ax, tasks: Sequence[str], series: Mapping[str, Mapping[str, tuple[float, Sequence[float]]]],
+                 tick_labels: Sequence[str] | None = None, rotation: float = 20) -> None:  # fmt: skip
+    """Grouped bars on ``ax``: per task, one bar per series (``label -> task -> (success, its 95% interval)``),
+    each with its interval; a task a series did not measure is left empty."""
+    width = 0.8 / len(series)
+    for i, (label, measured) in enumerate(series.items()):
+        shown = [(j, task) for j, task in enumerate(tasks) if task in measured]
+        rates = [measured[task][0] for _, task in shown]
+        ax.bar([j + (i - (len(series) - 1) / 2) * width for j, _ in shown], rates, width, capsize=2, label=label,
+               yerr=interval_errors(rates, [measured[task][1] for _, task in shown]))  # fmt: skip
+    ax.set_xticks(range(len(tasks)), tick_labels or tasks, rotation=rotation, ha="right", fontsize=7)
+    ax.set(ylabel="success (95% interval)", ylim=(0, 1.05))
+
+
 def save_figure(fig, png: Path, dpi: int = 90) -> Path:
     """Lay out, write (its folder made if needed) and close a figure: every figure of the experiments."""
     plt = pyplot()
