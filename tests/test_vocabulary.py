@@ -13,6 +13,7 @@ import pytest
 
 from datasets_build import export, ppo_experts
 from lerobot_dcrl.experiments import (
+    carry,
     cli,
     demos_matter,
     eval_table,
@@ -92,6 +93,7 @@ DRACCUS_COMMANDS = {
     "demos_matter": (demos_matter.DemosMatterConfig, "lerobot_dcrl.experiments.demos_matter"),
     "pretrained": (pretrained.PublishConfig, "lerobot_dcrl.experiments.pretrained"),
     "eval_table": (eval_table.EvalTableConfig, "lerobot_dcrl.experiments.eval_table"),
+    "carry": (carry.CarryConfig, "lerobot_dcrl.experiments.carry"),
     "rl_improves_on_bc": (rl_improves_on_bc.ProofSettings, "lerobot_dcrl.experiments.rl_improves_on_bc"),
 }
 ARGPARSE_ALLOWED = {"gpu_path"}  # runs on the GPU machine, where LeRobot (and draccus) are not installed

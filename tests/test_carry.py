@@ -1,0 +1,61 @@
+"""``lerobot_dcrl.experiments.carry`` on a hand-built work directory: what is carried and what stays behind, a
+pack that follows a stage going on, one that would go backwards (refused), and a restore that overwrites nothing.
+(The experiment resumed from a carried pack, end to end: tests/test_few_shot_heldout.py.)"""
+
+import pytest
+
+from lerobot_dcrl.experiments import carry
+
+
+def _checkpoint(stage, step: int) -> None:
+    for part in ("pretrained_model", "training_state"):
+        directory = stage / "checkpoints" / f"{step:06d}" / part
+        directory.mkdir(parents=True)
+        (directory / "weights.safetensors").write_text(f"{step} {part}")
+    last = stage / "checkpoints" / "last"
+    if last.is_symlink():
+        last.unlink()
+    last.symlink_to(f"{step:06d}")
+
+
+def test_pack_carries_the_newest_checkpoint_and_evaluations_and_follows_the_run(tmp_path):
+    work = tmp_path / "outputs" / "setting"
+    stage = work / "train" / "dcrl"
+    for step in (100, 200, 300):
+        _checkpoint(stage, step)
+    (stage / "metrics.jsonl").write_text('{"frames": 1}\n')
+    (work / "data" / "plain").mkdir(parents=True)
+    (work / "data" / "plain" / "episodes.parquet").write_text("a dataset")
+    (work / "eval" / "cell").mkdir(parents=True)
+    (work / "eval" / "cell" / "protocol.json").write_text("{}")
+    (work / "train" / "dcrl.log").write_text("a log")
+    runs = tmp_path / "runs"
+
+    assert carry.pack(tmp_path / "outputs", ["setting"], runs, keep_steps=[100]) > 0
+    carried = {p.relative_to(runs / "setting").as_posix() for p in runs.rglob("*") if p.is_file()}
+    assert carried == {"train/dcrl/metrics.jsonl", "eval/cell/protocol.json",
+                       "train/dcrl/checkpoints/000300/pretrained_model/weights.safetensors",
+                       "train/dcrl/checkpoints/000300/training_state/weights.safetensors",
+                       "train/dcrl/checkpoints/000100/pretrained_model/weights.safetensors"}  # fmt: skip
+    assert (runs / "setting" / "train" / "dcrl" / "checkpoints" / "last").readlink().name == "000300"
+
+    _checkpoint(stage, 400)  # the run went on
+    (stage / "metrics.jsonl").write_text('{"frames": 1}\n{"frames": 2}\n')
+    assert (
+        carry.pack(tmp_path / "outputs", ["setting"], runs, keep_steps=[100]) == 4
+    )  # link, metrics, 000400 x 2
+    assert (runs / "setting" / "train" / "dcrl" / "checkpoints" / "last").readlink().name == "000400"
+    assert (runs / "setting" / "train" / "dcrl" / "metrics.jsonl").read_text().count("\n") == 2
+
+    fresh = tmp_path / "new_machine"
+    assert carry.restore(runs, fresh) > 0 and carry.restore(runs, fresh) == 0  # nothing overwritten
+    restored = fresh / "setting" / "train" / "dcrl" / "checkpoints" / "last" / "training_state"
+    assert (restored / "weights.safetensors").read_text() == "400 training_state"
+    assert not (fresh / "setting" / "data").exists()
+
+    restarted = tmp_path / "restarted"  # a new machine that trained again without restoring first
+    _checkpoint(restarted / "setting" / "train" / "dcrl", 100)
+    with pytest.raises(ValueError, match="ahead of the work directory's 000100: restore first"):
+        carry.pack(restarted, ["setting"], runs, keep_steps=[])
+    with pytest.raises(ValueError, match="--action must be pack or restore"):
+        carry.CarryConfig(action="push")
