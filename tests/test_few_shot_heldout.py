@@ -82,8 +82,71 @@ def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):
     root, results = heldout
     from lerobot_dcrl.experiments import protocol, stages
 
-    monkeypatch.setattr(protocol, "protocol_main", lambda: pytest.fail("a finished cell was evaluated again"))
+    monkeypatch.setattr(
+        protocol, "run_protocol", lambda cfg: pytest.fail("a finished cell was evaluated again")
+    )
     monkeypatch.setattr(stages, "run", lambda *a, **k: pytest.fail("a finished stage ran again"))
     before = results.with_suffix(".json").read_text()
     few_shot_heldout.main(["--folds=[1]", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
     assert json.loads(results.with_suffix(".json").read_text()) == json.loads(before)
+
+
+def test_carried_work_resumes_on_a_new_machine_training_and_evaluating_nothing_again(
+    heldout, tmp_path, monkeypatch
+):
+    """``carry``: the work directory packed without its datasets, restored into an empty work root (another
+    machine's), reruns the experiment by exporting the datasets again and nothing else."""
+    root, results = heldout
+    from lerobot_dcrl.experiments import carry, protocol, stages
+
+    runs, fresh, again = tmp_path / "runs", tmp_path / "fresh", tmp_path / "again"
+    pack = [
+        "--action=pack",
+        f"--work_root={root}",
+        "--settings=[metaworld_fold1_smoke]",
+        f"--into={runs}",
+        "--scale=smoke",
+    ]
+    carry.main(pack)
+    carried = {p.relative_to(runs).as_posix() for p in runs.rglob("*") if p.is_file()}
+    assert carried and not any("/data/" in p for p in carried)  # the datasets stay behind
+    assert (
+        "metaworld_fold1_smoke/train/dcbc_mt_budget/checkpoints/000004/pretrained_model/model.safetensors"
+        in carried
+    )
+    carry.main(["--action=restore", f"--into={runs}", f"--work_root={fresh}"])
+    assert (
+        carry.restore(runs, fresh) == 0 and carry.pack(root, ["metaworld_fold1_smoke"], runs, [4]) == 0
+    )  # nothing overwritten
+
+    real_run = stages.run
+
+    def export_only(command, log, *args, **kwargs):
+        if not str(command[0]).endswith("lerobot-dcrl-export"):
+            pytest.fail(f"a carried stage ran again: {command[0]}")
+        return real_run(command, log, *args, **kwargs)
+
+    monkeypatch.setattr(
+        protocol, "run_protocol", lambda cfg: pytest.fail("a carried cell was evaluated again")
+    )
+    monkeypatch.setattr(stages, "run", export_only)
+    few_shot_heldout.main(["--folds=[1]", "--scale=smoke", f"--work_root={fresh}", f"--results={again}"])
+    assert json.loads(again.with_suffix(".json").read_text()) == json.loads(
+        results.with_suffix(".json").read_text()
+    )
+
+
+def test_the_folds_share_one_export_of_the_fifty_tasks(tmp_path):
+    """``share_export``: a later fold links the first fold's export of the 50 tasks; a fold's own is kept."""
+    from lerobot_dcrl.experiments.cli import setting_for
+
+    fold1, fold2, fold3 = (setting_for("metaworld", k, "cpu", tmp_path, "cpu") for k in (1, 2, 3))
+    smoke1, smoke2 = (setting_for("metaworld", k, "smoke", tmp_path, "cpu") for k in (1, 2))
+    (fold1.work / "data" / "plain").mkdir(parents=True)
+    (fold3.work / "data" / "plain").mkdir(parents=True)  # fold 3 has its own: kept
+    (smoke1.work / "data" / "plain").mkdir(parents=True)
+    for first, s in ((fold1, fold2), (fold1, fold3), (smoke1, smoke2)):
+        few_shot_heldout.share_export(first, s)
+    assert not (smoke2.work / "data" / "plain").exists()  # the smoke folds keep different tasks: not shared
+    assert (fold2.work / "data" / "plain").resolve() == (fold1.work / "data" / "plain").resolve()
+    assert not (fold3.work / "data" / "plain").is_symlink()

@@ -10,7 +10,7 @@ with the few-shot experiment and demos_matter):
 
 evaluated by the protocol on the fold's 5 held-out tasks under ``own`` n = 1, ``own`` n = 3, ``other`` n = 3
 (demonstrations of a task of ANOTHER FAMILY of the split: ``--env.demos_of=other``, a fixed derangement whose
-mapping the result records) and ``none`` (n = 0); the no-demonstration policy under ``none``. On the first fold
+mapping the result records) and ``none`` (n = 0); the no-demonstration policy under ``none``. On fold 1
 also its 45 training tasks with dcbc_mt under own n = 1, other n = 1 and none (the in-distribution reference),
 and a budget curve: the dcbc_mt run continued to twice the scale's steps, its checkpoints at 1/4, 1/2, 1 and 2
 of them evaluated on the held-out tasks under own n = 1 and other n = 3.
@@ -18,7 +18,8 @@ of them evaluated on the held-out tasks under own n = 1 and other n = 3.
 Every condition runs on the protocol's seeds (1000 + i), so conditions and policies pair episode by episode:
 the claims are exact McNemar tests pooled over tasks and sign tests across tasks (``paired``), and their
 verdicts follow the one rule written there (p < 0.01). Every stage and evaluation is cached; a rerun evaluates
-only the (policy, task, condition) cells not yet done.
+only the (policy, task, condition) cells not yet done. The folds share one export of the 50 tasks
+(``share_export``); ``scripts/heldout_lanes.py`` runs the folds in two processes, one per core.
 
     python -m lerobot_dcrl.experiments.few_shot_heldout --folds='[1,2,3]' --scale=cpu --results=results/few_shot_metaworld
 
@@ -57,6 +58,7 @@ TEST_CONDITIONS = (("own", 1), ("own", 3), ("other", 3), ("none", 0))
 TRAIN_CONDITIONS = (("own", 1), ("other", 1), ("none", 0))
 CURVE_CONDITIONS = (("own", 1), ("other", 3))
 CURVE_FRACTIONS = (0.25, 0.5, 1.0, 2.0)  # of the scale's BC steps
+CURVE_FOLD = 1  # the fold that also gets its training tasks evaluated and the budget curve
 EPISODES = {"smoke": (2, 1), "cpu": (50, 5), "paper": (300, 5)}  # per task: held-out tasks, training tasks
 PAPER = {  # supplementary 4.6 and 4.7: Meta-World v1, 10 folds; per-task values only in Figures 3 and 16 (plots)
     "dcrl_own_n1_mean": 0.48,
@@ -126,24 +128,38 @@ def curve_steps(steps: int, save_freq: int) -> list[int]:
     return [step for step in wanted if step > 0 and step % save_freq == 0]
 
 
+def share_export(first: Setting, s: Setting) -> None:
+    """Every Meta-World fold exports the same 50 tasks (its 45 training and 5 test tasks) at the same settings:
+    fold ``s`` uses ``first``'s export (a link in its work directory) instead of exporting them again; its
+    training subset is its own. A scale that keeps fewer tasks (``smoke``) exports each fold's own."""
+    ours, theirs = s.work / "data" / "plain", first.work / "data" / "plain"
+    same_tasks = {*first.train_tasks, *first.test_tasks} == {*s.train_tasks, *s.test_tasks}  # (not at smoke)
+    if s.work != first.work and same_tasks and not (ours.exists() or ours.is_symlink()):
+        ours.parent.mkdir(parents=True, exist_ok=True)
+        ours.symlink_to(theirs.resolve())
+
+
+def trained_policies(s: Setting, train: Path, bc_budget: dict):
+    """(policy, checkpoint, budget) of the fold's three policies, each trained (cached) when it is reached."""
+    yield "dcbc_mt", s.bc("dcrl_bc", train), bc_budget
+    checkpoint, frames = s.dcrl("dcrl", train)
+    yield "dcrl", checkpoint, {**bc_budget, **frames}
+    checkpoint, frames = no_demonstration_policy(s)
+    yield "no_demo", checkpoint, {**bc_budget, **frames}
+
+
 def fold_cells(s: Setting, curve: bool) -> list[Cell]:
-    """Train (cached) and evaluate (cached) every policy of one fold under its conditions."""
+    """Train (cached) and evaluate (cached) every policy of one fold under its conditions, each policy's
+    evaluations as soon as it is trained (a stopped run has measured the earlier policies)."""
     train = s.train_demos()
     bc_budget = {"bc_steps": s.scale.bc.steps, "bc_batch_size": s.scale.bc.batch_size}
-    dcbc_mt = s.bc("dcrl_bc", train)
-    dcrl, dcrl_frames = s.dcrl("dcrl", train)
-    no_demo, no_demo_frames = no_demonstration_policy(s)
-    policies = {
-        "dcbc_mt": (dcbc_mt, bc_budget),
-        "dcrl": (dcrl, {**bc_budget, **dcrl_frames}),
-        "no_demo": (no_demo, {**bc_budget, **no_demo_frames}),
-    }
     cells = []
-    for policy, (checkpoint, budget) in policies.items():
+    for policy, checkpoint, budget in trained_policies(s, train, bc_budget):
         for demos, n in TEST_CONDITIONS if policy != "no_demo" else (("none", 0),):
             per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
             cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
     if curve:
+        dcbc_mt = s.bc("dcrl_bc", train)
         for demos, n in TRAIN_CONDITIONS:
             per_task = evaluate_cell(s, "dcbc_mt", dcbc_mt, "train", demos, n, "dcbc_mt")
             cells.append(Cell(s.fold, "train", "dcbc_mt", demos, n, per_task, bc_budget))
@@ -314,7 +330,9 @@ def figure(report: dict, png: Path) -> Path:
 
 
 def write_results(settings: list[Setting], results: Path) -> dict:
-    cells = [cell for i, s in enumerate(settings) for cell in fold_cells(s, curve=i == 0)]
+    for s in settings[1:]:
+        share_export(settings[0], s)
+    cells = [cell for s in settings for cell in fold_cells(s, curve=s.fold == CURVE_FOLD)]
     derangements = {s.fold: family_derangement(s.test_tasks, s.bench.task_family, 0) for s in settings}
     if cells and any(c.split == "train" for c in cells):
         s = settings[0]
@@ -341,7 +359,7 @@ def write_results(settings: list[Setting], results: Path) -> dict:
 class FewShotHeldoutConfig:
     """``python -m lerobot_dcrl.experiments.few_shot_heldout``: run (or resume) the experiment and write its result."""
 
-    # Meta-World folds, as a list: --folds='[1,2,3]' (the first also gets the training tasks and the budget curve).
+    # Meta-World folds, as a list: --folds='[1,2,3]' (fold 1 also gets its training tasks and the budget curve).
     folds: list[int] = field(default_factory=lambda: [1, 2, 3])
     # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
     scale: str = "cpu"
