@@ -59,3 +59,18 @@ def test_each_claim_follows_the_paired_rule(tmp_path: Path):
     )
     assert f"| maze dcbc_mt, training mazes: own n=3 beats none | {30 * len(tasks)} | 0 |" in text
     assert "| maze dcrl, training mazes: own n=3 beats none | 0 |" in text and "| contradicted |" in text
+
+
+def test_the_checkpoints_flag_names_a_benchmark_a_policy_and_a_checkpoint(tmp_path):
+    """``--checkpoints``: "benchmark/policy" keys of the run's benchmarks and known policies, each a checkpoint
+    directory; a benchmark's given checkpoints are looked up by policy."""
+    import pytest
+
+    committed = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
+    config = demos_matter.DemosMatterConfig(benchmarks=["maze"], checkpoints={"maze/dcrl": committed})
+    assert demos_matter.given_checkpoints(config.checkpoints, "maze") == {"dcrl": committed}
+    assert demos_matter.given_checkpoints(config.checkpoints, "metaworld") == {}
+    with pytest.raises(ValueError, match="is not <benchmark>/<policy>"):
+        demos_matter.DemosMatterConfig(benchmarks=["maze"], checkpoints={"maze/expert": committed})
+    with pytest.raises(ValueError, match="is not a checkpoint"):
+        demos_matter.DemosMatterConfig(benchmarks=["maze"], checkpoints={"maze/dcrl": tmp_path})

@@ -20,6 +20,9 @@ tasks, at least the scale's ``condition_episodes`` per condition), cached per (c
 
     python -m lerobot_dcrl.experiments.demos_matter --scale=cpu --fold=1 --results=results/demos_matter
 
+or, with checkpoints already trained (committed ones: nothing is trained, only these are evaluated on their
+benchmark), ``--checkpoints='{maze/dcrl: pretrained/dcrl_maze_cpu}'``.
+
 Writes ``<results>.json`` (``{"rows": [...], "budgets": {...}, "commit": ...}``, one row per benchmark, policy,
 split, condition and n), ``<results>.md`` (the table, the floor and the paper's claims checked) and
 ``<results>.png``.
@@ -64,15 +67,16 @@ def conditions(s: Setting, tasks: list[str], with_demos: bool) -> list[tuple[str
 
 
 def evaluate_conditions(
-    s: Setting, policy_name: str, checkpoint: Path, split: str, tasks: list[str], with_demos: bool
-) -> list[dict]:
+    s: Setting, policy_name: str, checkpoint: Path, split: str, tasks: list[str], with_demos: bool,
+    given: dict[str, Path] | None = None,
+) -> list[dict]:  # fmt: skip
     """Rows of one checkpoint on one split under its ``conditions``."""
     budget = condition_budget(s, tasks)
     rows = []
     for kind, ns in conditions(s, tasks, with_demos):
         other = ("--env.demos_of=other",) if kind == "other" else ()
         results = stages.protocol(s.bench, checkpoint, s.demos() if with_demos else None, tasks, ns,
-                                  condition_dir(s, policy_name, split, kind), budget, *s.scale.env_options, *other,
+                                  condition_dir(s, policy_name, split, kind, given), budget, *s.scale.env_options, *other,
                                   in_process=True)  # fmt: skip
         rows += [_row(s, policy_name, split, "none" if n == 0 else kind, n, results) for n in ns]
     return rows
@@ -88,8 +92,12 @@ def _row(s: Setting, policy: str, split: str, demos: str, n: int, results: dict)
     }  # fmt: skip
 
 
-def benchmark_rows(s: Setting) -> list[dict]:
-    """Train what is missing (the few-shot experiment's stages) and evaluate every condition."""
+def benchmark_rows(s: Setting, given: dict[str, Path] | None = None) -> list[dict]:
+    """Train what is missing (the few-shot experiment's stages) and evaluate every condition; ``given``
+    (policy -> checkpoint, from ``--checkpoints``): evaluate those checkpoints only, training nothing."""
+    if given:
+        return [row for policy, checkpoint in given.items() for split, tasks in splits(s)
+                for row in evaluate_conditions(s, policy, checkpoint, split, tasks, WITH_DEMOS[policy], given)]  # fmt: skip
     train = s.train_demos()
     dcbc_mt = s.bc("dcrl_bc", train)  # the few-shot experiment's stages (the same names: cached once)
     rows = evaluate_conditions(s, "dcbc_mt", dcbc_mt, "train", s.train_tasks, True)
@@ -107,30 +115,46 @@ def benchmark_rows(s: Setting) -> list[dict]:
     return rows
 
 
+WITH_DEMOS = {"dcbc_mt": True, "dcrl": True, "no_demo": False}  # does the policy take demonstrations?
 CHECKPOINTS = {
-    "maze": (("dcbc_mt", True), ("dcrl", True), ("no_demo", False)),
-    "metaworld": (("dcbc_mt", True),),
-}
+    "maze": ("dcbc_mt", "dcrl", "no_demo"),
+    "metaworld": ("dcbc_mt",),
+}  # trained, without --checkpoints
 
 
-def condition_dir(s: Setting, policy: str, split: str, kind: str) -> Path:
+def splits(s: Setting) -> list[tuple[str, list[str]]]:
+    """The splits evaluated: Meta-World's training tasks (in distribution), the mazes' training and test mazes."""
+    if s.benchmark == "metaworld":
+        return [("train", s.train_tasks)]
+    return [("train", s.train_tasks), ("test", s.test_tasks)]
+
+
+def given_checkpoints(checkpoints: dict[str, Path], benchmark: str) -> dict[str, Path]:
+    """The ``--checkpoints`` of one benchmark: policy -> checkpoint directory."""
+    return {
+        key.split("/", 1)[1]: path for key, path in checkpoints.items() if key.split("/", 1)[0] == benchmark
+    }
+
+
+def condition_dir(
+    s: Setting, policy: str, split: str, kind: str, given: dict[str, Path] | None = None
+) -> Path:
     """Where a checkpoint's evaluation under one condition is cached (``other``: the unrelated-task control,
-    in a directory of its own, so that no cache of the earlier shift control is taken for it)."""
-    return (
-        s.work / "eval" / "demos_matter" / policy / split / ("other_unrelated" if kind == "other" else kind)
-    )
+    in a directory of its own, so that no cache of the earlier shift control is taken for it; a ``given``
+    checkpoint's under ``<policy>@<its directory's name>``, never mistaken for the trained stage's)."""
+    name = f"{policy}@{Path(given[policy]).resolve().name}" if given and policy in given else policy
+    return s.work / "eval" / "demos_matter" / name / split / ("other_unrelated" if kind == "other" else kind)
 
 
-def cached_rows(s: Setting) -> tuple[list[dict], int]:
+def cached_rows(s: Setting, given: dict[str, Path] | None = None) -> tuple[list[dict], int]:
     """The rows whose evaluations are complete in the cache (every task of the split), in ``benchmark_rows``'
     order, without training or evaluating anything: what a run stopped midway has measured; and how many rows
-    the finished run has."""
+    the finished run has. ``given``: the ``--checkpoints`` evaluated instead of the trained ``CHECKPOINTS``."""
     rows, expected = [], 0
-    splits = (("train", s.train_tasks),) if s.benchmark == "metaworld" else (("train", s.train_tasks), ("test", s.test_tasks))  # fmt: skip
-    for policy, with_demos in CHECKPOINTS[s.benchmark]:
-        for split, tasks in splits:
-            for kind, ns in conditions(s, tasks, with_demos):
-                path = condition_dir(s, policy, split, kind) / "protocol.json"
+    for policy in tuple(given or ()) or CHECKPOINTS[s.benchmark]:
+        for split, tasks in splits(s):
+            for kind, ns in conditions(s, tasks, WITH_DEMOS[policy]):
+                path = condition_dir(s, policy, split, kind, given) / "protocol.json"
                 results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
                 expected += len(ns)
                 for n in ns:
@@ -160,26 +184,29 @@ def _find(rows: list[dict], **keys) -> dict | None:
 
 
 def condition_results(
-    s: Setting, policy: str, split: str, demos: str, n: int
+    s: Setting, policy: str, split: str, demos: str, n: int, given: dict[str, Path] | None = None
 ) -> dict[str, TaskResult] | None:
     """The cached per-task results of one (checkpoint, split, condition, n), with their per-episode outcomes;
     None while not evaluated on every task of the split."""
     tasks = s.train_tasks if split == "train" else s.test_tasks
-    path = condition_dir(s, policy, split, "other" if demos == "other" else "own") / "protocol.json"
+    if given and policy not in given:  # only the given checkpoints are measured (no trained stage's cache)
+        return None
+    path = condition_dir(s, policy, split, "other" if demos == "other" else "own", given) / "protocol.json"
     if not path.is_file():
         return None
     result = ProtocolResult.load(path)
     return result.at(n).per_task if result.covers(n, tasks) else None
 
 
-def claims(settings: list[Setting]) -> list[dict]:
+def claims(settings: list[Setting], checkpoints: dict[str, Path] | None = None) -> list[dict]:
     """The paper's qualitative claims (supplementary 5.2.1 and 5.5, and in distribution on Meta-World), each a
     paired comparison on the same seeds with its verdict by the one rule (``paired``): holds, contradicted,
     unresolved, or not measured."""
     result = []
 
     def claim(text: str, s: Setting, a: tuple, b: tuple) -> None:
-        found = [condition_results(s, *a), condition_results(s, *b)]
+        given = given_checkpoints(checkpoints or {}, s.benchmark)
+        found = [condition_results(s, *a, given=given), condition_results(s, *b, given=given)]
         result.append(paired_claim(text, *([f] if f is not None else [] for f in found)))
 
     for s in settings:
@@ -257,6 +284,9 @@ def markdown(report: dict) -> str:
              + (f" (the stages were run by: {report['measured_with']})"
                 if report.get("measured_with") else "")
              + ". Budgets: " + json.dumps(report["budgets"]), "",
+             *(["Checkpoints evaluated (instead of the trained stages): "
+                + ", ".join(f"{k} = `{v}`" for k, v in report["checkpoints"].items()) + " (how each was trained: its card); the claims of the "
+                "benchmark's other policies read `not measured`.", ""] if report.get("checkpoints") else []),
              *(["**Partial**: the run has not finished; these are the conditions measured so far (the claims "
                 f"that need the others read `{NOT_MEASURED}`).", ""] if report.get("partial") else []),
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
@@ -358,21 +388,26 @@ def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -
 
 
 def write_results(
-    settings: list[Setting], results: Path, cached_only: bool = False, measured_with: str | None = None
-) -> dict:
+    settings: list[Setting], results: Path, cached_only: bool = False, measured_with: str | None = None,
+    checkpoints: dict[str, Path] | None = None,
+) -> dict:  # fmt: skip
     """Train and evaluate what is missing, then write the results; ``cached_only``: write what the cache
     holds (a run stopped midway, or one run from a frozen checkout), marked ``"partial": true`` where rows are
-    missing; ``measured_with``: the commit of the code
-    that trained and evaluated the cached stages, when it is not this one (a run from a frozen checkout)."""
+    missing; ``measured_with``: the commit of the code that trained and evaluated the cached stages, when it is
+    not this one (a run from a frozen checkout); ``checkpoints`` ("benchmark/policy" -> directory): evaluate
+    those instead of the benchmark's trained stages."""
     rows, missing = [], 0
     for s in settings:
+        given = given_checkpoints(checkpoints or {}, s.benchmark)
         if cached_only:
-            cached, expected = cached_rows(s)
+            cached, expected = cached_rows(s, given)
             rows, missing = rows + cached, missing + expected - len(cached)
         else:
-            rows += benchmark_rows(s)
-    report = {"rows": rows, "claims": claims(settings), "budgets": {s.benchmark: budgets(s) for s in settings},
+            rows += benchmark_rows(s, given)
+    report = {"rows": rows, "claims": claims(settings, checkpoints), "budgets": {s.benchmark: budgets(s) for s in settings},
               "commit": git_commit()}  # fmt: skip
+    if checkpoints:
+        report["checkpoints"] = {key: str(path) for key, path in checkpoints.items()}
     report["rl_training"] = {s.benchmark: rl_curves(s) for s in settings}
     if measured_with:
         report["measured_with"] = measured_with
@@ -403,12 +438,23 @@ class DemosMatterConfig:
     cached_only: bool = False
     # What code ran the cached stages (a run from a frozen checkout: its commit).
     measured_with: str | None = None
+    # Checkpoints to evaluate instead of a benchmark's trained stages ("benchmark/policy": directory; policies:
+    # dcbc_mt, dcrl, no_demo), e.g. --checkpoints='{maze/dcrl: pretrained/dcrl_maze_cpu}'; a benchmark named
+    # here has only these evaluated, and nothing trained.
+    checkpoints: dict[str, Path] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         get_scale(self.scale)  # an unknown scale fails here, in one line
         unknown = sorted(set(self.benchmarks) - {"maze", "metaworld"})
         if unknown or not self.benchmarks:
             raise ValueError(f"--benchmarks takes maze and/or metaworld, got {self.benchmarks}")
+        for key, path in self.checkpoints.items():
+            benchmark, _, policy = key.partition("/")
+            if benchmark not in self.benchmarks or policy not in WITH_DEMOS:
+                raise ValueError(f"--checkpoints: {key!r} is not <benchmark>/<policy> with a benchmark of "
+                                 f"--benchmarks and a policy of {sorted(WITH_DEMOS)}")  # fmt: skip
+            if not (Path(path) / "config.json").is_file():
+                raise ValueError(f"--checkpoints: {key} = {path} is not a checkpoint (no config.json)")
 
 
 @one_line_errors("demos_matter")
@@ -420,7 +466,9 @@ def main(argv: list[str] | None = None) -> None:
         setting_for(b, config.fold if b == "metaworld" else None, config.scale, config.work_root, "cpu")
         for b in config.benchmarks
     ]
-    report = write_results(settings, config.results, config.cached_only, config.measured_with)
+    report = write_results(
+        settings, config.results, config.cached_only, config.measured_with, config.checkpoints
+    )
     print(markdown(report))
 
 
