@@ -131,3 +131,31 @@ def test_a_held_out_experiments_policy_is_published_with_its_measured_tasks(tmp_
     loaded, saved = DcrlPolicy.from_pretrained(out), DcrlPolicy.from_pretrained(source)
     for name, value in saved.state_dict().items():
         assert torch.equal(loaded.state_dict()[name], value), name
+
+
+def test_remeasure_replaces_only_the_cards_measured_section(tmp_path):
+    """``pretrained --remeasure=true``: a published checkpoint evaluated again gets the result's rows in its card's
+    Measured section; its weights, its training text and the rest of the card are kept."""
+    import json
+    import shutil
+
+    from lerobot_dcrl.experiments import pretrained
+
+    published = shutil.copytree(
+        Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu", tmp_path / "card"
+    )
+    before = (published / "README.md").read_text()
+    weights = (published / "model.safetensors").read_bytes()
+    row = {"benchmark": "maze", "policy": "dcrl", "split": "test", "demos": "other", "n": 3, "episodes": 200,
+           "success": 0.125, "success_ci95": [0.08, 0.18], "solved_at_first_step": 0.03}  # fmt: skip
+    other = {**row, "policy": "dcbc_mt", "success": 0.9}
+    results = tmp_path / "demos_matter.json"
+    results.write_text(json.dumps({"rows": [row, other]}))
+    pretrained.main(["--remeasure=true", "--policy.name=dcrl", "--benchmark=maze", f"--results={results}",
+                     f"--output_dir={published}"])  # fmt: skip
+    after = (published / "README.md").read_text()
+    assert pretrained.measured_section([row]) in after and "12.5%" in after and "90.0%" not in after
+    cut = before.index("## Measured")
+    assert after[:cut] == before[:cut]  # how it was trained: kept
+    assert after[after.index("## Citation") :] == before[before.index("## Citation") :]
+    assert (published / "model.safetensors").read_bytes() == weights

@@ -5,6 +5,9 @@ of the result: demos_matter's splits and conditions, or one fold's held-out task
     python -m lerobot_dcrl.experiments.pretrained --policy.path=outputs/experiments/maze_cpu/train/dcrl/checkpoints/last/pretrained_model \\
         --benchmark=maze --policy.name=dcrl --results=results/demos_matter.json --output_dir=pretrained/dcrl_maze_cpu
 
+and, once a published checkpoint is evaluated again (``demos_matter --checkpoints``), ``--remeasure=true
+--policy.name=dcrl --benchmark=maze --output_dir=pretrained/dcrl_maze_cpu`` rewrites its card's Measured section.
+
 The card is the plugin's model card (``lerobot_dcrl.model_card``) with a ``Measured`` section: one line per
 (split, demonstration condition) of the result, with its episodes, 95% interval and floor. An existing
 ``--output_dir`` is replaced only with ``--overwrite=true``; the new one is built beside it and renamed into place.
@@ -28,6 +31,7 @@ POLICIES = {  # demos_matter's policy names: how each was trained
     "dcrl": "DCBC+MT then DCRL (`lerobot-dcrl-rl` from that checkpoint)",
     "no_demo": "the no-demonstration policy (`--policy.max_demos=0`: behaviour cloning then `lerobot-dcrl-rl`)",
 }
+MEASURED_HEADING = "## Measured\n"
 SPLITS = {"maze": {"train": "training MAP01-50", "test": "held out MAP51-60"},
           "metaworld": {"train": "fold {fold}'s training tasks", "test": "fold {fold}'s test tasks"}}  # fmt: skip
 
@@ -101,6 +105,30 @@ def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, po
         write_model_card(staging, config, get_benchmark(benchmark).repo_id,
                          training_text(report, benchmark, policy, fold, code), measured_section(rows, fold))  # fmt: skip
     return output_dir
+
+
+def remeasure(output_dir: Path, report: dict, benchmark: str, policy: str, fold: int | None) -> Path:
+    """Replace the ``Measured`` section of the card of a checkpoint published at ``output_dir`` with its rows of
+    ``report`` (the same checkpoint evaluated again, e.g. by ``demos_matter --checkpoints`` under a new control);
+    its files and the rest of its card, how it was trained, are kept."""
+    card = Path(output_dir) / CARD_FILE
+    if not card.is_file():
+        raise FileNotFoundError(f"no published checkpoint at {output_dir} ({CARD_FILE} is missing)")
+    rows = [r for r in report["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
+    if not rows:
+        raise ValueError(f"the result has no rows of {benchmark}/{policy}; run demos_matter for them first")
+    text = card.read_text()
+    start = text.find(MEASURED_HEADING)
+    if start < 0:
+        raise ValueError(f"{card} has no {MEASURED_HEADING.strip()} section to replace")
+    end = text.find("\n## ", start + len(MEASURED_HEADING))
+    new = (
+        f"{text[:start]}{MEASURED_HEADING}\n{measured_section(rows, fold)}\n{text[end:] if end >= 0 else ''}"
+    )
+    staging = card.with_name(f".{CARD_FILE}.tmp")
+    staging.write_text(new)
+    staging.replace(card)  # a reader sees the old card or the new one
+    return card
 
 
 def heldout_measured_section(rows: list[dict], fold: int) -> str:
@@ -182,9 +210,13 @@ class PublishConfig:
     code: str | None = None
     # Replace an existing --output_dir.
     overwrite: bool = False
+    # Only replace the Measured section of the card at --output_dir with the result's rows (the published
+    # checkpoint evaluated again, e.g. by demos_matter --checkpoints); its files and training text are kept.
+    remeasure: bool = False
 
     def __post_init__(self):
-        required(self.policy.path, "policy.path", "the checkpoint's pretrained_model directory")
+        if not self.remeasure:
+            required(self.policy.path, "policy.path", "the checkpoint's pretrained_model directory")
         required(self.policy.name, "policy.name", f"its name in the result's rows ({', '.join(POLICIES)})")
         if self.policy.name not in POLICIES:
             raise ValueError(f"--policy.name is one of {', '.join(POLICIES)}, got {self.policy.name!r}")
@@ -202,6 +234,10 @@ def main(argv: list[str] | None = None) -> None:
             f"no result at {config.results}; run lerobot_dcrl.experiments.demos_matter first"
         )
     report = json.loads(config.results.read_text())
+    if config.remeasure:
+        card = remeasure(config.output_dir, report, config.benchmark, policy, config.fold)
+        print(f"wrote the measured rows of {config.results} into {card}")
+        return
     if "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
         if config.benchmark != "metaworld" or config.fold is None:
             raise ValueError(
