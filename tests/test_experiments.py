@@ -108,10 +108,13 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
     demos_matter = tmp_path / "results" / "demos_matter.md"
     demos_matter.parent.mkdir()
     demos_matter.write_text("# Do the policies read the task from their demonstrations?\n")
+    claim = {"claim": "maze dcrl, test mazes: own n=3 beats other n=3", "p_value": 0.004, "verdict": "holds"}
+    demos_matter.with_suffix(".json").write_text(json.dumps({"claims": [claim]}))
     experiment_main(["report", f"--work_dirs=[{work_root / METAWORLD},{work_root / MAZE}]", "--out", str(out),
                      f"--demos_matter={demos_matter}"])  # fmt: skip
     text = (out / "report.md").read_text()
     assert "[demos_matter.md](../results/demos_matter.md)" in text  # linked, relative to the report
+    assert f"| {claim['claim']} | exact McNemar test, paired episodes | 0.004 | holds |" in text  # its claims
     assert "| solved at first step | success 95% CI |" in text  # the floor beside each figure
     figures = ["few_shot_tasks", "over_n", "finetuning_tasks", "sigma", "n_train_tasks", "tsne"]
     expected = [f"{METAWORLD}_{name}.png" for name in figures]
@@ -219,6 +222,30 @@ def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     cached = json.loads(partial.with_suffix(".json").read_text())
     assert "partial" not in cached and cached["rows"] == report["rows"]  # every condition is in the cache
     _publish_the_metaworld_checkpoint(work_root, results.with_suffix(".json"), tmp_path / "pretrained" / "mw")
+
+
+@pytest.mark.slow
+def test_demos_matter_evaluates_given_checkpoints_only(work_root, tmp_path):
+    """``--checkpoints``: the committed maze DCRL checkpoint under every condition, on both splits, in caches of
+    its own (the trained stage's are not taken for it), nothing trained; the claims of the maze's other
+    policies read ``not measured``."""
+    from lerobot_dcrl.experiments import demos_matter
+
+    committed = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
+    trained = sorted((work_root / MAZE / "train").rglob("*"))
+    results = tmp_path / "given"
+    demos_matter.main(["--scale=smoke", "--benchmarks=[maze]", f"--work_root={work_root}", f"--results={results}",
+                       f"--checkpoints={{maze/dcrl: {committed}}}"])  # fmt: skip
+    assert sorted((work_root / MAZE / "train").rglob("*")) == trained  # no stage trained
+    report = json.loads(results.with_suffix(".json").read_text())
+    assert {(r["policy"], r["split"]) for r in report["rows"]} == {("dcrl", "train"), ("dcrl", "test")}
+    assert {r["demos"] for r in report["rows"]} == {"none", "own", "other"}
+    assert (
+        work_root / MAZE / "eval" / "demos_matter" / "dcrl@dcrl_maze_cpu" / "test" / "other_unrelated"
+    ).is_dir()
+    verdicts = {c["claim"]: c["verdict"] for c in report["claims"]}
+    assert verdicts["maze dcbc_mt, test mazes: own n=3 beats other n=3"] == "not measured"
+    assert report["checkpoints"] == {"maze/dcrl": str(committed)}
 
 
 def _publish_the_metaworld_checkpoint(work_root: Path, results: Path, out: Path) -> None:

@@ -91,8 +91,10 @@ class ReportConfig:
     work_dirs: list[Path] = dataclasses.field(default_factory=list)
     # The report's directory: report.md and its PNGs (required).
     out: Path | None = None
-    # demos_matter's Markdown result to link from the report (e.g. results/demos_matter.md).
+    # demos_matter's Markdown result to link from the report with its paired claims (e.g. results/demos_matter.md).
     demos_matter: Path | None = None
+    # The held-out experiment's Markdown result, likewise (e.g. results/few_shot_metaworld.md).
+    heldout: Path | None = None
 
 
 COMMANDS = {"run": RunConfig, "report": ReportConfig}
@@ -120,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
         out = required(config.out, "out", "the report's directory")
         if config.demos_matter is not None and not config.demos_matter.is_file():
             raise FileNotFoundError(f"no demos_matter result at {config.demos_matter}")
-        print(f"wrote {write_report(config.work_dirs, out, config.demos_matter)}")
+        print(f"wrote {write_report(config.work_dirs, out, config.demos_matter, config.heldout)}")
         return
     if rest[:1] in (["-h"], ["--help"]):
         parse_config(RunConfig, rest, "lerobot-dcrl-experiment run <experiment>")

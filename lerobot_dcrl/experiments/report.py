@@ -19,7 +19,7 @@ import numpy as np
 
 from lerobot_dcrl.experiments.protocol import METRICS
 from lerobot_dcrl.experiments.results import NResult, ProtocolResult
-from lerobot_dcrl.experiments.tables import save_figure
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, save_figure
 from lerobot_dcrl.extras import pyplot
 
 PAPER_ROWS = [
@@ -390,17 +390,37 @@ def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
     return [*lines, ""]
 
 
-def demos_matter_paragraph(demos_matter: Path, out: Path) -> list[str]:
-    """A link from the report to ``demos_matter``'s result (whether the policies read their demonstrations)."""
-    link = os.path.relpath(demos_matter, out)
-    return ["Whether the policies read the task from their demonstrations (each checkpoint shown none, its "
-            "task's own and another task's demonstrations, with the episodes, 95% intervals and floor of each)"
-            f": [{demos_matter.name}]({link}).", ""]  # fmt: skip
+LINKED_RESULTS = {  # what a linked result answers, in the report's words
+    "demos_matter": "Whether the policies read the task from their demonstrations (each checkpoint shown none, "
+    "its task's own and an unrelated task's demonstrations, with the episodes, 95% intervals and floor of each)",
+    "heldout": "Few-shot imitation of held-out Meta-World tasks (own, unrelated-task and no demonstrations, "
+    "paired on the same seeds; the no-demonstration policy)",
+}
 
 
-def write_report(works: list[Path], out: Path, demos_matter: Path | None = None) -> Path:
-    """``out/report.md`` and ``out/figures/*.png`` for the given settings' work directories; ``demos_matter``:
-    that experiment's Markdown result, linked from the report."""
+def claims_paragraph(kind: str, result: Path, out: Path) -> list[str]:
+    """A link from the report to a result's Markdown (``demos_matter``'s, the held-out experiment's) and, when
+    its JSON is beside it, its claims with their paired tests and verdicts (the one rule: ``paired``)."""
+    lines = [f"{LINKED_RESULTS[kind]}: [{result.name}]({os.path.relpath(result, out)}).", ""]
+    stored = result.with_suffix(".json")
+    claims = json.loads(stored.read_text()).get("claims", []) if stored.is_file() else []
+    if claims:
+        rows = [[c["claim"], c.get("test", "exact McNemar test, paired episodes"),
+                 "" if c.get("p_value") is None else f"{c['p_value']:.3g}", c["verdict"]] for c in claims]  # fmt: skip
+        lines += [
+            f"Its claims (THE RULE: {RULE}):",
+            "",
+            *markdown_table(["claim", "test", "p", "verdict"], rows),
+            "",
+        ]
+    return lines
+
+
+def write_report(
+    works: list[Path], out: Path, demos_matter: Path | None = None, heldout: Path | None = None
+) -> Path:
+    """``out/report.md`` and ``out/figures/*.png`` for the given settings' work directories; ``demos_matter``,
+    ``heldout``: those experiments' Markdown results, linked from the report with their paired claims."""
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     settings = {}
@@ -414,11 +434,12 @@ def write_report(works: list[Path], out: Path, demos_matter: Path | None = None)
              "(`lerobot_dcrl.experiments.protocol`); in tables, each cell is the mean over test tasks of the",
              "per-task means (in brackets, the mean of the per-task standard deviations); the discounted return",
              "uses gamma 0.99. Frames: behaviour-cloning samples (steps x batch) plus RL environment frames.",
-             "Meta-World v3's rewards are about 100x smaller than v1's (the paper's): compare returns with the",
-             "paper's only as ratios; every departure from the paper is in docs/deviations.md.",
+             "Meta-World v3 redesigned v1's reward functions (the paper's), not only their scale: compare",
+             "returns with the paper's only loosely; every departure from the paper is in docs/deviations.md.",
              "`solved at first step` is the floor: the share of episodes that start within the goal radius and",
              "succeed whatever the policy does; `success 95% CI` is the Wilson interval over the episodes.", "",
-             *(demos_matter_paragraph(demos_matter, out) if demos_matter is not None else []),
+             *(claims_paragraph("demos_matter", demos_matter, out) if demos_matter is not None else []),
+             *(claims_paragraph("heldout", heldout, out) if heldout is not None else []),
              "## Against the paper", "", comparison_table(settings), ""]  # fmt: skip
     for results in settings.values():
         lines += setting_section(results, figures)
