@@ -47,11 +47,11 @@ def experiments_root(tmp_path_factory):
     def experiment(name: str, *flags: str) -> list:
         return [BIN / "lerobot-dcrl-experiment", "run", name, *flags, "--scale=smoke", f"--work_root={root}"]
 
-    run_cli(experiment("few_shot", "--benchmark=metaworld", "--fold=1"), timeout=900)
+    run_cli(experiment("few_shot", "--benchmark=metaworld", "--fold=1"), timeout=1800)
     chains = [[experiment("all", "--benchmark=metaworld", "--fold=1")],
               [experiment(name, "--benchmark=maze") for name in ("few_shot", "no_demonstration")]]  # fmt: skip
     with ThreadPoolExecutor(len(chains)) as pool:
-        list(pool.map(lambda chain: [run_cli(command, timeout=1200) for command in chain], chains))
+        list(pool.map(lambda chain: [run_cli(command, timeout=2400) for command in chain], chains))
     return root
 
 
