@@ -1,5 +1,6 @@
 """The committed figures say what the committed result files hold: the README's demos_matter table and the
-``Measured`` section of every card under ``pretrained/`` are the rows of ``results/demos_matter.json``."""
+``Measured`` section of every card under ``pretrained/`` are the rows of ``results/demos_matter.json`` (or, for
+a fold's policy of the held-out experiment, of ``results/few_shot_metaworld.json``)."""
 
 import json
 import re
@@ -7,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_dcrl.experiments.pretrained import measured_section
+from lerobot_dcrl.experiments.pretrained import heldout_measured_section, measured_section
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = json.loads((ROOT / "results" / "demos_matter.json").read_text())
@@ -61,6 +62,13 @@ def test_every_pretrained_card_measures_its_rows_of_the_result(card):
         if (card.parent / "rl_config.json").is_file()
         else "dcbc_mt"
     )
+    if "`results/few_shot_metaworld.json`" in text:  # a fold's policy of the held-out experiment
+        report = json.loads((ROOT / "results" / "few_shot_metaworld.json").read_text())
+        fold = int(re.search(r"on fold (\d+)'s held-out tasks", text).group(1))
+        rows = [r for r in report["rows"] if (r["fold"], r["policy"], r["split"]) == (fold, policy, "test")
+                and "step" not in r]  # fmt: skip
+        assert rows and heldout_measured_section(rows, fold) in text
+        return
     rows = [r for r in RESULTS["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
     fold = None if benchmark == "maze" else int(re.search(r"fold (\d)", text).group(1))
     assert rows and measured_section(rows, fold) in text

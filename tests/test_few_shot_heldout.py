@@ -72,10 +72,21 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     assert all(c["verdict"] in VERDICTS for c in report["claims"])
     assert {c["claim"] for c in report["claims"]} >= {"dcrl: own n=1 beats other n=3 (held out)",
                                                       "dcrl beats dcbc_mt with own n=1 (held out)"}  # fmt: skip
-    assert (
-        results.with_suffix(".png").stat().st_size > 0
-        and "| claim |" in results.with_suffix(".md").read_text()
+    text = results.with_suffix(".md").read_text()
+    assert results.with_suffix(".png").stat().st_size > 0 and "| claim |" in text
+    # the summary (the README's table): pooled over the folds' held-out tasks, here fold 1's "all" rows
+    pooled = {(r["policy"], r["demos"], r["n"]): r for r in report["summary"]["pooled"]}
+    assert set(pooled) == cells
+    for (policy, demos, n), row in pooled.items():
+        (fold_row,) = [r for r in rows if (r["split"], r["task"], r["policy"], r["demos"], r["n"]) ==
+                       ("test", "all", policy, demos, n) and "step" not in r]  # fmt: skip
+        assert (row["episodes"], row["success"]) == (fold_row["episodes"], fold_row["success"])
+    table = few_shot_heldout.summary_table(report)
+    assert "\n".join(table) in text and len(table) == 2 + 3  # header, rule, one row per policy
+    own_vs_other = next(
+        c for c in report["claims"] if c["claim"] == "dcrl: own n=1 beats other n=3 (held out)"
     )
+    assert f"| {own_vs_other['verdict']} (p = {own_vs_other['p_value']:.2g};" in table[2]
 
 
 def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):

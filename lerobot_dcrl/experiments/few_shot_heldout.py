@@ -59,6 +59,10 @@ TRAIN_CONDITIONS = (("own", 1), ("other", 1), ("none", 0))
 CURVE_CONDITIONS = (("own", 1), ("other", 3))
 CURVE_FRACTIONS = (0.25, 0.5, 1.0, 2.0)  # of the scale's BC steps
 CURVE_FOLD = 1  # the fold that also gets its training tasks evaluated and the budget curve
+SUMMARY_CELLS = [(p, d, n) for p in ("dcrl", "dcbc_mt") for d, n in TEST_CONDITIONS] + [
+    ("no_demo", "none", 0)
+]
+POLICY_NAMES = {"dcrl": "DCRL", "dcbc_mt": "DCBC+MT", "no_demo": "no demonstration"}
 EPISODES = {"smoke": (2, 1), "cpu": (50, 5), "paper": (300, 5)}  # per task: held-out tasks, training tasks
 PAPER = {  # supplementary 4.6 and 4.7: Meta-World v1, 10 folds; per-task values only in Figures 3 and 16 (plots)
     "dcrl_own_n1_mean": 0.48,
@@ -242,8 +246,37 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
         "tasks_own_beats_other": own_vs_other["tasks_a_ahead"], "p_own_vs_other": own_vs_other["p_value"],
         "p_dcrl_vs_dcbc_mt": next(c for c in claims if c["claim"].startswith("dcrl beats"))["p_value"],
         "dcbc_mt_own_n1_mean": mean("dcbc_mt", "own", 1), "paper": PAPER,
+        "pooled": [{"policy": policy, "demos": demos, "n": n, **Measured.pooled(
+                        t for c in _find(cells, policy=policy, demos=demos, n=n, **test) for t in c.per_task.values()).row()}
+                   for policy, demos, n in SUMMARY_CELLS if _find(cells, policy=policy, demos=demos, n=n, **test)],
     }  # fmt: skip
     return claims, summary
+
+
+def summary_table(report: dict) -> list[str]:
+    """The result in one table (the README's): each policy's success pooled over the held-out tasks of every
+    fold, with its 95% interval, and the paired verdicts of own n=1 against other n=3 and against none."""
+    summary, claims = report["summary"], {c["claim"]: c for c in report["claims"]}
+    pooled = {(r["policy"], r["demos"], r["n"]): r for r in summary["pooled"]}
+
+    def verdict_cell(claim: str) -> str:
+        c = claims.get(claim)
+        return "" if c is None else (f"{c['verdict']} (p = {c['p_value']:.2g}; ahead on {c['tasks_a_ahead']}, "
+                                     f"behind on {c['tasks_b_ahead']} of {c['tasks']} tasks)")  # fmt: skip
+
+    columns = [(d, n) for p, d, n in SUMMARY_CELLS if p == "dcrl"]
+    table = []
+    for policy in ("dcrl", "dcbc_mt", "no_demo"):
+        found = [pooled.get((policy, d, n)) for d, n in columns]
+        if not any(found):
+            continue
+        floor = max(r["floor"] for r in found if r)
+        table.append([f"{summary['heldout_tasks']} (folds {', '.join(map(str, summary['folds']))})", POLICY_NAMES[policy],
+                      f"{floor:.1%}", *(row_success(r) for r in found),
+                      verdict_cell(f"{policy}: own n=1 beats other n=3 (held out)"),
+                      verdict_cell(f"{policy}: own n=1 beats none (held out)")])  # fmt: skip
+    return markdown_table(["held-out tasks", "policy", "floor", *(f"{d} n={n}" if n else d for d, n in columns),
+                           "own n=1 vs other n=3 (paired)", "own n=1 vs none (paired)"], table)  # fmt: skip
 
 
 # -- writing ------------------------------------------------------------------------------------------------
@@ -261,6 +294,10 @@ def markdown(report: dict) -> str:
         "held-out task and condition, seeds 1000 + i in every condition (paired). Success with its 95% Wilson "
         "interval; floor: episodes solved at their first step. `other` shows demonstrations of a task of another "
         "family of the fold's held-out split (mapping below).",
+        "",
+        *summary_table(report),
+        "",
+        "Per fold and task:",
         "",
     ]
     tasks = list(
