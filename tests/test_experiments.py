@@ -137,6 +137,15 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
     for heading in ("Few-shot imitation", "fine-tuning", "Demonstration dropout", "Domain-shifted",
                     "Suboptimal demonstrators", "Number of training tasks", "No history", "State-only"):  # fmt: skip
         assert heading in text
+    # measured again once the work directories are gone: --relink rewrites the claims, keeps every section
+    remeasured = {**claim, "p_value": 0.5, "verdict": "unresolved"}
+    demos_matter.with_suffix(".json").write_text(json.dumps({"claims": [remeasured]}))
+    experiment_main(["report", "--relink=true", "--out", str(out), f"--demos_matter={demos_matter}"])
+    relinked = (out / "report.md").read_text()
+    assert f"| {claim['claim']} | exact McNemar test, paired episodes | 0.5 | unresolved |" in relinked
+    assert "| 0.004 | holds |" not in relinked
+    sections = text[text.index("## Against the paper") :]
+    assert relinked.endswith(sections)
 
 
 @pytest.mark.slow

@@ -95,6 +95,9 @@ class ReportConfig:
     demos_matter: Path | None = None
     # The held-out experiment's Markdown result, likewise (e.g. results/few_shot_metaworld.md).
     heldout: Path | None = None
+    # Rewrite only the head of the report at --out (its linked results and their claims), keeping its sections:
+    # for results measured again once the work directories are gone (--work_dirs is then not needed).
+    relink: bool = False
 
 
 COMMANDS = {"run": RunConfig, "report": ReportConfig}
@@ -115,13 +118,17 @@ def main(argv: list[str] | None = None) -> None:
     command, rest = argv[0], argv[1:]
     if command == "report":
         config = parse_config(ReportConfig, rest, "lerobot-dcrl-experiment report")
-        from lerobot_dcrl.experiments.report import write_report
+        from lerobot_dcrl.experiments.report import relink_report, write_report
 
+        out = required(config.out, "out", "the report's directory")
+        for name, linked in (("demos_matter", config.demos_matter), ("heldout", config.heldout)):
+            if linked is not None and not linked.is_file():
+                raise FileNotFoundError(f"no {name} result at {linked}")
+        if config.relink:
+            print(f"wrote {relink_report(out, config.demos_matter, config.heldout)}")
+            return
         if not config.work_dirs:
             raise ValueError("--work_dirs is required: the settings' work directories, as '[DIR,...]'")
-        out = required(config.out, "out", "the report's directory")
-        if config.demos_matter is not None and not config.demos_matter.is_file():
-            raise FileNotFoundError(f"no demos_matter result at {config.demos_matter}")
         print(f"wrote {write_report(config.work_dirs, out, config.demos_matter, config.heldout)}")
         return
     if rest[:1] in (["-h"], ["--help"]):

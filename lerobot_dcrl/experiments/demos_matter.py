@@ -291,7 +291,8 @@ def markdown(report: dict) -> str:
                 f"that need the others read `{NOT_MEASURED}`).", ""] if report.get("partial") else []),
              "Success is the mean over the split's tasks (episodes spread evenly over them), with its 95% Wilson "
              "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
-             "goal radius), which any policy gets. `other`: 3 demonstrations of another task of the split.", "",
+             "goal radius), which any policy gets. `other`: 3 demonstrations of an unrelated task of the split (a "
+             "Meta-World task of another family, another maze; a fixed derangement, `--env.demos_of=other`).", "",
              *summary_lines(report["rows"]), "",
              "Every row:", "",
              "| benchmark | policy | split | demos | n | episodes | success | 95% CI | floor | return | discounted return |",

@@ -48,9 +48,11 @@ def _demos(row: dict) -> str:
 def measured_section(rows: list[dict], fold: int | None = None) -> str:
     """The card's ``Measured`` section: success with its 95% interval and the floor, per split and condition."""
     unit = "mazes" if rows[0]["benchmark"] == "maze" else "tasks"
+    unrelated = "another maze" if unit == "mazes" else "a task of another family"
     lines = [f"The evaluation protocol (LeRobot's eval loop, seeds 1000 + i, deterministic actions), episodes spread "
              f"evenly over the split's {unit}; floor = episodes solved at their first step, which any policy gets; "
-             f"`another` = demonstrations of another of the split's {unit} (the control). From "
+             f"`another` = demonstrations of {unrelated} of the split (a fixed derangement, `--env.demos_of=other`: "
+             "the control). From "
              "`results/demos_matter.json`:", ""]  # fmt: skip
     lines += markdown_table(
         [unit, "demonstrations", "episodes", "success [95% CI]", "floor"],
