@@ -255,6 +255,13 @@ def test_demos_matter_evaluates_given_checkpoints_only(work_root, tmp_path):
     verdicts = {c["claim"]: c["verdict"] for c in report["claims"]}
     assert verdicts["maze dcbc_mt, test mazes: own n=3 beats other n=3"] == "not measured"
     assert report["checkpoints"] == {"maze/dcrl": str(committed)}
+    # how a given checkpoint was trained is on its card, not the scale's budgets: none are written, and
+    # publishing from this result is refused in one line
+    assert "bc" not in report["budgets"]["maze"] and report["budgets"]["maze"]["condition_episodes"] == 2
+    from lerobot_dcrl.experiments import pretrained
+
+    with pytest.raises(ValueError, match="does not say how they were trained"):
+        pretrained.publish(committed, tmp_path / "published", report, "maze", "dcrl", None)
 
 
 def _publish_the_metaworld_checkpoint(work_root: Path, results: Path, out: Path) -> None:

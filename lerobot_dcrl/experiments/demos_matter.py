@@ -163,7 +163,12 @@ def cached_rows(s: Setting, given: dict[str, Path] | None = None) -> tuple[list[
     return rows, expected
 
 
-def budgets(s: Setting) -> dict:
+def budgets(s: Setting, given: dict[str, Path] | None = None) -> dict:
+    """The budgets of the setting's stages; with ``given`` checkpoints only the evaluation's (how each given
+    checkpoint was trained is on its card, not this scale's budgets)."""
+    if given:
+        return {"scale": s.scale.name, "episodes_per_task": s.scale.episodes,
+                "condition_episodes": s.scale.condition_episodes, "trained": "given checkpoints: see each card"}  # fmt: skip
     return {
         "scale": s.scale.name, "episodes_per_task": s.scale.episodes, "bc": asdict(s.scale.bc),
         "rl": asdict(s.scale.rl), "condition_episodes": s.scale.condition_episodes,
@@ -405,7 +410,7 @@ def write_results(
             rows, missing = rows + cached, missing + expected - len(cached)
         else:
             rows += benchmark_rows(s, given)
-    report = {"rows": rows, "claims": claims(settings, checkpoints), "budgets": {s.benchmark: budgets(s) for s in settings},
+    report = {"rows": rows, "claims": claims(settings, checkpoints), "budgets": {s.benchmark: budgets(s, given_checkpoints(checkpoints or {}, s.benchmark)) for s in settings},
               "commit": git_commit()}  # fmt: skip
     if checkpoints:
         report["checkpoints"] = {key: str(path) for key, path in checkpoints.items()}

@@ -68,6 +68,9 @@ def training_text(
     """How ``policy`` was trained, from the budgets and training curves the result records; ``code``: which code
     trained and evaluated it (default: the result's ``measured_with``, or its commit)."""
     budget = report["budgets"][benchmark]
+    if "bc" not in budget:
+        raise ValueError(f"the result evaluated given {benchmark} checkpoints (--checkpoints): it does not say how "
+                         "they were trained; publish from the run that trained them")  # fmt: skip
     bc, rl, paper = budget["bc"], budget["rl"], budget["paper_fraction"]
     fold_text = "" if fold is None else f" fold {fold}"
     tasks = "training maze MAP01-50" if benchmark == "maze" else f"training task of Meta-World{fold_text}"
