@@ -46,11 +46,22 @@ def test_pack_carries_the_newest_checkpoint_and_evaluations_and_follows_the_run(
     )  # link, metrics, 000400 x 2
     assert (runs / "setting" / "train" / "dcrl" / "checkpoints" / "last").readlink().name == "000400"
     assert (runs / "setting" / "train" / "dcrl" / "metrics.jsonl").read_text().count("\n") == 2
+    # the earlier `last` is superseded: its training state leaves the pack (a curve step keeps its policy)
+    _checkpoint(stage, 500)
+    carry.pack(tmp_path / "outputs", ["setting"], runs, keep_steps=[100, 400])
+    checkpoints = runs / "setting" / "train" / "dcrl" / "checkpoints"
+    assert sorted(p.relative_to(checkpoints).as_posix() for p in checkpoints.rglob("*") if p.is_file()) == [
+        "000100/pretrained_model/weights.safetensors",
+        "000400/pretrained_model/weights.safetensors",
+        "000500/pretrained_model/weights.safetensors",
+        "000500/training_state/weights.safetensors",
+    ]
+    assert not (checkpoints / "000300").exists() and not (checkpoints / "000400" / "training_state").exists()
 
     fresh = tmp_path / "new_machine"
     assert carry.restore(runs, fresh) > 0 and carry.restore(runs, fresh) == 0  # nothing overwritten
     restored = fresh / "setting" / "train" / "dcrl" / "checkpoints" / "last" / "training_state"
-    assert (restored / "weights.safetensors").read_text() == "400 training_state"
+    assert (restored / "weights.safetensors").read_text() == "500 training_state"
     assert not (fresh / "setting" / "data").exists()
 
     restarted = tmp_path / "restarted"  # a new machine that trained again without restoring first

@@ -14,12 +14,14 @@ directory,
 
 into ``--into`` (a folder to commit, e.g. ``runs/``; a file the stage changed since, such as its ``last``
 link or metrics, is updated there, and a pack ahead of the work directory is refused), and ``restore`` copies
-them back into the work root, never over a file that is there. Datasets (``data/``), logs and other checkpoints stay behind.
+them back into the work root, never over a file that is there. Datasets (``data/``), logs and other checkpoints
+stay behind; a checkpoint the pack carried as an earlier ``last`` is removed from it once superseded.
 
     python -m lerobot_dcrl.experiments.carry --action=pack --settings='[metaworld_fold1_cpu]' --into=runs
     python -m lerobot_dcrl.experiments.carry --action=restore --into=runs
 """
 
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,14 +95,33 @@ def _pack_file(source: Path, target: Path) -> int:
     return _copy_new(source, target)
 
 
+def _prune_superseded(pack_dir: Path, carried: set[Path]) -> None:
+    """Remove the pack's checkpoint files that the work directory no longer carries: an earlier ``last``
+    (its training state, or all of it where its step is not on the budget curve), superseded once the pack's
+    ``last`` has moved forward (never backwards: ``_pack_file``)."""
+    for checkpoints in pack_dir.glob("train/*/checkpoints"):
+        # walked without following links: `last` is a link to a carried step, never a way into one
+        for root, dirs, files in os.walk(checkpoints, topdown=False):
+            for name in files:
+                path = Path(root) / name
+                if not path.is_symlink() and path.relative_to(pack_dir) not in carried:
+                    path.unlink()
+            for name in dirs:
+                directory = Path(root) / name
+                if not directory.is_symlink() and not any(directory.iterdir()):
+                    directory.rmdir()
+
+
 def pack(work_root: Path, names: list[str], into: Path, keep_steps: list[int]) -> int:
     copied = 0
     for name in names:
         work = (work_root / name).resolve()
         if not work.is_dir():
             raise FileNotFoundError(f"no work directory {work} to pack")
+        carried = carried_files(work, keep_steps)
         # `last` is copied as the link it is (to its step's directory, which is carried under its own name)
-        copied += sum(_pack_file(work / f, into / name / f) for f in carried_files(work, keep_steps))
+        copied += sum(_pack_file(work / f, into / name / f) for f in carried)
+        _prune_superseded(into / name, set(carried))
     return copied
 
 
