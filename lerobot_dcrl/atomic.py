@@ -25,15 +25,20 @@ STAGING_MARKER = ".dcrl-staging"  # in every directory a job creates and may del
 _KINDS = ("incomplete", "old")  # staging of a new content / trash of the replaced one
 
 
-def write_json(path: Path, content) -> None:
-    """Write ``content`` as JSON to ``path`` atomically (a reader sees the old file or the new one, whole)."""
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a reader sees the old file or the new one, whole)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(
         "w", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False
     ) as f:
-        json.dump(content, f, indent=2)
+        f.write(text)
     os.replace(f.name, path)
+
+
+def write_json(path: Path, content) -> None:
+    """Write ``content`` as JSON to ``path`` atomically (``write_text``)."""
+    write_text(path, json.dumps(content, indent=2))
 
 
 def _marked_directory(target: Path, kind: str) -> Path:

@@ -18,7 +18,7 @@ import json
 import shutil
 from pathlib import Path
 
-from lerobot_dcrl.atomic import building
+from lerobot_dcrl.atomic import building, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
@@ -130,9 +130,7 @@ def remeasure(output_dir: Path, report: dict, benchmark: str, policy: str, fold:
     new = (
         f"{text[:start]}{MEASURED_HEADING}\n{measured_section(rows, fold)}\n{text[end:] if end >= 0 else ''}"
     )
-    staging = card.with_name(f".{CARD_FILE}.tmp")
-    staging.write_text(new)
-    staging.replace(card)  # a reader sees the old card or the new one
+    write_text(card, new)  # a reader sees the old card or the new one
     return card
 
 

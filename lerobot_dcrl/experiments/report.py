@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_dcrl.atomic import write_text
 from lerobot_dcrl.experiments.protocol import METRICS
 from lerobot_dcrl.experiments.results import NResult, ProtocolResult
 from lerobot_dcrl.experiments.tables import RULE, markdown_table, save_figure
@@ -465,7 +466,5 @@ def relink_report(out: Path, demos_matter: Path | None = None, heldout: Path | N
     start = text.find(AGAINST_THE_PAPER)
     if start < 0:
         raise ValueError(f"{report} has no {AGAINST_THE_PAPER!r} section: not a report of this command")
-    staging = report.with_name(".report.md.tmp")
-    staging.write_text("\n".join(report_head(out, demos_matter, heldout)) + "\n" + text[start:])
-    staging.replace(report)  # a reader sees the old report or the new one
+    write_text(report, "\n".join(report_head(out, demos_matter, heldout)) + "\n" + text[start:])
     return report
