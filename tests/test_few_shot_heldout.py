@@ -8,6 +8,7 @@ import pytest
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.experiments import few_shot_heldout
 from lerobot_dcrl.experiments.paired import VERDICTS
+from lerobot_dcrl.experiments.scales import get_scale
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("experiments")]  # processes; the experiments' fixture
 
@@ -38,7 +39,7 @@ def heldout(experiments_root):
 
 
 def test_the_result_holds_every_policy_condition_and_claim(heldout):
-    _, results = heldout
+    root, results = heldout
     report = json.loads(results.with_suffix(".json").read_text())
     rows = report["rows"]
     assert all(set(r) >= ROW_KEYS for r in rows)
@@ -68,6 +69,14 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
         4,
         8,
     }  # the smoke budget curve: 1 and 2 x the BC steps
+    # its point at the BC budget is dcbc_mt's own checkpoint: dcbc_mt's held-out cells, not evaluated again
+    steps = get_scale("smoke").bc.steps
+    for demos, n in few_shot_heldout.CURVE_CONDITIONS:
+        at_budget, dcbc_mt = ([(r["task"], r["episodes"], r["success"]) for r in rows if r["split"] == "test"
+                               and (r["policy"], r["demos"], r["n"]) == ("dcbc_mt", demos, n) and r.get("step") == step]
+                              for step in (steps, None))  # fmt: skip
+        assert at_budget == dcbc_mt and at_budget
+    assert not list(root.glob(f"*/eval/few_shot_heldout/dcbc_mt_step{steps}"))
     assert set(report["summary"]) >= SUMMARY_KEYS and report["summary"]["folds"] == [1]
     assert all(c["verdict"] in VERDICTS for c in report["claims"])
     assert {c["claim"] for c in report["claims"]} >= {"dcrl: own n=1 beats other n=3 (held out)",
@@ -100,6 +109,34 @@ def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):
     before = results.with_suffix(".json").read_text()
     few_shot_heldout.main(["--folds=[1]", "--scale=smoke", f"--work_root={root}", f"--results={results}"])
     assert json.loads(results.with_suffix(".json").read_text()) == json.loads(before)
+
+
+def test_a_lane_trains_and_evaluates_only_its_share_of_a_fold(heldout, monkeypatch):
+    """``fold_cells(policies=...)``, how two lanes share fold 3 (``scripts/heldout_lanes.py``): the no-demonstration
+    policy's share neither trains nor reads the DCBC+MT and DCRL stages, and its cells are the result's."""
+    root, results = heldout
+    from lerobot_dcrl.experiments.cli import setting_for
+    from lerobot_dcrl.experiments.suite import Setting
+
+    bc, rl = Setting.bc, Setting.rl
+    theirs = {
+        "dcrl_bc",
+        "dcrl",
+    }  # the other share's stages (the no-demonstration policy's: no_demonstration*)
+    monkeypatch.setattr(
+        Setting, "bc", lambda s, name, *a: pytest.fail(name) if name in theirs else bc(s, name, *a)
+    )
+    monkeypatch.setattr(
+        Setting, "rl", lambda s, name, *a: pytest.fail(name) if name in theirs else rl(s, name, *a)
+    )
+    s = setting_for("metaworld", 1, "smoke", root, "cpu")
+    cells = few_shot_heldout.fold_cells(s, curve=False, policies=("no_demo",))
+    assert [(c.policy, c.demos, c.n) for c in cells] == [("no_demo", "none", 0)]
+    rows = json.loads(results.with_suffix(".json").read_text())["rows"]
+    (pooled,) = [r for r in rows if (r["policy"], r["split"], r["task"]) == ("no_demo", "test", "all")]
+    assert sum(t.successes for t in cells[0].per_task.values()) == round(
+        pooled["success"] * pooled["episodes"]
+    )
 
 
 def test_carried_work_resumes_on_a_new_machine_training_and_evaluating_nothing_again(

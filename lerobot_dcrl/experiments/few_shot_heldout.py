@@ -143,22 +143,29 @@ def share_export(first: Setting, s: Setting) -> None:
         ours.symlink_to(theirs.resolve())
 
 
-def trained_policies(s: Setting, train: Path, bc_budget: dict):
-    """(policy, checkpoint, budget) of the fold's three policies, each trained (cached) when it is reached."""
-    yield "dcbc_mt", s.bc("dcrl_bc", train), bc_budget
-    checkpoint, frames = s.dcrl("dcrl", train)
-    yield "dcrl", checkpoint, {**bc_budget, **frames}
-    checkpoint, frames = no_demonstration_policy(s)
-    yield "no_demo", checkpoint, {**bc_budget, **frames}
+def trained_policies(
+    s: Setting, train: Path, bc_budget: dict, policies: tuple[str, ...] = tuple(POLICY_NAMES)
+):
+    """(policy, checkpoint, budget) of the fold's ``policies``, each trained (cached) when it is reached."""
+    if "dcbc_mt" in policies:
+        yield "dcbc_mt", s.bc("dcrl_bc", train), bc_budget
+    if "dcrl" in policies:
+        checkpoint, frames = s.dcrl("dcrl", train)
+        yield "dcrl", checkpoint, {**bc_budget, **frames}
+    if "no_demo" in policies:
+        checkpoint, frames = no_demonstration_policy(s)
+        yield "no_demo", checkpoint, {**bc_budget, **frames}
 
 
-def fold_cells(s: Setting, curve: bool) -> list[Cell]:
-    """Train (cached) and evaluate (cached) every policy of one fold under its conditions, each policy's
-    evaluations as soon as it is trained (a stopped run has measured the earlier policies)."""
+def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY_NAMES)) -> list[Cell]:
+    """Train (cached) and evaluate (cached) the fold's ``policies`` (all three unless told) under their
+    conditions, each policy's evaluations as soon as it is trained (a stopped run has measured the earlier
+    policies); ``curve``: also the training tasks and the budget curve. Two processes may share a fold's
+    policies (``scripts/heldout_lanes.py``): their stages differ."""
     train = s.train_demos()
     bc_budget = {"bc_steps": s.scale.bc.steps, "bc_batch_size": s.scale.bc.batch_size}
     cells = []
-    for policy, checkpoint, budget in trained_policies(s, train, bc_budget):
+    for policy, checkpoint, budget in trained_policies(s, train, bc_budget, policies):
         for demos, n in TEST_CONDITIONS if policy != "no_demo" else (("none", 0),):
             per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
             cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
@@ -170,9 +177,11 @@ def fold_cells(s: Setting, curve: bool) -> list[Cell]:
         steps, every = s.scale.bc.steps, s.scale.bc.save_freq
         extended = continued_bc(s, dcbc_mt.parent.parent.parent, 2 * steps)
         for step in curve_steps(steps, every):
-            checkpoint = extended / "checkpoints" / f"{step:06d}" / stages.PRETRAINED
+            # the copy's checkpoint at the scale's own budget is dcbc_mt's (the same file): its cells serve
+            checkpoint, name = (dcbc_mt, "dcbc_mt") if step == steps else (
+                extended / "checkpoints" / f"{step:06d}" / stages.PRETRAINED, f"dcbc_mt_step{step}")  # fmt: skip
             for demos, n in CURVE_CONDITIONS:
-                per_task = evaluate_cell(s, "dcbc_mt", checkpoint, "test", demos, n, f"dcbc_mt_step{step}")
+                per_task = evaluate_cell(s, "dcbc_mt", checkpoint, "test", demos, n, name)
                 cells.append(
                     Cell(s.fold, "test", "dcbc_mt", demos, n, per_task, {**bc_budget, "bc_steps": step}, step)
                 )
