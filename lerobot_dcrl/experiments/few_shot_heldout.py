@@ -280,7 +280,7 @@ def summary_table(report: dict) -> list[str]:
         if not any(found):
             continue
         floor = max(r["floor"] for r in found if r)
-        table.append([f"{summary['heldout_tasks']} (folds {', '.join(map(str, summary['folds']))})", POLICY_NAMES[policy],
+        table.append([f"{summary['heldout_tasks']} ({folds_text(summary['folds'])})", POLICY_NAMES[policy],
                       f"{floor:.1%}", *(row_success(r) for r in found),
                       verdict_cell(f"{policy}: own n=1 beats other n=3 (held out)"),
                       verdict_cell(f"{policy}: own n=1 beats none (held out)")])  # fmt: skip
@@ -289,14 +289,20 @@ def summary_table(report: dict) -> list[str]:
 
 
 # -- writing ------------------------------------------------------------------------------------------------
+def folds_text(folds: list[int]) -> str:
+    """``fold 2``, ``folds 1, 2 and 3``."""
+    if len(folds) == 1:
+        return f"fold {folds[0]}"
+    return f"folds {', '.join(map(str, folds[:-1]))} and {folds[-1]}"
+
+
 def markdown(report: dict) -> str:
     rows, summary = report["rows"], report["summary"]
-    columns = [("dcrl", "own", 1), ("dcrl", "own", 3), ("dcrl", "other", 3), ("dcrl", "none", 0), ("dcbc_mt", "own", 1),
-               ("dcbc_mt", "other", 3), ("dcbc_mt", "none", 0), ("no_demo", "none", 0)]  # fmt: skip
+    columns = SUMMARY_CELLS  # every policy under each of its conditions
     lines = [
         "# Few-shot imitation of held-out Meta-World tasks",
         "",
-        f"Folds {', '.join(map(str, summary['folds']))} ({summary['heldout_tasks']} held-out tasks); scale "
+        f"{folds_text(summary['folds']).capitalize()} ({summary['heldout_tasks']} held-out tasks); scale "
         f"`{report['budgets']['scale']}`: BC {report['budgets']['bc']['steps']} x {report['budgets']['bc']['batch_size']} "
         f"({report['budgets']['paper_fraction_bc']:.1%} of the 100k x 256 we assume for the paper), RL "
         f"{report['budgets']['rl']['frames']:,} frames; {report['budgets']['episodes_per_task']} episodes per "
@@ -346,24 +352,23 @@ def markdown(report: dict) -> str:
 
 
 def figure(report: dict, png: Path) -> Path:
+    """Per held-out task, one panel per demonstration-conditioned policy: own n=1 vs other n=3 vs none; and fold
+    1's budget curve beside the first."""
     plt = pyplot()
     rows = report["rows"]
-    test = [
-        r
-        for r in rows
-        if r["split"] == "test" and r["policy"] == "dcrl" and r["task"] != "all" and "step" not in r
-    ]
-    tasks = list(dict.fromkeys(r["task"] for r in test))
+    policies = ("dcrl", "dcbc_mt")
+    test = [r for r in rows if r["split"] == "test" and r["task"] != "all" and "step" not in r]
+    tasks = list(dict.fromkeys(r["task"] for r in test if r["policy"] in policies))
     curve = sorted((r for r in rows if "step" in r and r["task"] == "all"), key=lambda r: r["step"])
-    fig, axes = plt.subplots(1, 2 if curve else 1, figsize=(14 if curve else 10, 4.5), squeeze=False,
-                             gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
-    ax = axes[0][0]
-    series = {f"DCRL {demos} n={n}": {r["task"]: (r["success"], r["success_ci95"]) for r in test
-                                      if (r["demos"], r["n"]) == (demos, n)}
-              for demos, n in (("own", 1), ("other", 3), ("none", 0))}  # fmt: skip
-    success_bars(ax, tasks, series, [t.removesuffix("-v3") for t in tasks], rotation=60)
-    ax.set(title="held-out tasks: own vs unrelated-task vs no demonstration")
-    ax.legend(fontsize=7)
+    fig, axes = plt.subplots(len(policies), 2 if curve else 1, figsize=(14 if curve else 10, 4 * len(policies)),
+                             squeeze=False, gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
+    for ax, policy in zip(axes[:, 0], policies, strict=True):
+        series = {f"{POLICY_NAMES[policy]} {demos} n={n}": {r["task"]: (r["success"], r["success_ci95"])
+                                                          for r in test if (r["policy"], r["demos"], r["n"]) == (policy, demos, n)}
+                  for demos, n in (("own", 1), ("other", 3), ("none", 0))}  # fmt: skip
+        success_bars(ax, tasks, series, [t.removesuffix("-v3") for t in tasks], rotation=60)
+        ax.set(title=f"{POLICY_NAMES[policy]}, held-out tasks: own vs unrelated-task vs no demonstration")
+        ax.legend(fontsize=7)
     if curve:
         ax = axes[0][1]
         for demos, n in CURVE_CONDITIONS:
@@ -372,6 +377,8 @@ def figure(report: dict, png: Path) -> Path:
                         yerr=row_errors(points), label=f"DCBC+MT {demos} n={n}")  # fmt: skip
         ax.set(xlabel="BC steps (batch 256)", ylabel="success", ylim=(0, 1), title="fold 1: budget curve")
         ax.legend(fontsize=7)
+        for ax in axes[1:, 1]:
+            ax.axis("off")
     return save_figure(fig, png, dpi=120)
 
 
