@@ -119,10 +119,8 @@ def test_a_lane_trains_and_evaluates_only_its_share_of_a_fold(heldout, monkeypat
     from lerobot_dcrl.experiments.suite import Setting
 
     bc, rl = Setting.bc, Setting.rl
-    theirs = {
-        "dcrl_bc",
-        "dcrl",
-    }  # the other share's stages (the no-demonstration policy's: no_demonstration*)
+    # the other share's stages (the no-demonstration policy's are no_demonstration_bc and no_demonstration)
+    theirs = {"dcrl_bc", "dcrl"}
     monkeypatch.setattr(
         Setting, "bc", lambda s, name, *a: pytest.fail(name) if name in theirs else bc(s, name, *a)
     )
@@ -137,6 +135,15 @@ def test_a_lane_trains_and_evaluates_only_its_share_of_a_fold(heldout, monkeypat
     assert sum(t.successes for t in cells[0].per_task.values()) == round(
         pooled["success"] * pooled["episodes"]
     )
+
+
+def test_a_share_naming_an_unknown_policy_is_refused_before_any_work(tmp_path):
+    from lerobot_dcrl.experiments.cli import setting_for
+
+    s = setting_for("metaworld", 1, "smoke", tmp_path, "cpu")
+    with pytest.raises(ValueError, match=r"unknown policies \['no-demo'\]"):
+        few_shot_heldout.fold_cells(s, curve=False, policies=("no-demo",))
+    assert not any(tmp_path.iterdir())  # nothing exported or trained
 
 
 def test_carried_work_resumes_on_a_new_machine_training_and_evaluating_nothing_again(

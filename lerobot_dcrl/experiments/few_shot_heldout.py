@@ -162,6 +162,8 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
     conditions, each policy's evaluations as soon as it is trained (a stopped run has measured the earlier
     policies); ``curve``: also the training tasks and the budget curve. Two processes may share a fold's
     policies (``scripts/heldout_lanes.py``): their stages differ."""
+    if unknown := sorted(set(policies) - set(POLICY_NAMES)):
+        raise ValueError(f"unknown policies {unknown}: the held-out experiment's are {list(POLICY_NAMES)}")
     train = s.train_demos()
     bc_budget = {"bc_steps": s.scale.bc.steps, "bc_batch_size": s.scale.bc.batch_size}
     cells = []
