@@ -1,6 +1,7 @@
 """The navigation benchmark: generated mazes, the VizDoom env, its reward, the planner expert, its errors."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -169,14 +170,28 @@ def test_each_maze_draws_its_own_starts_and_solved_starts_come_at_the_geometric_
     assert len(solved.get("MAP01", set()) & solved.get("MAP02", set())) <= 2  # independent, not shared
 
 
-def test_a_fresh_vizdoom_config_creates_nothing_in_the_working_directory(tmp_path, monkeypatch):
-    """VizDoom creates ``./_vizdoom`` when it generates its config; the seeded one points into the cache."""
+def test_engines_started_side_by_side_create_nothing_in_the_working_directory(tmp_path, monkeypatch):
+    """VizDoom creates ``./_vizdoom`` when it generates a config, as it does when it reads a shared config
+    another engine is rewriting; each engine's own seeded config leaves the working directory empty."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from lerobot_dcrl.envs.maze.maze_env import make_doom_game
 
-    cache, cwd = tmp_path / "cache", tmp_path / "cwd"
+    cwd = tmp_path / "cwd"
     cwd.mkdir()
-    monkeypatch.setenv("DCRL_CACHE_DIR", str(cache))
+    monkeypatch.setenv("DCRL_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.chdir(cwd)
-    make_doom_game("MAP01").close()
+    configs = []
+
+    def open_and_close(_):
+        for _ in range(4):
+            game = make_doom_game("MAP01")
+            configs.append(Path(game.get_doom_config_path()))
+            game.close()
+            del game  # its config's folder goes with it
+
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(open_and_close, range(4)))
     assert list(cwd.iterdir()) == []
-    assert "./_vizdoom" not in (cache / "_vizdoom.ini").read_text()  # the engine kept the seeded paths
+    assert len(set(configs)) == len(configs) == 16  # no config shared between engines
+    assert not any(config.parent.exists() for config in configs)  # nor left behind

@@ -58,7 +58,7 @@ def make_doom_game(task: str) -> Any:
     game = vzd.DoomGame()
     game.set_doom_game_path(os.path.join(os.path.dirname(vzd.__file__), "freedoom2.wad"))
     game.set_doom_scenario_path(str(build_wad()))
-    game.set_doom_config_path(str(doom_config()))  # nothing in the current directory
+    game.set_doom_config_path(str(doom_config(game)))  # its own, nothing in the current directory
     game.set_doom_map(task)
     game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
     game.set_screen_format(vzd.ScreenFormat.GRAY8)

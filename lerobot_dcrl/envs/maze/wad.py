@@ -8,13 +8,18 @@ builder, so a changed layout or builder never reuses a stale file.
 
 VizDoom's engine writes its config (``_vizdoom.ini``) where it is told, but when it generates a fresh one it
 points the search and autoexec paths at ``./_vizdoom`` and creates that folder in the current directory.
-``doom_config`` therefore seeds the config in the cache with those paths pointing into the cache, so nothing
-is ever created in the user's working directory.
+``doom_config`` therefore seeds a config whose paths point elsewhere, so nothing is ever created in the user's
+working directory. Each engine gets its own config in a private temporary folder: the engine rewrites its
+config (not atomically) when it closes, and an engine starting beside one that is rewriting a shared file reads
+it half-written, generates a fresh one and creates ``./_vizdoom`` (measured: 6 processes opening and closing
+games on one shared config left ``./_vizdoom`` within 30 s).
 """
 
 import hashlib
 import os
+import shutil
 import tempfile
+import weakref
 from pathlib import Path
 
 from lerobot_dcrl.envs.maze.generator import LAYOUTS_FILE, SIZE, Maze, mazes
@@ -79,17 +84,17 @@ def build_wad() -> Path:
     return path
 
 
-def doom_config() -> Path:
-    """The engine's config file in the cache, seeded (atomically) so the engine never creates ``./_vizdoom``."""
-    path = cache_dir() / "_vizdoom.ini"
-    if path.is_file():
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    autoexec = path.parent / "autoexec.cfg"
-    sections = ["[IWADSearch.Directories]", "Path=.", "[FileSearch.Directories]", "Path=."]
+def doom_config(owner: object) -> Path:
+    """A config file for one engine, seeded (paths outside the working directory) in a private temporary folder.
+
+    The folder is removed when ``owner`` (the engine's game) is garbage-collected or the process exits.
+    """
+    folder = Path(tempfile.mkdtemp(prefix="dcrl-vizdoom-"))
+    weakref.finalize(owner, shutil.rmtree, folder, ignore_errors=True)
+    autoexec = folder / "autoexec.cfg"
+    sections = ["[IWADSearch.Directories]", f"Path={folder}", "[FileSearch.Directories]", f"Path={folder}"]
     for game in ("Doom", "Heretic", "Hexen", "Strife", "Chex"):
         sections += [f"[{game}.AutoExec]", f"Path={autoexec}"]
-    with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".ini.tmp", delete=False) as tmp:
-        tmp.write("\n".join(sections) + "\n")
-    Path(tmp.name).replace(path)
+    path = folder / "_vizdoom.ini"
+    path.write_text("\n".join(sections) + "\n")
     return path
