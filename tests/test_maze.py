@@ -181,17 +181,20 @@ def test_engines_started_side_by_side_create_nothing_in_the_working_directory(tm
     cwd.mkdir()
     monkeypatch.setenv("DCRL_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.chdir(cwd)
-    configs = []
+    configs, kept_seeded_paths = [], []
 
     def open_and_close(_):
         for _ in range(4):
             game = make_doom_game("MAP01")
-            configs.append(Path(game.get_doom_config_path()))
-            game.close()
+            config = Path(game.get_doom_config_path())
+            game.close()  # the engine rewrites its config as it closes
+            configs.append(config)
+            kept_seeded_paths.append("./_vizdoom" not in config.read_text())
             del game  # its config's folder goes with it
 
     with ThreadPoolExecutor(4) as pool:
         list(pool.map(open_and_close, range(4)))
     assert list(cwd.iterdir()) == []
+    assert all(kept_seeded_paths)  # each engine kept its seeded paths
     assert len(set(configs)) == len(configs) == 16  # no config shared between engines
     assert not any(config.parent.exists() for config in configs)  # nor left behind

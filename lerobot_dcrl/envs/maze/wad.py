@@ -12,7 +12,7 @@ points the search and autoexec paths at ``./_vizdoom`` and creates that folder i
 working directory. Each engine gets its own config in a private temporary folder: the engine rewrites its
 config (not atomically) when it closes, and an engine starting beside one that is rewriting a shared file reads
 it half-written, generates a fresh one and creates ``./_vizdoom`` (measured: 6 processes opening and closing
-games on one shared config left ``./_vizdoom`` within 30 s).
+games on one shared config left ``./_vizdoom`` within 34 s).
 """
 
 import hashlib
