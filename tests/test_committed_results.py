@@ -72,3 +72,17 @@ def test_every_pretrained_card_measures_its_rows_of_the_result(card):
     rows = [r for r in RESULTS["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
     fold = None if benchmark == "maze" else int(re.search(r"fold (\d)", text).group(1))
     assert rows and measured_section(rows, fold) in text
+
+
+def test_the_readme_heldout_table_is_the_result():
+    """The README's table of the held-out experiment is ``summary_table`` of ``results/few_shot_metaworld.json``
+    (15 held-out tasks: own, other, none, the no-demonstration policy, the paired verdicts), and its prose
+    quotes the summary's means."""
+    from lerobot_dcrl.experiments.few_shot_heldout import summary_table
+
+    report = json.loads((ROOT / "results" / "few_shot_metaworld.json").read_text())
+    readme = (ROOT / "README.md").read_text()
+    assert report["summary"]["heldout_tasks"] == 15 and report["summary"]["folds"] == [1, 2, 3]
+    assert "\n".join(summary_table(report)) in readme
+    for mean in ("own_n1_mean", "other_n3_mean", "no_demo_mean"):
+        assert f"{report['summary'][mean]:.1%}" in readme, mean

@@ -80,7 +80,8 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     assert set(report["summary"]) >= SUMMARY_KEYS and report["summary"]["folds"] == [1]
     assert all(c["verdict"] in VERDICTS for c in report["claims"])
     assert {c["claim"] for c in report["claims"]} >= {"dcrl: own n=1 beats other n=3 (held out)",
-                                                      "dcrl beats dcbc_mt with own n=1 (held out)"}  # fmt: skip
+                                                      "dcrl beats dcbc_mt with own n=1 (held out)",
+                                                      "dcbc_mt: own n=1 after 8 BC steps beats after 4 (fold 1, held out)"}  # fmt: skip
     text = results.with_suffix(".md").read_text()
     assert results.with_suffix(".png").stat().st_size > 0 and "| claim |" in text
     # the summary (the README's table): pooled over the folds' held-out tasks, here fold 1's "all" rows

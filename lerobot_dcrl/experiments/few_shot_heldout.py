@@ -227,6 +227,18 @@ def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
             "p_value": p_value, "verdict": verdict(p_value, int(np.sign(rate - level)))}  # fmt: skip
 
 
+def curve_claim(cells: list[Cell]) -> dict | None:
+    """ "More BC buys more": the budget curve's last checkpoint against the scale's own budget (dcbc_mt's
+    checkpoint), own n=1 on the curve fold's held-out tasks, paired; None without a curve."""
+    own = {c.step: c for c in cells if c.step is not None and (c.demos, c.n) == ("own", 1)}
+    budget = next((c.budget["bc_steps"] for c in _find(cells, policy="dcbc_mt")), None)
+    if budget not in own or max(own) == budget:
+        return None
+    top = max(own)
+    return paired_claim(f"dcbc_mt: own n=1 after {top} BC steps beats after {budget} (fold {CURVE_FOLD}, held out)",
+                        [own[top]], [own[budget]])  # fmt: skip
+
+
 def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict], dict]:
     test = {"split": "test"}
     claims = []
@@ -240,6 +252,8 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
                                   TARGET_OWN_MEAN))  # fmt: skip
     claims.append(paired_claim("dcrl beats dcbc_mt with own n=1 (held out)", _find(cells, policy="dcrl", demos="own", n=1, **test),
                                _find(cells, policy="dcbc_mt", demos="own", n=1, **test)))  # fmt: skip
+    if curve := curve_claim(cells):
+        claims.append(curve)
     train = _find(cells, split="train", policy="dcbc_mt", demos="own", n=1)
     if train:
         claims.append(paired_claim("dcbc_mt: own n=1 beats other n=1 (training tasks)", train,
@@ -360,7 +374,9 @@ def figure(report: dict, png: Path) -> Path:
     rows = report["rows"]
     policies = ("dcrl", "dcbc_mt")
     test = [r for r in rows if r["split"] == "test" and r["task"] != "all" and "step" not in r]
-    tasks = list(dict.fromkeys(r["task"] for r in test if r["policy"] in policies))
+    folds = {r["task"]: r["fold"] for r in test if r["policy"] in policies}
+    tasks = list(folds)
+    no_demo = {r["task"]: (r["success"], r["success_ci95"]) for r in test if r["policy"] == "no_demo"}
     curve = sorted((r for r in rows if "step" in r and r["task"] == "all"), key=lambda r: r["step"])
     fig, axes = plt.subplots(len(policies), 2 if curve else 1, figsize=(14 if curve else 10, 4 * len(policies)),
                              squeeze=False, gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
@@ -368,8 +384,10 @@ def figure(report: dict, png: Path) -> Path:
         series = {f"{POLICY_NAMES[policy]} {demos} n={n}": {r["task"]: (r["success"], r["success_ci95"])
                                                           for r in test if (r["policy"], r["demos"], r["n"]) == (policy, demos, n)}
                   for demos, n in (("own", 1), ("other", 3), ("none", 0))}  # fmt: skip
-        success_bars(ax, tasks, series, [t.removesuffix("-v3") for t in tasks], rotation=60)
-        ax.set(title=f"{POLICY_NAMES[policy]}, held-out tasks: own vs unrelated-task vs no demonstration")
+        if no_demo:  # the paper's comparison: a policy trained without demonstrations (supplementary 4.7)
+            series["no-demonstration policy"] = no_demo
+        success_bars(ax, tasks, series, [f"{folds[t]}: {t.removesuffix('-v3')}" for t in tasks], rotation=60)
+        ax.set(title=f"{POLICY_NAMES[policy]}, held-out tasks (fold: task): own vs unrelated task vs none")
         ax.legend(fontsize=7)
     if curve:
         ax = axes[0][1]
