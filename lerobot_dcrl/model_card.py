@@ -39,14 +39,17 @@ def benchmark_of(config) -> Benchmark | None:
     return None
 
 
-def eval_command(config, repo_id: str | None, dataset_repo_id: str | None) -> str:
-    """An example ``lerobot-eval`` of the checkpoint with 3 demonstrations of each task."""
+def eval_command(
+    config, repo_id: str | None, dataset_repo_id: str | None, eval_task: str | None = None
+) -> str:
+    """An example ``lerobot-eval`` of the checkpoint with 3 demonstrations of each task of ``eval_task`` (default:
+    fold 1's held-out tasks, or the held-out mazes)."""
     benchmark = benchmark_of(config)
     policy = repo_id or "<this checkpoint>"
     if benchmark is None:
         return (f"lerobot-eval --policy.path={policy} --env.type=<a dcrl env type> --env.n_demos=3 "
                 "--env.demo_repo_id=<demonstrations of the tasks> --env.demo_root=<their local copy>")  # fmt: skip
-    test = "fold1" if benchmark.name == "metaworld" else "test"
+    test = eval_task or ("fold1" if benchmark.name == "metaworld" else "test")
     demos = dataset_repo_id or benchmark.repo_id
     options = " ".join(benchmark.env_options)
     return (f"lerobot-eval --policy.path={policy} --env.type={benchmark.env_type} --env.task={test} --env.n_demos=3 "
@@ -55,10 +58,16 @@ def eval_command(config, repo_id: str | None, dataset_repo_id: str | None) -> st
 
 
 def model_card(
-    config, dataset_repo_id: str | None, training: str, repo_id: str | None = None, measured: str = ""
+    config,
+    dataset_repo_id: str | None,
+    training: str,
+    repo_id: str | None = None,
+    measured: str = "",
+    eval_task: str | None = None,
 ) -> ModelCard:
     """The card of a ``dcrl`` checkpoint of ``config``, trained as ``training`` says on ``dataset_repo_id``;
-    ``measured``: a markdown section of its measured figures (episodes, 95% intervals, floor), if any."""
+    ``measured``: a markdown section of its measured figures (episodes, 95% intervals, floor), if any;
+    ``eval_task``: the ``--env.task`` of its example evaluation (``eval_command``)."""
     benchmark = benchmark_of(config)
     card_data = ModelCardData(
         license=config.license or "apache-2.0",
@@ -72,7 +81,7 @@ def model_card(
     action = config.action_feature
     context = {
         "title": f"dcrl{'' if benchmark is None else ' for ' + benchmark.env_type}: a demonstration-conditioned policy",
-        "eval_command": eval_command(config, repo_id, dataset_repo_id),
+        "eval_command": eval_command(config, repo_id, dataset_repo_id, eval_task),
         "training": training,
         "dataset": dataset_repo_id or "not recorded",
         "state": "not set" if state is None else f"{state.shape[0]}-dim" + (" (the paper's 13 selected)" if config.use_paper_state else ""),
@@ -91,9 +100,14 @@ def model_card(
 
 
 def write_model_card(
-    directory: Path, config, dataset_repo_id: str | None, training: str, measured: str = ""
+    directory: Path,
+    config,
+    dataset_repo_id: str | None,
+    training: str,
+    measured: str = "",
+    eval_task: str | None = None,
 ) -> Path:
     """``directory/README.md``: the card of the checkpoint saved there."""
     path = Path(directory) / CARD_FILE
-    model_card(config, dataset_repo_id, training, config.repo_id, measured).save(str(path))
+    model_card(config, dataset_repo_id, training, config.repo_id, measured, eval_task).save(str(path))
     return path

@@ -104,19 +104,20 @@ def test_a_held_out_experiments_policy_is_published_with_its_measured_tasks(tmp_
                 "success": successes / 50, "success_ci95": [0.1, 0.9], "floor": 0.0, **extra}  # fmt: skip
 
     report = {
-        "rows": [row(1, "dcrl", "plate-slide-side-v3", "own", 1, 50), row(1, "dcrl", "plate-slide-side-v3", "other", 3, 5,
-                 demo_task="pick-out-of-hole-v3"), row(1, "dcrl", "all", "none", 0, 3), row(2, "dcrl", "reach-v3", "own", 1, 7),
-                 row(1, "dcbc_mt", "reach-v3", "own", 1, 9), {**row(1, "dcrl", "all", "own", 1, 11), "step": 300}],
-        "claims": [], "summary": {}, "derangements": {"1": {}},
+        "rows": [row(2, "dcrl", "plate-slide-side-v3", "own", 1, 50), row(2, "dcrl", "plate-slide-side-v3", "other", 3, 5,
+                 demo_task="pick-out-of-hole-v3"), row(2, "dcrl", "all", "none", 0, 3), row(1, "dcrl", "reach-v3", "own", 1, 7),
+                 row(2, "dcbc_mt", "reach-v3", "own", 1, 9), {**row(2, "dcrl", "all", "own", 1, 11), "step": 300}],
+        "claims": [], "summary": {}, "derangements": {"2": {}},
         "budgets": {"scale": "cpu", "bc": {"steps": 1200, "batch_size": 256}, "rl": {"frames": 180000, "n_envs": 16},
                     "paper_fraction_bc": 0.012},
     }  # fmt: skip
     results = tmp_path / "few_shot_metaworld.json"
     results.write_text(json.dumps(report))
     out = tmp_path / "published"
-    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=1", "--policy.name=dcrl",
+    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=metaworld", "--fold=2", "--policy.name=dcrl",
                      f"--results={results}", f"--output_dir={out}", "--code=commit abc1234"])  # fmt: skip
     card = (out / "README.md").read_text()
+    assert "--env.task=fold2 " in card  # its example evaluation is on its own fold's held-out tasks
     assert "| plate-slide-side-v3 | 1 of its own | 50 | 100.0% [10.0%, 90.0%] | 0.0% |" in card
     assert "| plate-slide-side-v3 | 3 of pick-out-of-hole-v3 | 50 | 10.0% [10.0%, 90.0%] | 0.0% |" in card
     assert "| all | none | 50 | 6.0% [10.0%, 90.0%] | 0.0% |" in card

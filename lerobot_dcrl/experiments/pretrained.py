@@ -108,7 +108,8 @@ def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, po
     with building(output_dir) as staging:
         shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
         write_model_card(staging, config, get_benchmark(benchmark).repo_id,
-                         training_text(report, benchmark, policy, fold, code), measured_section(rows, fold))  # fmt: skip
+                         training_text(report, benchmark, policy, fold, code), measured_section(rows, fold),
+                         eval_task=None if fold is None else f"fold{fold}")  # fmt: skip
     return output_dir
 
 
@@ -183,7 +184,8 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
     with building(output_dir) as staging:
         shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
         write_model_card(staging, config, get_benchmark("metaworld").repo_id,
-                         heldout_training_text(report, policy, fold, code), heldout_measured_section(rows, fold))  # fmt: skip
+                         heldout_training_text(report, policy, fold, code), heldout_measured_section(rows, fold),
+                         eval_task=f"fold{fold}")  # fmt: skip
     return output_dir
 
 
