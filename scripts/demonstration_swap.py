@@ -1,0 +1,101 @@
+"""What does a policy do with another task's demonstrations? One Meta-World task played with the demonstrations
+of each of several tasks (its own among them), through LeRobot's ``rollout`` on the protocol's seeds (1000 + i,
+deterministic actions), recording per episode the success, how the task's object moved (its distance to the
+goal at the first and the last step) and where the hand went (its closest approach to the object, its distance
+to the goal at the end); Meta-World's state: the hand at [0:3], the object at [4:7], the goal at [36:39].
+
+    .venv/bin/python scripts/demonstration_swap.py \\
+        --policy pretrained/dcbc_mt_metaworld_fold3_heldout_cpu --task door-close-v3 \\
+        --demo_tasks door-close-v3 faucet-open-v3 door-open-v3 --demos outputs/experiments/metaworld_fold1_cpu/data/plain
+
+Written for fold 3's door-close (docs/results.md): it succeeds with faucet-open's demonstrations and not with its own.
+"""
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+HAND, OBJECT, GOAL = slice(0, 3), slice(4, 7), slice(36, 39)  # Meta-World v3's 39-dim state
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--policy", type=Path, required=True)
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--demo_tasks", nargs="+", required=True)
+    parser.add_argument("--demos", type=Path, required=True, help="the LeRobot dataset of demonstrations")
+    parser.add_argument("--n_demos", type=int, default=1)
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--batch_size", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=None, help="a JSON of the per-episode figures")
+    args = parser.parse_args()
+
+    from lerobot.envs.utils import close_envs
+    from lerobot.scripts.lerobot_eval import rollout
+
+    from lerobot_dcrl.envs.configs import build_vector_envs, check_demonstrations
+    from lerobot_dcrl.experiments.protocol import load_protocol_policy, protocol_config, success_interval
+
+    flags = ["--env.type=dcrl_metaworld", f"--env.task={args.task}", f"--env.demo_root={args.demos}",
+             "--env.render_frames=false", f"--env.n_demos={args.n_demos}", f"--n_demos=[{args.n_demos}]",
+             f"--eval.n_episodes={args.episodes}", f"--eval.batch_size={args.batch_size}",
+             f"--output_dir={tempfile.mkdtemp()}"]  # fmt: skip
+    cfg = protocol_config(args.policy, flags)
+    check_demonstrations(args.demo_tasks, cfg.env, args.n_demos)
+    policy, processors, env_processors = load_protocol_policy(cfg)
+    factory = cfg.env.env_factory()
+    report = {}
+    for demo_task in args.demo_tasks:
+        envs = build_vector_envs({args.task: [args.task]},
+                                 lambda task, d=demo_task: factory(task=task, demo_task=d), args.batch_size, False)  # fmt: skip
+        env = envs[args.task][0]
+        success, start, end, reach, hand_end = [], [], [], [], []
+        try:
+            for first in range(0, args.episodes, args.batch_size):
+                seeds = list(range(cfg.seed + first, cfg.seed + first + args.batch_size))
+                with torch.no_grad():
+                    data = rollout(
+                        env, policy, *env_processors, *processors, seeds=seeds, return_observations=True
+                    )
+                state = data["observation"]["observation.state"].numpy()  # (batch, steps + 1, 39)
+                done = data["done"].numpy().astype(bool)
+                last = done.argmax(axis=1)  # the step each episode ended at
+                distance = np.linalg.norm(state[..., OBJECT] - state[..., GOAL], axis=-1)
+                success += data["success"].numpy().any(axis=1).tolist()
+                start += distance[:, 0].tolist()
+                end += distance[np.arange(len(last)), last].tolist()
+                steps = np.arange(state.shape[1])[None, :] <= last[:, None]  # the episode's own steps
+                to_object = np.linalg.norm(state[..., HAND] - state[..., OBJECT], axis=-1)
+                reach += np.where(steps, to_object, np.inf).min(axis=1).tolist()
+                hand_end += np.linalg.norm(state[..., HAND] - state[..., GOAL], axis=-1)[
+                    np.arange(len(last)), last
+                ].tolist()
+        finally:
+            close_envs(envs)
+        n = len(success)
+        report[demo_task] = {"episodes": n, "success": float(np.mean(success)),
+                             "success_ci95": success_interval(int(np.sum(success)), n),
+                             "object_goal_distance_start": float(np.mean(start)),
+                             "object_goal_distance_end": float(np.mean(end)),
+                             "episodes_object_moved_away": int(np.sum(np.array(end) > np.array(start) + 0.01)),
+                             "hand_object_closest": float(np.mean(reach)), "hand_goal_distance_end": float(np.mean(hand_end))}  # fmt: skip
+        r = report[demo_task]
+        print(f"{args.task} with {args.n_demos} of {demo_task}: success {r['success']:.0%} of {n} "
+              f"[{r['success_ci95'][0]:.0%}, {r['success_ci95'][1]:.0%}], object-goal distance "
+              f"{r['object_goal_distance_start']:.3f} -> {r['object_goal_distance_end']:.3f} m, "
+              f"moved away in {r['episodes_object_moved_away']}; hand: closest to the object {r['hand_object_closest']:.3f} m, "
+              f"to the goal at the end {r['hand_goal_distance_end']:.3f} m", flush=True)  # fmt: skip
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"policy": str(args.policy), "task": args.task, "n_demos": args.n_demos,
+                                        "seeds": f"{cfg.seed} + i", "by_demo_task": report}, indent=2))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
