@@ -113,3 +113,29 @@ def test_the_committed_pretrained_metaworld_checkpoint_acts_and_re_measures_its_
     successes = int(sum(remeasured["metrics"]["successes"]))
     bound = fewest_successes(committed["successes"], committed["episodes"], 10)
     assert successes >= bound, f"{successes}/10 on {task}, under the {bound} its committed {committed} allows"
+
+
+def test_the_demonstration_swap_re_measures_fold_3s_door_close(tmp_path):
+    """``scripts/demonstration_swap.py`` on ``pretrained/dcbc_mt_metaworld_fold3_heldout_cpu``, door-close with one
+    demonstration of faucet-open and one of its own (5 episodes each, the protocol's first seeds, demonstrations
+    freshly exported by the committed experts): faucet-open's closes the door at least as often as its committed
+    result allows (results/door_close_demonstration_swap.json: 20 of 20), its own less often, and every figure the
+    script writes is there."""
+    from datasets_build.export import ExportSettings, export_dataset
+
+    committed = json.loads((REPO / "results" / "door_close_demonstration_swap.json").read_text())[
+        "by_demo_task"
+    ]
+    demos = export_dataset(
+        ["door-close-v3", "faucet-open-v3"], tmp_path / "demos", ExportSettings(episodes=2)
+    )
+    out = tmp_path / "swap.json"
+    run_cli([BIN / "python", REPO / "scripts" / "demonstration_swap.py", "--policy",
+             REPO / "pretrained" / "dcbc_mt_metaworld_fold3_heldout_cpu", "--task", "door-close-v3", "--demo_tasks",
+             "faucet-open-v3", "door-close-v3", "--demos", demos, "--episodes", "5", "--out", out])  # fmt: skip
+    measured = json.loads(out.read_text())["by_demo_task"]
+    assert set(measured["door-close-v3"]) == set(committed["door-close-v3"])
+    faucet = committed["faucet-open-v3"]
+    bound = fewest_successes(round(faucet["success"] * faucet["episodes"]), faucet["episodes"], 5)
+    assert round(measured["faucet-open-v3"]["success"] * 5) >= bound
+    assert measured["door-close-v3"]["success"] < measured["faucet-open-v3"]["success"]
