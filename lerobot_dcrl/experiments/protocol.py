@@ -110,6 +110,12 @@ def protocol_config(policy: Path, flags: list[str]) -> ProtocolConfig:
 
 
 # -- statistics ---------------------------------------------------------------------------------------------
+def episode_ends(done: np.ndarray) -> np.ndarray:
+    """Per episode of a ``rollout`` batch (``done``: batch x steps, cumulative), the index of its last step: its
+    first ``done``, or the batch's last step if it has none."""
+    return np.where(done.any(axis=1), done.argmax(axis=1), done.shape[1] - 1)
+
+
 def rollout_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
     """Per episode of one LeRobot ``rollout`` batch: success, discounted and undiscounted return, and whether
     it succeeded at its first step.
@@ -119,7 +125,7 @@ def rollout_metrics(rollout_data: dict, gamma: float) -> dict[str, np.ndarray]:
     reward = rollout_data["reward"].double().numpy()
     done = rollout_data["done"].numpy().astype(bool)
     success = rollout_data["success"].numpy().astype(bool)
-    last = np.where(done.any(axis=1), done.argmax(axis=1), reward.shape[1] - 1)
+    last = episode_ends(done)
     episodes = [
         returns.episode_metrics(reward[i, : last[i] + 1], success[i, : last[i] + 1].any(), gamma)
         for i in range(len(reward))
