@@ -43,7 +43,14 @@ from datasets_build.experts import (
     make_expert,
     rollout_episode,
 )
-from lerobot_dcrl.atomic import STAGING_MARKER, building, exclusive, remove_stale, write_json
+from lerobot_dcrl.atomic import (
+    STAGING_MARKER,
+    building,
+    exclusive,
+    remove_directory,
+    remove_stale,
+    write_json,
+)
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, settings_of
@@ -428,6 +435,7 @@ def remove_parts(root: Path) -> int:
             f"--remove_parts: {root} is not a finished export; its parts are what a rerun resumes from"
         )
     with exclusive(lock_file_for(root), f"the dataset root {root}"):
+        remove_stale(parts_dir)  # a killed removal's trash (marked, ours)
         if not parts_dir.is_dir():
             return 0
         foreign = [p.name for p in parts_dir.iterdir()
@@ -436,7 +444,7 @@ def remove_parts(root: Path) -> int:
             raise FileExistsError(f"--remove_parts: {parts_dir} holds {sorted(foreign)}, not written by lerobot-dcrl-export; "
                                   "delete it yourself if you mean to")  # fmt: skip
         freed = sum(p.stat().st_size for p in parts_dir.rglob("*") if p.is_file())
-        shutil.rmtree(parts_dir)
+        remove_directory(parts_dir)
     return freed
 
 

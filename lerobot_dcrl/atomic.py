@@ -4,7 +4,9 @@
   beside it and renamed into place (``building``, ``replace_directory``).
 - Nothing the user made is deleted: a job deletes only directories it created itself, which are unique
   (``tempfile.mkdtemp``) and hold a marker file (``STAGING_MARKER``). A killed job leaves its marked staging
-  directory behind; the next run of the job removes it (``remove_stale``), and nothing else.
+  directory behind; the next run of the job removes it (``remove_stale``, ``remove_stale_in``), and nothing
+  else. A directory a job deletes is first renamed into such a marked trash directory (``remove_directory``), so
+  a kill during the deletion never leaves a half-deleted directory under its name.
 - Two runs of a job on the same output do not interleave: ``exclusive`` takes an advisory lock
   (``filelock``, an ``fcntl`` lock on Linux) that the OS releases when the process dies, so a crashed run
   never leaves it stuck; the second run refuses at once.
@@ -48,15 +50,33 @@ def _marked_directory(target: Path, kind: str) -> Path:
     return directory
 
 
-def remove_stale(target: Path) -> list[Path]:
-    """Delete the staging and trash directories that killed jobs left beside ``target`` (marked ones only)."""
+def _remove_marked(pattern: str, parent: Path) -> list[Path]:
     removed = []
     for kind in _KINDS:
-        for path in Path(target).parent.glob(f".{glob.escape(Path(target).name)}.{kind}-*"):
+        for path in Path(parent).glob(f"{pattern}.{kind}-*"):
             if (path / STAGING_MARKER).is_file():
                 shutil.rmtree(path)
                 removed.append(path)
     return removed
+
+
+def remove_stale(target: Path) -> list[Path]:
+    """Delete the staging and trash directories that killed jobs left beside ``target`` (marked ones only)."""
+    return _remove_marked(f".{glob.escape(Path(target).name)}", Path(target).parent)
+
+
+def remove_stale_in(parent: Path) -> list[Path]:
+    """Delete the staging and trash directories that killed jobs left in ``parent``, whatever their target
+    (marked ones only): for a job that holds ``parent``'s lock, any there are leftovers."""
+    return _remove_marked(".*", parent)
+
+
+def remove_directory(target: Path) -> None:
+    """Delete ``target``, a directory the job made: renamed at once into a fresh marked trash directory (one
+    atomic step), then deleted there; a kill leaves only the trash, which ``remove_stale`` removes."""
+    trash = _marked_directory(Path(target), "old")
+    Path(target).rename(trash / Path(target).name)
+    shutil.rmtree(trash)
 
 
 def replace_directory(new: Path, target: Path) -> None:

@@ -124,6 +124,7 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
     print(f"lerobot-dcrl-rl: {kills} kills landed, every checkpoint loadable")
     _timed([*args, "--resume=true"], tmp_path)
     last = out / "checkpoints" / "last"
+    assert not list((out / "checkpoints").glob(".*"))  # no staging or trash of a killed run is left
     assert json.loads((last / "training_state" / "rl_state.json").read_text())["frames"] >= 1600
     DcrlPolicy.from_pretrained(last / "pretrained_model")
 

@@ -11,12 +11,12 @@ leaves a half-written one), the trainer's state, ``metrics.jsonl`` and the run's
     .lock                                        the advisory lock: one lerobot-dcrl-rl writes the run at a time
 
 A checkpoint is written under a hidden temporary name and renamed into place; resuming takes the newest
-complete one. Only every ``save_freq``-th checkpoint and the newest are kept.
+complete one. Only every ``save_freq``-th checkpoint and the newest are kept; one pruned is first renamed
+away (``atomic.remove_directory``), so a checkpoint's name always holds the whole of it.
 """
 
 import dataclasses
 import json
-import shutil
 from pathlib import Path
 
 import draccus
@@ -24,7 +24,7 @@ from lerobot.common.train_utils import load_training_state, save_training_state,
 from lerobot.configs import PreTrainedConfig
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR, TRAINING_STATE_DIR
 
-from lerobot_dcrl.atomic import building, remove_stale
+from lerobot_dcrl.atomic import building, remove_directory, remove_stale_in
 from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, RLTrainConfig
 
 RL_STATE_FILE = "rl_state.json"
@@ -81,7 +81,7 @@ def save_checkpoint(
     update = state.update
     root = checkpoints_dir(cfg.output_dir)
     final = root / f"{update:06d}"
-    remove_stale(final)
+    remove_stale_in(root)  # what a killed run was building or deleting (the run holds the lock)
     with building(final) as staging:
         pretrained = staging / PRETRAINED_MODEL_DIR
         training = (f"RL stage (`lerobot-dcrl-rl`, PPO with the settings of `rl_config.json`): {state.frames:,} "
@@ -96,7 +96,7 @@ def save_checkpoint(
     update_last_checkpoint(final)
     for old in complete_checkpoints(cfg.output_dir)[:-1]:
         if int(old.name) % cfg.save_freq != 0:
-            shutil.rmtree(old)
+            remove_directory(old)  # a kill never leaves a half-deleted checkpoint under its name
     return final
 
 
