@@ -47,7 +47,7 @@ from datasets_build.expert_store import (
     staging_dir,
 )
 from datasets_build.experts import make_expert, rollout_episode
-from lerobot_dcrl.atomic import exclusive, replace_directory, write_json
+from lerobot_dcrl.atomic import exclusive, remove_directory, remove_stale, replace_directory, write_json
 from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
@@ -375,16 +375,18 @@ def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
     ):
         return committed
     attempt_root = root / STAGING_DIR / "retries"
+    attempt_dir = expert_dir(benchmark, task, attempt_root)
+    remove_stale(attempt_dir)  # the trash of a killed retry's removal (marked, ours)
     attempt = train_expert(benchmark, task, settings, attempt_root)
     better = attempt["gate_success_rate"] > committed["gate_success_rate"]
     kept, other = (attempt, committed) if better else (committed, attempt)
     kept["attempts"] = [*committed.pop("attempts", []), _attempt_summary(other)]
-    attempt_dir = expert_dir(benchmark, task, attempt_root)
     kept_dir = attempt_dir if better else expert_dir(benchmark, task, root)
     write_json(kept_dir / MANIFEST_FILE, kept)
     if better:
         replace_directory(attempt_dir, expert_dir(benchmark, task, root))
-    shutil.rmtree(attempt_dir, ignore_errors=True)
+    if attempt_dir.exists():  # the worse attempt (the better one was moved into place)
+        remove_directory(attempt_dir)
     return kept
 
 
