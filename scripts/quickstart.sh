@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Few-shot imitation in about 5 minutes on 2 CPU cores, with real LeRobot tools and a COMMITTED checkpoint:
-# pretrained/dcbc_mt_metaworld_fold1_cpu (DCBC+MT, trained by lerobot-train on fold 1's 45 training tasks only,
+# pretrained/dcbc_mt_metaworld_fold1_heldout_cpu (DCBC+MT, trained by lerobot-train on fold 1's 45 training tasks only,
 # see its README) on two of fold 1's HELD-OUT tasks, which it never saw, on the same 10 seeds per task, shown
 #   own    one demonstration of the task itself,
 #   other  one demonstration of an unrelated task (the other task's, of another family: --env.demos_of=other),
@@ -19,7 +19,7 @@ cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1
 OUT=${OUT:-outputs/quickstart}
 TASKS=${TASKS:-plate-slide-side-v3,reach-v3}
-CHECKPOINT=pretrained/dcbc_mt_metaworld_fold1_cpu
+CHECKPOINT=pretrained/dcbc_mt_metaworld_fold1_heldout_cpu
 EPISODES=${EPISODES:-10}
 BIN=.venv/bin
 
