@@ -73,7 +73,8 @@ def remove_stale_in(parent: Path) -> list[Path]:
 
 def remove_directory(target: Path) -> None:
     """Delete ``target``, a directory the job made: renamed at once into a fresh marked trash directory (one
-    atomic step), then deleted there; a kill leaves only the trash, which ``remove_stale`` removes."""
+    atomic step), then deleted there; a kill leaves only the trash, which ``remove_stale`` (or ``remove_stale_in``)
+    removes."""
     trash = _marked_directory(Path(target), "old")
     Path(target).rename(trash / Path(target).name)
     shutil.rmtree(trash)

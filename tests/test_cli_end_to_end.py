@@ -88,7 +88,7 @@ def test_the_committed_pretrained_metaworld_checkpoint_acts_and_re_measures_its_
     the held-out plate-slide-side-v3 with one demonstration of its own (10 episodes, the protocol's first seeds,
     demonstrations freshly exported by its committed expert), succeeds at least as often as its committed result
     allows (results/bc_sampler_quality.json: 43 of 50, the old arm is this checkpoint; ``tests.bounds``). With
-    none or another task's it succeeded 0 of 10 (the quickstart), so a policy that stopped reading its
+    none or another task's it succeeded 0 of 10 (the quickstart of 2026-12-18), so a policy that stopped reading its
     demonstration fails here."""
     from datasets_build.export import ExportSettings, export_dataset
 
