@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.atomic import building, write_json, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import family_derangement
@@ -113,13 +113,13 @@ def continued_bc(s: Setting, source: Path, steps: int) -> Path:
 
 def _continue_bc(source: Path, out: Path, steps: int) -> None:
     if not (out / "done").is_file():
-        if not (out / "checkpoints").is_dir():
-            shutil.rmtree(out, ignore_errors=True)
-            shutil.copytree(source, out, symlinks=True, ignore=shutil.ignore_patterns("done"))
+        if not (out / "checkpoints").is_dir():  # copied whole or not at all (a kill leaves no partial copy)
+            with building(out) as staging:
+                shutil.copytree(source, staging, symlinks=True, ignore=shutil.ignore_patterns("done"))
         config = out / "checkpoints" / "last" / stages.PRETRAINED / "train_config.json"
         train_config = json.loads(config.read_text())
         train_config["steps"], train_config["output_dir"] = steps, str(out)
-        config.write_text(json.dumps(train_config, indent=4))
+        write_text(config, json.dumps(train_config, indent=4))
         stages.run([stages.BIN / "lerobot-train", f"--config_path={config}", "--resume=true"],
                    out.with_name(out.name + ".log"))  # fmt: skip
         (out / "done").write_text("")
