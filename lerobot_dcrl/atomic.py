@@ -6,7 +6,8 @@
   (``tempfile.mkdtemp``) and hold a marker file (``STAGING_MARKER``). A killed job leaves its marked staging
   directory behind; the next run of the job removes it (``remove_stale``, ``remove_stale_in``), and nothing
   else. A directory a job deletes is first renamed into such a marked trash directory (``remove_directory``), so
-  a kill during the deletion never leaves a half-deleted directory under its name.
+  a kill during the deletion never leaves a half-deleted directory under its name; a marked directory is deleted
+  with its marker last (``_delete_marked``), so a kill part-way leaves it marked (or empty) for the next run.
 - Two runs of a job on the same output do not interleave: ``exclusive`` takes an advisory lock
   (``filelock``, an ``fcntl`` lock on Linux) that the OS releases when the process dies, so a crashed run
   never leaves it stuck; the second run refuses at once.
@@ -50,12 +51,28 @@ def _marked_directory(target: Path, kind: str) -> Path:
     return directory
 
 
+def _delete_marked(directory: Path) -> None:
+    """Delete the marked ``directory``, its marker last (``shutil.rmtree`` alone may delete the marker first, and a
+    kill after that would leave an unmarked directory that no later run may remove)."""
+    for child in directory.iterdir():
+        if child.name == STAGING_MARKER:
+            continue
+        if child.is_dir() and not child.is_symlink():
+            shutil.rmtree(child)
+        else:
+            child.unlink()
+    shutil.rmtree(directory)
+
+
 def _remove_marked(pattern: str, parent: Path) -> list[Path]:
     removed = []
     for kind in _KINDS:
         for path in Path(parent).glob(f"{pattern}.{kind}-*"):
             if (path / STAGING_MARKER).is_file():
-                shutil.rmtree(path)
+                _delete_marked(path)
+                removed.append(path)
+            elif path.is_dir() and not path.is_symlink() and not any(path.iterdir()):
+                path.rmdir()  # emptied by a kill between its marker's deletion and its own: holds nothing
                 removed.append(path)
     return removed
 
@@ -77,7 +94,7 @@ def remove_directory(target: Path) -> None:
     removes."""
     trash = _marked_directory(Path(target), "old")
     Path(target).rename(trash / Path(target).name)
-    shutil.rmtree(trash)
+    _delete_marked(trash)
 
 
 def replace_directory(new: Path, target: Path) -> None:
@@ -87,7 +104,7 @@ def replace_directory(new: Path, target: Path) -> None:
     if target.exists():
         target.rename(trash / target.name)
     new.rename(target)
-    shutil.rmtree(trash)
+    _delete_marked(trash)
 
 
 @contextmanager
@@ -100,7 +117,8 @@ def building(target: Path) -> Iterator[Path]:
         yield staging / target.name
         replace_directory(staging / target.name, target)
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        if staging.is_dir():
+            _delete_marked(staging)
 
 
 @contextmanager
