@@ -56,24 +56,31 @@ def _kill_after(monkeypatch, deletions: int) -> None:
     monkeypatch.setattr(os, "rmdir", deleting(real_rmdir))
 
 
+def _finished_before_the_kill(action, path, deletions: int) -> bool:
+    """Run ``action(path)`` with a kill at its ``deletions + 1``-th deletion (``_kill_after``); True if it ended
+    first."""
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        _kill_after(monkeypatch, deletions)
+        try:
+            action(path)
+        except _Killed:
+            return False
+    return True
+
+
+def _trash_left_as_it_should(path) -> bool:  # marked until it is empty
+    return (path / atomic.STAGING_MARKER).is_file() or not any(path.iterdir())
+
+
 def test_a_deletion_killed_at_any_step_leaves_nothing_under_the_name_and_the_next_run_clears_it(tmp_path):
     for deletions in range(100):  # a kill after 0, 1, 2, ... deletions, until the deletion finishes
         root = tmp_path / f"kill-{deletions}" / "checkpoints"
         target, kept = root / "000019", root / "000020"
         _tree(target), _tree(kept)
-        with pytest.MonkeyPatch.context() as monkeypatch:
-            _kill_after(monkeypatch, deletions)
-            try:
-                atomic.remove_directory(target)
-                finished = True
-            except _Killed:
-                finished = False
+        finished = _finished_before_the_kill(atomic.remove_directory, target, deletions)
         assert not target.exists()  # gone from its name at once: never seen half-deleted
         leftovers = sorted(p for p in root.iterdir() if p.name.startswith("."))
-        # the trash stays marked until it is empty
-        assert all((p / atomic.STAGING_MARKER).is_file() or not any(p.iterdir()) for p in leftovers), (
-            deletions
-        )
+        assert all(_trash_left_as_it_should(p) for p in leftovers), deletions
         assert atomic.remove_stale_in(root) == leftovers
         assert sorted(p.name for p in root.iterdir()) == ["000020"]  # nothing else touched
         assert (kept / "pretrained_model" / "config.json").is_file()
@@ -88,14 +95,8 @@ def test_a_stale_removal_killed_at_any_step_is_finished_by_the_next(tmp_path):
         root = tmp_path / f"kill-{deletions}"
         trash = atomic._marked_directory(root / "000019", "old")
         _tree(trash / "000019")
-        with pytest.MonkeyPatch.context() as monkeypatch:
-            _kill_after(monkeypatch, deletions)
-            try:
-                atomic.remove_stale_in(root)
-                finished = True
-            except _Killed:
-                finished = False
-        assert not trash.exists() or (trash / atomic.STAGING_MARKER).is_file() or not any(trash.iterdir())
+        finished = _finished_before_the_kill(atomic.remove_stale_in, root, deletions)
+        assert not trash.exists() or _trash_left_as_it_should(trash), deletions
         atomic.remove_stale_in(root)
         assert list(root.iterdir()) == []
         if finished:
