@@ -47,7 +47,14 @@ from datasets_build.expert_store import (
     staging_dir,
 )
 from datasets_build.experts import make_expert, rollout_episode
-from lerobot_dcrl.atomic import exclusive, remove_directory, remove_stale, replace_directory, write_json
+from lerobot_dcrl.atomic import (
+    building,
+    exclusive,
+    remove_directory,
+    remove_stale,
+    replace_directory,
+    write_json,
+)
 from lerobot_dcrl.checks import readable_weights, require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
@@ -277,6 +284,8 @@ def expert_lock_file(benchmark: str, task: str, root: Path = EXPERTS_DIR) -> Pat
 def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
     bench = get_demonstrators(benchmark)
     final, directory = expert_dir(benchmark, task, root), staging_dir(benchmark, task, root)
+    for path in (final, directory):  # a killed run's trash or partial copy beside them (marked, ours)
+        remove_stale(path)
     in_training = read_manifest(directory)
     manifest = in_training or read_manifest(final)
     if manifest is not None:
@@ -287,8 +296,9 @@ def _train_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
         more_budget = settings.ppo_frames > manifest["frames"]["ppo"]
         if manifest["phase"] == "done" and (manifest["accepted"] or not more_budget):
             return manifest
-        if in_training is None:  # continue a finished, rejected expert on a copy
-            shutil.copytree(final, directory, ignore=shutil.ignore_patterns("*.tmp"))
+        if in_training is None:  # continue a finished, rejected expert on a copy (whole or none)
+            with building(directory) as copy:
+                shutil.copytree(final, copy, ignore=shutil.ignore_patterns("*.tmp"))
         if manifest["phase"] == "done":
             manifest["phase"] = "ppo"
         manifest["settings"] = dataclasses.asdict(settings)
@@ -366,6 +376,10 @@ def retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path = 
 
 
 def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) -> dict:
+    attempt_root = root / STAGING_DIR / "retries"
+    attempt_dir = expert_dir(benchmark, task, attempt_root)
+    for path in (expert_dir(benchmark, task, root), attempt_dir):  # a killed retry's trash (marked, ours)
+        remove_stale(path)
     committed = read_manifest(expert_dir(benchmark, task, root))
     if committed is None or committed["phase"] != "done" or committed["accepted"]:
         return committed
@@ -374,9 +388,6 @@ def _retry_expert(benchmark: str, task: str, settings: PPOSettings, root: Path) 
         _without_budget(old["settings"]) == _without_budget(dataclasses.asdict(settings)) for old in tried
     ):
         return committed
-    attempt_root = root / STAGING_DIR / "retries"
-    attempt_dir = expert_dir(benchmark, task, attempt_root)
-    remove_stale(attempt_dir)  # the trash of a killed retry's removal (marked, ours)
     attempt = train_expert(benchmark, task, settings, attempt_root)
     better = attempt["gate_success_rate"] > committed["gate_success_rate"]
     kept, other = (attempt, committed) if better else (committed, attempt)

@@ -94,6 +94,28 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
     assert not store.staging_dir("metaworld", "push-v3", tmp_path).exists()
 
 
+def test_a_killed_runs_trash_beside_an_expert_is_removed_by_the_next_run(reach_expert, tmp_path):
+    """What a kill leaves (a marked trash directory beside the expert, a marked partial copy beside its staging
+    directory, beside a retry's attempt) is removed by the next trainer or retry, even one with nothing to do."""
+    import shutil
+
+    from lerobot_dcrl import atomic
+
+    root, manifest = reach_expert
+    shutil.copytree(root, tmp_path, dirs_exist_ok=True)
+    final = store.expert_dir("metaworld", "reach-v3", tmp_path)
+    attempt = store.expert_dir("metaworld", "reach-v3", tmp_path / store.STAGING_DIR / "retries")
+    beside = [final, store.staging_dir("metaworld", "reach-v3", tmp_path), attempt]
+    trash = [
+        atomic._marked_directory(path, kind)
+        for path, kind in zip(beside, ["old", "incomplete", "old"], strict=True)
+    ]
+    assert train_expert("metaworld", "reach-v3", TINY, tmp_path) == manifest  # finished: nothing trained
+    assert [path.exists() for path in trash] == [False, False, True]  # the trainer's own, not the retry's
+    assert ppo.retry_expert("metaworld", "reach-v3", TINY, tmp_path) == manifest  # accepted: left as it is
+    assert not trash[2].exists() and (final / "manifest.json").is_file()
+
+
 def test_other_settings_on_an_existing_expert_are_refused(reach_expert):
     root, _ = reach_expert
     with pytest.raises(ValueError, match="other settings"):
