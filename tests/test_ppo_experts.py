@@ -1,6 +1,7 @@
 """Per-task PPO experts: warm start, PPO, the gate, safetensors round trip, resume, committed manifests."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import datasets_build.ppo_experts as ppo
 from datasets_build.benchmarks import get_demonstrators
 from datasets_build.expert_store import PPOExpert, PPOSettings
 from datasets_build.ppo_experts import evaluate_expert, train_expert
+from lerobot_dcrl import atomic
 from tests.cli import lock_held_elsewhere
 
 TINY = PPOSettings(
@@ -97,10 +99,6 @@ def test_finished_experts_are_skipped_and_killed_runs_resume(reach_expert, tmp_p
 def test_a_killed_runs_trash_beside_an_expert_is_removed_by_the_next_run(reach_expert, tmp_path):
     """What a kill leaves (a marked trash directory beside the expert, a marked partial copy beside its staging
     directory, beside a retry's attempt) is removed by the next trainer or retry, even one with nothing to do."""
-    import shutil
-
-    from lerobot_dcrl import atomic
-
     root, manifest = reach_expert
     shutil.copytree(root, tmp_path, dirs_exist_ok=True)
     final = store.expert_dir("metaworld", "reach-v3", tmp_path)
@@ -138,8 +136,6 @@ def test_missing_expert_is_a_clear_error(tmp_path):
 
 
 def test_an_expert_of_another_input_encoding_is_refused(reach_expert, tmp_path):
-    import shutil
-
     root, manifest = reach_expert
     shutil.copytree(store.expert_dir("metaworld", "reach-v3", root), tmp_path / "old")
     (tmp_path / "old" / "manifest.json").write_text(json.dumps({**manifest, "input": "an_old_encoding"}))
@@ -169,8 +165,6 @@ def test_the_exporter_records_demonstrations_of_a_committed_ppo_expert(tmp_path)
 
 
 def test_a_larger_budget_continues_a_rejected_expert(reach_expert, tmp_path):
-    import shutil
-
     root, manifest = reach_expert
     shutil.copytree(root, tmp_path, dirs_exist_ok=True)
     path = tmp_path / "metaworld" / "reach-v3" / "manifest.json"
@@ -256,8 +250,6 @@ def test_the_committed_expert_table_matches_the_manifests():
 @pytest.mark.slow
 @pytest.mark.parametrize("committed_success", [-1.0, 2.0])  # below and above any attempt's figure
 def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, committed_success):
-    import shutil
-
     root, manifest = reach_expert
     shutil.copytree(root, tmp_path, dirs_exist_ok=True)
     final = store.expert_dir("metaworld", "reach-v3", tmp_path)
@@ -286,8 +278,6 @@ def test_a_committed_experts_gate_figure_is_re_measured(benchmark, task, return_
     200000.. (their manifests): their first 10 gate episodes, measured again here with the real simulator,
     succeed at least as often as that result allows (``tests.bounds``: all 10), and reach-v3's mean return is
     the manifest's within the spread of a 10-episode mean."""
-    import json
-
     from datasets_build.expert_store import (
         EXPERTS_DIR,
         MANIFEST_FILE,
