@@ -355,6 +355,27 @@ def test_tracking_flags_reach_every_training_stage(tmp_path, monkeypatch):
         cli.main(["run", "few_shot", "--benchmark", "maze", "--bogus=1"])
 
 
+def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
+    """The experiments' RL stage at the cpu scale passes the recipe of docs/rl.md (the actor's warm-up, DAPG's
+    decaying BC term) to lerobot-dcrl-rl, which parses it into its PPO settings; smoke keeps the paper's PPO."""
+    import draccus
+
+    from lerobot_dcrl.envs.benchmarks import METAWORLD
+    from lerobot_dcrl.experiments.scales import get_scale
+    from lerobot_dcrl.rl.configuration_rl import PPOConfig
+
+    def ppo_flags(scale: str) -> list[str]:
+        flags = stages.rl_flags(
+            METAWORLD, Path("start"), Path("data"), ["reach-v3"], Path("out"), get_scale(scale).rl
+        )
+        return [f.replace("--ppo.", "--", 1) for f in flags if f.startswith("--ppo.")]
+
+    ppo = draccus.parse(PPOConfig, args=ppo_flags("cpu"))
+    assert (ppo.actor_warmup_updates, ppo.bc_coef, ppo.bc_coef_decay, ppo.target_kl) == (8, 5.0, 0.95, 0.02)
+    smoke = draccus.parse(PPOConfig, args=ppo_flags("smoke"))
+    assert (smoke.actor_warmup_updates, smoke.bc_coef, smoke.bc_coef_decay) == (0, 0.0, 1.0)
+
+
 @pytest.mark.slow
 def test_a_stage_shows_its_tools_progress_bar_and_fails_with_its_log(tmp_path, capsys):
     from lerobot_dcrl.experiments.stages import last_progress, run

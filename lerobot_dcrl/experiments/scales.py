@@ -13,7 +13,7 @@
   ==========  =====================================  ==================  ========================
   export      100 PPO-expert episodes per task       200 per task        (demos_matter needs 100)
   BC          1,200 steps x 256 = 307,200 samples    100k x 256 (ours)   1.2%
-  RL          180,000 frames, 16 sub-envs, 2 workers 250 M frames        0.072%
+  RL          1.6 M frames, 16 sub-envs, 2 workers   250 M frames        0.64%
   REPTILE     60 x 25 x 32 = 48,000 samples          1000 x 250 x 256    0.075%
   ==========  =====================================  ==================  ========================
 
@@ -76,7 +76,11 @@ SCALES = {
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=100,
         bc=BCBudget(steps=1200, batch_size=256, save_freq=100),  # a stopped session keeps most of its steps
-        rl=RLBudget(frames=180_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2),
+        # the RL recipe fixed by the issue "An RL stage that improves what it starts from" (docs/rl.md): the actor's
+        # warm-up and DAPG's decaying BC term (chosen on fold 1's training tasks), 1.6 M frames = about the CPU
+        # seconds of 1,200 more BC steps (results/preregistered/rl_vs_bc.json; results/rl_vs_bc.md decides it)
+        rl=RLBudget(frames=1_600_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2,
+                    actor_warmup_updates=8, bc_coef=5.0, bc_coef_decay=0.95),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 5), finetune_max_steps=100, finetune_methods=("dcrl",),

@@ -181,6 +181,11 @@ class RLBudget:
     value_warmup_updates: int
     async_envs: bool = True  # environment worker processes (off for tiny runs: their start-up dominates)
     n_workers: int | None = None  # worker processes stepping the n_envs sub-envs (None: one per sub-env)
+    # fine-tuning a BC checkpoint (docs/rl.md): --ppo.actor_warmup_updates (PIRLNav's warm-up of the actor's
+    # rate) and DAPG's decaying BC term (--ppo.bc_coef, --ppo.bc_coef_decay); 0 / 0 / 1: the paper's PPO
+    actor_warmup_updates: int = 0
+    bc_coef: float = 0.0
+    bc_coef_decay: float = 1.0
 
 
 def benchmark_rl_options(benchmark: str) -> list[str]:
@@ -203,6 +208,8 @@ def rl_flags(
             f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
             f"--total_frames={budget.frames}", f"--ppo.n_steps={budget.n_steps}",
             f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}",
+            *([f"--ppo.actor_warmup_updates={budget.actor_warmup_updates}"] if budget.actor_warmup_updates else []),
+            *([f"--ppo.bc_coef={budget.bc_coef}", f"--ppo.bc_coef_decay={budget.bc_coef_decay}"] if budget.bc_coef else []),
             *benchmark_rl_options(bench.name), f"--use_async_envs={str(budget.async_envs).lower()}",
             "--env_eval_freq=0", *options, *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
             f"--output_dir={out}"]  # fmt: skip

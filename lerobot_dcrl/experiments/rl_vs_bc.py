@@ -1,0 +1,246 @@
+"""Equal CPU, paired: does the RL stage earn its CPU against more behaviour cloning? (issue 38)
+
+From fold 1's DCBC+MT checkpoint (the start: ``lerobot-train``, 1,200 x 256 at the ``cpu`` scale):
+
+    A       behaviour cloning continued to 2,400 steps (the held-out experiment's budget curve, ``dcbc_mt_budget``)
+    B       the ``cpu`` scale's RL stage from the start (``lerobot-dcrl-rl``; fold 1's ``dcrl``), its frames chosen
+            to cost about the CPU seconds of A's 1,200 extra steps
+    and the no-demonstration policy: its BC checkpoint and its continuation by the same RL stage.
+
+Every cell is the held-out experiment's own (``few_shot_heldout.evaluate_cell``: deterministic actions, seeds
+1000 + i, so cells pair episode by episode, and cached where that experiment reads them): own n = 1 on the 45
+training tasks (5 episodes each) and the 5 held-out tasks (50 each); the no-demonstration policy under none on the
+training tasks. The claims were registered before arm B ran (``results/preregistered/rl_vs_bc.json``) and are
+decided by the project's rule (``paired``).
+
+    python -m lerobot_dcrl.experiments.rl_vs_bc --part=static   # A, the start and the no-demonstration BC cells
+    python -m lerobot_dcrl.experiments.rl_vs_bc --part=rl       # B and the no-demonstration RL, then their cells
+    python -m lerobot_dcrl.experiments.rl_vs_bc                 # everything (cached), then the result
+
+Writes ``<results>.json`` (``cells``, ``claims``, ``curves``, ``budgets``), ``.md`` and ``.png`` (both arms'
+training-task success against wall seconds; the paired cells).
+"""
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from lerobot_dcrl.atomic import write_json, write_text
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.experiments import paired, stages
+from lerobot_dcrl.experiments.cli import setting_for
+from lerobot_dcrl.experiments.few_shot_heldout import evaluate_cell
+from lerobot_dcrl.experiments.results import Measured
+from lerobot_dcrl.experiments.scales import get_scale
+from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
+from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
+
+FOLD = 1
+PREREGISTERED = Path("results/preregistered/rl_vs_bc.json")
+# Arm A's 1,200 extra BC steps: wall time of one niced lane beside a second lane (the held-out experiment's budget
+# curve, 2026-12-21, LeRobot 0.6.1; docs/results.md). Its lerobot-train log stayed on that machine.
+ARM_A_SECONDS = 86 * 60
+# (cell name, policy, checkpoint key, split, demos, n): the cells of each part
+STATIC_CELLS = (
+    ("start", "dcbc_mt", "start", "train", "own", 1),
+    ("start", "dcbc_mt", "start", "test", "own", 1),
+    ("A", "dcbc_mt_step2400", "A", "train", "own", 1),
+    ("A", "dcbc_mt_step2400", "A", "test", "own", 1),
+    ("no_demo_bc", "no_demo_bc", "no_demo_bc", "train", "none", 0),
+)
+RL_CELLS = (
+    ("B", "dcrl", "B", "train", "own", 1),
+    ("B", "dcrl", "B", "test", "own", 1),
+    ("no_demo_rl", "no_demo", "no_demo_rl", "train", "none", 0),
+)
+CLAIMS = (  # (registered id, claim, A arm, B arm, split, kind)
+    ("a_rl_beats_start_train", "B beats its start on the 45 training tasks (own n=1)", "B", "start", "train", "beats"),
+    ("b_rl_not_below_start_heldout", "B is not below its start on the 5 held-out tasks (own n=1)", "B", "start",
+     "test", "not_below"),
+    ("c_rl_beats_more_bc_heldout", "B beats A on the 5 held-out tasks (own n=1)", "B", "A", "test", "beats"),
+    ("d_no_demo_rl_beats_bc_train", "the no-demonstration policy after RL beats its BC checkpoint on the 45 "
+     "training tasks (none)", "no_demo_rl", "no_demo_bc", "train", "beats"),
+)  # fmt: skip
+ALSO_REPORTED = (
+    ("A beats its start on the 45 training tasks (own n=1)", "A", "start", "train"),
+    ("B beats A on the 45 training tasks (own n=1)", "B", "A", "train"),
+    ("A beats its start on the 5 held-out tasks (own n=1)", "A", "start", "test"),
+)
+
+
+def checkpoints(s: Setting, part: str) -> dict[str, Path]:
+    """The arms' checkpoints, each trained (cached) when asked for: ``static`` needs no training, ``rl`` runs the
+    two RL stages."""
+    train = s.train_demos()
+    found = {"start": s.bc("dcrl_bc", train)}
+    if part == "static":
+        budget = s.work / "train" / "dcbc_mt_budget"
+        if not (budget / "done").is_file():
+            raise FileNotFoundError(
+                f"{budget} is not finished: run the held-out experiment's fold {FOLD} budget curve"
+            )
+        found["A"] = budget / "checkpoints" / f"{2 * s.scale.bc.steps:06d}" / stages.PRETRAINED
+        found["no_demo_bc"] = s.bc("no_demonstration_bc", train, "--policy.max_demos=0")
+    else:
+        found["B"] = s.dcrl("dcrl", train)[0]
+        found["no_demo_rl"] = no_demonstration_policy(s)[0]
+    return found
+
+
+def evaluate(s: Setting, part: str) -> dict[tuple[str, str], dict]:
+    """(arm, split) -> the cell's per-task results, for the part's cells (cached by the held-out experiment)."""
+    paths = checkpoints(s, part)
+    cells = {}
+    for arm, name, key, split, demos, n in STATIC_CELLS if part == "static" else RL_CELLS:
+        cells[(arm, split)] = evaluate_cell(s, name, paths[key], split, demos, n, name)
+    return cells
+
+
+def rl_curve(s: Setting, name: str) -> list[dict]:
+    """Per update of an RL stage: its frames, wall seconds so far (rollouts + updates), training-rollout success
+    and return (sampled actions), and the BC term's weight."""
+    rows, seconds = [], 0.0
+    for line in (s.work / "train" / name / "metrics.jsonl").read_text().splitlines():
+        m = json.loads(line)
+        seconds += m["rollout_s"] + m["update_s"]
+        rows.append({"update": m["update"], "frames": m["frames"], "seconds": seconds, "success": m["success"],
+                     "return": m["return"], "bc_coef": m.get("bc_coef", 0.0)})  # fmt: skip
+    return rows
+
+
+def claims(cells: dict[tuple[str, str], dict]) -> list[dict]:
+    decided = []
+    for claim_id, text, a, b, split, kind in CLAIMS:
+        if (a, split) not in cells or (b, split) not in cells:
+            continue
+        c = paired.paired_claim(text, [cells[(a, split)]], [cells[(b, split)]])
+        if kind == "not_below":  # holds unless "A beats B" is contradicted
+            c["verdict"] = "contradicted" if c["verdict"] == "contradicted" else "holds"
+        decided.append({"id": claim_id, "registered": True, **c})
+    for text, a, b, split in ALSO_REPORTED:
+        if (a, split) in cells and (b, split) in cells:
+            c = paired.paired_claim(text, [cells[(a, split)]], [cells[(b, split)]])
+            decided.append({"id": None, "registered": False, **c})
+    return decided
+
+
+def write_results(s: Setting, results: Path) -> dict:
+    cells = {**evaluate(s, "static"), **evaluate(s, "rl")}
+    rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
+             "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes} for t, r in per_task.items()}}
+            for (arm, split), per_task in cells.items()]  # fmt: skip
+    curves = {"B": rl_curve(s, "dcrl"), "no_demo_rl": rl_curve(s, "no_demonstration")}
+    b_seconds = curves["B"][-1]["seconds"]
+    report = {
+        "preregistered": str(PREREGISTERED), "fold": FOLD, "rows": rows, "claims": claims(cells), "curves": curves,
+        "budgets": {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
+                    "arm_a_extra_bc_steps": s.scale.bc.steps, "arm_a_seconds": ARM_A_SECONDS,
+                    "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": b_seconds,
+                    "no_demo_rl_seconds": curves["no_demo_rl"][-1]["seconds"]},
+        "lerobot_version": str(LEROBOT_VERSION),
+    }  # fmt: skip
+    write_json(results.with_suffix(".json"), report)
+    write_text(results.with_suffix(".md"), markdown(report))
+    figure(report, results.with_suffix(".png"))
+    return report
+
+
+ARM_NAMES = {"start": "start: DCBC+MT, 1,200 BC steps", "A": "A: BC to 2,400 steps", "B": "B: + the RL stage",
+             "no_demo_bc": "no-demonstration BC", "no_demo_rl": "no-demonstration BC + the RL stage"}  # fmt: skip
+
+
+def markdown(report: dict) -> str:
+    b = report["budgets"]
+    table = [[ARM_NAMES[r["arm"]], "training (45 x 5)" if r["split"] == "train" else "held out (5 x 50)",
+              f"{r['floor']:.1%}", row_success(r), r["episodes"]] for r in report["rows"]]  # fmt: skip
+    lines = [
+        "# Equal CPU: the RL stage against more behaviour cloning (fold 1)",
+        "",
+        f"Claims registered before arm B ran: [`{report['preregistered']}`](preregistered/rl_vs_bc.json). "
+        f"Arm A: {b['arm_a_extra_bc_steps']:,} more BC steps x {b['bc']['batch_size']} "
+        f"({b['arm_a_seconds'] / 60:.0f} min beside another lane); arm B: {b['arm_b_frames']:,} RL frames "
+        f"({b['arm_b_seconds'] / 60:.0f} min of rollouts and updates beside another lane). Deterministic actions, "
+        f"seeds 1000 + i in every cell (paired); success with its 95% Wilson interval; floor: episodes solved at "
+        f"their first step. LeRobot {report['lerobot_version']}.",
+        "",
+        *markdown_table(["arm", "tasks", "floor", "success [95% CI]", "episodes"], table),
+        "",
+        f"Claims (the project's rule: {RULE}):",
+        "",
+    ]
+    claim_rows = [[c["claim"] + ("" if c["registered"] else " (not registered: reported)"), c["a_ahead"],
+                   c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"], f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}"]
+                  for c in report["claims"]]  # fmt: skip
+    lines += markdown_table(
+        ["claim", "A ahead", "B ahead", "p", "verdict", "tasks A ahead / B ahead"], claim_rows
+    )
+    return "\n".join(lines) + "\n"
+
+
+def figure(report: dict, png: Path) -> Path:
+    """Left: arm B's (and the no-demonstration policy's) training-rollout success per update against wall seconds,
+    with the evaluated cells at their seconds; right: the evaluated cells with their intervals."""
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [3, 2]})
+    cell = {(r["arm"], r["split"]): r for r in report["rows"]}
+    for name, label in (("B", "B: RL rollouts (sampled)"), ("no_demo_rl", "no-demonstration RL rollouts")):
+        curve = report["curves"][name]
+        left.plot(
+            [p["seconds"] / 60 for p in curve], [p["success"] for p in curve], "-", alpha=0.7, label=label
+        )
+    b = report["budgets"]
+    for arm, x, marker in (("start", 0, "ks"), ("A", b["arm_a_seconds"] / 60, "bo"), ("B", b["arm_b_seconds"] / 60, "r^"),
+                           ("no_demo_bc", 0, "gs"), ("no_demo_rl", b["no_demo_rl_seconds"] / 60, "gv")):  # fmt: skip
+        if (arm, "train") in cell:
+            r = cell[(arm, "train")]
+            lo, hi = r["success_ci95"]
+            left.errorbar([x], [r["success"]], yerr=[[r["success"] - lo], [hi - r["success"]]], fmt=marker, capsize=3,
+                          label=f"{ARM_NAMES[arm]}, evaluated")  # fmt: skip
+    left.set(xlabel="wall minutes beyond the start (one lane beside another)", ylabel="success, training tasks",
+             ylim=(0, 1), title="fold 1's 45 training tasks")  # fmt: skip
+    left.legend(fontsize=7)
+    rows = [r for r in report["rows"] if r["split"] == "test"]
+    right.bar(range(len(rows)), [r["success"] for r in rows], color="tab:blue")
+    right.errorbar(range(len(rows)), [r["success"] for r in rows], fmt="none", ecolor="k", capsize=3,
+                   yerr=[[r["success"] - r["success_ci95"][0] for r in rows], [r["success_ci95"][1] - r["success"] for r in rows]])  # fmt: skip
+    right.set_xticks(range(len(rows)), [r["arm"] for r in rows])
+    right.set(ylabel="success, own n=1", ylim=(0, 1), title="fold 1's 5 held-out tasks (250 episodes)")
+    return save_figure(fig, png, dpi=110)
+
+
+@dataclass
+class RLvsBCConfig:
+    """``python -m lerobot_dcrl.experiments.rl_vs_bc``: run (or resume) the comparison and write its result."""
+
+    # static (A, the start and the no-demonstration BC: evaluations only), rl (the two RL stages and their cells)
+    # or all (both, then the result).
+    part: str = "all"
+    # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
+    scale: str = "cpu"
+    # Where fold 1's work directory goes (that of the held-out experiment: the stages and cells are shared).
+    work_root: Path = Path("outputs/experiments")
+    # The result's path without its suffix: <results>.json, .md and .png.
+    results: Path = Path("results/rl_vs_bc")
+
+    def __post_init__(self):
+        if self.part not in ("static", "rl", "all"):
+            raise ValueError(f"--part is static, rl or all, got {self.part!r}")
+        get_scale(self.scale)
+
+
+@one_line_errors("rl_vs_bc")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(RLvsBCConfig, argv, "lerobot_dcrl.experiments.rl_vs_bc")
+    s = setting_for("metaworld", FOLD, config.scale, config.work_root, "cpu")
+    if config.part != "all":
+        for (arm, split), per_task in evaluate(s, config.part).items():
+            print(arm, split, row_success(Measured.pooled(per_task.values()).row()))
+        return
+    print(markdown(write_results(s, config.results)))
+
+
+if __name__ == "__main__":
+    main()
