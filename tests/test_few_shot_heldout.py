@@ -206,3 +206,30 @@ def test_the_folds_share_one_export_of_the_fifty_tasks(tmp_path):
     assert not (smoke2.work / "data" / "plain").exists()  # the smoke folds keep different tasks: not shared
     assert (fold2.work / "data" / "plain").resolve() == (fold1.work / "data" / "plain").resolve()
     assert not (fold3.work / "data" / "plain").is_symlink()
+
+
+def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_path):
+    """The equal-CPU comparison on the smoke stages: every arm's cells (the held-out experiment's own, cached),
+    the four registered claims decided by the rule, B's per-update curve, and the figure."""
+    from lerobot_dcrl.experiments import rl_vs_bc
+
+    root, _ = heldout
+    results = tmp_path / "rl_vs_bc"
+    rl_vs_bc.main(["--scale=smoke", f"--work_root={root}", f"--results={results}"])
+    report = json.loads(results.with_suffix(".json").read_text())
+    cells = {(r["arm"], r["split"]) for r in report["rows"]}
+    assert cells == {(c[0], c[3]) for c in (*rl_vs_bc.STATIC_CELLS, *rl_vs_bc.RL_CELLS)}
+    registered = json.loads(rl_vs_bc.PREREGISTERED.read_text())
+    decided = [c for c in report["claims"] if c["registered"]]
+    assert [c["id"] for c in decided] == [c["id"] for c in registered["claims"]]
+    assert all(c["verdict"] in ("holds", "contradicted", "unresolved") for c in decided)
+    by_id = {c["id"]: c for c in decided}
+    assert (
+        by_id["b_rl_not_below_start_heldout"]["verdict"] != "unresolved"
+    )  # "not below" holds or is contradicted
+    train = next(r for r in report["rows"] if (r["arm"], r["split"]) == ("B", "train"))
+    assert train["episodes"] == sum(len(t["outcomes"]["success"]) for t in train["per_task"].values())
+    curve = report["curves"]["B"]
+    assert [p["update"] for p in curve] == sorted(p["update"] for p in curve) and curve[-1]["seconds"] > 0
+    assert results.with_suffix(".png").stat().st_size > 10_000
+    assert "B beats its start on the 45 training tasks" in results.with_suffix(".md").read_text()

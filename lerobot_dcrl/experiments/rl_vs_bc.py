@@ -71,30 +71,35 @@ ALSO_REPORTED = (
 )
 
 
-def checkpoints(s: Setting, part: str) -> dict[str, Path]:
-    """The arms' checkpoints, each trained (cached) when asked for: ``static`` needs no training, ``rl`` runs the
-    two RL stages."""
+def trainers(s: Setting) -> dict:
+    """Each arm's checkpoint, trained (cached) when first asked for: the start, A and the no-demonstration BC are
+    finished runs; B and the no-demonstration RL are this comparison's two RL stages."""
     train = s.train_demos()
-    found = {"start": s.bc("dcrl_bc", train)}
-    if part == "static":
+
+    def arm_a() -> Path:
         budget = s.work / "train" / "dcbc_mt_budget"
         if not (budget / "done").is_file():
             raise FileNotFoundError(
                 f"{budget} is not finished: run the held-out experiment's fold {FOLD} budget curve"
             )
-        found["A"] = budget / "checkpoints" / f"{2 * s.scale.bc.steps:06d}" / stages.PRETRAINED
-        found["no_demo_bc"] = s.bc("no_demonstration_bc", train, "--policy.max_demos=0")
-    else:
-        found["B"] = s.dcrl("dcrl", train)[0]
-        found["no_demo_rl"] = no_demonstration_policy(s)[0]
-    return found
+        return budget / "checkpoints" / f"{2 * s.scale.bc.steps:06d}" / stages.PRETRAINED
+
+    return {
+        "start": lambda: s.bc("dcrl_bc", train),
+        "A": arm_a,
+        "no_demo_bc": lambda: s.bc("no_demonstration_bc", train, "--policy.max_demos=0"),
+        "B": lambda: s.dcrl("dcrl", train)[0],
+        "no_demo_rl": lambda: no_demonstration_policy(s)[0],
+    }
 
 
 def evaluate(s: Setting, part: str) -> dict[tuple[str, str], dict]:
-    """(arm, split) -> the cell's per-task results, for the part's cells (cached by the held-out experiment)."""
-    paths = checkpoints(s, part)
-    cells = {}
+    """(arm, split) -> the cell's per-task results, for the part's cells (cached by the held-out experiment), each
+    arm evaluated as soon as it is trained (a stopped run keeps B's cells while the no-demonstration RL runs)."""
+    train, paths, cells = trainers(s), {}, {}
     for arm, name, key, split, demos, n in STATIC_CELLS if part == "static" else RL_CELLS:
+        if key not in paths:
+            paths[key] = train[key]()
         cells[(arm, split)] = evaluate_cell(s, name, paths[key], split, demos, n, name)
     return cells
 
