@@ -1,5 +1,6 @@
 """The DCRL network on its own (no LeRobot): axial attention against a plain reference, masks, invariances."""
 
+import itertools
 import math
 
 import pytest
@@ -136,6 +137,28 @@ def test_history_is_causal_and_the_cache_reproduces_the_full_pass(inputs, window
         changed_past[:, :4] += 3.0  # steps 0-3: outside the last-4 window (4-7) of step 7
         torch.testing.assert_close(net(demos, lengths, changed_past)[:, 7], full[:, 7])
         assert not torch.allclose(net(demos, lengths, changed_past)[:, 6], full[:, 6])
+
+
+@torch.no_grad()
+def test_the_history_cache_grows_by_doubling_not_by_copying_every_step(inputs):
+    """Each step writes its keys and values into the cache's buffers; they are reallocated (a copy of the
+    history) only when full, at twice the steps: O(log L) copies per episode instead of one per step, and the
+    steps decoded through a chunk first, then one by one, equal the full pass."""
+    net, (demos, lengths, _) = _network(), inputs
+    history = torch.randn(2, 40, 3)
+    memory, cache, buffers = net.encode(demos, lengths), None, []
+    for t in range(history.shape[1]):
+        _, cache = net.decode(memory, history[:, t : t + 1], cache)
+        buffers.append(cache.keys_values[0][0].data_ptr())
+    reallocations = sum(a != b for a, b in itertools.pairwise(buffers))
+    assert reallocations <= 1 + math.ceil(math.log2(history.shape[1]))
+    assert cache.keys_values[0][0].shape[2] >= len(cache.positions) == history.shape[1]
+    out, cache = net.decode(memory, history[:, :3], None)  # a chunk, then single steps after it
+    steps = [out]
+    for t in range(3, history.shape[1]):
+        out, cache = net.decode(memory, history[:, t : t + 1], cache)
+        steps.append(out)
+    torch.testing.assert_close(torch.cat(steps, 1), net(demos, lengths, history), atol=1e-5, rtol=1e-5)
 
 
 def test_continuous_head_gaussian_log_prob_entropy_and_bc_loss(inputs):

@@ -46,11 +46,13 @@ class MultiHeadAttention(nn.Module):
         """Per-head keys and values of ``x`` (N, L, H), each (N, heads, L, head_dim)."""
         return self.split_heads(self.key(x)), self.split_heads(self.value(x))
 
-    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, mask: Tensor) -> Tensor:
-        """``queries`` (N, Lq, H) attend per-head ``keys``/``values``; ``mask`` (N, Lq, Lk) True = allowed."""
+    def attend(self, queries: Tensor, keys: Tensor, values: Tensor, mask: Tensor | None) -> Tensor:
+        """``queries`` (N, Lq, H) attend per-head ``keys``/``values``; ``mask`` (N, Lq, Lk) True = allowed (None:
+        every key)."""
         q = self.split_heads(self.query(queries))
         dropout = self.dropout if self.training else 0.0
-        y = F.scaled_dot_product_attention(q, keys, values, attn_mask=mask.unsqueeze(1), dropout_p=dropout)
+        mask = None if mask is None else mask.unsqueeze(1)
+        y = F.scaled_dot_product_attention(q, keys, values, attn_mask=mask, dropout_p=dropout)
         return self.out(y.transpose(1, 2).flatten(-2))
 
     def forward(self, queries: Tensor, context: Tensor, mask: Tensor) -> Tensor:

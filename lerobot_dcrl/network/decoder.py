@@ -37,8 +37,25 @@ class HistoryCache:
     """
 
     positions: Tensor  # (L,) the cached steps' positions in the episode
-    keys_values: list[tuple[Tensor, Tensor]]  # (B, heads, L, head_dim) each; empty in last-k mode
+    # per layer, buffers (B, heads, capacity >= L, head_dim) whose first L steps are the cached keys and values
+    # (``extend_steps``: written in place, grown by doubling); empty in last-k mode
+    keys_values: list[tuple[Tensor, Tensor]]
     recent: Tensor | None = None  # (B, L, H) in last-k mode
+
+
+def extend_steps(buffer: Tensor | None, length: int, new: Tensor) -> Tensor:
+    """``buffer`` (B, heads, capacity, head_dim) with ``new`` (B, heads, t, head_dim) written after its first
+    ``length`` steps, in place while it has room, else in a buffer of twice the steps: a step costs its own
+    keys and values, not a copy of the whole history (``torch.cat``'s). A cache is extended once per step, so
+    no earlier ``HistoryCache`` may be extended again (its steps past ``length`` are overwritten)."""
+    steps = new.shape[2]
+    if buffer is None or length + steps > buffer.shape[2]:
+        grown = new.new_empty(*new.shape[:2], max(2 * (length + steps), 16), new.shape[3])
+        if buffer is not None:
+            grown[:, :, :length] = buffer[:, :, :length]
+        buffer = grown
+    buffer[:, :, length : length + steps] = new
+    return buffer
 
 
 class DecoderLayer(nn.Module):
@@ -61,24 +78,29 @@ class DecoderLayer(nn.Module):
     def forward(
         self,
         x: Tensor,
-        self_mask: Tensor,
+        self_mask: Tensor | None,
         past: tuple[Tensor, Tensor] | None,
         memory: tuple[Tensor, Tensor],
         memory_valid: Tensor,
+        past_length: int = 0,
     ) -> tuple[Tensor, tuple[Tensor, Tensor]]:
-        """``self_mask`` (S, L, L_past + L) True = allowed; ``past`` keys/values only with S == 1."""
+        """``self_mask`` (S, L, L_past + L) True = allowed (None: every key); ``past``: the key/value buffers of
+        the cache, whose first ``past_length`` steps are the earlier steps' (``extend_steps``), only with S == 1.
+        Returns the output and the buffers (with these steps) or, without a cache, these steps' keys and values."""
         batch, streams, steps, hidden = x.shape
         seq = x.flatten(0, 1)
         keys, values = self.self_attention.keys_values(seq)
         if past is not None:
-            keys, values = torch.cat([past[0], keys], dim=2), torch.cat([past[1], values], dim=2)
-        mask = self_mask.repeat(batch, 1, 1)
+            end = past_length + steps
+            buffers = extend_steps(past[0], past_length, keys), extend_steps(past[1], past_length, values)
+            keys, values = buffers[0][:, :, :end], buffers[1][:, :, :end]
+        mask = None if self_mask is None else self_mask.repeat(batch, 1, 1)
         seq = self.norm1(seq + self.dropout(self.self_attention.attend(seq, keys, values, mask)))
         flat = seq.view(batch, streams * steps, hidden)
         cross_mask = memory_valid.unsqueeze(1).expand(-1, streams * steps, -1)
         flat = self.norm2(flat + self.dropout(self.cross_attention.attend(flat, *memory, cross_mask)))
         flat = self.norm3(flat + self.dropout(self.feedforward(flat)))
-        return flat.view(batch, streams, steps, hidden), (keys, values)
+        return flat.view(batch, streams, steps, hidden), (keys, values) if past is None else buffers
 
     def forward_packed(self, x: Tensor, memory: tuple[Tensor, Tensor], layout: PackedLayout) -> Tensor:
         """The same layer on the flat history steps (N_h, H) of a packed batch (full history only);
@@ -131,12 +153,22 @@ class HistoryDecoder(nn.Module):
         return x
 
     def _run_layers(
-        self, x: Tensor, self_mask: Tensor, memory: DemonstrationMemory, past: list | None
+        self,
+        x: Tensor,
+        self_mask: Tensor,
+        memory: DemonstrationMemory,
+        past: list | None,
+        past_length: int = 0,
     ) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
         keys_values = []
         for i, layer in enumerate(self.layers):
             x, layer_keys_values = layer(
-                x, self_mask, None if past is None else past[i], memory.keys_values[i], memory.valid
+                x,
+                self_mask,
+                None if past is None else past[i],
+                memory.keys_values[i],
+                memory.valid,
+                past_length,
             )
             keys_values.append(layer_keys_values)
         return x, keys_values
@@ -145,9 +177,15 @@ class HistoryDecoder(nn.Module):
         self, x: Tensor, positions: Tensor, memory: DemonstrationMemory, cache: HistoryCache | None
     ) -> tuple[Tensor, HistoryCache]:
         key_positions = positions if cache is None else torch.cat([cache.positions, positions])
-        causal = key_positions.unsqueeze(0) <= positions.unsqueeze(1)
+        # one new step sees every cached one: no mask (each step of a rollout and of lerobot-eval)
+        one_step = len(positions) == 1
+        causal = None if one_step else (key_positions.unsqueeze(0) <= positions.unsqueeze(1)).unsqueeze(0)
         y, keys_values = self._run_layers(
-            x.unsqueeze(1), causal.unsqueeze(0), memory, cache and cache.keys_values
+            x.unsqueeze(1),
+            causal,
+            memory,
+            cache and cache.keys_values,
+            0 if cache is None else len(cache.positions),
         )
         return y.squeeze(1), HistoryCache(key_positions, keys_values)
 

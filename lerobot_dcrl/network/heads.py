@@ -31,8 +31,11 @@ class GaussianActionHead(nn.Module):
         self.log_std = nn.Parameter(torch.full((action_dim,), init_log_std))
 
     def distribution(self, features: Tensor) -> Distribution:
+        """The Gaussian of the actions (no argument validation: it runs at every step of a rollout and on every
+        minibatch, and its inputs are the network's own outputs)."""
         mean = self.mean(features)
-        return Independent(Normal(mean, self.log_std.exp().expand_as(mean)), 1)
+        normal = Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
+        return Independent(normal, 1, validate_args=False)
 
     def mode(self, features: Tensor) -> Tensor:
         return self.mean(features)
@@ -50,7 +53,8 @@ class CategoricalActionHead(nn.Module):
         self.logits = mlp(hidden_dim, hidden_dims, n_actions)
 
     def distribution(self, features: Tensor) -> Distribution:
-        return Categorical(logits=self.logits(features))
+        """The categorical of the action indices (no argument validation, as the Gaussian's)."""
+        return Categorical(logits=self.logits(features), validate_args=False)
 
     def mode(self, features: Tensor) -> Tensor:
         return self.logits(features).argmax(-1)
