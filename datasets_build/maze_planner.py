@@ -64,16 +64,24 @@ class MazePlannerExpert:
         }
 
     def act(self, observation: np.ndarray) -> np.ndarray:
-        position, goal, angle = (
-            observation[:2].astype(np.float64),
-            observation[4:6].astype(np.float64),
-            observation[6],
-        )
+        position, goal, angle = state_parts(observation)
         target, _, _ = next_waypoints(self.maze, position, goal)
-        heading = np.degrees(np.arctan2(*(target - position)[::-1]))
-        error = (heading - angle + 180.0) % 360.0 - 180.0
-        if error > self.turn_threshold:
-            return np.array([TURN_LEFT], dtype=np.int64)
-        if error < -self.turn_threshold:
-            return np.array([TURN_RIGHT], dtype=np.int64)
-        return np.array([FORWARD], dtype=np.int64)
+        return steer(position, target, angle, self.turn_threshold)
+
+
+def state_parts(observation: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The agent's position (x, y), the goal (x, y) and the heading in degrees of a maze state (supplementary
+    5.1.2's 7 floats: position, velocity, goal, orientation)."""
+    return observation[:2].astype(np.float64), observation[4:6].astype(np.float64), float(observation[6])
+
+
+def steer(position: np.ndarray, target: np.ndarray, angle: float, turn_threshold: float) -> np.ndarray:
+    """Turn toward ``target`` while the heading is more than ``turn_threshold`` degrees off it, else move
+    forward: the action index (1,)."""
+    heading = np.degrees(np.arctan2(*(target - position)[::-1]))
+    error = (heading - angle + 180.0) % 360.0 - 180.0
+    if error > turn_threshold:
+        return np.array([TURN_LEFT], dtype=np.int64)
+    if error < -turn_threshold:
+        return np.array([TURN_RIGHT], dtype=np.int64)
+    return np.array([FORWARD], dtype=np.int64)

@@ -200,3 +200,32 @@ def test_engines_started_side_by_side_create_nothing_in_the_working_directory(tm
     assert all(kept_seeded_paths)  # each engine kept its seeded paths
     assert len(set(configs)) == len(configs) == 16  # no config shared between engines
     assert not any(config.parent.exists() for config in configs)  # nor left behind
+
+
+def test_the_planner_baseline_reaches_the_goal_on_every_seed_of_a_maze():
+    from datasets_build.maze_baselines import evaluate_baseline
+
+    result = evaluate_baseline("planner", ["MAP51"], 8, 1000, progress=False)["MAP51"]
+    assert result["outcomes"]["success"] == [1.0] * 8 and result["outcomes"]["seed"] == list(
+        range(1000, 1008)
+    )
+    assert 0 < result["steps_to_goal"] < 300
+
+
+def test_the_committed_greedy_baseline_is_reproduced_episode_by_episode():
+    """The greedy controller on the committed result's first maze and seeds: the same outcome in every episode
+    (VizDoom and the controller are deterministic); the random baseline's generator follows the seed."""
+    from datasets_build.maze_baselines import BASELINES, evaluate_baseline
+
+    committed = json.loads((Path(__file__).parent.parent / "results" / "maze_baselines.json").read_text())
+    task, stored = "MAP51", committed["baselines"]["greedy"]["per_task"]["MAP51"]["outcomes"]
+    measured = evaluate_baseline("greedy", [task], 10, committed["seed"], progress=False)[task]["outcomes"]
+    for column in ("seed", "success", "episode_length"):
+        assert measured[column] == stored[column][:10], column
+    np.testing.assert_allclose(measured["return"], stored["return"][:10], rtol=1e-6)
+    first, second = BASELINES["random"]("MAP51"), BASELINES["random"]("MAP51")
+    first.begin(7), second.begin(7)
+    observation = np.zeros(7, dtype=np.float32)
+    assert [int(first.act(observation)[0]) for _ in range(20)] == [
+        int(second.act(observation)[0]) for _ in range(20)
+    ]
