@@ -93,11 +93,18 @@ def trainers(s: Setting) -> dict:
     }
 
 
-def evaluate(s: Setting, part: str) -> dict[tuple[str, str], dict]:
+TRAINING_STAGES = {"B": "dcrl", "no_demo_rl": "no_demonstration"}  # the RL arms' stages (train/<name>)
+
+
+def evaluate(s: Setting, part: str, finished_only: bool = False) -> dict[tuple[str, str], dict]:
     """(arm, split) -> the cell's per-task results, for the part's cells (cached by the held-out experiment), each
-    arm evaluated as soon as it is trained (a stopped run keeps B's cells while the no-demonstration RL runs)."""
+    arm evaluated as soon as it is trained (a stopped run keeps B's cells while the no-demonstration RL runs).
+    ``finished_only``: leave out the RL arms whose stage has not finished (trains nothing)."""
     train, paths, cells = trainers(s), {}, {}
     for arm, name, key, split, demos, n in STATIC_CELLS if part == "static" else RL_CELLS:
+        stage = TRAINING_STAGES.get(key)
+        if finished_only and stage and not (s.work / "train" / stage / "done").is_file():
+            continue
         if key not in paths:
             paths[key] = train[key]()
         cells[(arm, split)] = evaluate_cell(s, name, paths[key], split, demos, n, name)
@@ -119,7 +126,8 @@ def rl_curve(s: Setting, name: str) -> list[dict]:
 def claims(cells: dict[tuple[str, str], dict]) -> list[dict]:
     decided = []
     for claim_id, text, a, b, split, kind in CLAIMS:
-        if (a, split) not in cells or (b, split) not in cells:
+        if (a, split) not in cells or (b, split) not in cells:  # an arm still training: said so, not dropped
+            decided.append({"id": claim_id, "registered": True, "claim": text, "verdict": "not measured yet"})
             continue
         c = paired.paired_claim(text, [cells[(a, split)]], [cells[(b, split)]])
         if kind == "not_below":  # holds unless "A beats B" is contradicted
@@ -132,19 +140,23 @@ def claims(cells: dict[tuple[str, str], dict]) -> list[dict]:
     return decided
 
 
-def write_results(s: Setting, results: Path) -> dict:
-    cells = {**evaluate(s, "static"), **evaluate(s, "rl")}
+def write_results(s: Setting, results: Path, finished_only: bool = False) -> dict:
+    """Run (or resume) every arm and cell, then write the result; ``finished_only``: the result of what has
+    finished so far (an RL arm still training is left out, its claim "not measured yet")."""
+    cells = {**evaluate(s, "static"), **evaluate(s, "rl", finished_only)}
     rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
              "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes} for t, r in per_task.items()}}
             for (arm, split), per_task in cells.items()]  # fmt: skip
-    curves = {"B": rl_curve(s, "dcrl"), "no_demo_rl": rl_curve(s, "no_demonstration")}
-    b_seconds = curves["B"][-1]["seconds"]
+    curves = {arm: rl_curve(s, stage) for arm, stage in TRAINING_STAGES.items()
+              if (s.work / "train" / stage / "metrics.jsonl").is_file()}  # fmt: skip
+    seconds = {arm: curve[-1]["seconds"] if curve else None for arm, curve in curves.items()}
     report = {
         "preregistered": str(PREREGISTERED), "fold": FOLD, "rows": rows, "claims": claims(cells), "curves": curves,
         "budgets": {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
                     "arm_a_extra_bc_steps": s.scale.bc.steps, "arm_a_seconds": ARM_A_SECONDS,
-                    "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": b_seconds,
-                    "no_demo_rl_seconds": curves["no_demo_rl"][-1]["seconds"]},
+                    "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": seconds["B"],
+                    "arm_b_finished": ("B", "train") in cells, "no_demo_rl_seconds": seconds.get("no_demo_rl"),
+                    "no_demo_rl_finished": ("no_demo_rl", "train") in cells},
         "lerobot_version": str(LEROBOT_VERSION),
     }  # fmt: skip
     write_json(results.with_suffix(".json"), report)
@@ -176,8 +188,9 @@ def markdown(report: dict) -> str:
         f"Claims (the project's rule: {RULE}):",
         "",
     ]
-    claim_rows = [[c["claim"] + ("" if c["registered"] else " (not registered: reported)"), c["a_ahead"],
-                   c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"], f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}"]
+    claim_rows = [[c["claim"] + ("" if c["registered"] else " (not registered: reported)"), c.get("a_ahead", ""),
+                   c.get("b_ahead", ""), "" if c.get("p_value") is None else f"{c['p_value']:.3g}", c["verdict"],
+                   f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}" if "tasks_a_ahead" in c else ""]
                   for c in report["claims"]]  # fmt: skip
     lines += markdown_table(
         ["claim", "A ahead", "B ahead", "p", "verdict", "tasks A ahead / B ahead"], claim_rows
@@ -192,13 +205,21 @@ def figure(report: dict, png: Path) -> Path:
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [3, 2]})
     cell = {(r["arm"], r["split"]): r for r in report["rows"]}
     for name, label in (("B", "B: RL rollouts (sampled)"), ("no_demo_rl", "no-demonstration RL rollouts")):
-        curve = report["curves"][name]
+        curve = report["curves"].get(name, [])
         left.plot(
             [p["seconds"] / 60 for p in curve], [p["success"] for p in curve], "-", alpha=0.7, label=label
         )
     b = report["budgets"]
-    for arm, x, marker in (("start", 0, "ks"), ("A", b["arm_a_seconds"] / 60, "bo"), ("B", b["arm_b_seconds"] / 60, "r^"),
-                           ("no_demo_bc", 0, "gs"), ("no_demo_rl", b["no_demo_rl_seconds"] / 60, "gv")):  # fmt: skip
+    minutes = {"start": 0, "A": b["arm_a_seconds"] / 60, "B": (b["arm_b_seconds"] or 0) / 60, "no_demo_bc": 0,
+               "no_demo_rl": (b["no_demo_rl_seconds"] or 0) / 60}  # fmt: skip
+    for arm, marker in (
+        ("start", "ks"),
+        ("A", "bo"),
+        ("B", "r^"),
+        ("no_demo_bc", "gs"),
+        ("no_demo_rl", "gv"),
+    ):
+        x = minutes[arm]
         if (arm, "train") in cell:
             r = cell[(arm, "train")]
             lo, hi = r["success_ci95"]
@@ -220,8 +241,9 @@ def figure(report: dict, png: Path) -> Path:
 class RLvsBCConfig:
     """``python -m lerobot_dcrl.experiments.rl_vs_bc``: run (or resume) the comparison and write its result."""
 
-    # static (A, the start and the no-demonstration BC: evaluations only), rl (the two RL stages and their cells)
-    # or all (both, then the result).
+    # static (A, the start and the no-demonstration BC: evaluations only), rl (the two RL stages and their cells),
+    # all (both, then the result) or report (the result of what has finished: an RL arm still training is left
+    # out and its claim "not measured yet"; trains nothing).
     part: str = "all"
     # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
     scale: str = "cpu"
@@ -231,8 +253,8 @@ class RLvsBCConfig:
     results: Path = Path("results/rl_vs_bc")
 
     def __post_init__(self):
-        if self.part not in ("static", "rl", "all"):
-            raise ValueError(f"--part is static, rl or all, got {self.part!r}")
+        if self.part not in ("static", "rl", "all", "report"):
+            raise ValueError(f"--part is static, rl, all or report, got {self.part!r}")
         get_scale(self.scale)
 
 
@@ -240,11 +262,11 @@ class RLvsBCConfig:
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(RLvsBCConfig, argv, "lerobot_dcrl.experiments.rl_vs_bc")
     s = setting_for("metaworld", FOLD, config.scale, config.work_root, "cpu")
-    if config.part != "all":
+    if config.part in ("static", "rl"):
         for (arm, split), per_task in evaluate(s, config.part).items():
             print(arm, split, row_success(Measured.pooled(per_task.values()).row()))
         return
-    print(markdown(write_results(s, config.results)))
+    print(markdown(write_results(s, config.results, finished_only=config.part == "report")))
 
 
 if __name__ == "__main__":
