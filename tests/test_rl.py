@@ -597,3 +597,59 @@ def test_without_value_trunk_gradients_the_value_loss_moves_the_value_head_alone
         moved = sum(float(g.abs().sum()) for g in trunk)
         assert (moved > 0) == trunk_gradients
     rl_policy.zero_grad()
+
+
+FINE_TUNED_START = Path(__file__).parent.parent / "pretrained" / "dcbc_mt_metaworld_fold1_heldout_cpu"
+FINE_TUNE_TASKS = ("reach-v3", "push-v3")
+
+
+def fine_tune(exported_root: Path, out: Path, *recipe: str) -> tuple[list[Path], list[float]]:
+    """RL from the committed fold-1 DCBC+MT checkpoint on reach-v3 and push-v3 (100-step episodes, 4 sub-envs,
+    one value-only update, then two actor updates) with ``recipe``; its checkpoints after each update and its
+    mean deterministic return per task (the protocol, 8 seeded episodes a task with one demonstration) of the
+    start and of the last checkpoint."""
+    from lerobot_dcrl.envs.benchmarks import METAWORLD
+    from lerobot_dcrl.experiments.stages import EvalBudget, protocol
+
+    run_cli([BIN / "lerobot-dcrl-rl", f"--policy.path={FINE_TUNED_START}", "--env.type=dcrl_metaworld",
+             f"--env.task={','.join(FINE_TUNE_TASKS)}", f"--env.demo_root={exported_root}", "--env.episode_length=100",
+             "--env.render_frames=false", "--n_envs=4", "--n_workers=1", "--use_async_envs=false", "--ppo.n_steps=100",
+             "--total_frames=1600", "--save_freq=1", "--env_eval_freq=0", "--ppo.value_warmup_updates=1",
+             "--ppo.learning_rate=1e-4", *recipe, f"--output_dir={out}"])  # fmt: skip
+    checkpoints = sorted(p / "pretrained_model" for p in (out / "checkpoints").iterdir() if p.name != "last")
+    returns = []
+    for name, policy in (("start", FINE_TUNED_START), ("last", checkpoints[-1])):
+        result = protocol(METAWORLD, policy, exported_root, list(FINE_TUNE_TASKS), [1], out / "eval" / name,
+                          EvalBudget(episodes=8, batch_size=8), "--env.episode_length=100", in_process=True)  # fmt: skip
+        returns.append(
+            float(np.mean([t["return"]["mean"] for t in result["per_n"]["1"]["per_task"].values()]))
+        )
+    return checkpoints, returns
+
+
+def cpu_recipe() -> list[str]:
+    """The experiments' cpu-scale RL recipe (its fine-tuning options and Meta-World's), as lerobot-dcrl-rl flags."""
+    from lerobot_dcrl.experiments.scales import get_scale
+    from lerobot_dcrl.experiments.stages import benchmark_rl_options
+
+    rl = get_scale("cpu").rl
+    return [f"--ppo.actor_warmup_updates={rl.actor_warmup_updates}", f"--ppo.bc_coef={rl.bc_coef}",
+            f"--ppo.bc_coef_decay={rl.bc_coef_decay}", *benchmark_rl_options("metaworld")]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_fine_tuning_starts_from_the_checkpoint_moves_the_actor_and_keeps_its_return(exported_root, tmp_path):
+    """The cpu recipe from a real BC checkpoint: the value-only update leaves every actor weight as the checkpoint
+    has it, the actor updates move it, and the deterministic return on the training tasks stays within 20% of
+    the start's. The recipe before the fix (no warm-up of the actor, no BC term) fails the bound: measured
+    2026-12-23, start 7.10, the old recipe 4.88 (push-v3 6.2 -> 1.3), this recipe 6.31 (docs/rl.md)."""
+    checkpoints, (start, last) = fine_tune(exported_root, tmp_path / "rl", *cpu_recipe())
+    assert len(checkpoints) == 3
+    weights = [load_file(c / "model.safetensors") for c in (FINE_TUNED_START, *checkpoints)]
+    actor = [name for name in weights[0] if not name.startswith("network.value_head.")]
+    assert actor and all(torch.equal(weights[0][n], weights[1][n]) for n in actor if "log_std" not in n)
+    assert any(not torch.equal(weights[1][n], weights[3][n]) for n in actor)
+    assert not torch.equal(
+        weights[0]["network.value_head.0.weight"], weights[1]["network.value_head.0.weight"]
+    )
+    assert last >= 0.8 * start, f"the deterministic training return fell from {start:.2f} to {last:.2f}"
