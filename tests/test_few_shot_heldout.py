@@ -88,8 +88,8 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     pooled = {(r["policy"], r["demos"], r["n"]): r for r in report["summary"]["pooled"]}
     assert set(pooled) == cells
     for (policy, demos, n), row in pooled.items():
-        (fold_row,) = [r for r in rows if (r["split"], r["task"], r["policy"], r["demos"], r["n"]) ==
-                       ("test", "all", policy, demos, n) and "step" not in r]  # fmt: skip
+        (fold_row,) = [r for r in few_shot_heldout.pooled_test_rows(rows)
+                       if (r["task"], r["policy"], r["demos"], r["n"]) == ("all", policy, demos, n)]  # fmt: skip
         assert (row["episodes"], row["success"]) == (fold_row["episodes"], fold_row["success"])
     table = few_shot_heldout.summary_table(report)
     assert "\n".join(table) in text and len(table) == 2 + 3  # header, rule, one row per policy
@@ -97,6 +97,32 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
         c for c in report["claims"] if c["claim"] == "dcrl: own n=1 beats other n=3 (held out)"
     )
     assert f"| {own_vs_other['verdict']} (p = {own_vs_other['p_value']:.2g};" in table[2]
+
+
+def test_the_unrelated_task_control_is_three_derangements_each_decided_and_pooled_once(heldout):
+    """other n = 3 under each derangement seed: a row per seed and task naming its partner, a claim against
+    each seed, the deciding claim (holds only if it holds against all) and the strongest-partner one. The smoke
+    fold's two held-out tasks have one derangement only, so the three seeds share one evaluation: no second
+    directory, and its episodes are pooled once."""
+    root, results = heldout
+    report = json.loads(results.with_suffix(".json").read_text())
+    other = [r for r in report["rows"] if r["split"] == "test" and r["demos"] == "other" and "step" not in r]
+    for policy in ("dcrl", "dcbc_mt"):
+        mine = [r for r in other if r["policy"] == policy and r["task"] != "all"]
+        assert sorted({r["derangement"] for r in mine}) == list(few_shot_heldout.DERANGEMENT_SEEDS)
+        assert len(mine) == 2 * len(few_shot_heldout.DERANGEMENT_SEEDS)
+    claims = {c["claim"]: c for c in report["claims"]}
+    per_seed = [claims[f"dcrl: own n=1 beats other n=3, derangement {d} (held out)"]["verdict"]
+                for d in few_shot_heldout.DERANGEMENT_SEEDS]  # fmt: skip
+    decided = claims["dcrl: own n=1 beats other n=3 (held out)"]
+    assert decided["verdict"] == (per_seed[0] if len(set(per_seed)) == 1 else "unresolved")
+    assert (
+        "dcrl: own n=1 beats other n=3 of each task's strongest partner (held out; reported, not deciding)"
+        in claims
+    )
+    assert not list(root.glob("*/eval/few_shot_heldout/dcrl/test/other_n3_d*"))
+    (pooled,) = [r for r in report["summary"]["pooled"] if (r["policy"], r["demos"]) == ("dcrl", "other")]
+    assert pooled["episodes"] == 2 * 2  # two tasks x two episodes, not three times over
 
 
 def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):

@@ -41,6 +41,7 @@ from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.experiments import paired, stages
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.paired import verdict
+from lerobot_dcrl.experiments.protocol import success_interval
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
@@ -72,6 +73,9 @@ PAPER = {  # supplementary 4.6 and 4.7: Meta-World v1, 10 folds; per-task values
     "Meta-World v1, 10 folds; the per-task values are plotted only (Figures 3 and 16)",
 }
 TARGET_OWN_MEAN = 0.40
+# the unrelated-task control on the held-out tasks: other n = 3 under each of these derangement seeds (three
+# partners per task where the fold has them; a seed whose mapping an earlier one already gave reuses its cell)
+DERANGEMENT_SEEDS = (0, 1, 2)
 
 
 @dataclass(frozen=True)
@@ -86,16 +90,22 @@ class Cell:
     per_task: dict[str, TaskResult]  # task -> the protocol's result (with per-episode outcomes)
     budget: dict
     step: int | None = None  # the budget curve's checkpoint step (None: the policy's final checkpoint)
+    derangement: int | None = None  # the derangement seed of an ``other`` cell (None: not an ``other`` cell)
 
 
 def evaluate_cell(
-    s: Setting, policy: str, checkpoint: Path, split: str, demos: str, n: int, name: str
+    s: Setting, policy: str, checkpoint: Path, split: str, demos: str, n: int, name: str, derangement: int = 0
 ) -> dict:
+    """The protocol's per-task results of one cell (cached under ``eval/few_shot_heldout/<name>``); ``other``
+    cells under the derangement seed ``derangement`` (seed 0's keep their first directory, ``other_n3``)."""
     tasks = s.test_tasks if split == "test" else s.train_tasks
     test_episodes, train_episodes = EPISODES[s.scale.name]
     episodes = test_episodes if split == "test" else train_episodes
-    options = ("--env.demos_of=other",) if demos == "other" else ()
-    out = s.work / "eval" / "few_shot_heldout" / name / split / f"{demos}_n{n}"
+    options = (
+        ("--env.demos_of=other", f"--env.demo_derangement_seed={derangement}") if demos == "other" else ()
+    )
+    suffix = f"_d{derangement}" if demos == "other" and derangement else ""
+    out = s.work / "eval" / "few_shot_heldout" / name / split / f"{demos}_n{n}{suffix}"
     budget = stages.EvalBudget(episodes=episodes, batch_size=min(5, episodes))
     results = stages.protocol(s.bench, checkpoint, s.demos() if n else None, tasks, [n], out, budget,
                               *s.scale.env_options, *options, in_process=True)  # fmt: skip
@@ -170,13 +180,24 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
     cells = []
     for policy, checkpoint, budget in trained_policies(s, train, bc_budget, policies):
         for demos, n in TEST_CONDITIONS if policy != "no_demo" else (("none", 0),):
-            per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
-            cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
+            if demos != "other":
+                per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
+                cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
+                continue
+            evaluated: dict[tuple, dict] = {}  # a mapping already evaluated under an earlier seed: its cell
+            for d in DERANGEMENT_SEEDS:
+                mapping = tuple(sorted(family_derangement(s.test_tasks, s.bench.task_family, d).items()))
+                if mapping not in evaluated:
+                    evaluated[mapping] = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy, d)
+                cells.append(
+                    Cell(s.fold, "test", policy, demos, n, evaluated[mapping], budget, derangement=d)
+                )
     if curve:
         dcbc_mt = s.bc("dcrl_bc", train)
         for demos, n in TRAIN_CONDITIONS:
             per_task = evaluate_cell(s, "dcbc_mt", dcbc_mt, "train", demos, n, "dcbc_mt")
-            cells.append(Cell(s.fold, "train", "dcbc_mt", demos, n, per_task, bc_budget))
+            d = 0 if demos == "other" else None
+            cells.append(Cell(s.fold, "train", "dcbc_mt", demos, n, per_task, bc_budget, derangement=d))
         steps, every = s.scale.bc.steps, s.scale.bc.save_freq
         extended = continued_bc(s, dcbc_mt.parent.parent.parent, 2 * steps)
         for step in curve_steps(steps, every):
@@ -185,15 +206,27 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
                 extended / "checkpoints" / f"{step:06d}" / stages.PRETRAINED, f"dcbc_mt_step{step}")  # fmt: skip
             for demos, n in CURVE_CONDITIONS:
                 per_task = evaluate_cell(s, "dcbc_mt", checkpoint, "test", demos, n, name)
+                d = 0 if demos == "other" else None
                 cells.append(
-                    Cell(s.fold, "test", "dcbc_mt", demos, n, per_task, {**bc_budget, "bc_steps": step}, step)
+                    Cell(
+                        s.fold,
+                        "test",
+                        "dcbc_mt",
+                        demos,
+                        n,
+                        per_task,
+                        {**bc_budget, "bc_steps": step},
+                        step,
+                        d,
+                    )
                 )
     return cells
 
 
 # -- rows, claims and the summary ---------------------------------------------------------------------------
 def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
-    """One row per task of the cell and one ``task: all`` row pooling them."""
+    """One row per task of the cell and one ``task: all`` row pooling them; ``derangement``: the mapping of the
+    cell's derangement seed (an ``other`` cell's rows name it and each task's partner)."""
     rows = []
     for task, summary in [*cell.per_task.items(), ("all", None)]:
         measured = Measured.pooled(cell.per_task.values() if summary is None else [summary])
@@ -201,10 +234,19 @@ def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
                "n": cell.n, **measured.row(), "budget": cell.budget}  # fmt: skip
         if cell.step is not None:
             row["step"] = cell.step
+        if cell.derangement is not None:
+            row["derangement"] = cell.derangement
         if cell.demos == "other" and task != "all":
             row["demo_task"] = derangement[task]
         rows.append(row)
     return rows
+
+
+def distinct(cells: list[Cell]) -> list[Cell]:
+    """The cells with distinct evaluations: a derangement seed that gave an earlier seed's mapping shares its
+    evaluation, whose episodes are pooled once."""
+    seen: set[int] = set()
+    return [c for c in cells if not (id(c.per_task) in seen or seen.add(id(c.per_task)))]
 
 
 def _find(cells: list[Cell], **keys) -> list[Cell]:
@@ -214,6 +256,52 @@ def _find(cells: list[Cell], **keys) -> list[Cell]:
 def paired_claim(claim: str, a: list[Cell], b: list[Cell]) -> dict:
     """ "A beats B" over the cells' tasks (``paired.paired_claim``)."""
     return paired.paired_claim(claim, [c.per_task for c in a], [c.per_task for c in b])
+
+
+def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[dict]:
+    """ "own n=1 beats other n=3" against each derangement seed's cells (one per fold), and the deciding claim:
+    holds when it holds against every derangement, contradicted when it is contradicted against any, unresolved
+    otherwise; its task-level sign test compares each task's own n=1 success with its other n=3 success averaged
+    over the derangements. Also reported (not deciding): against each task's strongest partner (the derangement
+    under which the task's other n=3 success is highest)."""
+    test = {"split": "test", "demos": "other", "n": 3}
+    seeds = sorted({c.derangement for c in _find(cells, policy=policy, **test)})
+    per_seed = [paired_claim(f"{policy}: own n=1 beats other n=3, derangement {d} (held out)", own1,
+                             _find(cells, policy=policy, derangement=d, **test)) for d in seeds]  # fmt: skip
+    if not per_seed:
+        return [paired_claim(f"{policy}: own n=1 beats other n=3 (held out)", own1, [])]
+    verdicts = {c["verdict"] for c in per_seed}
+    if "contradicted" in verdicts:
+        decided = "contradicted"
+    elif len(verdicts) == 1:  # holds against every one (or not measured against any)
+        decided = verdicts.pop()
+    else:
+        decided = "unresolved"
+    averaged_rates, own_rates = [], []
+    for own in own1:
+        others = [c for c in _find(cells, policy=policy, **test) if c.fold == own.fold]
+        for task, result in own.per_task.items():
+            own_rates.append(result.success.mean)
+            averaged_rates.append(float(np.mean([c.per_task[task].success.mean for c in others])))
+    across = paired.sign_test(own_rates, averaged_rates)
+    combined = {"claim": f"{policy}: own n=1 beats other n=3 (held out)",
+                "test": f"exact McNemar against each of the derangements {seeds} (all must hold)",
+                "a_ahead": sum(c.get("a_ahead", 0) for c in per_seed), "b_ahead": sum(c.get("b_ahead", 0) for c in per_seed),
+                "p_value": None if any(c["p_value"] is None for c in per_seed) else max(c["p_value"] for c in per_seed),
+                "verdict": decided, "tasks": len(own_rates), "tasks_a_ahead": across.a_ahead,
+                "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value, "sign_test_verdict": across.verdict,
+                "derangements": seeds}  # fmt: skip
+    strongest = []
+    for own in own1:
+        others = [c for c in _find(cells, policy=policy, **test) if c.fold == own.fold]
+        best = {
+            task: max((c.per_task[task] for c in others), key=lambda r: r.success.mean)
+            for task in own.per_task
+        }
+        strongest.append(Cell(own.fold, "test", policy, "other", 3, best, own.budget))
+    reported = paired_claim(f"{policy}: own n=1 beats other n=3 of each task's strongest partner (held out; reported, "
+                            "not deciding)", own1, strongest)  # fmt: skip
+    return [combined, *per_seed, reported]
 
 
 def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
@@ -245,9 +333,8 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
     claims = []
     for policy in ("dcrl", "dcbc_mt"):
         own1 = _find(cells, policy=policy, demos="own", n=1, **test)
-        other3 = _find(cells, policy=policy, demos="other", n=3, **test)
         none = _find(cells, policy=policy, demos="none", **test)
-        claims.append(paired_claim(f"{policy}: own n=1 beats other n=3 (held out)", own1, other3))
+        claims += against_other(policy, own1, cells)
         claims.append(paired_claim(f"{policy}: own n=1 beats none (held out)", own1, none))
         claims.append(level_claim(f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)", own1,
                                   TARGET_OWN_MEAN))  # fmt: skip
@@ -273,7 +360,7 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
         "p_dcrl_vs_dcbc_mt": next(c for c in claims if c["claim"].startswith("dcrl beats"))["p_value"],
         "dcbc_mt_own_n1_mean": mean("dcbc_mt", "own", 1), "paper": PAPER,
         "pooled": [{"policy": policy, "demos": demos, "n": n, **Measured.pooled(
-                        t for c in _find(cells, policy=policy, demos=demos, n=n, **test) for t in c.per_task.values()).row()}
+                        t for c in distinct(_find(cells, policy=policy, demos=demos, n=n, **test)) for t in c.per_task.values()).row()}
                    for policy, demos, n in SUMMARY_CELLS if _find(cells, policy=policy, demos=demos, n=n, **test)],
     }  # fmt: skip
     return claims, summary
@@ -313,6 +400,58 @@ def folds_text(folds: list[int]) -> str:
     return f"folds {', '.join(map(str, folds[:-1]))} and {folds[-1]}"
 
 
+def pooled_test_rows(rows: list[dict]) -> list[dict]:
+    """The held-out rows of the final checkpoints, with each task's ``other`` rows (one per derangement seed)
+    pooled into one over its distinct partners (a partner two seeds share counts once) and each fold's ``all``
+    row over those; older results, with one ``other`` row a task, come back as they are."""
+    test = [dict(r) for r in rows if r["split"] == "test" and "step" not in r]
+    out, partners = [], {}
+    for r in test:
+        key = (r["fold"], r["task"], r["policy"], r["n"])
+        if r["demos"] != "other" or "derangement" not in r:
+            out.append(r)
+            continue
+        if key not in partners:
+            out.append(r)  # stands for the pooled row
+        partners.setdefault(key, {}).setdefault(r.get("demo_task"), r)
+
+    def pool(row: dict, parts: list[dict]) -> None:
+        episodes = sum(p["episodes"] for p in parts)
+        successes = round(sum(p["success"] * p["episodes"] for p in parts))
+        row.update(episodes=episodes, success=successes / episodes, success_ci95=success_interval(successes, episodes),
+                   floor=max(p["floor"] for p in parts))  # fmt: skip
+
+    for r in out:
+        if r["demos"] == "other" and "derangement" in r and r["task"] != "all":
+            parts = list(partners[(r["fold"], r["task"], r["policy"], r["n"])].values())
+            pool(r, parts)
+            r["demo_task"] = ", ".join(p["demo_task"] for p in parts)
+    for r in out:
+        if r["demos"] == "other" and "derangement" in r and r["task"] == "all":
+            pool(r, [t for t in out if t["demos"] == "other" and t["task"] != "all"
+                     and (t["fold"], t["policy"], t["n"]) == (r["fold"], r["policy"], r["n"])])  # fmt: skip
+    return out
+
+
+def partners_table(rows: list[dict]) -> list[str]:
+    """Every held-out task's ``other`` n = 3 success with each derangement seed's partner (the 3-partner
+    control); empty for older results (one partner a task)."""
+    other = [r for r in rows if r["split"] == "test" and r["demos"] == "other" and r["task"] != "all"
+             and "step" not in r and "derangement" in r]  # fmt: skip
+    seeds = sorted({r["derangement"] for r in other})
+    cells: dict[tuple, dict[int, dict]] = {}
+    for r in other:
+        cells.setdefault((r["fold"], r["task"], r["policy"]), {})[r["derangement"]] = r
+    table = [[fold, task, POLICY_NAMES[policy], *(f"{by_seed[d]['demo_task'].removesuffix('-v3')}: "
+              f"{by_seed[d]['success']:.0%}" if d in by_seed else "" for d in seeds)]
+             for (fold, task, policy), by_seed in cells.items()]  # fmt: skip
+    return (
+        markdown_table(["fold", "task", "policy", *(f"partner, derangement {d}" for d in seeds)], table)
+        if table
+        else []
+    )
+
+
 def markdown(report: dict) -> str:
     rows, summary = report["rows"], report["summary"]
     columns = SUMMARY_CELLS  # every policy under each of its conditions
@@ -332,16 +471,19 @@ def markdown(report: dict) -> str:
         "Per fold and task:",
         "",
     ]
-    tasks = list(
-        dict.fromkeys((r["fold"], r["task"]) for r in rows if r["split"] == "test" and "step" not in r)
-    )
+    test_rows = pooled_test_rows(rows)
+    tasks = list(dict.fromkeys((r["fold"], r["task"]) for r in test_rows))
     table = []
     for fold, task in tasks:
-        found = {(r["policy"], r["demos"], r["n"]): r for r in rows
-                 if (r["fold"], r["task"], r["split"]) == (fold, task, "test") and "step" not in r}  # fmt: skip
+        found = {
+            (r["policy"], r["demos"], r["n"]): r for r in test_rows if (r["fold"], r["task"]) == (fold, task)
+        }
         floor = max(r["floor"] for r in found.values())
         table.append([fold, task, f"{floor:.1%}", *(row_success(found.get(c)) for c in columns)])
     lines += markdown_table(["fold", "task", "floor", *(f"{p} {d} n={n}" for p, d, n in columns)], table)
+    if partners := partners_table(rows):
+        lines += ["", "The unrelated-task control's partners (other n = 3 under each derangement seed; pooled above over "
+                  "the distinct partners):", "", *partners]  # fmt: skip
     lines += ["", f"Claims (the project's rule: {RULE}):", "",
               "| claim | test | A ahead | B ahead | p | verdict | tasks A ahead / B ahead (sign test p, verdict) |",
               "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
@@ -374,7 +516,7 @@ def figure(report: dict, png: Path) -> Path:
     plt = pyplot()
     rows = report["rows"]
     policies = ("dcrl", "dcbc_mt")
-    test = [r for r in rows if r["split"] == "test" and r["task"] != "all" and "step" not in r]
+    test = [r for r in pooled_test_rows(rows) if r["task"] != "all"]
     folds = {r["task"]: r["fold"] for r in test if r["policy"] in policies}
     tasks = list(folds)
     no_demo = {r["task"]: (r["success"], r["success_ci95"]) for r in test if r["policy"] == "no_demo"}
