@@ -13,6 +13,7 @@ import numpy as np
 
 from lerobot_dcrl.envs.maze.generator import CELL, Cell, Maze, cell_of, mazes
 from lerobot_dcrl.envs.maze.maze_env import ACTIONS
+from lerobot_dcrl.envs.maze.state import GOAL, HEADING, POSITION
 
 FORWARD, TURN_LEFT, TURN_RIGHT = (
     ACTIONS.index("forward"),
@@ -72,7 +73,8 @@ class MazePlannerExpert:
 def state_parts(observation: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """The agent's position (x, y), the goal (x, y) and the heading in degrees of a maze state (supplementary
     5.1.2's 7 floats: position, velocity, goal, orientation)."""
-    return observation[:2].astype(np.float64), observation[4:6].astype(np.float64), float(observation[6])
+    return (observation[POSITION].astype(np.float64), observation[GOAL].astype(np.float64),
+            float(observation[HEADING]))  # fmt: skip
 
 
 def steer(position: np.ndarray, target: np.ndarray, angle: float, turn_threshold: float) -> np.ndarray:

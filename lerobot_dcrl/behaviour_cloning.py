@@ -20,11 +20,15 @@ from torch import Tensor, nn
 from torch.nn import functional as F  # noqa: N812
 
 from lerobot_dcrl.demos.training import TrainingBatch
+from lerobot_dcrl.envs.maze import state as maze_state
 from lerobot_dcrl.network.attention import lengths_to_mask
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork
 from lerobot_dcrl.network.ragged import PackedLayout
 
 BATCH_LAYOUTS = ("packed", "padded")
+# What the network sees of a state: `selected` (the paper's: the state_indices coordinates, standardized);
+# `maze_egocentric` (mazes, our choice): those without the raw heading, plus lerobot_dcrl.envs.maze.state.egocentric
+STATE_FEATURES = ("selected", "maze_egocentric")
 
 
 class DcrlInputs(nn.Module):
@@ -39,20 +43,34 @@ class DcrlInputs(nn.Module):
         n_discrete_actions: int,
         demo_content: str,
         min_state_std: float,
+        state_features: str = "selected",
     ):
         super().__init__()
+        if state_features not in STATE_FEATURES:
+            raise ValueError(f"state_features must be one of {STATE_FEATURES}, got {state_features!r}")
+        if state_features == "maze_egocentric" and state_dim != maze_state.STATE_DIM:
+            raise ValueError(
+                f"state_features=maze_egocentric reads the maze's {maze_state.STATE_DIM}-value state, but "
+                f"observation.state has {state_dim}"
+            )
+        self.state_features = state_features
         self.state_dim, self.action_dim = state_dim, action_dim
         self.discrete_actions, self.n_discrete_actions = discrete_actions, n_discrete_actions
         self.demo_content, self.min_state_std = demo_content, min_state_std
         self.register_buffer(
             "state_indices", torch.tensor(list(state_indices), dtype=torch.long), persistent=False
         )
+        # the selected coordinates the network reads as they are (maze_egocentric drops the raw heading)
+        kept = [i for i, index in enumerate(state_indices)
+                if state_features == "selected" or index != maze_state.HEADING]  # fmt: skip
+        self.register_buffer("kept", torch.tensor(kept, dtype=torch.long), persistent=False)
         self.register_buffer("state_mean", torch.zeros(state_dim))
         self.register_buffer("state_std", torch.ones(state_dim))
 
     @property
     def observation_dim(self) -> int:
-        return len(self.state_indices)
+        extra = maze_state.EGOCENTRIC_DIM if self.state_features == "maze_egocentric" else 0
+        return len(self.kept) + extra
 
     @property
     def raw_demo_dim(self) -> int:
@@ -71,9 +89,13 @@ class DcrlInputs(nn.Module):
         self.state_std.copy_(torch.as_tensor(np.asarray(std), dtype=torch.float32).reshape(-1))
 
     def prepare_states(self, states: Tensor) -> Tensor:
-        """Raw states (…, state_dim) -> standardized, selected network observations (…, observation_dim)."""
+        """Raw states (…, state_dim) -> standardized, selected network observations (…, observation_dim); with
+        ``maze_egocentric``, the heading replaced by its egocentric features (computed from the raw state)."""
         std = self.state_std.clamp_min(self.min_state_std)
-        return ((states - self.state_mean) / std)[..., self.state_indices]
+        selected = ((states - self.state_mean) / std)[..., self.state_indices]
+        if self.state_features == "selected":
+            return selected
+        return torch.cat([selected[..., self.kept], maze_state.egocentric(states)], -1)
 
     def prepare_demo_steps(self, steps: Tensor) -> Tensor:
         """Raw demonstration steps (…, raw_demo_dim) -> network demonstration steps (…, demo_dim)."""

@@ -13,7 +13,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_dcrl.behaviour_cloning import BATCH_LAYOUTS
+from lerobot_dcrl.behaviour_cloning import BATCH_LAYOUTS, STATE_FEATURES
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import arm, policy_config_checks
 from lerobot_dcrl.demos.dataset import DEMO_CONTENTS
@@ -85,6 +85,12 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     # The dims of observation.state the policy reads, in order (unset: filled from use_paper_state when the
     # policy meets its features: the selection, or all dims). Saved with the checkpoint; give it to choose others.
     state_indices: list[int] | None = None
+    # What the network sees of a state: `selected` (the paper's: the state_indices coordinates, standardized) or
+    # `maze_egocentric` (the mazes; our representation choice, docs/deviations.md): those without the raw heading
+    # in degrees, which wraps, plus the heading's cos and sin and the goal's offset ahead of and to the left of
+    # the agent, in maze cells (lerobot_dcrl/envs/maze/state.py). In the history and the demonstrations alike;
+    # saved with the checkpoint (one saved before this option reads as `selected`).
+    state_features: str = "selected"
     # Floor of the training dataset's state std used to standardize states (a coordinate that never moves in
     # the training tasks cannot explode on a new one).
     min_state_std: float = 0.01
@@ -132,6 +138,10 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
                 raise ValueError(f"history must be one of {HISTORY_MODES}, got {self.history!r}")
             if self.batch_layout not in BATCH_LAYOUTS:
                 raise ValueError(f"batch_layout must be one of {BATCH_LAYOUTS}, got {self.batch_layout!r}")
+            if self.state_features not in STATE_FEATURES:
+                raise ValueError(
+                    f"state_features must be one of {STATE_FEATURES}, got {self.state_features!r}"
+                )
             if self.demo_content not in DEMO_CONTENTS:
                 raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")
             if self.bc_history not in BC_HISTORIES:

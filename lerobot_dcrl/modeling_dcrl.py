@@ -73,7 +73,7 @@ class DcrlPolicy(PreTrainedPolicy):
             check_trainable(self.bank)
         self.inputs = DcrlInputs(
             self.state_dim, self._state_indices(), self.action_dim, config.discrete_actions,
-            config.n_discrete_actions, config.demo_content, config.min_state_std,
+            config.n_discrete_actions, config.demo_content, config.min_state_std, config.state_features,
         )  # fmt: skip
         if dataset_stats is not None and OBS_STATE in dataset_stats:
             self.inputs.set_state_statistics(

@@ -1,6 +1,7 @@
 """The dcrl policy under LeRobot's policy contract (adapted from LeRobot's tests/policies/test_policies.py)."""
 
 import inspect
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -390,3 +391,72 @@ def test_the_state_selection_round_trips_through_a_checkpoint(tmp_path):
     with pytest.raises(ValueError, match="state_indices must name dims of the 39-dim"):
         DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features, state_indices=[39],
                                       output_features=FEATURES["output_features"]))  # fmt: skip
+
+
+MAZE_FEATURES = {
+    "input_features": {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(7,))},
+    "output_features": {"action": PolicyFeature(type=FeatureType.ACTION, shape=(1,))},
+}
+
+
+def _maze_policy(**overrides) -> DcrlPolicy:
+    torch.manual_seed(0)
+    policy = DcrlPolicy(
+        make_policy_config("dcrl", device="cpu", discrete_actions=True, **MAZE_FEATURES, **overrides)
+    )
+    policy.inputs.set_state_statistics([400, 400, 0, 0, 400, 400, 180], [200, 200, 5, 5, 200, 200, 104])
+    return policy.eval()
+
+
+def _maze_state(heading: float, position=(300.0, 500.0), goal=(600.0, 100.0)) -> torch.Tensor:
+    return torch.tensor([[*position, 1.0, -2.0, *goal, heading]])
+
+
+def test_the_egocentric_maze_input_wraps_the_heading_and_turns_the_goal_into_the_agents_frame():
+    policy = _maze_policy(state_features="maze_egocentric")
+    near = (policy.prepare_states(_maze_state(359.0)) - policy.prepare_states(_maze_state(1.0))).norm()
+    raw = _maze_policy()
+    far = (raw.prepare_states(_maze_state(359.0)) - raw.prepare_states(_maze_state(1.0))).norm()
+    assert near < 0.1 and far > 3  # 2 degrees apart: a 2-degree turn of the goal's offset, not a wrap
+    # facing +x with the goal 300 units ahead and 400 to the right: ahead 1.5 cells, left -2 cells
+    features = policy.prepare_states(_maze_state(0.0, (300.0, 500.0), (600.0, 100.0)))[0, -4:]
+    torch.testing.assert_close(features, torch.tensor([1.0, 0.0, 1.5, -2.0]))
+    turned = policy.prepare_states(_maze_state(90.0, (300.0, 500.0), (600.0, 100.0)))[0, -4:]  # facing +y
+    torch.testing.assert_close(turned, torch.tensor([0.0, 1.0, -2.0, -1.5]), atol=1e-6, rtol=0)
+    assert policy.inputs.observation_dim == 6 + 4  # the raw heading replaced by its 4 egocentric features
+    with pytest.raises(ValueError, match="maze's 7-value state"):
+        _policy(state_features="maze_egocentric")
+
+
+def test_the_egocentric_input_acts_alike_in_evaluation_rl_rollouts_and_training_and_round_trips(tmp_path):
+    """One episode through lerobot-eval's path (select_action, cached), the RL rollouts' (sample_action's mode)
+    and the training forward (the whole history at once): the same actions; the option is saved with the
+    checkpoint, and a checkpoint saved without it reads as the paper's input."""
+    policy = _maze_policy(state_features="maze_egocentric")
+    generator = torch.Generator().manual_seed(3)
+    states = torch.rand(2, 9, 7, generator=generator) * torch.tensor([800, 800, 10, 10, 800, 800, 360])
+    demos = torch.cat(
+        [torch.rand(2, 2, 6, 7, generator=generator) * 360, torch.randint(0, 4, (2, 2, 6, 1)).float()], -1
+    )
+    lengths = torch.tensor([[6, 3], [4, 6]])
+    policy.reset()
+    with torch.no_grad():
+        evaluated = [policy.select_action({"observation.state": states[:, t], "observation.demos": demos,
+                                           "observation.demo_lengths": lengths}) for t in range(9)]  # fmt: skip
+        policy.start_episodes(demos, lengths)
+        rolled = [policy.sample_action(states[:, t], deterministic=True)[0] for t in range(9)]
+        features = policy.network(
+            policy.prepare_demos(demos, lengths), lengths, policy.prepare_states(states)
+        )
+        trained = policy.network.action_head.mode(features)
+    for t in range(9):
+        assert torch.equal(evaluated[t].reshape(-1), rolled[t].reshape(-1))
+        assert torch.equal(rolled[t].reshape(-1), trained[:, t].reshape(-1))
+    policy.save_pretrained(tmp_path / "ego")
+    loaded = DcrlPolicy.from_pretrained(tmp_path / "ego")
+    assert loaded.config.state_features == "maze_egocentric" and loaded.inputs.observation_dim == 10
+    committed = DcrlPolicy.from_pretrained(Path(__file__).parent.parent / "pretrained" / "dcrl_maze_cpu")
+    assert committed.config.state_features == "selected" and committed.inputs.observation_dim == 7
+    state = _maze_state(10.0)
+    expected = (state - committed.state_mean) / committed.state_std.clamp_min(committed.config.min_state_std)
+    torch.testing.assert_close(committed.prepare_states(state), expected[..., committed.inputs.state_indices])
