@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from datasets_build import export, ppo_experts
+from datasets_build import export, maze_baselines, ppo_experts
 from lerobot_dcrl.experiments import (
     carry,
     cli,
@@ -22,6 +22,7 @@ from lerobot_dcrl.experiments import (
     pretrained,
     reptile,
     rl_improves_on_bc,
+    rl_vs_bc,
 )
 from tests.cli import BIN
 
@@ -95,6 +96,8 @@ DRACCUS_COMMANDS = {
     "eval_table": (eval_table.EvalTableConfig, "lerobot_dcrl.experiments.eval_table"),
     "carry": (carry.CarryConfig, "lerobot_dcrl.experiments.carry"),
     "rl_improves_on_bc": (rl_improves_on_bc.ProofSettings, "lerobot_dcrl.experiments.rl_improves_on_bc"),
+    "rl_vs_bc": (rl_vs_bc.RLvsBCConfig, "lerobot_dcrl.experiments.rl_vs_bc"),
+    "maze_baselines": (maze_baselines.MazeBaselinesConfig, "datasets_build.maze_baselines"),
 }
 ARGPARSE_ALLOWED = {"gpu_path"}  # runs on the GPU machine, where LeRobot (and draccus) are not installed
 
