@@ -11,8 +11,8 @@ from collections import deque
 
 import numpy as np
 
-from lerobot_dcrl.envs.maze.generator import CELL, Cell, Maze, cell_of, mazes
-from lerobot_dcrl.envs.maze.maze_env import ACTIONS
+from lerobot_dcrl.envs.maze.generator import CELL, Cell, Maze, cell_of, mazes, split_goal_task
+from lerobot_dcrl.envs.maze.maze_env import ACTIONS, fixed_goal
 from lerobot_dcrl.envs.maze.state import GOAL, HEADING, POSITION
 
 FORWARD, TURN_LEFT, TURN_RIGHT = (
@@ -57,7 +57,10 @@ class MazePlannerExpert:
     kind = "planner"
 
     def __init__(self, task: str, turn_threshold: float = 12.0):
-        self.maze = mazes()[task]
+        name, goal = split_goal_task(task)
+        self.maze = mazes()[name]
+        # a hidden-goal task's state holds no goal: the planner, an oracle, knows the task's
+        self.goal = None if goal is None else fixed_goal(self.maze, goal)
         self.turn_threshold = turn_threshold
         self.details = {
             "policy": "shortest cell path (breadth-first), turn then move",
@@ -66,6 +69,7 @@ class MazePlannerExpert:
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         position, goal, angle = state_parts(observation)
+        goal = goal if self.goal is None else self.goal
         target, _, _ = next_waypoints(self.maze, position, goal)
         return steer(position, target, angle, self.turn_threshold)
 

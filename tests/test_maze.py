@@ -229,3 +229,48 @@ def test_the_committed_greedy_baseline_is_reproduced_episode_by_episode():
     assert [int(first.act(observation)[0]) for _ in range(20)] == [
         int(second.act(observation)[0]) for _ in range(20)
     ]
+
+
+def test_a_hidden_goal_task_keeps_its_goal_out_of_the_state_and_the_same_in_every_episode():
+    from lerobot_dcrl.envs.maze.maze_env import fixed_goal
+
+    assert generator.resolve_maps("test_goals") == [f"MAP{i}:g{k}" for i in range(51, 61) for k in range(5)]
+    assert generator.task_description("MAP51:g3") == "Navigate maze MAP51 to its goal 3"
+    with pytest.raises(ValueError, match="hidden-goal task"):
+        generator.resolve_maps("MAP51:g9")
+    env = DcrlMazeEnv("MAP51:g3", n_demos=0)
+    goal = fixed_goal(generator.mazes()["MAP51"], 3)
+    starts = []
+    for seed in range(4):
+        observation, _ = env.reset(seed=seed)
+        assert np.all(observation["agent_pos"][4:6] == 0)  # the goal is not in the state
+        np.testing.assert_allclose(env._goal, goal)  # but it is the task's, whatever the episode
+        starts.append(tuple(observation["agent_pos"][:2]))
+    assert len(set(starts)) == 4
+    assert np.linalg.norm(fixed_goal(generator.mazes()["MAP51"], 4) - goal) > 1.0
+    shown, _ = DcrlMazeEnv("MAP51", n_demos=0).reset(seed=0)
+    assert np.any(shown["agent_pos"][4:6] != 0)  # the paper's variant is unchanged
+    env.close()
+
+
+def test_hidden_goal_demonstrations_end_at_their_tasks_goal_and_other_goal_shows_the_next(tmp_path):
+    from datasets_build.export import ExportSettings, export_dataset
+    from lerobot_dcrl.envs.configs import next_goal_task
+    from lerobot_dcrl.envs.maze.maze_env import fixed_goal
+
+    tasks = ["MAP51:g0", "MAP51:g1"]
+    root = export_dataset(tasks, tmp_path / "goals", ExportSettings(episodes=2, benchmark="maze", expert="planner"),
+                          MAZE_REPO_ID)  # fmt: skip
+    maze = generator.mazes()["MAP51"]
+    assert next_goal_task("MAP51:g0") == "MAP51:g1" and next_goal_task("MAP51:g4") == "MAP51:g0"
+    for task, demo_task in (("MAP51:g0", "MAP51:g0"), ("MAP51:g0", next_goal_task("MAP51:g0"))):
+        env = DcrlMazeEnv(
+            task, n_demos=2, demo_repo_id=MAZE_REPO_ID, demo_root=str(root), demo_task=demo_task
+        )
+        observation, _ = env.reset(seed=5)
+        demos, lengths = observation["demos"], observation["demo_lengths"]
+        for demo, length in zip(demos, lengths, strict=True):
+            end = demo[length - 1, :2]
+            assert np.all(demo[:length, 4:6] == 0)  # the demonstrations hide the goal too
+            assert np.linalg.norm(end - fixed_goal(maze, int(demo_task[-1]))) < generator.GOAL_RADIUS + 30
+        env.close()

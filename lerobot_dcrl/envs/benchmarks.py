@@ -97,7 +97,8 @@ MAZE = Benchmark(
     resolve_task_groups=maze_generator.resolve_map_groups,
     check_task=maze_generator.check_map,
     task_description=maze_generator.task_description,
-    task_family=lambda task: task,  # every maze its own: the free space is the same, the walls differ
+    # every maze its own (the free space is the same, the walls differ); a hidden-goal task's is its maze's
+    task_family=lambda task: maze_generator.split_goal_task(task)[0],
     simulator_modules=("vizdoom",),
 )
 

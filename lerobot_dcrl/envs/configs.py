@@ -26,6 +26,7 @@ from lerobot_dcrl.cli_errors import arm
 from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD, Benchmark, family_derangement
+from lerobot_dcrl.envs.maze import generator as maze_generator
 from lerobot_dcrl.lerobot_compat import LEROBOT_07
 
 VectorEnvs = dict[str, dict[int, gym.vector.VectorEnv]]
@@ -65,7 +66,8 @@ class DcrlEnvConfig(EnvConfig):
     demo_dropout: float = 0.0
     # Whose demonstrations each task's env shows: `own` (its own task's), or `other`: those of a task of ANOTHER
     # family of the same split (the unrelated-task control that shows whether a policy reads the task from
-    # them), by a fixed family derangement of `task`'s tasks seeded by demo_derangement_seed.
+    # them), by a fixed family derangement of `task`'s tasks seeded by demo_derangement_seed; on the mazes'
+    # hidden-goal tasks also `other_goal`: the same maze's next goal (MAP51:g3 shows MAP51:g4's).
     demos_of: str = "own"
     # Seed of the `other` control's derangement (the same seed, the same mapping; it is written in the results).
     demo_derangement_seed: int = 0
@@ -156,7 +158,9 @@ class DcrlMazeEnvConfig(DcrlEnvConfig):
 
     benchmark: ClassVar[Benchmark] = MAZE
 
-    # Comma-separated maps (MAP51), `train` (MAP01-50), `test` (MAP51-60) or `all`.
+    # Comma-separated maps (MAP51), `train` (MAP01-50), `test` (MAP51-60) or `all`; or the hidden-goal variant's
+    # tasks (ours, docs/envs.md): (maze, goal) pairs MAP51:g3, `train_goals`, `test_goals`, `all_goals`, whose
+    # state keeps the goal out (0, 0), so that only the demonstrations say where to go.
     task: str = "test"
     fps: int = MAZE.fps
     # Steps of an episode (at most 300).
@@ -191,7 +195,7 @@ def check_n_demos(n_demos: int | None) -> None:
         raise ValueError(f"n_demos must be between 0 and {MAX_DEMOS}, got {n_demos}")
 
 
-DEMOS_OF = ("own", "other")
+DEMOS_OF = ("own", "other", "other_goal")
 
 
 def demo_task_of(config) -> dict[str, str]:
@@ -202,7 +206,17 @@ def demo_task_of(config) -> dict[str, str]:
     tasks = config_tasks(config)
     if config.demos_of == "own":
         return {t: t for t in tasks}
+    if config.demos_of == "other_goal":
+        return {t: next_goal_task(t) for t in tasks}
     return family_derangement(tasks, config.benchmark.task_family, config.demo_derangement_seed)
+
+
+def next_goal_task(task: str) -> str:
+    """A hidden-goal task's control with the same maze: its maze's next goal (``MAP51:g4`` for ``MAP51:g3``)."""
+    maze, goal = maze_generator.split_goal_task(task)
+    if goal is None:
+        raise ValueError(f"demos_of=other_goal is for the mazes' hidden-goal tasks (MAP51:g3), not {task!r}")
+    return f"{maze}{maze_generator.GOAL_SEPARATOR}{(goal + 1) % maze_generator.GOALS_PER_MAZE}"
 
 
 def create_task_envs(config, n_envs: int, use_async_envs: bool) -> VectorEnvs:

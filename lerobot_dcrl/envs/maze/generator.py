@@ -6,6 +6,11 @@ whether every cell can reach every other; it stops as soon as they can (so every
 reachable from every other). A maze equal to an earlier one is rejected. Mazes are named MAP01..MAP60; MAP01-50
 are the training tasks, MAP51-60 the test tasks.
 
+The hidden-goal variant (ours, beyond the paper; docs/envs.md): a task ``MAP51:g3`` is a (maze, goal) pair, the
+maze's goal number 3 of ``GOALS_PER_MAZE`` fixed points (``lerobot_dcrl.envs.maze.maze_env.fixed_goal``); its env
+keeps the goal out of the state, so only the demonstrations (episodes to the same goal from other starts) say
+where to go. ``train_goals`` and ``test_goals`` are the splits' goal tasks (MAP51-60's goals unseen in training).
+
 A wall is an interior cell edge ``((row, col), (row, col))`` between two adjacent cells; the outer boundary is
 always closed. ``wall_segments`` gives walls (boundary included) as line segments in map units.
 """
@@ -25,6 +30,8 @@ GOAL_RADIUS = 64.0  # an episode succeeds within this distance of the goal (map 
 N_MAZES = 60
 N_TRAIN = 50
 GENERATOR_SEED = 2021
+GOALS_PER_MAZE = 5  # the hidden-goal variant's goals per maze
+GOAL_SEPARATOR = ":g"
 LAYOUTS_FILE = CONFIGS_DIR / "maze_layouts.json"
 
 Cell = tuple[int, int]
@@ -166,24 +173,47 @@ def mazes() -> dict[str, Maze]:
     }
 
 
-def check_map(name: str) -> None:
-    if name not in map_names():
+def split_goal_task(task: str) -> tuple[str, int | None]:
+    """``MAP51:g3`` -> (``MAP51``, 3): a hidden-goal task's maze and goal number; ``MAP51`` -> (``MAP51``, None)."""
+    if GOAL_SEPARATOR not in task:
+        return task, None
+    name, goal = task.split(GOAL_SEPARATOR, 1)
+    if not goal.isdigit() or not 0 <= int(goal) < GOALS_PER_MAZE:
         raise ValueError(
-            f"unknown maze {name!r}; the mazes are MAP01..MAP{N_MAZES} (train MAP01-50, test MAP51-60)"
+            f"{task!r}: a hidden-goal task is MAPxx{GOAL_SEPARATOR}k with k in 0..{GOALS_PER_MAZE - 1}"
+        )
+    return name, int(goal)
+
+
+def goal_tasks(maps: list[str]) -> list[str]:
+    """The hidden-goal variant's tasks of ``maps``: each maze with each of its goals."""
+    return [f"{m}{GOAL_SEPARATOR}{k}" for m in maps for k in range(GOALS_PER_MAZE)]
+
+
+def check_map(name: str) -> None:
+    """A maze (``MAP51``) or a hidden-goal task (``MAP51:g3``), else a clear error."""
+    maze, _ = split_goal_task(name)
+    if maze not in map_names():
+        raise ValueError(
+            f"unknown maze {name!r}; the mazes are MAP01..MAP{N_MAZES} (train MAP01-50, test MAP51-60), a "
+            f"hidden-goal task MAPxx{GOAL_SEPARATOR}k (k < {GOALS_PER_MAZE})"
         )
 
 
 def task_description(task: str) -> str:
-    """The dataset's task string of a maze."""
+    """The dataset's task string of a maze or of a hidden-goal task."""
     check_map(task)
-    return f"Navigate maze {task} to the goal"
+    maze, goal = split_goal_task(task)
+    return f"Navigate maze {task} to the goal" if goal is None else f"Navigate maze {maze} to its goal {goal}"
 
 
 def resolve_map_groups(spec: str) -> dict[str, list[str]]:
     """Parse a maze spec: comma-separated items, each a map ('MAP51'), 'train' (MAP01-50), 'test' (MAP51-60) or
-    'all'; each item is one group."""
+    'all', or the hidden-goal variant's tasks: 'MAP51:g3', 'train_goals', 'test_goals', 'all_goals'; each item is
+    one group."""
     names = map_names()
     named = {"train": names[:N_TRAIN], "test": names[N_TRAIN:], "all": names}
+    named.update({f"{split}_goals": goal_tasks(maps) for split, maps in list(named.items())})
     items = [item.strip() for item in spec.split(",") if item.strip()]
     if not items:
         raise ValueError(f"empty maze spec {spec!r}")

@@ -13,6 +13,11 @@ wall, plus 100 when within 64 of the goal. The paper writes the last two terms a
 action; we evaluate them at the state the action leads to, since an episode ends (success) as soon as the agent
 is within 64 of the goal and the bonus could otherwise never be paid. Episodes truncate after
 ``max_episode_steps`` (our choice: 300 actions, about 3x what the planner expert needs on the longest paths).
+
+The hidden-goal variant (ours; ``generator``): a task ``MAP51:g3`` keeps maze MAP51's goal number 3 in every
+episode (``fixed_goal``: a free point drawn from that goal's own seed), draws only the start and orientation
+from the episode's seed, and reports the goal in the state as (0, 0): the reward and success still measure
+the distance to it, but the policy can learn where it is only from the demonstrations of the same task.
 """
 
 import os
@@ -24,8 +29,17 @@ from gymnasium import spaces
 
 from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs.benchmarks import MAZE
-from lerobot_dcrl.envs.maze.generator import GOAL_RADIUS, SIZE, check_map, mazes, task_description
+from lerobot_dcrl.envs.maze.generator import (
+    GOAL_RADIUS,
+    SIZE,
+    Maze,
+    check_map,
+    mazes,
+    split_goal_task,
+    task_description,
+)
 from lerobot_dcrl.envs.maze.render import draw_maze
+from lerobot_dcrl.envs.maze.state import GOAL
 from lerobot_dcrl.envs.maze.wad import build_wad, doom_config
 from lerobot_dcrl.envs.seeding import task_rng
 from lerobot_dcrl.extras import require
@@ -39,6 +53,12 @@ PLAYER_RADIUS = 16.0
 WALL_PENALTY_DISTANCE = 20.0
 WALL_PENALTY = 20.0
 GOAL_BONUS = 100.0
+
+
+def fixed_goal(maze: Maze, goal: int) -> np.ndarray:
+    """The hidden-goal variant's goal number ``goal`` of ``maze``: a free point (as far from the walls as an
+    episode's goal) drawn from its own seed, the same in every process."""
+    return maze.sample_free_point(task_rng(goal, f"{maze.name} goal"), PLAYER_RADIUS + 1.0)
 
 
 def navigation_reward(distance_before: float, distance_after: float, wall_distance_after: float) -> float:
@@ -97,7 +117,8 @@ class DcrlMazeEnv(gym.Env):
         super().__init__()
         self.task = task
         self.task_description = task_description(task)
-        self.maze = mazes()[task]
+        self.map_name, self.goal_index = split_goal_task(task)  # a hidden-goal task: its maze and goal number
+        self.maze = mazes()[self.map_name]
         self.render_mode = "rgb_array"
         self._max_episode_steps = max_episode_steps
         self.tics_per_action = tics_per_action
@@ -129,6 +150,8 @@ class DcrlMazeEnv(gym.Env):
         clearance = PLAYER_RADIUS + 1.0
         start = np.round(self.maze.sample_free_point(self.np_random, clearance + 1.0))  # warp takes integers
         goal = self.maze.sample_free_point(self.np_random, clearance)
+        if self.goal_index is not None:  # the hidden-goal variant: the task's own goal, not the episode's
+            goal = fixed_goal(self.maze, self.goal_index)
         self.start_episode(start, goal, angle=self.np_random.uniform(0.0, 360.0))
         self._demo_observation = self.demonstrations.sample(self.np_random)
         return self._observation(), {"is_success": self._distance_to_goal() < GOAL_RADIUS}
@@ -167,7 +190,7 @@ class DcrlMazeEnv(gym.Env):
     def start_episode(self, start: np.ndarray, goal: np.ndarray, angle: float) -> None:
         """Begin a VizDoom episode with the player at rest at ``start`` (whole map units), facing ``angle``."""
         if self._game is None:
-            self._game = make_doom_game(self.task)
+            self._game = make_doom_game(self.map_name)
         self._game.new_episode()
         self._goal = np.asarray(goal, dtype=np.float64)
         self._place_player(start, angle)
@@ -200,4 +223,7 @@ class DcrlMazeEnv(gym.Env):
 
     def _observation(self) -> dict[str, np.ndarray]:
         demos = {key: value.copy() for key, value in self._demo_observation.items()}
-        return {"agent_pos": self._state.copy(), **demos}
+        state = self._state.copy()
+        if self.goal_index is not None:
+            state[GOAL] = 0.0  # the hidden-goal variant: where to go is in the demonstrations only
+        return {"agent_pos": state, **demos}
