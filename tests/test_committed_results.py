@@ -86,3 +86,34 @@ def test_the_readme_heldout_table_is_the_result():
     assert "\n".join(summary_table(report)) in readme
     for mean in ("own_n1_mean", "other_n3_mean", "no_demo_mean"):
         assert f"{report['summary'][mean]:.1%}" in readme, mean
+
+
+def _rows_with_outcomes(node) -> list[dict]:
+    """Every mapping in a result file that carries per-episode ``outcomes`` beside its figures."""
+    if isinstance(node, dict):
+        found = [node] if "outcomes" in node and "success" in node else []
+        return found + [r for value in node.values() for r in _rows_with_outcomes(value)]
+    if isinstance(node, list):
+        return [r for value in node for r in _rows_with_outcomes(value)]
+    return []
+
+
+def test_every_committed_row_with_outcomes_is_rederived_from_them():
+    """Each committed figure that stores its episodes (a task's row of a held-out or RL-vs-BC result, a maze
+    baseline's task) is what those episodes give: episodes, success and its 95% interval, the floor; so every
+    figure and claim can be re-derived from the repository alone."""
+    from lerobot_dcrl.experiments.results import Measured
+
+    checked = 0
+    for path in sorted((ROOT / "results").glob("*.json")):
+        for row in _rows_with_outcomes(json.loads(path.read_text())):
+            measured = Measured.from_outcomes([row["outcomes"]])
+            success = row["success"]["mean"] if isinstance(row["success"], dict) else row["success"]
+            interval = row["success"]["ci95"] if isinstance(row["success"], dict) else row["success_ci95"]
+            floor = row["solved_at_first_step"]["mean"] if "solved_at_first_step" in row else row["floor"]
+            assert measured.episodes == row["episodes"] and measured.success == pytest.approx(success), (
+                path.name
+            )
+            assert measured.success_ci95 == pytest.approx(interval) and measured.floor == pytest.approx(floor)
+            checked += 1
+    assert checked >= 30  # the maze baselines alone: 3 baselines x 10 mazes

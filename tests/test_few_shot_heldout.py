@@ -73,7 +73,8 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     steps = get_scale("smoke").bc.steps
     for demos, n in few_shot_heldout.CURVE_CONDITIONS:
         at_budget, dcbc_mt = ([(r["task"], r["episodes"], r["success"]) for r in rows if r["split"] == "test"
-                               and (r["policy"], r["demos"], r["n"]) == ("dcbc_mt", demos, n) and r.get("step") == step]
+                               and (r["policy"], r["demos"], r["n"]) == ("dcbc_mt", demos, n) and r.get("step") == step
+                               and r.get("derangement", 0) == 0]  # the curve's other cells: derangement 0's
                               for step in (steps, None))  # fmt: skip
         assert at_budget == dcbc_mt and at_budget
     assert not list(root.glob(f"*/eval/few_shot_heldout/dcbc_mt_step{steps}"))
@@ -123,6 +124,31 @@ def test_the_unrelated_task_control_is_three_derangements_each_decided_and_poole
     assert not list(root.glob("*/eval/few_shot_heldout/dcrl/test/other_n3_d*"))
     (pooled,) = [r for r in report["summary"]["pooled"] if (r["policy"], r["demos"]) == ("dcrl", "other")]
     assert pooled["episodes"] == 2 * 2  # two tasks x two episodes, not three times over
+
+
+def test_every_row_carries_its_episodes_and_is_rederived_from_them(heldout):
+    """A task's row stores its episodes (seed, success, returns, solved at the first step); the row's figures and
+    its cell's pooled ``all`` row are what they give."""
+    from lerobot_dcrl.experiments.results import Measured
+
+    _, results = heldout
+    rows = json.loads(results.with_suffix(".json").read_text())["rows"]
+    cells: dict[tuple, list[dict]] = {}
+    for r in rows:
+        key = tuple(r.get(k) for k in ("fold", "split", "policy", "demos", "n", "step", "derangement"))
+        cells.setdefault(key, []).append(r)
+
+    def same(measured: Measured, row: dict) -> bool:
+        return (measured.episodes == row["episodes"] and measured.success == pytest.approx(row["success"])
+                and measured.success_ci95 == pytest.approx(row["success_ci95"])
+                and measured.floor == pytest.approx(row["floor"]))  # fmt: skip
+
+    for key, cell in cells.items():
+        tasks, (pooled,) = [r for r in cell if r["task"] != "all"], [r for r in cell if r["task"] == "all"]
+        for r in tasks:
+            assert r["outcomes"]["seed"] == list(range(1000, 1000 + r["episodes"])), key
+            assert same(Measured.from_outcomes([r["outcomes"]]), r), key
+        assert same(Measured.from_outcomes(r["outcomes"] for r in tasks), pooled), key
 
 
 def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):

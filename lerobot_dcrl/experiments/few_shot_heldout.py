@@ -238,6 +238,10 @@ def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
             row["derangement"] = cell.derangement
         if cell.demos == "other" and task != "all":
             row["demo_task"] = derangement[task]
+        if summary is not None and summary.outcomes is not None:
+            row["outcomes"] = (
+                summary.outcomes
+            )  # every episode: seed, success, returns, solved at its first step
         rows.append(row)
     return rows
 

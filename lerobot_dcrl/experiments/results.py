@@ -7,7 +7,7 @@ them through these classes (``ProtocolResult.load(path).at(n).across_tasks.succe
 """
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -154,6 +154,17 @@ class Measured:
         episodes = sum(r.episodes for r in results)
         floor = sum(r.solved_at_first_step.mean * r.episodes for r in results) / episodes
         return cls(episodes, sum(r.successes for r in results), floor)
+
+    @classmethod
+    def from_outcomes(cls, outcomes: Iterable[Mapping[str, Sequence[float]]]) -> "Measured":
+        """Pooled from per-episode outcomes (``TaskResult.outcomes``' columns: ``success``,
+        ``solved_at_first_step``, ...), as a committed row's figures are re-derived."""
+        outcomes = list(outcomes)
+        success = [float(v) for o in outcomes for v in o["success"]]
+        first = [float(v) for o in outcomes for v in o["solved_at_first_step"]]
+        if not success:
+            raise ValueError("nothing to pool: no episodes")
+        return cls(len(success), round(sum(success)), sum(first) / len(first))
 
     def row(self) -> dict:
         """The row keys the results files use: episodes, success, success_ci95, floor."""
