@@ -642,7 +642,7 @@ def test_fine_tuning_starts_from_the_checkpoint_moves_the_actor_and_keeps_its_re
     """The cpu recipe from a real BC checkpoint: the value-only update leaves every actor weight as the checkpoint
     has it, the actor updates move it, and the deterministic return on the training tasks stays within 20% of
     the start's. The recipe before the fix (no warm-up of the actor, no BC term) fails the bound: measured
-    2026-12-23, start 7.10, the old recipe 4.88 (push-v3 6.2 -> 1.3), this recipe 6.31 (docs/rl.md)."""
+    2026-12-23 on this export, start 7.90, the old recipe 3.58 (docs/rl.md)."""
     checkpoints, (start, last) = fine_tune(exported_root, tmp_path / "rl", *cpu_recipe())
     assert len(checkpoints) == 3
     weights = [load_file(c / "model.safetensors") for c in (FINE_TUNED_START, *checkpoints)]
