@@ -24,6 +24,7 @@ from lerobot_dcrl.state_selection import registered_state_selection, registered_
 
 HISTORY_MODES = ("full", "last_k")
 BC_HISTORIES = ("whole", "prefix")
+ACTION_SELECTIONS = ("mode", "sample")  # select_action: the distribution's mode, or a draw from it
 
 
 @PreTrainedConfig.register_subclass("dcrl")
@@ -111,6 +112,11 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     discrete_actions: bool = False
     # Discrete actions (the mazes' forward, backward, turn left, turn right).
     n_discrete_actions: int = 4
+    # How select_action (lerobot-eval, lerobot-dcrl-eval) acts: `mode` (the protocol's deterministic actions: the
+    # mean, or the most likely index) or `sample` (a draw from the action distribution, from torch's generator,
+    # which lerobot-eval seeds; argmax actions can lock a maze agent against a wall). Set it at evaluation with
+    # --policy.action_selection=sample; RL rollouts always sample.
+    action_selection: str = "mode"
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -141,6 +147,10 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
             if self.state_features not in STATE_FEATURES:
                 raise ValueError(
                     f"state_features must be one of {STATE_FEATURES}, got {self.state_features!r}"
+                )
+            if self.action_selection not in ACTION_SELECTIONS:
+                raise ValueError(
+                    f"action_selection must be one of {ACTION_SELECTIONS}, got {self.action_selection!r}"
                 )
             if self.demo_content not in DEMO_CONTENTS:
                 raise ValueError(f"demo_content must be one of {DEMO_CONTENTS}, got {self.demo_content!r}")

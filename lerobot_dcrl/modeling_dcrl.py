@@ -212,7 +212,10 @@ class DcrlPolicy(PreTrainedPolicy):
         if self._memory is None:
             self.start_episodes(*self._demos_of(batch))
         features = self._next_step_features(batch[OBS_STATE])
-        action = self.network.action_head.mode(features)
+        if self.config.action_selection == "sample":
+            action = self.network.action_head.distribution(features).sample()
+        else:
+            action = self.network.action_head.mode(features)
         return action.unsqueeze(-1).float() if self.config.discrete_actions else action
 
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):

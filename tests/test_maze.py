@@ -234,7 +234,7 @@ def test_the_committed_greedy_baseline_is_reproduced_episode_by_episode():
 def test_a_hidden_goal_task_keeps_its_goal_out_of_the_state_and_the_same_in_every_episode():
     from lerobot_dcrl.envs.maze.maze_env import fixed_goal
 
-    assert generator.resolve_maps("test_goals") == [f"MAP{i}:g{k}" for i in range(51, 61) for k in range(5)]
+    assert generator.resolve_maps("test_goals") == [f"MAP{i}:g{k}" for k in range(5) for i in range(51, 61)]
     assert generator.task_description("MAP51:g3") == "Navigate maze MAP51 to its goal 3"
     with pytest.raises(ValueError, match="hidden-goal task"):
         generator.resolve_maps("MAP51:g9")

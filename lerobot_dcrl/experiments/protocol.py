@@ -100,11 +100,14 @@ class ProtocolConfig:
 def protocol_config(policy: Path, flags: list[str]) -> ProtocolConfig:
     """The config ``lerobot-dcrl-eval --policy.path=<policy> <flags>`` runs, built here (for the experiments, which
     run many short evaluations in one process): ``flags`` are the command's other flags (``--env.*``, ``--n_demos``,
-    ``--eval.*``, ``--output_dir``), parsed by draccus as the command parses them."""
+    ``--eval.*``, ``--output_dir``, and ``--policy.*`` overrides of the checkpoint's config such as
+    ``--policy.action_selection=sample``), parsed by draccus as the command parses them."""
     import draccus
 
-    cfg = draccus.parse(ProtocolConfig, args=[str(flag) for flag in flags])
-    cfg.policy = PreTrainedConfig.from_pretrained(policy)
+    flags = [str(flag) for flag in flags]
+    overrides = parser.get_cli_overrides("policy", flags) or []
+    cfg = draccus.parse(ProtocolConfig, args=[flag for flag in flags if not flag.startswith("--policy.")])
+    cfg.policy = PreTrainedConfig.from_pretrained(policy, cli_overrides=overrides)
     cfg.policy.pretrained_path = Path(policy)
     return cfg
 

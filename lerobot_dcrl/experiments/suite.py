@@ -35,6 +35,13 @@ class Setting:
     device: str = "cpu"
     # the tracking flags (--trackio.* with LeRobot 0.7, --wandb.* with 0.6.1) of every training stage
     tracking: tuple[str, ...] = ()
+    # the (training, test) task specs, when not the benchmark's split (the mazes' hidden-goal variant's
+    # `train_goals` / `test_goals`)
+    split: tuple[str, str] | None = None
+    # the export's demonstrations per task and its demonstrator options, when not the scale's PPO experts
+    # (the hidden-goal variant: 20 a (maze, goal) task by the planner)
+    episodes: int | None = None
+    export_options: tuple[str, ...] = ()
 
     @property
     def bench(self) -> Benchmark:
@@ -47,7 +54,9 @@ class Setting:
 
     def _split(self) -> tuple[list[str], list[str]]:
         resolve = self.bench.resolve_tasks
-        if self.benchmark == "metaworld":
+        if self.split is not None:
+            train, test = resolve(self.split[0]), resolve(self.split[1])
+        elif self.benchmark == "metaworld":
             train, test = resolve(f"fold{self.fold}-train"), resolve(f"fold{self.fold}")
         else:
             train, test = resolve("train"), resolve("test")
@@ -66,9 +75,12 @@ class Setting:
 
     # -- cached building blocks ---------------------------------------------------------------------------
     def demos(self, variant: str = "plain", *options: str, tasks: list[str] | None = None) -> Path:
-        """Demonstrations of the training and test tasks (or ``tasks``) by the PPO experts."""
+        """Demonstrations of the training and test tasks (or ``tasks``) by the PPO experts (or the setting's
+        demonstrator)."""
         tasks = tasks or [*self.train_tasks, *self.test_tasks]
-        return stages.export(self.bench, tasks, self.scale.episodes, self.work / "data" / variant, *options)
+        episodes = self.episodes or self.scale.episodes
+        root = self.work / "data" / variant
+        return stages.export(self.bench, tasks, episodes, root, *self.export_options, *options)
 
     def train_demos(self, variant: str = "plain", *options: str, tasks: list[str] | None = None) -> Path:
         """The training tasks' episodes only (no test-task demonstration is ever trained on)."""

@@ -186,8 +186,10 @@ def split_goal_task(task: str) -> tuple[str, int | None]:
 
 
 def goal_tasks(maps: list[str]) -> list[str]:
-    """The hidden-goal variant's tasks of ``maps``: each maze with each of its goals."""
-    return [f"{m}{GOAL_SEPARATOR}{k}" for m in maps for k in range(GOALS_PER_MAZE)]
+    """The hidden-goal variant's tasks of ``maps``: each maze with each of its goals, goal by goal (every maze's
+    goal 0, then every maze's goal 1, ...: a split cut to its first tasks, as the smoke scale cuts it, keeps
+    several mazes, which the unrelated-maze control needs)."""
+    return [f"{m}{GOAL_SEPARATOR}{k}" for k in range(GOALS_PER_MAZE) for m in maps]
 
 
 def check_map(name: str) -> None:
