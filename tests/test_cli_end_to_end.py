@@ -81,18 +81,20 @@ def test_the_committed_pretrained_maze_checkpoint_loads_acts_and_re_measures_its
     assert not (tmp_path / "forgot" / "eval_info.json").exists()
 
 
-def test_the_committed_pretrained_metaworld_checkpoint_acts_and_re_measures_its_result(
-    exported_root, tmp_path
-):
-    """``pretrained/dcbc_mt_metaworld_fold1_cpu`` runs under lerobot-eval without demonstrations, and, re-measured on
-    the held-out plate-slide-side-v3 with one demonstration of its own (10 episodes, the protocol's first seeds,
-    demonstrations freshly exported by its committed expert), succeeds at least as often as its committed result
-    allows (results/bc_sampler_quality.json: 43 of 50, the old arm is this checkpoint; ``tests.bounds``). With
-    none or another task's it succeeded 0 of 10 (the quickstart of 2026-12-18), so a policy that stopped reading its
-    demonstration fails here."""
-    from datasets_build.export import ExportSettings, export_dataset
+REMEASURED_TASK, REMEASURED_EPISODES = "reach-v3", 10  # outcomes mixed on these seeds: 7 of 10 succeeded
 
-    checkpoint = REPO / "pretrained" / "dcbc_mt_metaworld_fold1_cpu"
+
+def test_a_committed_heldout_cell_re_measures_episode_by_episode(exported_root, tmp_path):
+    """``pretrained/dcbc_mt_metaworld_fold1_heldout_cpu`` runs under lerobot-eval without demonstrations, and, with
+    one demonstration of its own on the held-out reach-v3, re-measures its committed cell (results/rl_vs_bc.json,
+    the start's held-out row: 250 episodes with every episode's outcome) on the cell's first 10 recorded seeds,
+    episode by episode: the same successes, at most 1 in 10 differing (floating-point sums may differ across
+    CPUs); demonstrations are freshly exported by the committed expert at the cpu scale's settings (100 a task),
+    so each episode draws the demonstration it drew then."""
+    from datasets_build.export import ExportSettings, export_dataset
+    from lerobot_dcrl.experiments.scales import get_scale
+
+    checkpoint = REPO / "pretrained" / "dcbc_mt_metaworld_fold1_heldout_cpu"
     config = json.loads((checkpoint / "config.json").read_text())
     assert (
         (checkpoint / "README.md").is_file() and config["type"] == "dcrl" and not config["discrete_actions"]
@@ -101,18 +103,26 @@ def test_the_committed_pretrained_metaworld_checkpoint_acts_and_re_measures_its_
                         "--env.n_demos=0", f"--env.demo_root={exported_root}", "--env.episode_length=30",
                         "--env.render_frames=false", "--env.render_size=32")  # fmt: skip
     assert info["overall"]["n_episodes"] == 2
-    task = "plate-slide-side-v3"
-    committed = json.loads((REPO / "results" / "bc_sampler_quality.json").read_text())["per_task"]["test"][
-        "old"
-    ][task]
-    demos = export_dataset([task], tmp_path / "demos", ExportSettings(episodes=3))
-    run_cli([BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_metaworld", f"--env.task={task}",
-             "--env.n_demos=1", f"--env.demo_root={demos}", "--env.render_frames=false", "--eval.n_episodes=10",
-             "--eval.batch_size=10", "--eval.use_async_envs=false", f"--output_dir={tmp_path / 'remeasured'}"])  # fmt: skip
+    start = next(r for r in json.loads((REPO / "results" / "rl_vs_bc.json").read_text())["rows"]
+                 if (r["arm"], r["split"]) == ("start", "test"))  # fmt: skip
+    committed = start["per_task"][REMEASURED_TASK]["outcomes"]
+    seeds = committed["seed"][:REMEASURED_EPISODES]
+    assert seeds == list(range(1000, 1000 + REMEASURED_EPISODES))  # the protocol's (lerobot-eval's) seeds
+    demos = export_dataset(
+        [REMEASURED_TASK], tmp_path / "demos", ExportSettings(episodes=get_scale("cpu").episodes)
+    )
+    run_cli([BIN / "lerobot-eval", f"--policy.path={checkpoint}", "--env.type=dcrl_metaworld",
+             f"--env.task={REMEASURED_TASK}", "--env.n_demos=1", f"--env.demo_root={demos}", "--env.render_frames=false",
+             f"--eval.n_episodes={REMEASURED_EPISODES}", "--eval.batch_size=5", "--eval.use_async_envs=false",
+             f"--output_dir={tmp_path / 'remeasured'}"])  # fmt: skip
     (remeasured,) = json.loads((tmp_path / "remeasured" / "eval_info.json").read_text())["per_task"]
-    successes = int(sum(remeasured["metrics"]["successes"]))
-    bound = fewest_successes(committed["successes"], committed["episodes"], 10)
-    assert successes >= bound, f"{successes}/10 on {task}, under the {bound} its committed {committed} allows"
+    now = [float(s) for s in remeasured["metrics"]["successes"]]
+    then = committed["success"][:REMEASURED_EPISODES]
+    differing = [seed for seed, a, b in zip(seeds, now, then, strict=True) if a != b]
+    assert 0 < sum(then) < REMEASURED_EPISODES  # a cell whose episodes differ, so that a change can show
+    assert len(differing) <= REMEASURED_EPISODES // 10, (
+        f"re-measured {now} on seeds {seeds}, committed {then}: seeds {differing} differ"
+    )
 
 
 def test_the_demonstration_swap_re_measures_fold_3s_door_close(tmp_path):

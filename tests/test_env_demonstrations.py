@@ -199,20 +199,37 @@ def test_the_other_condition_shows_demonstrations_of_an_unrelated_task_of_the_sp
 
 
 def test_the_other_condition_on_the_mazes(maze_root):
-    from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, demo_task_of
-    from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv
+    """``demos_of=other`` on the mazes (every maze its own family): through LeRobot's env factory, the MAP01 env's
+    demonstration is one of MAP51's stored episodes and MAP51's one of MAP01's, step for step; ``own`` keeps each
+    maze's own."""
+    from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
+    from lerobot_dcrl.envs.maze.generator import task_description
     from tests.conftest import MAZE_REPO_ID
 
-    config = DcrlMazeEnvConfig(task="MAP01,MAP51", n_demos=1, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root),
-                               demos_of="other")  # fmt: skip
-    assert demo_task_of(config) == {"MAP01": "MAP51", "MAP51": "MAP01"}  # every maze its own family
-    own = DcrlMazeEnv("MAP51", n_demos=1, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root))
-    other = DcrlMazeEnv(
-        "MAP01", n_demos=1, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root), demo_task="MAP51"
+    dataset = LeRobotDataset(MAZE_REPO_ID, root=maze_root)
+    frames = dataset.hf_dataset.with_format("numpy")[:]
+    states, episodes, task_index = (
+        np.asarray(frames[k]) for k in ("observation.state", "episode_index", "task_index")
     )
-    assert other.demonstrations.task == "MAP51" and own.demonstrations.task == "MAP51"
-    assert config.task_groups() and other.task == "MAP01"
-    own.close(), other.close()
+    stored = {}
+    for task in ("MAP01", "MAP51"):
+        rows = task_index == int(dataset.meta.tasks.loc[task_description(task)]["task_index"])
+        stored[task] = [states[rows & (episodes == e)][0] for e in np.unique(episodes[rows])]
+    for demos_of, expected in (("own", {"MAP01": "MAP01", "MAP51": "MAP51"}),
+                               ("other", {"MAP01": "MAP51", "MAP51": "MAP01"})):  # fmt: skip
+        config = DcrlMazeEnvConfig(task="MAP01,MAP51", n_demos=1, demo_repo_id=MAZE_REPO_ID,
+                                   demo_root=str(maze_root), demos_of=demos_of)  # fmt: skip
+        envs = make_envs(config, n_envs=1)
+        for group, names in config.task_groups().items():
+            for i, task in enumerate(names):
+                observation = raw(envs[group][i].reset(seed=[0])[0])
+                first = observation["demos"][0][0][0, : states.shape[1]]
+                assert any(np.array_equal(first, s) for s in stored[expected[task]]), (demos_of, task)
+                if demos_of == "other":
+                    assert not any(np.array_equal(first, s) for s in stored[task]), task
+        for suite in envs.values():
+            for env in suite.values():
+                env.close()
 
 
 def test_evaluate_actions_of_an_empty_history_is_a_clear_error():

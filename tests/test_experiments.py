@@ -43,7 +43,8 @@ def test_every_experiment_writes_protocol_results_for_its_test_tasks(work_root):
             for n, summary in entry["protocol"]["per_n"].items():
                 assert set(summary["per_task"]) == set(test_tasks), (experiment, n)
                 success = summary["across_tasks"]["success"]["mean_of_means"]
-                assert 0.0 <= success <= 1.0
+                per_task = [t["success"]["mean"] for t in summary["per_task"].values()]
+                assert success == pytest.approx(sum(per_task) / len(per_task))  # the mean of the tasks' means
     few = _results(work_root, METAWORLD, "few_shot")["results"]
     assert set(few) == {"dcrl", "dcbc_mt", "dcbc_reptile"}
     assert all(set(entry["protocol"]["per_n"]) == {"1", "2"} for entry in few.values())
@@ -70,7 +71,9 @@ def test_the_no_demonstration_policy_is_trained_without_demonstrations(work_root
 
 @pytest.mark.slow
 def test_finetuning_stops_under_its_threshold_or_at_its_cap(work_root):
-    for finetuned in (work_root / METAWORLD / "finetune").glob("*/k1/reach-v3/finetune.json"):
+    records = sorted((work_root / METAWORLD / "finetune").glob("*/k1/reach-v3/finetune.json"))
+    assert [p.parts[-4] for p in records] == ["dcbc_mt", "dcbc_reptile", "dcrl"]  # every method fine-tuned
+    for finetuned in records:
         record = json.loads(finetuned.read_text())
         assert record["k"] == 1 and record["threshold"] == 0.05
         losses = record["losses"]
@@ -96,11 +99,23 @@ def test_variants_change_what_the_policy_sees(work_root):
 
 @pytest.mark.slow
 def test_a_rerun_reruns_nothing(work_root):
-    logs = {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")}
+    """A second run of every experiment trains, exports and evaluates nothing: no checkpoint, dataset, stage log or
+    evaluation (``protocol.json``, written in process) is written again; only the experiments' summaries under
+    ``results/`` are."""
+
+    def written() -> dict:
+        return {p: p.stat().st_mtime_ns for p in (work_root / METAWORLD).rglob("*")
+                if p.is_file() and "results" not in p.relative_to(work_root / METAWORLD).parts[:1]}  # fmt: skip
+
+    before = written()
+    assert [p for p in before if p.name == "protocol.json"] and [
+        p for p in before if p.suffix == ".safetensors"
+    ]
     experiment_main(
         ["run", "all", "--benchmark=metaworld", "--fold=1", "--scale=smoke", f"--work_root={work_root}"]
     )
-    assert {p: p.stat().st_mtime for p in (work_root / METAWORLD).rglob("*.log")} == logs
+    after = written()
+    assert {p for p in after if after[p] != before.get(p)} == set()
 
 
 @pytest.mark.slow

@@ -29,17 +29,28 @@ def policy(exported_root):
 
 
 def test_finetuning_samples_use_only_the_k_demonstrations(bank):
-    k_rows = bank.episodes_of(bank.tasks[0])
+    """k = 1 of a task's 2 episodes: every history and every demonstration step of a batch is that episode, step
+    for step (matched by content, not length), and each collection holds it once."""
+    task_rows = bank.episodes_of(bank.tasks[0])
+    assert len(task_rows) == 2  # one to leave out
+    k_rows = task_rows[:1]
     batch = sample_finetuning_batch(bank, k_rows, 64, np.random.default_rng(0))
-    n = (batch.demo_lengths > 0).sum(1)
-    assert n.min() >= 1 and n.max() <= len(k_rows) and len(set(n)) > 1  # n ~ Uniform{1..k}
-    assert set(batch.history_lengths) <= set(bank.lengths[k_rows])  # whole demonstrations as histories
-    assert set(batch.demo_lengths[batch.demo_lengths > 0]) <= set(bank.lengths[k_rows])
-    first = batch.history_lengths[0]
-    (row,) = [r for r in k_rows if bank.lengths[r] == first][:1]
-    np.testing.assert_array_equal(
-        batch.actions[:first], bank.actions[bank.starts[row] : bank.starts[row] + first]
-    )
+    assert ((batch.demo_lengths > 0).sum(1) == 1).all()  # n ~ Uniform{1..k}
+
+    def episode(row):
+        frames = slice(bank.starts[row], bank.starts[row] + bank.lengths[row])
+        return bank.states[frames], bank.actions[frames]
+
+    allowed = [episode(row) for row in k_rows]
+    offset = 0
+    for length in batch.history_lengths:  # whole demonstrations as histories
+        states, actions = batch.history[offset : offset + length], batch.actions[offset : offset + length]
+        offset += length
+        assert any(len(s) == length and np.array_equal(s, states) and np.array_equal(a, actions)
+                   for s, a in allowed)  # fmt: skip
+    steps = {bytes(np.ascontiguousarray(row)) for row in bank.steps(np.concatenate([
+        np.arange(bank.starts[r], bank.starts[r] + bank.lengths[r]) for r in k_rows]))}  # fmt: skip
+    assert all(bytes(np.ascontiguousarray(row)) in steps for row in batch.demo_steps)
 
 
 @pytest.mark.slow

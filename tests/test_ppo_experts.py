@@ -275,9 +275,9 @@ def test_a_retry_keeps_the_better_of_two_attempts(reach_expert, tmp_path, commit
 )
 def test_a_committed_experts_gate_figure_is_re_measured(benchmark, task, return_tolerance):
     """Two committed experts (a Meta-World one and a maze one) passed their gate at 100% over the gate's seeds
-    200000.. (their manifests): their first 10 gate episodes, measured again here with the real simulator,
-    succeed at least as often as that result allows (``tests.bounds``: all 10), and reach-v3's mean return is
-    the manifest's within the spread of a 10-episode mean."""
+    200000.. (their manifests): their first 10 gate episodes, measured again here with the real simulator on the
+    same seeds with the same deterministic actor, all succeed (the gate's episodes, re-run), and reach-v3's mean
+    return is the manifest's within the spread of a 10-episode mean."""
     from datasets_build.expert_store import (
         EXPERTS_DIR,
         MANIFEST_FILE,
@@ -285,13 +285,12 @@ def test_a_committed_experts_gate_figure_is_re_measured(benchmark, task, return_
         expert_dir,
         load_expert_policy,
     )
-    from tests.bounds import fewest_successes
 
     directory = expert_dir(benchmark, task, EXPERTS_DIR)
     manifest = json.loads((directory / MANIFEST_FILE).read_text())
     assert manifest["gate_success_rate"] == 1.0 and manifest["gate_episodes"] == 100
     act = deterministic_actor(load_expert_policy(directory))  # as the gate measured it, on its training env
     success, mean_return = evaluate_expert(act, benchmark, task, episodes=10, seed=ppo.GATE_SEED)
-    assert round(success * 10) >= fewest_successes(100, 100, 10)
+    assert success == 1.0, f"{success:.0%} of the gate's first 10 episodes, which all succeeded at the gate"
     if return_tolerance is not None:
         assert abs(mean_return - manifest["gate_mean_return"]) < return_tolerance, (mean_return, manifest)
