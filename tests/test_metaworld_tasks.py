@@ -27,6 +27,13 @@ def test_paper_completion_of_the_folds():
     assert "stick-push-v3" in mt.fold_test_tasks(10)
 
 
+def test_ml45_is_metaworlds_own_split():
+    from metaworld.env_dict import ML45_V3
+
+    assert set(mt.resolve_tasks("ml45")) == set(ML45_V3["test"]) and len(mt.resolve_tasks("ml45")) == 5
+    assert set(mt.resolve_tasks("ml45-train")) == set(ML45_V3["train"]) and len(ML45_V3["train"]) == 45
+
+
 def test_task_spec_groups():
     groups = mt.resolve_task_groups("fold3, reach, easy,fold3-train")
     assert list(groups) == ["fold3", "reach", "easy", "fold3-train"]

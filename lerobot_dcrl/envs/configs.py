@@ -132,7 +132,8 @@ class DcrlMetaworldEnvConfig(DcrlEnvConfig):
 
     benchmark: ClassVar[Benchmark] = METAWORLD
 
-    # Comma-separated task names (reach-v3), LeRobot difficulty groups, `all`, `fold<k>` or `fold<k>-train`.
+    # Comma-separated task names (reach-v3), LeRobot difficulty groups, `all`, `fold<k>` or `fold<k>-train`, or
+    # Meta-World's ML45 split: `ml45` (its 5 test tasks) or `ml45-train`.
     task: str = "fold1"
     fps: int = METAWORLD.fps
     # Steps of an episode (at most Meta-World's 500).

@@ -101,6 +101,16 @@ FAMILY_PREFIXES = (
 )  # fmt: skip
 
 
+# Meta-World's own meta-learning split ML45 (metaworld.env_dict.ML45_V3, a test checks it): trained on the other
+# 45 tasks, tested on these 5 (the split of the published meta-RL figures)
+ML45_TEST_TASKS = ("bin-picking-v3", "box-close-v3", "hand-insert-v3", "door-lock-v3", "door-unlock-v3")
+
+
+def ml45_tasks(train: bool) -> list[str]:
+    """ML45's 5 test tasks, or (``train``) its 45 training tasks, in the registry's order."""
+    return [t for t in task_names() if (t in ML45_TEST_TASKS) != train]
+
+
 def task_family(task: str) -> str:
     """The family of a task: the prefix of ``FAMILY_PREFIXES`` its name starts with, else the task alone
     (``assembly``, ``hammer``, ``bin-picking``, ...)."""
@@ -120,6 +130,8 @@ def _expand_item(item: str) -> list[str]:
         return list(groups[item])
     if item in ("all", "mt50"):
         return task_names()
+    if item in ("ml45", "ml45-train"):
+        return ml45_tasks(train=item == "ml45-train")
     if item.startswith("fold"):
         body = item.removeprefix("fold")
         train = body.endswith("-train")
@@ -139,9 +151,10 @@ def resolve_task_groups(spec: str) -> dict[str, list[str]]:
     """Parse a task spec into ordered groups of task names.
 
     A spec is a comma-separated list of items; each item is a task name ('reach-v3' or 'reach'), a LeRobot
-    difficulty group ('easy', 'medium', 'hard', 'very_hard'), 'all', or one of the paper's folds: 'fold<k>'
-    (its five test tasks) or 'fold<k>-train' (the other 45). Each item becomes one group (``lerobot-eval``
-    reports per group).
+    difficulty group ('easy', 'medium', 'hard', 'very_hard'), 'all', one of the paper's folds: 'fold<k>'
+    (its five test tasks) or 'fold<k>-train' (the other 45), or Meta-World's ML45 split: 'ml45' (its five test
+    tasks) or 'ml45-train' (its 45 training tasks). Each item becomes one group (``lerobot-eval`` reports per
+    group).
     """
     items = [item.strip() for item in spec.split(",") if item.strip()]
     if not items:
