@@ -427,3 +427,24 @@ def test_a_stage_run_twice_at_once_refuses_the_second(tmp_path):
     ):
         stages.behaviour_cloning(METAWORLD, tmp_path / "no_dataset_needed", out, budget, "cpu")
     assert (out / "checkpoints" / "mine").read_text() == "the first run's"
+
+
+def test_the_ten_fold_lanes_share_every_bc_stage_once():
+    """tools/ten_fold_bc_lanes.py: lanes A and B together train each registered BC stage exactly once (every new
+    fold's DCBC+MT and no-demonstration BC, folds 1-3's second seed and no-demonstration BC, the budget
+    continuation of folds 2 and 3), A taking every other one, each fold's DCBC+MT first."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "lanes", Path(__file__).parent.parent / "tools" / "ten_fold_bc_lanes.py"
+    )
+    lanes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(lanes)
+    a, b = (lanes.jobs(lanes.LanesConfig(lane=lane)) for lane in ("A", "B"))
+    together = {(k, name) for k, name, _ in a + b}
+    assert len(together) == len(a) + len(b) and abs(len(a) - len(b)) <= 1
+    assert together == {(k, "dcrl_bc") for k in range(4, 11)} | {(k, "no_demonstration_bc") for k in range(1, 11)} \
+        | {(k, "dcrl_bc_seed2000") for k in (1, 2, 3)} | {(k, "dcbc_mt_budget") for k in (2, 3)}  # fmt: skip
+    assert [k for k, name, _ in a[:4]] == [4, 6, 8, 10] and [k for k, _, _ in b[:3]] == [5, 7, 9]
+    with pytest.raises(ValueError, match="budget_folds"):
+        lanes.LanesConfig(budget_folds=[2, 2])
