@@ -370,6 +370,8 @@ def _provenance(tasks: list[str], records: dict[str, dict], settings: ExportSett
         "format_version": 1,
         "benchmark": settings.benchmark,
         "demo_content": settings.demo_content,
+        # what the policy reads of the dataset (lerobot_dcrl.demos.dataset.policy_inputs): no benchmark guessed
+        "policy_inputs": get_demonstrators(settings.benchmark).benchmark.policy_inputs(),
         "kept_episodes": "all" if settings.keep_failures else "successful only",
         "settings": dataclasses.asdict(settings),
         "tasks": {t: records[t] for t in tasks},

@@ -2,8 +2,10 @@
 
 Defaults are the paper's (supplementary Table 1 for the network, Table 3 for behaviour-cloning training,
 section 3.3 for the sampling of demonstration collections). ``lerobot-train --policy.type=dcrl`` fills the
-input/output features from the dataset; the demonstration content (state-action or state-only) is read from
-the dataset's ``meta/dcrl_provenance.json`` at training time and saved in ``config.json``.
+input/output features from the dataset; what the dataset's ``meta/dcrl_provenance.json`` says of its
+demonstrations (their content, state-action or state-only; the paper's dims of the state; the action's kind and
+size; the longest demonstration, ``demos.dataset.policy_inputs``) is read at training time and saved in
+``config.json``.
 """
 
 import logging
@@ -20,7 +22,6 @@ from lerobot_dcrl.demos.dataset import DEMO_CONTENTS
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.demos.training import HISTORIES_PER_COLLECTION
 from lerobot_dcrl.network.dcrl_network import DcrlArchitecture
-from lerobot_dcrl.state_selection import registered_state_selection, registered_state_sizes
 
 HISTORY_MODES = ("full", "last_k")
 BC_HISTORIES = ("whole", "prefix")
@@ -44,9 +45,9 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
 
     State: the policy reads the dims ``state_indices`` of ``observation.state`` (all of them when unset), in the
     history and in the demonstrations. ``use_paper_state`` fills them with the paper's selection that the
-    benchmark registry registers for the state's size (``lerobot_dcrl.state_selection``: 13 of Meta-World's 39,
-    hand, object 1, object 2, goal, gripper); unset, it applies exactly to a size with a registered selection, so
-    the defaults build on any LeRobot dataset's features. The config knows no benchmark itself.
+    training dataset's provenance gives (its exporter wrote the benchmark registry's: 13 of Meta-World's 39,
+    hand, object 1, object 2, goal, gripper; none on the mazes); unset, it applies exactly when the dataset has
+    one, so the defaults build on any LeRobot dataset's features. The config knows no benchmark itself.
 
     Normalization: states are standardized INSIDE the policy with the training dataset's
     ``observation.state`` mean and std (``min_state_std`` floors the std, so that a coordinate that never
@@ -72,6 +73,9 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     # What each demonstration step holds: `state_action` or `state` (the state-only variant); set from the
     # training dataset's provenance when it has one.
     demo_content: str = "state_action"
+    # The benchmark the training dataset's provenance names (`metaworld`, `maze`; set at training, saved with the
+    # checkpoint; None: a dataset of another exporter): data for the model card's example evaluation only.
+    dataset_benchmark: str | None = None
     # Longest demonstration the policy takes (steps; Meta-World's episodes are 500).
     demo_max_len: int = 500
     # `full` (the paper's): the whole history of the episode; `last_k`: the last history_k observations only
@@ -79,9 +83,9 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
     history: str = "full"
     # Observations a `last_k` history keeps.
     history_k: int = 4
-    # Select the paper's state, the selection the benchmark registry gives for observation.state's size (13 of
-    # Meta-World's 39 dims: hand, object 1, object 2, goal, gripper), in the history and the demonstrations.
-    # Unset: on exactly when the size has one (Meta-World's 39), off otherwise; true on another size is an error.
+    # Select the paper's state, the selection the training dataset's provenance gives (13 of Meta-World's 39 dims:
+    # hand, object 1, object 2, goal, gripper), in the history and the demonstrations. Unset: on exactly when the
+    # dataset gives one (Meta-World's exports), off otherwise; true without one is an error.
     use_paper_state: bool | None = None
     # The dims of observation.state the policy reads, in order (unset: filled from use_paper_state when the
     # policy meets its features: the selection, or all dims). Saved with the checkpoint; give it to choose others.
@@ -175,24 +179,24 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
         (state_dim,) = self.robot_state_feature.shape
         self.resolve_state_indices(state_dim)
 
-    def resolve_state_indices(self, state_dim: int) -> list[int]:
+    def resolve_state_indices(
+        self, state_dim: int, paper_selection: tuple[int, ...] | None = None
+    ) -> list[int]:
         """The dims of ``state_dim``-dim states the policy reads; fills ``use_paper_state`` and ``state_indices``
-        when unset (the paper's selection from the benchmark registry, or all dims)."""
-        selection = registered_state_selection(state_dim)
+        when unset, from ``paper_selection`` (the training dataset's, ``demos.dataset.policy_inputs``) or all dims."""
         if self.state_indices is None:
             if self.use_paper_state is None:
-                self.use_paper_state = selection is not None
-                logging.info(
-                    "dcrl: use_paper_state=%s (observation.state has %d dims)",
-                    self.use_paper_state,
-                    state_dim,
-                )
-            if self.use_paper_state and selection is None:
+                self.use_paper_state = paper_selection is not None
+                logging.info("dcrl: use_paper_state=%s (the dataset gives %s)", self.use_paper_state,
+                             "the paper's selection" if paper_selection else "no selection")  # fmt: skip
+            if self.use_paper_state and paper_selection is None:
                 raise ValueError(
-                    f"use_paper_state selects the paper's state, registered for {registered_state_sizes()}-dim "
-                    f"states (Meta-World's), but {OBS_STATE} has {state_dim} dims; pass --policy.use_paper_state=false"
-                )  # fmt: skip
-            self.state_indices = list(selection) if self.use_paper_state else list(range(state_dim))
+                    "use_paper_state selects the paper's state, which the training dataset's provenance gives "
+                    "(meta/dcrl_provenance.json of lerobot-dcrl-export), but none was given (a dataset of another "
+                    "exporter, or a checkpoint saved without state_indices): pass --policy.state_indices or "
+                    "--policy.use_paper_state=false"
+                )
+            self.state_indices = list(paper_selection) if self.use_paper_state else list(range(state_dim))
         if not self.state_indices or not all(0 <= i < state_dim for i in self.state_indices):
             raise ValueError(
                 f"state_indices must name dims of the {state_dim}-dim {OBS_STATE}, got {self.state_indices}"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from huggingface_hub import ModelCard, ModelCardData
 
-from lerobot_dcrl.envs.benchmarks import BENCHMARKS, Benchmark
+from lerobot_dcrl.envs.benchmarks import Benchmark, get_benchmark
 
 TEMPLATE = "dcrl_model_card.md"
 CARD_FILE = "README.md"
@@ -25,26 +25,14 @@ BIBTEX = """@inproceedings{dance2021dcrl,
 }"""
 
 
-def benchmark_of(config) -> Benchmark | None:
-    """The benchmark whose env fits the policy's state size and action kind (None: another dataset's)."""
-    state = config.robot_state_feature
-    for benchmark in BENCHMARKS.values():
-        discrete = benchmark.discrete_actions
-        if (
-            state is not None
-            and state.shape == (benchmark.state_dim,)
-            and discrete == config.discrete_actions
-        ):
-            return benchmark
-    return None
-
-
 def eval_command(
-    config, repo_id: str | None, dataset_repo_id: str | None, eval_task: str | None = None
+    benchmark: Benchmark | None,
+    repo_id: str | None,
+    dataset_repo_id: str | None,
+    eval_task: str | None = None,
 ) -> str:
     """An example ``lerobot-eval`` of the checkpoint with 3 demonstrations of each task of ``eval_task`` (default:
-    fold 1's held-out tasks, or the held-out mazes)."""
-    benchmark = benchmark_of(config)
+    fold 1's held-out tasks, or the held-out mazes) of ``benchmark`` (None: a dataset of another exporter)."""
     policy = repo_id or "<this checkpoint>"
     if benchmark is None:
         return (f"lerobot-eval --policy.path={policy} --env.type=<a dcrl env type> --env.n_demos=3 "
@@ -64,11 +52,15 @@ def model_card(
     repo_id: str | None = None,
     measured: str = "",
     eval_task: str | None = None,
+    benchmark: str | None = None,
 ) -> ModelCard:
     """The card of a ``dcrl`` checkpoint of ``config``, trained as ``training`` says on ``dataset_repo_id``;
     ``measured``: a markdown section of its measured figures (episodes, 95% intervals, floor), if any;
-    ``eval_task``: the ``--env.task`` of its example evaluation (``eval_command``)."""
-    benchmark = benchmark_of(config)
+    ``eval_task``: the ``--env.task`` of its example evaluation (``eval_command``); ``benchmark``: the benchmark
+    of its training data (default: the one its config records from the dataset's provenance; None: another
+    exporter's dataset)."""
+    benchmark = benchmark or config.dataset_benchmark
+    benchmark = None if benchmark is None else get_benchmark(benchmark)
     card_data = ModelCardData(
         license=config.license or "apache-2.0",
         library_name="lerobot",
@@ -81,10 +73,11 @@ def model_card(
     action = config.action_feature
     context = {
         "title": f"dcrl{'' if benchmark is None else ' for ' + benchmark.env_type}: a demonstration-conditioned policy",
-        "eval_command": eval_command(config, repo_id, dataset_repo_id, eval_task),
+        "eval_command": eval_command(benchmark, repo_id, dataset_repo_id, eval_task),
         "training": training,
         "dataset": dataset_repo_id or "not recorded",
-        "state": "not set" if state is None else f"{state.shape[0]}-dim" + (" (the paper's 13 selected)" if config.use_paper_state else ""),
+        "state": "not set" if state is None else f"{state.shape[0]}-dim" + (
+            f" (the paper's {len(config.state_indices)} selected)" if config.use_paper_state and config.state_indices else ""),
         "actions": ("not set" if action is None else
                     f"{config.n_discrete_actions} discrete" if config.discrete_actions else f"{action.shape[0]}-dim continuous"),
         "demo_content": config.demo_content.replace("_", "-"),
@@ -106,8 +99,11 @@ def write_model_card(
     training: str,
     measured: str = "",
     eval_task: str | None = None,
+    benchmark: str | None = None,
 ) -> Path:
     """``directory/README.md``: the card of the checkpoint saved there."""
     path = Path(directory) / CARD_FILE
-    model_card(config, dataset_repo_id, training, config.repo_id, measured, eval_task).save(str(path))
+    model_card(config, dataset_repo_id, training, config.repo_id, measured, eval_task, benchmark).save(
+        str(path)
+    )
     return path

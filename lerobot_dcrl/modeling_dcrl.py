@@ -31,7 +31,7 @@ from torch import Tensor
 from lerobot_dcrl.behaviour_cloning import DcrlInputs, behaviour_cloning_loss, sample_actions, sample_features
 from lerobot_dcrl.checks import readable_weights
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
-from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content
+from lerobot_dcrl.demos.dataset import DemonstrationBank, demo_content, policy_inputs, read_provenance
 from lerobot_dcrl.demos.keys import OBS_DEMO_LENGTHS, OBS_DEMOS
 from lerobot_dcrl.demos.training import TrainingBatch, check_trainable, sample_training_batch
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork, DcrlNetworkConfig
@@ -52,6 +52,33 @@ def check_demo_lengths(lengths: Tensor, max_len: int | None) -> None:
         )
 
 
+def read_dataset_inputs(config: DcrlConfig, dataset_meta: Any) -> None:
+    """What the training dataset tells the config (its provenance's ``policy_inputs`` and ``demo_content``, or for
+    a dataset of another exporter, its features): the demonstrations' content, the action's kind and size, the
+    paper's state dims, the longest demonstration (checked against ``demo_max_len``)."""
+    config.demo_content = demo_content(dataset_meta.root)
+    config.dataset_benchmark = read_provenance(dataset_meta.root).get("benchmark")
+    inputs = policy_inputs(dataset_meta.root)
+    config.discrete_actions = dataset_meta.features[ACTION]["dtype"].startswith("int")
+    if inputs is None:
+        config.resolve_state_indices(config.robot_state_feature.shape[0])
+        return
+    (state_dim,) = dataset_meta.features[OBS_STATE]["shape"]
+    if inputs.state_dim != state_dim or inputs.discrete_actions != config.discrete_actions:
+        raise ValueError(
+            f"{dataset_meta.root}: its provenance describes {inputs.state_dim}-dim states and "
+            f"{'discrete' if inputs.discrete_actions else 'continuous'} actions, its features do not"
+        )
+    if inputs.discrete_actions:
+        config.n_discrete_actions = inputs.action_size
+    if inputs.demo_max_len > config.demo_max_len:
+        raise ValueError(
+            f"{dataset_meta.root}: demonstrations of up to {inputs.demo_max_len} steps, but demo_max_len is "
+            f"{config.demo_max_len}: pass --policy.demo_max_len={inputs.demo_max_len}"
+        )
+    config.resolve_state_indices(state_dim, inputs.paper_state_indices)
+
+
 class DcrlPolicy(PreTrainedPolicy):
     config_class = DcrlConfig
     name = "dcrl"
@@ -61,8 +88,7 @@ class DcrlPolicy(PreTrainedPolicy):
     ):
         super().__init__(config)
         if dataset_meta is not None:  # training: the dataset says what demonstrations and actions are
-            config.demo_content = demo_content(dataset_meta.root)
-            config.discrete_actions = dataset_meta.features[ACTION]["dtype"].startswith("int")
+            read_dataset_inputs(config, dataset_meta)
         config.validate_features()
         self.config = config
         (self.state_dim,) = config.robot_state_feature.shape

@@ -116,7 +116,7 @@ def test_the_forkserver_module_imports_nothing_of_the_project():
 
 def test_the_policy_knows_no_benchmark():
     """The policy's configuration and model (as LeRobot's in-tree ones) import nothing of the envs: the state
-    selection is data the benchmark registry gives them (``lerobot_dcrl.state_selection``)."""
+    selection is data the training dataset's provenance gives them (``demos.dataset.policy_inputs``)."""
     graph = import_graph(project_modules())
     for module in ("lerobot_dcrl.configuration_dcrl", "lerobot_dcrl.modeling_dcrl"):
         assert not [t for t in graph[module] if _is(t, "lerobot_dcrl.envs")], graph[module]

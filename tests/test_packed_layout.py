@@ -7,6 +7,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_policy_config
 
 from lerobot_dcrl.demos.training import TrainingBatch
+from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.network.ragged import PackedLayout, Sequences, bucket
 
@@ -23,7 +24,8 @@ def _policy(kind: dict) -> DcrlPolicy:
         "output_features": {"action": PolicyFeature(type=FeatureType.ACTION, shape=(kind["action"],))},
     }
     config = make_policy_config(
-        "dcrl", device="cpu", discrete_actions=kind["discrete"], use_paper_state=not kind["discrete"],
+        "dcrl", device="cpu", discrete_actions=kind["discrete"],
+        state_indices=None if kind["discrete"] else list(PAPER_STATE_INDICES),
         dropout=0.0, **features,
     )  # fmt: skip
     return DcrlPolicy(config)

@@ -176,16 +176,14 @@ def test_bad_inputs_are_clear_errors(change, message):
         _policy().eval().select_action({**batch, **change})
 
 
-def test_paper_state_needs_metaworld_observations():
-    with pytest.raises(ValueError, match="use_paper_state"):
-        DcrlPolicy(
-            make_policy_config(
-                "dcrl",
-                use_paper_state=True,
-                input_features={"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(7,))},
-                output_features=FEATURES["output_features"],
-            )
-        )
+def test_paper_state_needs_the_datasets_selection():
+    """``use_paper_state`` without a dataset that gives the paper's selection (here: none at all) is refused in one
+    line; the config never guesses the benchmark from the state's size."""
+    with pytest.raises(
+        ValueError, match="use_paper_state selects the paper's state, which the training dataset"
+    ):
+        _policy(use_paper_state=True)
+    assert _policy().config.state_indices == list(range(39))  # unset, no dataset: every dim
 
 
 def _another_robots_dataset(root) -> LeRobotDataset:
@@ -361,36 +359,39 @@ def test_uniform_frames_are_uniform_over_frames_not_episodes(exported_root):
     np.testing.assert_allclose(share, bank.lengths / bank.lengths.sum(), atol=0.02)
 
 
-def test_the_state_selection_round_trips_through_a_checkpoint(tmp_path):
-    """The paper's selection reaches the policy as data (the registry's, by state size), is saved with the
-    checkpoint and read back; a checkpoint saved before ``state_indices`` existed loads to the same selection,
-    and an explicit selection is the one the network reads."""
+def test_the_state_selection_round_trips_through_a_checkpoint(exported_root, tmp_path):
+    """The paper's selection reaches the policy as data: the export's provenance (``policy_inputs``, the
+    benchmark registry's) gives it, the policy trained on that dataset reads it, saves it with the checkpoint and
+    reads it back; a checkpoint saved without ``state_indices`` (use_paper_state: true) is refused in one line
+    (the committed ones carry it); an explicit selection is the one the network reads."""
     import json
 
-    from lerobot_dcrl.envs.metaworld_tasks import FULL_STATE_DIM, PAPER_STATE_INDICES
+    from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, policy_inputs
+    from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 
-    features = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(FULL_STATE_DIM,))}
-    policy = DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features,
-                                           output_features=FEATURES["output_features"]))  # fmt: skip
-    assert policy.config.state_indices == list(PAPER_STATE_INDICES)
+    provenance = json.loads((exported_root / PROVENANCE_FILE).read_text())
+    assert provenance["policy_inputs"]["paper_state_indices"] == list(PAPER_STATE_INDICES)
+    assert policy_inputs(exported_root).demo_max_len == 500 and policy_inputs(exported_root).action_size == 4
+    policy = _training_policy(exported_root)
+    assert policy.config.use_paper_state and policy.config.state_indices == list(PAPER_STATE_INDICES)
+    assert policy.config.dataset_benchmark == "metaworld"
     policy.save_pretrained(tmp_path / "new")
     saved = json.loads((tmp_path / "new" / "config.json").read_text())
     assert saved["state_indices"] == list(PAPER_STATE_INDICES)
-    assert DcrlPolicy.from_pretrained(tmp_path / "new").config.state_indices == list(PAPER_STATE_INDICES)
+    loaded = DcrlPolicy.from_pretrained(tmp_path / "new")
+    assert loaded.config.state_indices == list(PAPER_STATE_INDICES)
+    for name, value in policy.state_dict().items():
+        assert torch.equal(loaded.state_dict()[name], value), name
 
     saved.pop("state_indices")  # as written before the field existed (use_paper_state: true)
     (tmp_path / "new" / "config.json").write_text(json.dumps(saved))
-    old = DcrlPolicy.from_pretrained(tmp_path / "new")
-    assert old.config.state_indices == list(PAPER_STATE_INDICES)
-    for name, value in policy.state_dict().items():
-        assert torch.equal(old.state_dict()[name], value), name
+    with pytest.raises(ValueError, match=r"pass --policy\.state_indices"):
+        DcrlPolicy.from_pretrained(tmp_path / "new")
 
-    chosen = DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features, state_indices=[0, 1, 2],
-                                           output_features=FEATURES["output_features"]))  # fmt: skip
+    chosen = DcrlPolicy(make_policy_config("dcrl", device="cpu", state_indices=[0, 1, 2], **FEATURES))
     assert chosen.inputs.observation_dim != policy.inputs.observation_dim
     with pytest.raises(ValueError, match="state_indices must name dims of the 39-dim"):
-        DcrlPolicy(make_policy_config("dcrl", device="cpu", input_features=features, state_indices=[39],
-                                      output_features=FEATURES["output_features"]))  # fmt: skip
+        DcrlPolicy(make_policy_config("dcrl", device="cpu", state_indices=[39], **FEATURES))
 
 
 MAZE_FEATURES = {

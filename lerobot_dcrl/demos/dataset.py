@@ -77,6 +77,34 @@ def demonstrator_figures(root: str | Path, tasks: list[str] | None = None) -> di
     }
 
 
+@dataclass(frozen=True)
+class PolicyInputs:
+    """What a dataset tells the dcrl policy trained on it (the provenance's ``policy_inputs``, written by the
+    exporter from the benchmark registry, ``Benchmark.policy_inputs``), so that the policy knows no benchmark."""
+
+    state_dim: int
+    paper_state_indices: tuple[int, ...] | None  # the dims the paper's policy reads (None: all)
+    discrete_actions: bool
+    action_size: int  # the action's dims, or the number of action indices when discrete
+    demo_max_len: int  # the longest demonstration (the benchmark's episode length)
+
+
+def policy_inputs(root: str | Path) -> PolicyInputs | None:
+    """The dataset's ``PolicyInputs``: from its provenance, or, for an export written before they were recorded,
+    from the registry entry of the benchmark it names; None for a dataset this project did not export."""
+    provenance = read_provenance(root)
+    stored = provenance.get("policy_inputs")
+    if stored is None and "benchmark" in provenance:
+        from lerobot_dcrl.envs.benchmarks import get_benchmark
+
+        stored = get_benchmark(provenance["benchmark"]).policy_inputs()
+    if stored is None:
+        return None
+    indices = stored["paper_state_indices"]
+    return PolicyInputs(int(stored["state_dim"]), None if indices is None else tuple(int(i) for i in indices),
+                        bool(stored["discrete_actions"]), int(stored["action_size"]), int(stored["demo_max_len"]))  # fmt: skip
+
+
 def demo_content(root: str | Path) -> str:
     """``state_action`` or ``state``: what each step of the dataset's demonstrations holds."""
     content = read_provenance(root).get("demo_content", "state_action")

@@ -41,6 +41,10 @@ class Benchmark:
     check_task: Callable[[str], None]  # one task name, or a one-line error
     task_description: Callable[[str], str]  # the dataset's task string of a task
     task_family: Callable[[str], str]  # tasks of one family share objects and motions (the `other` control)
+    # the dims of observation.state the paper's policy reads (None: all of them), written with every export
+    # into the dataset's provenance (``policy_inputs``), where the policy reads it
+    paper_state_indices: tuple[int, ...] | None = None
+    n_discrete_actions: int | None = None  # how many action indices (discrete_actions only)
     env_options: tuple[str, ...] = ()  # what the experiments give `lerobot-eval` and the RL stage on it
     simulator_modules: tuple[str, ...] = ()  # modules a worker process imports ahead (seconds each)
 
@@ -48,6 +52,16 @@ class Benchmark:
     def env_args(self) -> tuple[str, ...]:
         """The env flags of the tools (``lerobot-eval``, ``lerobot-dcrl-rl``) on this benchmark."""
         return (f"--env.type={self.env_type}", *self.env_options)
+
+    def policy_inputs(self) -> dict:
+        """What a dcrl policy trained on this benchmark's datasets needs to know of them (the provenance's
+        ``policy_inputs``, ``lerobot_dcrl.demos.dataset.PolicyInputs``): the state's size and the paper's dims
+        of it, the action's kind and size, the longest demonstration (an episode)."""
+        return {"state_dim": self.state_dim,
+                "paper_state_indices": None if self.paper_state_indices is None else list(self.paper_state_indices),
+                "discrete_actions": self.discrete_actions,
+                "action_size": self.n_discrete_actions if self.discrete_actions else self.action_feature["shape"][0],
+                "demo_max_len": self.episode_length}  # fmt: skip
 
     def make_env(self, task: str, **kwargs) -> gym.Env:
         """One env of ``task`` (``kwargs``: the env's options, e.g. ``n_demos``, ``demo_root``)."""
@@ -76,6 +90,7 @@ METAWORLD = Benchmark(
     check_task=metaworld_tasks.check_task,
     task_description=metaworld_tasks.task_description,
     task_family=metaworld_tasks.task_family,
+    paper_state_indices=metaworld_tasks.PAPER_STATE_INDICES,  # 13 of the 39 (supplementary 4.1.2)
     env_options=("--env.render_frames=false",),  # no frames: software rendering costs ~150 ms each
     simulator_modules=("metaworld", "metaworld.policies"),
 )
@@ -99,6 +114,7 @@ MAZE = Benchmark(
     task_description=maze_generator.task_description,
     # every maze its own (the free space is the same, the walls differ); a hidden-goal task's is its maze's
     task_family=lambda task: maze_generator.split_goal_task(task)[0],
+    n_discrete_actions=4,  # forward, backward, turn left, turn right (maze_env.ACTIONS)
     simulator_modules=("vizdoom",),
 )
 

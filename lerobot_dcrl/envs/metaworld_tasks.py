@@ -13,7 +13,6 @@ import numpy as np
 
 from lerobot_dcrl.lerobot_compat import metaworld_task_table_path
 from lerobot_dcrl.paths import CONFIGS_DIR
-from lerobot_dcrl.state_selection import register_state_selection
 
 FOLDS_FILE = CONFIGS_DIR / "metaworld_folds.json"
 N_FOLDS = 10
@@ -30,7 +29,6 @@ DESCRIPTION_OVERRIDES = {"push-back-v3": "Push the puck back to a goal"}
 PAPER_STATE_INDICES: tuple[int, ...] = (0, 1, 2, 4, 5, 6, 11, 12, 13, 36, 37, 38, 3)
 FULL_STATE_DIM = 39
 ACTION_DIM = 4
-register_state_selection(FULL_STATE_DIM, PAPER_STATE_INDICES)  # what a dcrl policy reads of these states
 
 
 def paper_state(observation: np.ndarray) -> np.ndarray:

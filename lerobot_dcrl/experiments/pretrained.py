@@ -119,7 +119,7 @@ def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, po
         write_model_card(staging, config, get_benchmark(benchmark).repo_id,
                          training_text(report, benchmark, policy, fold, code),
                          f"{measured_section(rows, fold)}\n\n{measured_with(report)}",
-                         eval_task=None if fold is None else f"fold{fold}")  # fmt: skip
+                         eval_task=None if fold is None else f"fold{fold}", benchmark=benchmark)  # fmt: skip
     return output_dir
 
 
@@ -197,7 +197,7 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
         write_model_card(staging, config, get_benchmark("metaworld").repo_id,
                          heldout_training_text(report, policy, fold, code),
                          f"{heldout_measured_section(rows, fold)}\n\n{measured_with(report)}",
-                         eval_task=f"fold{fold}")  # fmt: skip
+                         eval_task=f"fold{fold}", benchmark="metaworld")  # fmt: skip
     return output_dir
 
 
