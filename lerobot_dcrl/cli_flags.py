@@ -2,9 +2,9 @@
 
 LeRobot's commands take ``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``, and
 booleans as ``--flag=true``, parsed by draccus from a config dataclass whose field comments are the ``--help``.
-The project's commands, and the experiments' ``python -m`` scripts, do the same through ``parse_config``. (The
-exceptions are scripts for other machines or measurements: ``experiments/gpu_path.py`` runs where LeRobot and
-draccus are not installed; ``benchmarks/`` and ``scripts/`` are standalone.)
+The project's commands, the experiments' ``python -m`` scripts, and the standalone scripts of ``benchmarks/``
+and ``scripts/`` do the same through ``parse_config`` (``scripts/gpu_train_dcbc.py``, for a GPU machine without
+LeRobot, loads this module without running the package's ``__init__``).
 """
 
 import dataclasses

@@ -274,3 +274,53 @@ def test_hidden_goal_demonstrations_end_at_their_tasks_goal_and_other_goal_shows
             assert np.all(demo[:length, 4:6] == 0)  # the demonstrations hide the goal too
             assert np.linalg.norm(end - fixed_goal(maze, int(demo_task[-1]))) < generator.GOAL_RADIUS + 30
         env.close()
+
+
+@pytest.mark.slow
+def test_the_maze_study_runs_both_policies_on_the_hidden_goal_variant_and_decides_its_claims(
+    tmp_path, monkeypatch
+):
+    """``maze_few_shot`` at the smoke scale on the hidden-goal variant: the export by the planner (with the control
+    tasks' demonstrations), DCBC+MT and the no-demonstration BC trained with the egocentric input, each policy's
+    action selection chosen on the training tasks (the higher success of the two, ties to mode) and used for all
+    its held-out cells, every condition on the protocol's seeds with its episodes, the claims decided by the rule;
+    a second run evaluates nothing again."""
+    from lerobot_dcrl.experiments import maze_few_shot, stages
+
+    args = ["--scale=smoke", "--variants=[hidden_goal]", "--policies=[dcbc_mt,no_demo_bc]",
+            f"--work_root={tmp_path / 'work'}", f"--results={tmp_path / 'maze_few_shot'}"]  # fmt: skip
+    maze_few_shot.main(args)
+    report = json.loads((tmp_path / "maze_few_shot.json").read_text())
+    rows = [r for r in report["rows"] if r["task"] != "all"]
+    for policy in ("dcbc_mt", "no_demo_bc"):
+        config = tmp_path / "work" / "maze_hidden_goal_smoke" / "train"
+        name = "dcrl_bc" if policy == "dcbc_mt" else "no_demonstration_bc"
+        saved = json.loads(
+            (config / name / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text()
+        )
+        assert saved["state_features"] == "maze_egocentric" and saved["max_demos"] == (
+            5 if policy == "dcbc_mt" else 0
+        )
+        train = {r["action_selection"]: r["success"] for r in report["rows"]
+                 if r["policy"] == policy and r["split"] == "train" and r["task"] == "all"}  # fmt: skip
+        chosen = "sample" if train["sample"] > train["mode"] else "mode"
+        test = [r for r in rows if r["policy"] == policy and r["split"] == "test"]
+        assert test and {r["action_selection"] for r in test} == {chosen}
+    conditions = {(r["demos"], r["n"]) for r in rows if r["policy"] == "dcbc_mt" and r["split"] == "test"}
+    assert conditions == {("own", 1), ("own", 3), ("own", 5), ("other", 3), ("other_goal", 3), ("none", 0)}
+    assert all(r["outcomes"]["seed"] == [1000, 1001] for r in rows if r["split"] == "test")
+    assert all(":g" in r["task"] for r in rows)  # (maze, goal) tasks
+    claims = {c["claim"]: c for c in report["claims"]}
+    assert claims["dcbc_mt: own n=1 beats other_goal n=3"]["verdict"] in (
+        "holds",
+        "contradicted",
+        "unresolved",
+    )
+    assert claims["dcrl: own n=1 beats other n=3"]["verdict"] == "not measured"  # not trained here
+    assert (tmp_path / "maze_few_shot.png").stat().st_size > 5000
+
+    monkeypatch.setattr(stages, "run", lambda *a, **k: pytest.fail("trained or exported again"))
+    monkeypatch.setattr(
+        "lerobot_dcrl.experiments.protocol.run_protocol", lambda *a: pytest.fail("evaluated again")
+    )
+    maze_few_shot.main(args)

@@ -110,6 +110,32 @@ def test_cached_select_action_equals_recomputing_everything_each_step(history):
     assert policy._memory is None and policy._history_cache is None
 
 
+def test_sampled_action_selection_draws_from_the_distribution_seeded_by_torch():
+    """``action_selection=sample``: select_action draws from the action distribution (not its mode), the same draw
+    for the same torch seed (lerobot-eval seeds it); ``mode`` is the mean whatever the seed; the protocol's
+    ``--policy.action_selection`` overrides a checkpoint's value."""
+    demos, lengths, states = _episode_inputs()
+    batch = {
+        "observation.state": states[:, 0],
+        "observation.demos": demos,
+        "observation.demo_lengths": lengths,
+    }
+
+    def act(selection: str, seed: int) -> torch.Tensor:
+        policy = _policy(action_selection=selection).eval()
+        torch.manual_seed(seed)
+        with torch.no_grad():
+            return policy.select_action(batch)
+
+    assert torch.equal(act("mode", 1), act("mode", 2))
+    assert torch.equal(act("sample", 1), act("sample", 1)) and not torch.equal(
+        act("sample", 1), act("sample", 2)
+    )
+    assert not torch.equal(act("sample", 1), act("mode", 1))
+    with pytest.raises(ValueError, match="action_selection must be one of"):
+        _policy(action_selection="argmax")
+
+
 def test_demonstrations_are_encoded_once_per_episode(monkeypatch):
     policy = _policy().eval()
     demos, lengths, states = _episode_inputs()

@@ -103,3 +103,18 @@ def test_a_policy_is_required(maze_root):
 
     with pytest.raises(ValueError, match="give the policy to evaluate"):
         run_protocol(ProtocolConfig(env=DcrlMazeEnvConfig(task="MAP51")))
+
+
+def test_in_process_evaluations_take_policy_overrides_of_the_checkpoint(tmp_path):
+    """``protocol_config`` (the experiments' in-process ``lerobot-dcrl-eval``) applies ``--policy.*`` flags to the
+    checkpoint's config, as the command does; the rest of the flags configure the protocol."""
+    from pathlib import Path
+
+    from lerobot_dcrl.experiments.protocol import protocol_config
+
+    checkpoint = Path(__file__).parent.parent / "pretrained" / "dcrl_maze_cpu"
+    flags = ["--env.type=dcrl_maze", "--env.task=MAP51", "--n_demos=[1]", f"--output_dir={tmp_path}"]
+    assert protocol_config(checkpoint, flags).policy.action_selection == "mode"  # the checkpoint's (default)
+    cfg = protocol_config(checkpoint, [*flags, "--policy.action_selection=sample"])
+    assert cfg.policy.action_selection == "sample" and cfg.n_demos == [1] and cfg.env.task == "MAP51"
+    assert cfg.policy.pretrained_path == checkpoint

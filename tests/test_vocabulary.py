@@ -19,6 +19,7 @@ from lerobot_dcrl.experiments import (
     eval_table,
     few_shot_heldout,
     finetune,
+    maze_few_shot,
     pretrained,
     reptile,
     rl_improves_on_bc,
@@ -97,6 +98,7 @@ DRACCUS_COMMANDS = {
     "carry": (carry.CarryConfig, "lerobot_dcrl.experiments.carry"),
     "rl_improves_on_bc": (rl_improves_on_bc.ProofSettings, "lerobot_dcrl.experiments.rl_improves_on_bc"),
     "rl_vs_bc": (rl_vs_bc.RLvsBCConfig, "lerobot_dcrl.experiments.rl_vs_bc"),
+    "maze_few_shot": (maze_few_shot.MazeFewShotConfig, "lerobot_dcrl.experiments.maze_few_shot"),
     "maze_baselines": (maze_baselines.MazeBaselinesConfig, "datasets_build.maze_baselines"),
 }
 ARGPARSE_ALLOWED = {"gpu_path"}  # runs on the GPU machine, where LeRobot (and draccus) are not installed

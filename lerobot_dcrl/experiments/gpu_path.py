@@ -19,15 +19,20 @@ for a few tens of MB of files. So the three steps are split by what they need:
     python scripts/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run    # on the GPU
     python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset.root data/mw_fold1_train \
         --out pretrained/dcbc_mt_gpu
+
+Each command's flags are a draccus config (``PackConfig``, ``CheckpointConfig``; ``gpu_path pack --help``).
 """
 
-import argparse
 import json
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config, required
 
 PACKED_FORMAT = "dcrl-packed-demonstrations-v1"
 WEIGHTS_FILE = "weights.safetensors"
@@ -117,28 +122,67 @@ def checkpoint(weights: Path, dataset_root: Path, out: Path, repo_id: str | None
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    commands = parser.add_subparsers(dest="command", required=True)
-    p = commands.add_parser("pack", help="a LeRobot demonstration dataset -> one safetensors file")
-    p.add_argument("--dataset.root", dest="dataset_root", type=Path, required=True)
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--dataset.repo_id", dest="repo_id", default=None)
-    c = commands.add_parser("checkpoint", help="a GPU run's weights -> a dcrl checkpoint")
-    c.add_argument("--weights", type=Path, required=True, help="the GPU run's output directory")
-    c.add_argument(
-        "--dataset.root", dest="dataset_root", type=Path, required=True, help="the dataset that was packed"
-    )
-    c.add_argument("--out", type=Path, required=True)
-    c.add_argument("--dataset.repo_id", dest="repo_id", default=None)
-    args = parser.parse_args()
-    try:
-        if args.command == "pack":
-            pack(args.dataset_root, args.out, args.repo_id)
-        else:
-            checkpoint(args.weights, args.dataset_root, args.out, args.repo_id)
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
-        parser.exit(2, f"error: {error}\n")
+@dataclass
+class PackedDatasetFlags:
+    # The LeRobot demonstration dataset's directory (a dataset of lerobot-dcrl-export; required).
+    root: Path | None = None
+    # Its repo id (unset: the one in its meta/info.json, else local/dcrl_metaworld).
+    repo_id: str | None = None
+
+
+@dataclass
+class PackConfig:
+    """``python -m lerobot_dcrl.experiments.gpu_path pack``: a LeRobot demonstration dataset -> one safetensors file."""
+
+    # The dataset that is packed (--dataset.root, --dataset.repo_id).
+    dataset: PackedDatasetFlags = field(default_factory=PackedDatasetFlags)
+    # The packed file to write, e.g. demos.safetensors (required).
+    out: Path | None = None
+
+    def __post_init__(self):
+        required(self.dataset.root, "dataset.root", "the demonstration dataset to pack")
+        required(self.out, "out", "the packed file to write (e.g. demos.safetensors)")
+
+
+@dataclass
+class CheckpointConfig:
+    """``python -m lerobot_dcrl.experiments.gpu_path checkpoint``: a GPU run's weights -> a dcrl checkpoint."""
+
+    # The GPU run's output directory (scripts/gpu_train_dcbc.py --out; required).
+    weights: Path | None = None
+    # The dataset that was packed (--dataset.root, --dataset.repo_id): its features and statistics.
+    dataset: PackedDatasetFlags = field(default_factory=PackedDatasetFlags)
+    # The checkpoint's directory, new or empty (required).
+    out: Path | None = None
+
+    def __post_init__(self):
+        required(self.weights, "weights", "the GPU run's output directory")
+        required(self.dataset.root, "dataset.root", "the dataset that was packed")
+        required(self.out, "out", "the checkpoint's directory")
+
+
+COMMANDS = {"pack": PackConfig, "checkpoint": CheckpointConfig}
+USAGE = (
+    "python -m lerobot_dcrl.experiments.gpu_path pack --dataset.root=DIR --out=FILE | "
+    "python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights=DIR --dataset.root=DIR --out=DIR "
+    "(--help after a command lists its flags)"
+)
+
+
+@one_line_errors("gpu_path")
+def main(argv: list[str] | None = None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] in (["-h"], ["--help"]):
+        print(f"usage: {USAGE}\n\n{__doc__}")
+        return
+    if not argv or argv[0] not in COMMANDS:
+        raise ValueError(f"name a command (pack or checkpoint), got {' '.join(argv[:1]) or 'none'}: {USAGE}")
+    command, rest = argv[0], argv[1:]
+    config = parse_config(COMMANDS[command], rest, f"lerobot_dcrl.experiments.gpu_path {command}")
+    if command == "pack":
+        pack(config.dataset.root, config.out, config.dataset.repo_id)
+    else:
+        checkpoint(config.weights, config.dataset.root, config.out, config.dataset.repo_id)
 
 
 if __name__ == "__main__":
