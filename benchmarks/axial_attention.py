@@ -7,13 +7,15 @@ in a fresh process so that its peak resident memory above that process's baselin
     .venv/bin/python benchmarks/axial_attention.py [--n 5] [--steps 500] [--batch 8] [--repeats 3]
 """
 
-import argparse
 import multiprocessing as mp
 import resource
 import time
+from dataclasses import dataclass
 
 import torch
 
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.network.encoder import DemonstrationEncoder, EncoderBlock
 
 
@@ -53,11 +55,11 @@ def _measure(kind: str, n: int, steps: int, batch: int, repeats: int, queue) -> 
     queue.put((min(times), (peak_kb - baseline_kb) / 1024))
 
 
-def measure(kind: str, args) -> tuple[float, float]:
+def measure(kind: str, config) -> tuple[float, float]:
     context = mp.get_context("spawn")
     queue = context.Queue()
     process = context.Process(
-        target=_measure, args=(kind, args.n, args.steps, args.batch, args.repeats, queue)
+        target=_measure, args=(kind, config.n, config.steps, config.batch, config.repeats, queue)
     )
     process.start()
     result = queue.get()
@@ -65,18 +67,33 @@ def measure(kind: str, args) -> tuple[float, float]:
     return result
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=5)
-    parser.add_argument("--steps", type=int, default=500)
-    parser.add_argument("--batch", type=int, default=8)
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
+@dataclass
+class AxialAttentionConfig:
+    """``python benchmarks/axial_attention.py``: axial against full attention, time and peak memory."""
+
+    # Demonstrations in the collection.
+    n: int = 5
+    # Steps of each demonstration (T).
+    steps: int = 500
+    # Collections in the batch.
+    batch: int = 8
+    # Forward + backward passes per case; the fastest is reported.
+    repeats: int = 3
+
+    def __post_init__(self):
+        for flag in ("n", "steps", "batch", "repeats"):
+            if getattr(self, flag) < 1:
+                raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}")
+
+
+@one_line_errors("axial_attention")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(AxialAttentionConfig, argv, "benchmarks/axial_attention.py")
     print(
-        f"n={args.n} demonstrations x T={args.steps} steps, H=64, batch {args.batch}, forward+backward, 1 thread"
+        f"n={config.n} demonstrations x T={config.steps} steps, H=64, batch {config.batch}, forward+backward, 1 thread"
     )
-    axial_s, axial_mb = measure("axial", args)
-    full_s, full_mb = measure("full", args)
+    axial_s, axial_mb = measure("axial", config)
+    full_s, full_mb = measure("full", config)
     print(f"axial: {axial_s:.2f} s, peak memory +{axial_mb:.0f} MB")
     print(f"full:  {full_s:.2f} s, peak memory +{full_mb:.0f} MB")
     print(

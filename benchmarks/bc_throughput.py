@@ -28,13 +28,13 @@ Last line: ``bc supervised steps/s new/old X.XX (same run); encoded demo steps p
 B.B``.
 """
 
-import argparse
 import os
 import re
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,8 @@ import torch
 from model_flops import matmul_flops_per_s, network_flops
 
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, sample_training_batch, uniform_frames
@@ -106,26 +108,48 @@ def real_step_shares(batch: TrainingBatch) -> dict[str, float]:
     return {"padded": real / positions, "packed": layout.real_step_share()}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--dataset.root", dest="root", type=Path, default=None, help="a dataset of fold 1's training tasks"
-    )
-    parser.add_argument("--episodes", type=int, default=10, help="episodes per task when exporting")
-    parser.add_argument("--steps", type=int, default=6)
-    parser.add_argument("--batch_size", type=int, default=256)
-    args = parser.parse_args()
+@dataclass
+class DatasetRoot:
+    # A dataset of fold 1's training tasks (lerobot-dcrl-export); unset, one is exported to a scratch directory.
+    root: Path | None = None
+
+
+@dataclass
+class BCThroughputConfig:
+    """``python benchmarks/bc_throughput.py``: dcrl's BC throughput under lerobot-train, new/old sample, packed/padded."""
+
+    # The dataset lerobot-train trains on (--dataset.root).
+    dataset: DatasetRoot = field(default_factory=DatasetRoot)
+    # Episodes per task when exporting (without --dataset.root).
+    episodes: int = 10
+    # lerobot-train steps of each run; samples/s is averaged over the last half of them.
+    steps: int = 6
+    # lerobot-train's batch size (the paper's 256).
+    batch_size: int = 256
+
+    def __post_init__(self):
+        if self.steps < 2:
+            raise ValueError(f"--steps must be >= 2 (the figures average the last half), got {self.steps}")
+        if self.episodes < 1 or self.batch_size < 1:
+            raise ValueError(
+                f"--episodes and --batch_size must be >= 1, got {self.episodes} and {self.batch_size}"
+            )
+
+
+@one_line_errors("bc_throughput")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(BCThroughputConfig, argv, "benchmarks/bc_throughput.py")
     with tempfile.TemporaryDirectory(prefix="bc_throughput_") as scratch:
         scratch = Path(scratch)
-        root = args.root or export_dataset(
-            fold_train_tasks(1), scratch / "dataset", ExportSettings(episodes=args.episodes)
+        root = config.dataset.root or export_dataset(
+            fold_train_tasks(1), scratch / "dataset", ExportSettings(episodes=config.episodes)
         )
-        logs = {run: train_log(root, run, args.steps, args.batch_size, scratch) for run in RUNS}
+        logs = {run: train_log(root, run, config.steps, config.batch_size, scratch) for run in RUNS}
         bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, root)
     batches, sampling_s = {}, {}
     for run in ("new", "old"):  # the policy's sampler alone, in this process: what a step spends drawing
         start = time.perf_counter()
-        batches[run] = draw_batches(bank, args.batch_size, 8, run)
+        batches[run] = draw_batches(bank, config.batch_size, 8, run)
         sampling_s[run] = (time.perf_counter() - start) / 8
     sampling_s["padded"] = sampling_s["new"]
     history = {run: np.mean([len(b.history) / b.size for b in batches[run]]) for run in batches}
@@ -152,10 +176,10 @@ def main() -> None:
     rows = int(np.mean([len(b.demo_steps) + len(b.history) for b in batches["new"]]))
     peak = matmul_flops_per_s(rows)
     print(
-        f"lerobot-train, dcrl, batch {args.batch_size}, CPU ({torch.get_num_threads()} torch threads "
+        f"lerobot-train, dcrl, batch {config.batch_size}, CPU ({torch.get_num_threads()} torch threads "
         f"by default, {os.cpu_count()} cores), fold 1's {len(bank.tasks)} training tasks, "
         f"{len(bank.lengths)} PPO-expert episodes (mean {bank.lengths.mean():.0f} steps, max {bank.lengths.max()}); "
-        f"average of the last {args.steps // 2} of {args.steps} steps:"
+        f"average of the last {config.steps // 2} of {config.steps} steps:"
     )
     for run in RUNS:
         v = logs[run]
@@ -164,7 +188,7 @@ def main() -> None:
             f"{v['updt_s']:.2f} s/step, data {v['data_s']:.3f} s, demonstration sampling {sampling_s[run]:.3f} s; "
             f"real steps {100 * shares[run]:.0f}%"
         )
-    step_s = args.batch_size / logs["new"]["smp/s"]
+    step_s = config.batch_size / logs["new"]["smp/s"]
     achieved = flops / step_s
     print(
         f"  model FLOP/s (new, matmuls of the real steps, forward + backward): {achieved / 1e9:.1f} GFLOP/s = "

@@ -14,55 +14,78 @@ Without ``--demos``, 3 demonstrations of ``--task`` are exported first (its comm
 Last line: ``protocol episodes/s batch <b>/<first> <ratio> (same run)`` for the widest batch.
 """
 
-import argparse
 import json
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments.protocol import protocol_config, run_protocol
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--policy", type=Path, default=Path("pretrained/dcbc_mt_metaworld_fold1_cpu"))
-    parser.add_argument("--demos", type=Path, default=None, help="a dataset with demonstrations of --task")
-    parser.add_argument(
-        "--task", default="reach-v3", help="reach-v3 rarely ends early: every episode is 500 steps"
-    )
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--n_demos", type=int, default=1)
-    parser.add_argument(
-        "--sizes", default="5,10,20", help="batch sizes, comma-separated (the first is the reference)"
-    )
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (the experiments' lanes use 1)")
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    sizes = [int(s) for s in args.sizes.split(",")]
+@dataclass
+class EvalBatchConfig:
+    """``python benchmarks/eval_batch.py``: the protocol's episodes per second against its batch size."""
+
+    # The dcrl checkpoint (pretrained_model directory) that is evaluated.
+    policy: Path = Path("pretrained/dcbc_mt_metaworld_fold1_cpu")
+    # A dataset with demonstrations of --task; unset, 3 are exported first (by the task's committed PPO expert).
+    demos: Path | None = None
+    # The Meta-World task; reach-v3 rarely ends early: every episode is 500 steps.
+    task: str = "reach-v3"
+    # Timed episodes per batch size (after one untimed warm-up episode).
+    episodes: int = 20
+    # Demonstrations of the task per episode (the protocol's n).
+    n_demos: int = 1
+    # Batch sizes (sub-envs of the vector env), comma-separated: 5,10,20; the first is the reference.
+    sizes: str = "5,10,20"
+    # Torch threads (the experiments' lanes use 1).
+    threads: int = 1
+
+    def __post_init__(self):
+        try:
+            sizes = [int(s) for s in self.sizes.split(",")]
+        except ValueError:
+            raise ValueError(
+                f"--sizes is comma-separated batch sizes (5,10,20), got {self.sizes!r}"
+            ) from None
+        if min(sizes) < 1:
+            raise ValueError(f"--sizes must be >= 1 each, got {self.sizes}")
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+
+
+@one_line_errors("eval_batch")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(EvalBatchConfig, argv, "benchmarks/eval_batch.py")
+    torch.set_num_threads(config.threads)
+    sizes = [int(s) for s in config.sizes.split(",")]
     rates, outcomes = {}, {}
     with tempfile.TemporaryDirectory() as work:
-        demos = args.demos
+        demos = config.demos
         if demos is None:
             from datasets_build.export import ExportSettings, export_dataset
 
-            demos = export_dataset([args.task], Path(work) / "demos", ExportSettings(episodes=3))
+            demos = export_dataset([config.task], Path(work) / "demos", ExportSettings(episodes=3))
 
         def evaluate(size: int, episodes: int, name: str) -> tuple[dict, float]:
-            flags = ["--env.type=dcrl_metaworld", f"--env.task={args.task}", f"--env.demo_root={demos}",
-                     "--env.render_frames=false", f"--n_demos=[{args.n_demos}]", f"--eval.n_episodes={episodes}",
+            flags = ["--env.type=dcrl_metaworld", f"--env.task={config.task}", f"--env.demo_root={demos}",
+                     "--env.render_frames=false", f"--n_demos=[{config.n_demos}]", f"--eval.n_episodes={episodes}",
                      f"--eval.batch_size={size}", f"--output_dir={Path(work) / name}"]  # fmt: skip
             start = time.perf_counter()
-            result = run_protocol(protocol_config(args.policy, flags))
-            return result["per_n"][str(args.n_demos)]["per_task"][args.task], time.perf_counter() - start
+            result = run_protocol(protocol_config(config.policy, flags))
+            return result["per_n"][str(config.n_demos)]["per_task"][config.task], time.perf_counter() - start
 
         evaluate(sizes[0], 1, "warm-up")  # imports, the simulator's and the policy's first use: not timed
         for i, size in enumerate(sizes):
-            task, seconds = evaluate(size, args.episodes, f"run{i}_batch{size}")
-            rates[size] = args.episodes / seconds
+            task, seconds = evaluate(size, config.episodes, f"run{i}_batch{size}")
+            rates[size] = config.episodes / seconds
             outcomes[size] = json.dumps(task["outcomes"]["success"])
-            print(f"batch {size}: {args.episodes} episodes in {seconds:.1f} s ({rates[size]:.2f} episodes/s), "
+            print(f"batch {size}: {config.episodes} episodes in {seconds:.1f} s ({rates[size]:.2f} episodes/s), "
                   f"success {task['success']['mean']:.0%}")  # fmt: skip
     if len(set(outcomes.values())) != 1:
         print("warning: the batch sizes saw different outcomes (they should not)")

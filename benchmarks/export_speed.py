@@ -10,16 +10,18 @@ It also prints the single-process ratio, which shows the writing overhead withou
     .venv/bin/python benchmarks/export_speed.py [--tasks reach-v3,push-v3,...] [--episodes 50] [--workers N]
 """
 
-import argparse
 import os
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 from datasets_build.export import ExportSettings, collect_task_episodes, export_dataset, make_worker_pool
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs import metaworld_tasks
 
 DEFAULT_TASKS = "reach-v3,push-v3,button-press-v3,drawer-close-v3"
@@ -52,23 +54,39 @@ def time_export(tasks: list[str], settings: ExportSettings, workers: int) -> flo
         shutil.rmtree(scratch)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--tasks", default=DEFAULT_TASKS)
-    parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--workers", type=int, default=os.cpu_count())
-    parser.add_argument("--expert", default="scripted", help="scripted (as measured in the README) or ppo")
-    args = parser.parse_args()
-    tasks = metaworld_tasks.resolve_tasks(args.tasks)
-    settings = ExportSettings(episodes=args.episodes, expert=args.expert)
-    print(f"{len(tasks)} tasks x {args.episodes} episodes, {args.expert} expert")
+@dataclass
+class ExportSpeedConfig:
+    """``python benchmarks/export_speed.py``: the export's time against pure rollouts of the same episodes."""
+
+    # Meta-World tasks, comma-separated (reach-v3,push-v3,...) or a split such as fold1-train.
+    tasks: str = DEFAULT_TASKS
+    # Episodes per task.
+    episodes: int = 50
+    # Worker processes over tasks (this machine's core count by default); a second run uses 1.
+    workers: int = os.cpu_count()
+    # The expert that acts: scripted (as measured in the README) or ppo (the committed PPO experts).
+    expert: str = "scripted"
+
+    def __post_init__(self):
+        if self.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {self.workers}")
+
+
+@one_line_errors("export_speed")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(ExportSpeedConfig, argv, "benchmarks/export_speed.py")
+    tasks = metaworld_tasks.resolve_tasks(config.tasks)
+    settings = ExportSettings(episodes=config.episodes, expert=config.expert)
+    print(f"{len(tasks)} tasks x {config.episodes} episodes, {config.expert} expert")
     # Outside both timings: start the shared forkserver, and import LeRobot's dataset code in this process
     # (the export aggregates here; a one-off import must not be charged to whichever timing runs first).
     import lerobot.datasets.aggregate  # noqa: F401
 
-    with make_worker_pool(args.workers) as pool:
-        pool.map(abs, range(args.workers))
-    for workers in sorted({args.workers, 1}, reverse=True):
+    with make_worker_pool(config.workers) as pool:
+        pool.map(abs, range(config.workers))
+    for workers in sorted({config.workers, 1}, reverse=True):
         rollout_s, steps = time_rollouts(tasks, settings, workers)
         export_s = time_export(tasks, settings, workers)
         print(

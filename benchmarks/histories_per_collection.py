@@ -11,8 +11,8 @@ to the old sample's, and the encoded demonstration steps per supervised step.
     .venv/bin/python benchmarks/histories_per_collection.py --dataset.root DATASET [--steps 5]
 """
 
-import argparse
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from lerobot.policies.factory import make_policy
 
 from datasets_build.export import DEFAULT_REPO_ID
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_training_batch, uniform_frames
@@ -28,23 +30,43 @@ from lerobot_dcrl.demos.training import sample_training_batch, uniform_frames
 RUNS = {"old": (True, 1), "k=1": (False, 1), "k=2": (False, 2), "k=4": (False, 4), "k=8": (False, 8)}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--dataset.root", dest="root", type=Path, required=True)
-    parser.add_argument("--steps", type=int, default=5)
-    parser.add_argument("--batch_size", type=int, default=256)
-    args = parser.parse_args()
-    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=args.root)
+@dataclass
+class DatasetRoot:
+    # The dataset's directory: a lerobot-dcrl-export dataset, e.g. of fold 1's training tasks (required).
+    root: Path | None = None
+
+
+@dataclass
+class HistoriesPerCollectionConfig:
+    """``python benchmarks/histories_per_collection.py``: BC supervised steps/s against histories_per_collection."""
+
+    # The dataset the batches are drawn from (--dataset.root).
+    dataset: DatasetRoot = field(default_factory=DatasetRoot)
+    # Timed steps of each run (after one warm-up step); each figure is their median.
+    steps: int = 5
+    # Histories per batch (the paper's 256).
+    batch_size: int = 256
+
+    def __post_init__(self):
+        required(self.dataset.root, "dataset.root", "the dataset the batches are drawn from")
+        if self.steps < 1 or self.batch_size < 1:
+            raise ValueError(f"--steps and --batch_size must be >= 1, got {self.steps} and {self.batch_size}")
+
+
+@one_line_errors("histories_per_collection")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(HistoriesPerCollectionConfig, argv, "benchmarks/histories_per_collection.py")
+    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=config.dataset.root)
     policy = make_policy(DcrlConfig(device="cpu"), ds_meta=meta).train()
     optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)
-    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, args.root)
+    bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, config.dataset.root)
     rng = np.random.default_rng(0)
     seconds = {run: [] for run in RUNS}
     supervised = {run: 0 for run in RUNS}
     encoded = {run: 0 for run in RUNS}
-    for step in range(args.steps + 1):  # step 0 warms up
+    for step in range(config.steps + 1):  # step 0 warms up
         for run, (prefix, k) in RUNS.items():
-            episodes, frames = uniform_frames(bank, args.batch_size, rng)
+            episodes, frames = uniform_frames(bank, config.batch_size, rng)
             sample = sample_training_batch(bank, episodes, 5, rng, k, frames if prefix else None)
             start = time.perf_counter()
             loss = policy.behaviour_cloning_loss(sample)[0].mean()
@@ -55,10 +77,10 @@ def main() -> None:
                 seconds[run].append(time.perf_counter() - start)
                 supervised[run] += len(sample.history)
                 encoded[run] += len(sample.demo_steps)
-    rate = {run: supervised[run] / args.steps / np.median(seconds[run]) for run in RUNS}
+    rate = {run: supervised[run] / config.steps / np.median(seconds[run]) for run in RUNS}
     print(
-        f"dcrl BC step at batch {args.batch_size} on {len(bank.tasks)} tasks ({len(bank.lengths)} episodes, mean "
-        f"{bank.lengths.mean():.0f} steps), {torch.get_num_threads()} torch threads, median of {args.steps} steps:"
+        f"dcrl BC step at batch {config.batch_size} on {len(bank.tasks)} tasks ({len(bank.lengths)} episodes, mean "
+        f"{bank.lengths.mean():.0f} steps), {torch.get_num_threads()} torch threads, median of {config.steps} steps:"
     )
     for run in RUNS:
         print(

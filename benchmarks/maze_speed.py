@@ -7,9 +7,11 @@ computations; episodes are not reset inside the timing (time limit raised). Targ
     .venv/bin/python benchmarks/maze_speed.py [--map MAP05] [--actions 5000] [--repeats 3]
 """
 
-import argparse
 import time
+from dataclasses import dataclass
 
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.maze.maze_env import DcrlMazeEnv, make_doom_game
 
 CYCLE = (0, 2, 0, 3)
@@ -38,15 +40,28 @@ def env_steps_per_second(task: str, n: int) -> float:
     return n / elapsed
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--map", default="MAP05")
-    parser.add_argument("--actions", type=int, default=5000)
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args()
-    env = max(env_steps_per_second(args.map, args.actions) for _ in range(args.repeats))
-    raw = max(raw_steps_per_second(args.map, args.actions, 4) for _ in range(args.repeats))
-    print(f"{args.map}, {args.actions} actions of 4 tics, best of {args.repeats}:")
+@dataclass
+class MazeSpeedConfig:
+    """``python benchmarks/maze_speed.py``: dcrl_maze env steps per second against raw VizDoom's."""
+
+    # The maze (a VizDoom map, MAP01-MAP60).
+    map: str = "MAP05"
+    # Actions timed per run (each of 4 tics).
+    actions: int = 5000
+    # Runs of each side; the best is reported.
+    repeats: int = 3
+
+    def __post_init__(self):
+        if self.actions < 1 or self.repeats < 1:
+            raise ValueError(f"--actions and --repeats must be >= 1, got {self.actions} and {self.repeats}")
+
+
+@one_line_errors("maze_speed")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(MazeSpeedConfig, argv, "benchmarks/maze_speed.py")
+    env = max(env_steps_per_second(config.map, config.actions) for _ in range(config.repeats))
+    raw = max(raw_steps_per_second(config.map, config.actions, 4) for _ in range(config.repeats))
+    print(f"{config.map}, {config.actions} actions of 4 tics, best of {config.repeats}:")
     print(f"raw DoomGame.make_action: {raw:.0f} steps/s; dcrl_maze env.step: {env:.0f} steps/s")
     print(f"ratio env/raw = {env / raw:.2f} (target >= 0.7)")
 

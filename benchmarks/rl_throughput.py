@@ -18,11 +18,11 @@ A scripted-expert dataset of the tasks is exported to a scratch directory unless
     .venv/bin/python benchmarks/rl_throughput.py [--n_envs 16] [--n_workers 2] [--updates 3] [--dataset.root DATASET]
 """
 
-import argparse
 import contextlib
 import json
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,8 @@ import torch
 from model_flops import matmul_flops_per_s, network_flops
 
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
 from lerobot_dcrl.envs.freeze import NEW_ROLLOUT_OPTION
@@ -142,27 +144,50 @@ def rl_loop(
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n_envs", type=int, default=16, help="sub-envs, acted for in one batched call")
-    parser.add_argument("--n_workers", type=int, default=2, help="worker processes (default: the 2 cores)")
-    parser.add_argument("--updates", type=int, default=3, help="timed PPO updates (after one warm-up)")
-    parser.add_argument("--dataset.root", dest="root", type=Path, default=None)
-    args = parser.parse_args()
+@dataclass
+class DatasetRoot:
+    # A dataset of the tasks (lerobot-dcrl-export); unset, a scripted-expert one is exported to a scratch directory.
+    root: Path | None = None
+
+
+@dataclass
+class RLThroughputConfig:
+    """``python benchmarks/rl_throughput.py``: the RL stage's frames per second against the simulator's."""
+
+    # Sub-envs, acted for in one batched call per step.
+    n_envs: int = 16
+    # Worker processes the sub-envs are stepped in (one per core of the 2-core machines measured).
+    n_workers: int = 2
+    # Timed PPO updates (after one warm-up update).
+    updates: int = 3
+    # The demonstrations' dataset (--dataset.root).
+    dataset: DatasetRoot = field(default_factory=DatasetRoot)
+
+    def __post_init__(self):
+        for flag in ("n_envs", "n_workers", "updates"):
+            if getattr(self, flag) < 1:
+                raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}")
+
+
+@one_line_errors("rl_throughput")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(RLThroughputConfig, argv, "benchmarks/rl_throughput.py")
     with tempfile.TemporaryDirectory(prefix="rl_throughput_") as scratch:
-        root = args.root or export_dataset(TASKS, Path(scratch) / "dataset", ExportSettings(episodes=6))
+        root = config.dataset.root or export_dataset(
+            TASKS, Path(scratch) / "dataset", ExportSettings(episodes=6)
+        )
         env_cfg = DcrlMetaworldEnvConfig(
             task=",".join(TASKS), demo_repo_id=DEFAULT_REPO_ID, demo_root=str(root), render_frames=False
         )
         with reference_update():
-            old = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl_old")
-        loop = rl_loop(env_cfg, args.n_envs, args.n_workers, args.updates, Path(scratch) / "rl")
-        raw = raw_steps_per_second(env_cfg, args.n_envs, args.n_workers, steps=int(loop["update_frames"]))
+            old = rl_loop(env_cfg, config.n_envs, config.n_workers, config.updates, Path(scratch) / "rl_old")
+        loop = rl_loop(env_cfg, config.n_envs, config.n_workers, config.updates, Path(scratch) / "rl")
+        raw = raw_steps_per_second(env_cfg, config.n_envs, config.n_workers, steps=int(loop["update_frames"]))
     total_s = loop["rollout_s"] + loop["update_s"]
     other_s = loop["rollout_s"] - loop["inference_s"] - loop["env_s"]
     print(
-        f"Meta-World {', '.join(TASKS)}; {args.n_envs} sub-envs in {args.n_workers} worker processes; "
-        f"n = 5 demonstrations, full history; {args.updates} timed PPO updates"
+        f"Meta-World {', '.join(TASKS)}; {config.n_envs} sub-envs in {config.n_workers} worker processes; "
+        f"n = 5 demonstrations, full history; {config.updates} timed PPO updates"
     )
     print(f"  (a) raw env steps/s, random actions:        {raw:8.1f}")
     print(

@@ -8,41 +8,58 @@ the whole history so far (timed at every --stride-th step, which samples every h
     .venv/bin/python benchmarks/select_action_latency.py [--steps 500] [--demo_steps 500] [--stride 25]
 """
 
-import argparse
 import statistics
 import time
+from dataclasses import dataclass
 
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_policy_config
 
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=500)
-    parser.add_argument("--demo_steps", type=int, default=500)
-    parser.add_argument("--n", type=int, default=5)
-    parser.add_argument("--stride", type=int, default=25)
-    args = parser.parse_args()
+@dataclass
+class SelectActionLatencyConfig:
+    """``python benchmarks/select_action_latency.py``: select_action with caches against re-encoding."""
+
+    # Steps of the episode (the history grows to this length).
+    steps: int = 500
+    # Steps of each demonstration.
+    demo_steps: int = 500
+    # Demonstrations in the collection.
+    n: int = 5
+    # Re-encoding is timed at every --stride-th step (which samples every history length evenly).
+    stride: int = 25
+
+    def __post_init__(self):
+        for flag in ("steps", "demo_steps", "n", "stride"):
+            if getattr(self, flag) < 1:
+                raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}")
+
+
+@one_line_errors("select_action_latency")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(SelectActionLatencyConfig, argv, "benchmarks/select_action_latency.py")
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    config = make_policy_config(
+    policy_config = make_policy_config(
         "dcrl",
         device="cpu",
         input_features={"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(39,))},
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,))},
     )
-    policy = DcrlPolicy(config).eval()
-    demos = torch.randn(1, args.n, args.demo_steps, 43)
-    lengths = torch.full((1, args.n), args.demo_steps)
-    states = torch.randn(args.steps, 1, 39)
+    policy = DcrlPolicy(policy_config).eval()
+    demos = torch.randn(1, config.n, config.demo_steps, 43)
+    lengths = torch.full((1, config.n), config.demo_steps)
+    states = torch.randn(config.steps, 1, 39)
 
     cached = []
     policy.reset()
     with torch.inference_mode():
-        for t in range(args.steps):
+        for t in range(config.steps):
             start = time.perf_counter()
             policy.select_action(
                 {
@@ -55,7 +72,7 @@ def main() -> None:
 
         recomputed = []
         prepared_demos = policy.prepare_demos(demos, lengths)
-        for t in range(0, args.steps, args.stride):
+        for t in range(0, config.steps, config.stride):
             start = time.perf_counter()
             features = policy.network(
                 prepared_demos, lengths, policy.prepare_states(states[: t + 1].transpose(0, 1))
@@ -65,7 +82,7 @@ def main() -> None:
 
     cached_ms, recomputed_ms = 1000 * statistics.median(cached), 1000 * statistics.median(recomputed)
     print(
-        f"episode of {args.steps} steps, n={args.n} demonstrations of {args.demo_steps} steps, batch 1, 1 thread"
+        f"episode of {config.steps} steps, n={config.n} demonstrations of {config.demo_steps} steps, batch 1, 1 thread"
     )
     print(
         f"cached select_action: median {cached_ms:.2f} ms/step (first step, which encodes: {1000 * cached[0]:.1f} ms)"

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
+from lerobot_dcrl.experiments.tables import markdown_table
 
 PAPER = (
     "Dance, Perez and Cachet, Demonstration-Conditioned Reinforcement Learning for Few-Shot Imitation, "
@@ -27,10 +28,8 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
     root = check_dataset_root(root)
     provenance = json.loads((root / PROVENANCE_FILE).read_text())
     info = json.loads((root / "meta" / "info.json").read_text())
-    rows = [
-        f"| {task} | {r['description']} | {expert_cell(r)} | {r['kept']} | {r['attempted']} | {r['success_rate']:.0%} |"
-        for task, r in provenance["tasks"].items()
-    ]
+    rows = [[task, r["description"], expert_cell(r), r["kept"], r["attempted"], f"{r['success_rate']:.0%}"]
+            for task, r in provenance["tasks"].items()]  # fmt: skip
     features = [f"`{name}` {spec['dtype']} {tuple(spec['shape'])}" for name, spec in info["features"].items()]
     description = "\n".join(
         [
@@ -40,9 +39,9 @@ def card_kwargs(root: str | Path, repo_id: str) -> dict:
             f"{provenance['demo_content'].replace('_', '-')}. Totals: {info['total_episodes']} episodes, "
             f"{info['total_frames']} frames, {info['total_tasks']} tasks at {info['fps']} fps.",
             "",
-            "| task | description | expert | kept | attempted | success when exporting |",
-            "| --- | --- | --- | --- | --- | --- |",
-            *rows,
+            *markdown_table(
+                ["task", "description", "expert", "kept", "attempted", "success when exporting"], rows
+            ),
             "",
             "Features: " + ", ".join(features) + ".",
             "",

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from datasets_build.benchmarks import DEMONSTRATORS
 from datasets_build.expert_store import EXPERTS_DIR, MANIFEST_FILE
+from lerobot_dcrl.experiments.tables import markdown_table
 
 TABLE_FILE = "README.md"
 
@@ -36,14 +37,12 @@ def expert_table(root: Path = EXPERTS_DIR) -> str:
         lines += [
             f"## {benchmark}: {len(done)} of {total} tasks trained, {accepted} accepted",
             "",
-            "| task | gate success | accepted | BC frames | PPO frames | wall time (min) |",
-            "| --- | --- | --- | --- | --- | --- |",
         ]
-        lines += [
-            f"| {m['task']} | {m['gate_success_rate']:.0%} | {'yes' if m['accepted'] else 'no'} | "
-            f"{m['frames']['bc']} | {m['frames']['ppo']} | {m['wall_s'] / 60:.1f} |"
-            for m in done
-        ]
+        lines += markdown_table(
+            ["task", "gate success", "accepted", "BC frames", "PPO frames", "wall time (min)"],
+            [[m["task"], f"{m['gate_success_rate']:.0%}", "yes" if m["accepted"] else "no", m["frames"]["bc"],
+              m["frames"]["ppo"], f"{m['wall_s'] / 60:.1f}"] for m in done],
+        )  # fmt: skip
         runs = [run for m in done for run in (m, *m.get("attempts", []))]  # discarded retries count too
         frames = sum(run["frames"]["bc"] + run["frames"]["ppo"] for run in runs)
         hours = sum(run["wall_s"] for run in runs) / 3600

@@ -25,13 +25,12 @@ import numpy as np
 from tqdm import tqdm
 
 from datasets_build.maze_planner import MazePlannerExpert, state_parts, steer
-from lerobot_dcrl.atomic import write_json, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import MAZE
 from lerobot_dcrl.envs.maze.maze_env import ACTIONS, DcrlMazeEnv
 from lerobot_dcrl.experiments.protocol import success_interval, task_summary
-from lerobot_dcrl.experiments.tables import markdown_table, success_cell
+from lerobot_dcrl.experiments.tables import markdown_table, success_cell, write_result
 from lerobot_dcrl.returns import episode_metrics
 
 GREEDY_TURN_THRESHOLD = 10.0  # degrees
@@ -180,9 +179,8 @@ def main(argv: list[str] | None = None) -> None:
         per_task = evaluate_baseline(name, tasks, config.episodes, config.seed)
         baselines[name] = {"per_task": per_task, "pooled": pooled(per_task)}
     report = {"tasks": tasks, "episodes": config.episodes, "seed": config.seed, "baselines": baselines}
-    write_json(config.results.with_suffix(".json"), report)
     text = markdown(report)
-    write_text(config.results.with_suffix(".md"), text)
+    write_result(config.results, report, text)
     print(text)
 
 

@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 USER_ERRORS = (ValueError, FileExistsError, FileNotFoundError, RuntimeError)
-_PROJECT_DIRS = tuple(str(Path(__file__).resolve().parent.parent / name) + os.sep for name in ("lerobot_dcrl", "datasets_build"))  # fmt: skip
+_PROJECT_DIRS = tuple(str(Path(__file__).resolve().parent.parent / name) + os.sep for name in ("lerobot_dcrl", "datasets_build", "benchmarks", "scripts", "tools"))  # fmt: skip
 
 
 def _raised_here(error: BaseException) -> bool:

@@ -16,30 +16,32 @@ by the project's rule (``lerobot_dcrl.experiments.paired``).
         --old_label "..." --new_label "..." --out results/bc_sampler_quality
 """
 
-import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
+from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, write_result
 
 SPLITS = {"train": "fold{fold}-train", "test": "fold{fold}"}
 
 
-def evaluate_arm(arm: str, checkpoint: Path, args, split: str) -> dict:
+def evaluate_arm(arm: str, checkpoint: Path, config, split: str) -> dict:
     bench = get_benchmark("metaworld")
-    tasks = bench.resolve_tasks(SPLITS[split].format(fold=args.fold))
-    episodes = args.train_episodes if split == "train" else args.test_episodes
+    tasks = bench.resolve_tasks(SPLITS[split].format(fold=config.fold))
+    episodes = config.train_episodes if split == "train" else config.test_episodes
     budget = stages.EvalBudget(episodes=episodes, batch_size=5)
-    out = args.work / arm / split
+    out = config.work / arm / split
     return (
-        ProtocolResult.from_json(stages.protocol(bench, checkpoint, args.demos, tasks, [1], out, budget))
+        ProtocolResult.from_json(stages.protocol(bench, checkpoint, config.demos, tasks, [1], out, budget))
         .at(1)
         .per_task
     )
@@ -77,31 +79,62 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--old", type=Path, required=True, help="the old sample's checkpoint")
-    parser.add_argument("--new", type=Path, required=True, help="the new sample's checkpoint")
-    parser.add_argument("--demos", type=Path, required=True, help="demonstrations of fold 1's 50 tasks")
-    parser.add_argument("--work", type=Path, required=True, help="where each evaluation caches its results")
-    parser.add_argument("--fold", type=int, default=1)
-    parser.add_argument("--train_episodes", type=int, default=5)
-    parser.add_argument("--test_episodes", type=int, default=50)
-    parser.add_argument("--only", choices=("old", "new"), default=None, help="evaluate one checkpoint only")
-    parser.add_argument("--old_label", default="old sample")
-    parser.add_argument("--new_label", default="new sample")
-    parser.add_argument("--out", type=Path, default=Path("results/bc_sampler_quality"))
-    args = parser.parse_args()
-    arms = {"old": args.old, "new": args.new}
-    if args.only:
-        arms = {args.only: arms[args.only]}
+@dataclass
+class BCSamplerQualityConfig:
+    """``python scripts/bc_sampler_quality.py``: the old and the new BC sample's checkpoints, evaluated and compared."""
+
+    # The old sample's checkpoint (a dcrl pretrained_model directory; required).
+    old: Path | None = None
+    # The new sample's checkpoint (likewise; required).
+    new: Path | None = None
+    # The dataset of demonstrations of the fold's 50 tasks (required).
+    demos: Path | None = None
+    # Where each evaluation caches its protocol.json, and resumes (required).
+    work: Path | None = None
+    # The Meta-World fold (1..10): its 45 training and 5 held-out tasks.
+    fold: int = 1
+    # Episodes per training task.
+    train_episodes: int = 5
+    # Episodes per held-out task.
+    test_episodes: int = 50
+    # Evaluate one checkpoint only: old or new (its rows are printed, nothing written); unset, both and their comparison.
+    only: str | None = None
+    # The old checkpoint's label in the result.
+    old_label: str = "old sample"
+    # The new checkpoint's label in the result.
+    new_label: str = "new sample"
+    # The result's path without its suffix: <out>.json and <out>.md.
+    out: Path = Path("results/bc_sampler_quality")
+
+    def __post_init__(self):
+        required(self.old, "old", "the old sample's checkpoint")
+        required(self.new, "new", "the new sample's checkpoint")
+        required(self.demos, "demos", "the dataset of demonstrations of the fold's 50 tasks")
+        required(self.work, "work", "where each evaluation caches its results")
+        if self.only not in (None, "old", "new"):
+            raise ValueError(f"--only is old or new, got {self.only!r}")
+        if not 1 <= self.fold <= N_FOLDS:
+            raise ValueError(f"--fold must be 1..{N_FOLDS}, got {self.fold}")
+        if self.train_episodes < 1 or self.test_episodes < 1:
+            raise ValueError(
+                f"--train_episodes and --test_episodes must be >= 1, got {self.train_episodes} and {self.test_episodes}"
+            )
+
+
+@one_line_errors("bc_sampler_quality")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(BCSamplerQualityConfig, argv, "scripts/bc_sampler_quality.py")
+    arms = {"old": config.old, "new": config.new}
+    if config.only:
+        arms = {config.only: arms[config.only]}
     per_task = {
-        arm: {split: evaluate_arm(arm, path, args, split) for split in SPLITS} for arm, path in arms.items()
+        arm: {split: evaluate_arm(arm, path, config, split) for split in SPLITS} for arm, path in arms.items()
     }
-    if args.only:
-        print(json.dumps({split: pooled(tasks) for split, tasks in per_task[args.only].items()}, indent=1))
+    if config.only:
+        print(json.dumps({split: pooled(tasks) for split, tasks in per_task[config.only].items()}, indent=1))
         return
     result = {
-        "labels": {"old": args.old_label, "new": args.new_label},
+        "labels": {"old": config.old_label, "new": config.new_label},
         "checkpoints": {arm: str(path) for arm, path in arms.items()},
         "rows": {split: {arm: pooled(per_task[arm][split]) for arm in arms} for split in SPLITS},
         "claims": {split: compare(per_task["old"][split], per_task["new"][split]) for split in SPLITS},
@@ -110,9 +143,7 @@ def main() -> None:
                                    for task, t in per_task[arm][split].items()} for arm in arms}
                      for split in SPLITS},
     }  # fmt: skip
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.out.with_suffix(".json"), result)
-    args.out.with_suffix(".md").write_text(markdown(result))
+    write_result(config.out, result, markdown(result))
     print(markdown(result))
 
 

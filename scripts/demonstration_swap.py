@@ -7,35 +7,61 @@ went (its closest approach to the object, its distance to the goal at the end); 
 
     .venv/bin/python scripts/demonstration_swap.py \\
         --policy pretrained/dcbc_mt_metaworld_fold3_heldout_cpu --task door-close-v3 \\
-        --demo_tasks door-close-v3 faucet-open-v3 door-open-v3 --demos outputs/experiments/metaworld_fold1_cpu/data/plain
+        --demo_tasks='[door-close-v3,faucet-open-v3,door-open-v3]' --demos outputs/experiments/metaworld_fold1_cpu/data/plain
 
 Written for fold 3's door-close (docs/results.md): it succeeds with faucet-open's demonstrations and not with its own.
 """
 
-import argparse
-import json
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from lerobot_dcrl.atomic import write_json
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config, required
+
 HAND, OBJECT, GOAL = slice(0, 3), slice(4, 7), slice(36, 39)  # Meta-World v3's 39-dim state
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--policy", type=Path, required=True)
-    parser.add_argument("--task", required=True)
-    parser.add_argument("--demo_tasks", nargs="+", required=True)
-    parser.add_argument("--demos", type=Path, required=True, help="the LeRobot dataset of demonstrations")
-    parser.add_argument("--n_demos", type=int, default=1)
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--batch_size", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=None, help="a JSON of the figures per demonstration task")
-    args = parser.parse_args()
+@dataclass
+class DemonstrationSwapConfig:
+    """``python scripts/demonstration_swap.py``: one task played with each of several tasks' demonstrations."""
+
+    # The dcrl checkpoint (a pretrained_model directory; required).
+    policy: Path | None = None
+    # The Meta-World task that is played, e.g. door-close-v3 (required).
+    task: str | None = None
+    # The tasks whose demonstrations it is given, one after the other, as a list:
+    # --demo_tasks='[door-close-v3,faucet-open-v3]' (required).
+    demo_tasks: list[str] = field(default_factory=list)
+    # The LeRobot dataset of demonstrations (of every task of --demo_tasks; required).
+    demos: Path | None = None
+    # Demonstrations per episode.
+    n_demos: int = 1
+    # Episodes per demonstration task (on the protocol's seeds 1000 + i).
+    episodes: int = 20
+    # Sub-envs stepped together (the vector env's width).
+    batch_size: int = 5
+    # A JSON file of the figures per demonstration task (unset: they are only printed).
+    out: Path | None = None
+
+    def __post_init__(self):
+        required(self.policy, "policy", "the dcrl checkpoint")
+        required(self.task, "task", "the Meta-World task that is played")
+        required(self.demos, "demos", "the LeRobot dataset of demonstrations")
+        if not self.demo_tasks:
+            raise ValueError("--demo_tasks is required: the demonstrations' tasks, as '[TASK,...]'")
+        for flag in ("n_demos", "episodes", "batch_size"):
+            if getattr(self, flag) < 1:
+                raise ValueError(f"--{flag} must be >= 1, got {getattr(self, flag)}")
+
+
+@one_line_errors("demonstration_swap")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(DemonstrationSwapConfig, argv, "scripts/demonstration_swap.py")
 
     from lerobot.scripts.lerobot_eval import rollout
 
@@ -48,22 +74,22 @@ def main() -> None:
         success_interval,
     )
 
-    flags = ["--env.type=dcrl_metaworld", f"--env.task={args.task}", f"--env.demo_root={args.demos}",
-             "--env.render_frames=false", f"--env.n_demos={args.n_demos}", f"--n_demos=[{args.n_demos}]",
-             f"--eval.n_episodes={args.episodes}", f"--eval.batch_size={args.batch_size}"]  # fmt: skip
+    flags = ["--env.type=dcrl_metaworld", f"--env.task={config.task}", f"--env.demo_root={config.demos}",
+             "--env.render_frames=false", f"--env.n_demos={config.n_demos}", f"--n_demos=[{config.n_demos}]",
+             f"--eval.n_episodes={config.episodes}", f"--eval.batch_size={config.batch_size}"]  # fmt: skip
     with (
         tempfile.TemporaryDirectory() as unused
     ):  # the protocol's config wants an output_dir; nothing goes there
-        cfg = protocol_config(args.policy, [*flags, f"--output_dir={unused}"])
-    check_demonstrations(args.demo_tasks, cfg.env, args.n_demos)
+        cfg = protocol_config(config.policy, [*flags, f"--output_dir={unused}"])
+    check_demonstrations(config.demo_tasks, cfg.env, config.n_demos)
     policy, processors, env_processors = load_protocol_policy(cfg)
     report = {}
-    for demo_task in args.demo_tasks:
-        env = make_task_env(cfg.env, args.task, args.batch_size, demo_task)
+    for demo_task in config.demo_tasks:
+        env = make_task_env(cfg.env, config.task, config.batch_size, demo_task)
         success, floor, start, end, reach, hand_end = [], [], [], [], [], []
         try:
-            for first in range(0, args.episodes, args.batch_size):
-                seeds = list(range(cfg.seed + first, cfg.seed + first + args.batch_size))
+            for first in range(0, config.episodes, config.batch_size):
+                seeds = list(range(cfg.seed + first, cfg.seed + first + config.batch_size))
                 with torch.no_grad():
                     data = rollout(
                         env, policy, *env_processors, *processors, seeds=seeds, return_observations=True
@@ -92,15 +118,14 @@ def main() -> None:
                              "floor": float(np.mean(floor)),
                              "hand_object_closest": float(np.mean(reach)), "hand_goal_distance_end": float(np.mean(hand_end))}  # fmt: skip
         r = report[demo_task]
-        print(f"{args.task} with {args.n_demos} of {demo_task}: success {r['success']:.0%} of {n} "
+        print(f"{config.task} with {config.n_demos} of {demo_task}: success {r['success']:.0%} of {n} "
               f"[{r['success_ci95'][0]:.0%}, {r['success_ci95'][1]:.0%}], object-goal distance "
               f"{r['object_goal_distance_start']:.3f} -> {r['object_goal_distance_end']:.3f} m, floor "
               f"{r['floor']:.0%}; hand: closest to the object {r['hand_object_closest']:.3f} m, "
               f"to the goal at the end {r['hand_goal_distance_end']:.3f} m", flush=True)  # fmt: skip
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"policy": str(args.policy), "task": args.task, "n_demos": args.n_demos,
-                                        "seeds": f"{cfg.seed} + i", "by_demo_task": report}, indent=2))  # fmt: skip
+    if config.out is not None:
+        write_json(config.out, {"policy": str(config.policy), "task": config.task, "n_demos": config.n_demos,
+                                "seeds": f"{cfg.seed} + i", "by_demo_task": report})  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -10,28 +10,44 @@ result from the caches. On another machine, ``python -m lerobot_dcrl.experiments
 (runs/).
 """
 
-import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.few_shot_heldout import CURVE_FOLD, POLICY_NAMES, fold_cells, share_export
+from lerobot_dcrl.experiments.scales import get_scale
 
 LAST_FOLD = 3  # its policies are shared between the lanes
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--lane", choices=["A", "B"], required=True)
-    parser.add_argument("--scale", default="cpu")
-    parser.add_argument("--work_root", type=Path, default=Path("outputs/experiments"))
-    args = parser.parse_args()
-    settings = {k: setting_for("metaworld", k, args.scale, args.work_root, "cpu") for k in (1, 2, 3)}
+@dataclass
+class HeldoutLanesConfig:
+    """``python scripts/heldout_lanes.py``: one of the held-out experiment's two lanes (see the module's doc)."""
+
+    # The lane: A (the export, fold 1 with its curve, fold 3's no-demonstration policy) or B (waits for the
+    # export, then fold 2 and fold 3's DCBC+MT and DCRL) (required).
+    lane: str | None = None
+    # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
+    scale: str = "cpu"
+    # The experiments' work root (lerobot-dcrl-experiment run --work_root).
+    work_root: Path = Path("outputs/experiments")
+
+    def __post_init__(self):
+        if required(self.lane, "lane", "A or B") not in ("A", "B"):
+            raise ValueError(f"--lane is A or B, got {self.lane!r}")
+        get_scale(self.scale)  # an unknown scale fails here, in one line
+
+
+@one_line_errors("heldout_lanes")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(HeldoutLanesConfig, argv, "scripts/heldout_lanes.py")
+    settings = {k: setting_for("metaworld", k, config.scale, config.work_root, "cpu") for k in (1, 2, 3)}
     first = settings[CURVE_FOLD]
-    if args.lane == "A":
+    if config.lane == "A":
         first.demos()  # the export of the 50 tasks, in one worker per core
         shares = [(CURVE_FOLD, tuple(POLICY_NAMES)), (LAST_FOLD, ("no_demo",))]
     else:

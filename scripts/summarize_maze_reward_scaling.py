@@ -2,14 +2,18 @@
 scaling (``--ppo.normalize_rewards``), per update (training success and return of the sampled policy, value
 loss, entropy) and evaluated by the protocol on 10 training mazes with 3 of their own demonstrations.
 
-    .venv/bin/python scripts/summarize_maze_reward_scaling.py outputs/maze_rl results/maze_reward_scaling
+    .venv/bin/python scripts/summarize_maze_reward_scaling.py --work=outputs/maze_rl --out=results/maze_reward_scaling
 """
 
 import json
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_dcrl.cli_errors import one_line_errors
+from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments.results import ProtocolResult
+from lerobot_dcrl.experiments.tables import markdown_table, save_figure, write_result
+from lerobot_dcrl.extras import pyplot
 
 RUNS = {
     "bc": "BC checkpoint (start)",
@@ -18,8 +22,20 @@ RUNS = {
 }
 
 
-def main() -> None:
-    work, out = Path(sys.argv[1]), Path(sys.argv[2])
+@dataclass
+class SummaryConfig:
+    """``scripts/summarize_maze_reward_scaling.py``: the summary of scripts/maze_reward_scaling.sh's runs."""
+
+    # The runs' directory (maze_reward_scaling.sh's W).
+    work: Path = Path("outputs/maze_rl")
+    # The result's path without its suffix: <out>.json, .md and .png.
+    out: Path = Path("results/maze_reward_scaling")
+
+
+@one_line_errors("scripts/summarize_maze_reward_scaling.py")
+def main(argv: list[str] | None = None) -> None:
+    config = parse_config(SummaryConfig, argv, "scripts/summarize_maze_reward_scaling.py")
+    work, out = config.work, config.out
     curves = {
         name: [json.loads(line) for line in (work / name / "metrics.jsonl").read_text().splitlines()]
         for name in RUNS
@@ -38,28 +54,27 @@ def main() -> None:
              "`lerobot-dcrl-rl` for 120k frames (16 sub-envs, 2 workers, lr 1e-4, 2 value warm-up updates), with "
              "and without `--ppo.normalize_rewards`. Evaluation: the protocol (LeRobot's eval loop, seeds 1000+) "
              "on MAP01, 05, ..., 45 with 3 of the maze's own demonstrations, deterministic actions.", "",
-             "| checkpoint | episodes | success | 95% CI | floor (solved at step 0) | return | discounted return |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
-    for name, label in RUNS.items():
-        e = evaluations[name]
-        lines.append(f"| {label} | {e['episodes']} | {e['success']:.3f} | [{e['success_ci95'][0]:.3f}, "
-                     f"{e['success_ci95'][1]:.3f}] | {e['solved_at_first_step']:.3f} | {e['return']:.1f} | "
-                     f"{e['discounted_return']:.1f} |")  # fmt: skip
-    lines += ["", "Per update (the sampled policy on its training episodes):", "",
-              "| run | update | frames | success | return | value loss | entropy |", "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
-    for name, rows in curves.items():
-        for r in rows:
-            lines.append(f"| {RUNS[name]} | {r['update']} | {r['frames']} | {r['success']:.2f} | {r['return']:.1f} | "
-                         f"{r['value_loss']:.3g} | {r['entropy']:.3f} |")  # fmt: skip
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
-    out.with_suffix(".json").write_text(json.dumps({"evaluation": evaluations, "curves": curves}, indent=2))
+             ]  # fmt: skip
+    lines += markdown_table(
+        ["checkpoint", "episodes", "success", "95% CI", "floor (solved at step 0)", "return", "discounted return"],
+        [[label, e["episodes"], f"{e['success']:.3f}", "[{:.3f}, {:.3f}]".format(*e["success_ci95"]),
+          f"{e['solved_at_first_step']:.3f}", f"{e['return']:.1f}", f"{e['discounted_return']:.1f}"]
+         for label, e in ((RUNS[name], evaluations[name]) for name in RUNS)],
+    )  # fmt: skip
+    lines += ["", "Per update (the sampled policy on its training episodes):", ""]
+    lines += markdown_table(
+        ["run", "update", "frames", "success", "return", "value loss", "entropy"],
+        [[RUNS[name], r["update"], r["frames"], f"{r['success']:.2f}", f"{r['return']:.1f}", f"{r['value_loss']:.3g}",
+          f"{r['entropy']:.3f}"] for name, rows in curves.items() for r in rows],
+    )  # fmt: skip
+    report = {"evaluation": evaluations, "curves": curves}
+    write_result(out, report, "\n".join(lines) + "\n", lambda r, png: figure(r, png))
+    print("\n".join(lines[:12]))
 
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def figure(report: dict, png: Path) -> Path:
+    plt = pyplot()
+    evaluations, curves = report["evaluation"], report["curves"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for name, rows in curves.items():
         axes[0].plot([r["frames"] for r in rows], [r["success"] for r in rows], "-o", label=RUNS[name])
@@ -75,9 +90,7 @@ def main() -> None:
     axes[1].bar(range(3), values, yerr=errors, capsize=4, color=["grey", "tab:blue", "tab:orange"])
     axes[1].set_xticks(range(3), [RUNS[n] for n in names], fontsize=7)
     axes[1].set(ylabel="success, 10 training mazes, n = 3 (95% CI)", ylim=(0, 1))
-    fig.tight_layout()
-    fig.savefig(out.with_suffix(".png"), dpi=120)
-    print("\n".join(lines[:12]))
+    return save_figure(fig, png, dpi=120)
 
 
 if __name__ == "__main__":

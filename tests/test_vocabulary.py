@@ -1,6 +1,6 @@
 """One command vocabulary, LeRobot's: console scripts ``lerobot-dcrl-*``, flags in draccus's style
 (``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``; no dashes inside a name),
-and every flag of the argparse tools explained in their ``--help``."""
+and every flag of the commands' draccus configs explained in their ``--help``."""
 
 import dataclasses
 import re
@@ -19,6 +19,7 @@ from lerobot_dcrl.experiments import (
     eval_table,
     few_shot_heldout,
     finetune,
+    gpu_path,
     maze_few_shot,
     pretrained,
     reptile,
@@ -100,25 +101,65 @@ DRACCUS_COMMANDS = {
     "rl_vs_bc": (rl_vs_bc.RLvsBCConfig, "lerobot_dcrl.experiments.rl_vs_bc"),
     "maze_few_shot": (maze_few_shot.MazeFewShotConfig, "lerobot_dcrl.experiments.maze_few_shot"),
     "maze_baselines": (maze_baselines.MazeBaselinesConfig, "datasets_build.maze_baselines"),
+    "gpu_path pack": (gpu_path.PackConfig, "lerobot_dcrl.experiments.gpu_path pack"),
+    "gpu_path checkpoint": (gpu_path.CheckpointConfig, "lerobot_dcrl.experiments.gpu_path checkpoint"),
 }
-ARGPARSE_ALLOWED = {"gpu_path"}  # runs on the GPU machine, where LeRobot (and draccus) are not installed
+
+
+def _imports(path: Path) -> set[str]:
+    """The modules a file imports (``import a.b``, ``from a.b import c``: ``a.b``), read with ast."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    return imported | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
 
 
 def test_no_experiment_script_builds_its_flags_with_argparse():
     """The experiments' ``python -m`` scripts parse draccus configs too (listed above, so their --help is checked)."""
-    import ast
-
     scripts = {
         p.stem for p in (REPO / "lerobot_dcrl" / "experiments").glob("*.py") if "def main(" in p.read_text()
     }
     consoles = {"cli", "protocol", "finetune", "reptile"}  # console scripts, checked above
-    assert scripts - ARGPARSE_ALLOWED - consoles == {
-        name for name, (_, prog) in DRACCUS_COMMANDS.items() if prog.startswith("lerobot_dcrl.experiments.")
+    assert scripts - consoles == {
+        prog.split()[0].removeprefix("lerobot_dcrl.experiments.")
+        for _, prog in DRACCUS_COMMANDS.values()
+        if prog.startswith("lerobot_dcrl.experiments.")
     }
-    for name in scripts - ARGPARSE_ALLOWED:
-        tree = ast.parse((REPO / "lerobot_dcrl" / "experiments" / f"{name}.py").read_text())
-        imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert "argparse" not in imported, f"lerobot_dcrl.experiments.{name} imports argparse"
+    for name in scripts:
+        path = REPO / "lerobot_dcrl" / "experiments" / f"{name}.py"
+        assert "argparse" not in _imports(path), f"lerobot_dcrl.experiments.{name} imports argparse"
+
+
+def test_no_benchmark_or_script_builds_its_flags_with_argparse():
+    """The standalone scripts of ``benchmarks/`` and ``scripts/`` (and the experiments' modules) parse draccus
+    configs too: none imports argparse. The standalone ones are not importable as modules (``benchmarks/``'s
+    import ``model_flops`` from their own folder, some set the environment at import), so instead of their
+    ``--help`` this reads their source: every field of their config dataclasses has its comment, its ``--help``
+    text, on the line above it, and a file with a config parses it with ``parse_config``."""
+    import ast
+
+    folders = [REPO / "benchmarks", REPO / "scripts", REPO / "lerobot_dcrl" / "experiments"]
+    files = sorted(path for folder in folders for path in folder.glob("*.py"))
+    assert len(files) > 20, files
+    for path in files:
+        assert "argparse" not in _imports(path), f"{path.relative_to(REPO)} imports argparse"
+    for path in (p for p in files if p.parent.name in ("benchmarks", "scripts")):
+        source = path.read_text()
+        lines = source.splitlines()
+        dataclasses_here = [
+            node for node in ast.walk(ast.parse(source)) if isinstance(node, ast.ClassDef)
+            and any("dataclass" in ast.unparse(d) for d in node.decorator_list)
+        ]  # fmt: skip
+        configs = [c.name for c in dataclasses_here if c.name.endswith("Config")]
+        if configs:
+            assert "parse_config(" in source, f"{path.relative_to(REPO)}: {configs} but no parse_config"
+        for config in dataclasses_here:
+            for field in (n for n in config.body if isinstance(n, ast.AnnAssign)):
+                above = lines[field.lineno - 2].strip()
+                assert above.startswith("#") and above.lstrip("# "), (
+                    f"{path.relative_to(REPO)}: {config.name}.{ast.unparse(field.target)} has no comment above it"
+                )
 
 
 @pytest.mark.parametrize("command", sorted(DRACCUS_COMMANDS))

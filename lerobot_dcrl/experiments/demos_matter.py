@@ -35,7 +35,6 @@ import subprocess
 from dataclasses import asdict, replace
 from pathlib import Path
 
-from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments import stages
@@ -43,7 +42,14 @@ from lerobot_dcrl.experiments.paired import NOT_MEASURED, paired_claim
 from lerobot_dcrl.experiments.results import ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_errors, row_success, save_figure
+from lerobot_dcrl.experiments.tables import (
+    RULE,
+    markdown_table,
+    row_errors,
+    row_success,
+    save_figure,
+    write_result,
+)
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 
@@ -300,25 +306,20 @@ def markdown(report: dict) -> str:
              "goal radius), which any policy gets. `other`: 3 demonstrations of an unrelated task of the split (a "
              "Meta-World task of another family, another maze; a fixed derangement, `--env.demos_of=other`).", "",
              *summary_lines(report["rows"]), "",
-             "Every row:", "",
-             "| benchmark | policy | split | demos | n | episodes | success | 95% CI | floor | return | discounted return |",
-             "|" + " --- |" * 11]  # fmt: skip
-    for r in report["rows"]:
-        low, high = r["success_ci95"]
-        lines.append(f"| {r['benchmark']} | {r['policy']} | {r['split']} | {r['demos']} | {r['n']} | {r['episodes']} | "
-                     f"{r['success']:.3f} | [{low:.3f}, {high:.3f}] | {r['solved_at_first_step']:.3f} | "
-                     f"{r['return']:.2f} | {r['discounted_return']:.2f} |")  # fmt: skip
+             "Every row:", ""]  # fmt: skip
+    every_row = [[r["benchmark"], r["policy"], r["split"], r["demos"], r["n"], r["episodes"], f"{r['success']:.3f}",
+                  "[{:.3f}, {:.3f}]".format(*r["success_ci95"]), f"{r['solved_at_first_step']:.3f}",
+                  f"{r['return']:.2f}", f"{r['discounted_return']:.2f}"] for r in report["rows"]]  # fmt: skip
+    lines += markdown_table(["benchmark", "policy", "split", "demos", "n", "episodes", "success", "95% CI", "floor",
+                             "return", "discounted return"], every_row)  # fmt: skip
     lines += ["", "## The paper's claims, paired", "",
               "Each claim compares two conditions on the same seeds (exact McNemar test over the split's episodes "
               f"pooled; the sign test across its tasks beside it). THE RULE: {RULE}; not measured when a condition "
-              "is not evaluated (or lacks per-episode outcomes).", "",
-              "| claim | A ahead | B ahead | p | verdict | tasks A / B ahead |", "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
-    for c in report.get("claims", []):
-        if c["verdict"] == NOT_MEASURED:
-            lines.append(f"| {c['claim']} | | | | {NOT_MEASURED} | |")
-        else:
-            lines.append(f"| {c['claim']} | {c['a_ahead']} | {c['b_ahead']} | {c['p_value']:.3g} | {c['verdict']} | "
-                         f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']} |")  # fmt: skip
+              "is not evaluated (or lacks per-episode outcomes).", ""]  # fmt: skip
+    claims = [[c["claim"], "", "", "", NOT_MEASURED, ""] if c["verdict"] == NOT_MEASURED else
+              [c["claim"], c["a_ahead"], c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"],
+               f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}"] for c in report.get("claims", [])]  # fmt: skip
+    lines += markdown_table(["claim", "A ahead", "B ahead", "p", "verdict", "tasks A / B ahead"], claims)
     return "\n".join(lines) + "\n"
 
 
@@ -420,10 +421,7 @@ def write_results(
         report["measured_with"] = measured_with
     if missing:
         report["partial"] = True
-    results.parent.mkdir(parents=True, exist_ok=True)
-    write_json(results.with_suffix(".json"), report)
-    results.with_suffix(".md").write_text(markdown(report))
-    figure(rows, results.with_suffix(".png"), report["rl_training"])
+    write_result(results, report, markdown(report), lambda r, png: figure(rows, png, r["rl_training"]))
     return report
 
 

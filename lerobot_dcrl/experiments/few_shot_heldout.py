@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.atomic import building, write_json, write_text
+from lerobot_dcrl.atomic import building, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import family_derangement
@@ -52,6 +52,7 @@ from lerobot_dcrl.experiments.tables import (
     row_success,
     save_figure,
     success_bars,
+    write_result,
 )
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
@@ -488,17 +489,18 @@ def markdown(report: dict) -> str:
     if partners := partners_table(rows):
         lines += ["", "The unrelated-task control's partners (other n = 3 under each derangement seed; pooled above over "
                   "the distinct partners):", "", *partners]  # fmt: skip
-    lines += ["", f"Claims (the project's rule: {RULE}):", "",
-              "| claim | test | A ahead | B ahead | p | verdict | tasks A ahead / B ahead (sign test p, verdict) |",
-              "| --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines += ["", f"Claims (the project's rule: {RULE}):", ""]
+    claim_rows = []
     for c in report["claims"]:
         if "a_ahead" in c:
-            lines.append(f"| {c['claim']} | {c['test']} | {c['a_ahead']} | {c['b_ahead']} | {c['p_value']:.3g} | "
-                         f"{c['verdict']} | {c['tasks_a_ahead']} / {c['tasks_b_ahead']} ({c['sign_test_p']:.3g}, "
-                         f"{c['sign_test_verdict']}) |")  # fmt: skip
+            claim_rows.append([c["claim"], c["test"], c["a_ahead"], c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"],
+                               f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']} ({c['sign_test_p']:.3g}, "
+                               f"{c['sign_test_verdict']})"])  # fmt: skip
         else:
-            lines.append(f"| {c['claim']} | {c['test']} | {c['success']:.1%} of {c['episodes']} | | "
-                         f"{c['p_value']:.3g} | {c['verdict']} | |")  # fmt: skip
+            claim_rows.append([c["claim"], c["test"], f"{c['success']:.1%} of {c['episodes']}", "",
+                               f"{c['p_value']:.3g}", c["verdict"], ""])  # fmt: skip
+    lines += markdown_table(["claim", "test", "A ahead", "B ahead", "p", "verdict",
+                             "tasks A ahead / B ahead (sign test p, verdict)"], claim_rows)  # fmt: skip
     s = summary
     lines += ["", f"Mean over the {s['heldout_tasks']} held-out tasks (DCRL): own n=1 {s['own_n1_mean']:.1%}, other "
               f"n=3 {s['other_n3_mean']:.1%}, none {s['none_mean']:.1%}; the no-demonstration policy "
@@ -568,10 +570,7 @@ def write_results(settings: list[Setting], results: Path) -> dict:
                "paper_fraction_bc": s.bc_samples() / (ASSUMED_PAPER_BC_STEPS * 256)}  # fmt: skip
     report = {"rows": rows, "claims": claims, "summary": summary,
               "derangements": {str(k): v for k, v in derangements.items()}, "budgets": budgets, "lerobot_version": str(LEROBOT_VERSION)}  # fmt: skip
-    results.parent.mkdir(parents=True, exist_ok=True)
-    write_json(results.with_suffix(".json"), report)
-    results.with_suffix(".md").write_text(markdown(report))
-    figure(report, results.with_suffix(".png"))
+    write_result(results, report, markdown(report), figure)
     return report
 
 

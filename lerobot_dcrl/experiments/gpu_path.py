@@ -1,7 +1,8 @@
 """A GPU path for the paper's behaviour-cloning budget, for GPU machines that carry nothing but PyTorch.
 
 Such a machine may have no LeRobot, Meta-World, MuJoCo or gymnasium and reach no package registry, with room
-for a few tens of MB of files. So the three steps are split by what they need:
+for a few tens of MB of files (step 2 needs PyTorch, numpy, safetensors and draccus, the flags' parser: pure
+Python, small enough to carry along). So the three steps are split by what they need:
 
     1. pack (here, with LeRobot)          a LeRobot demonstration dataset -> one compact safetensors file:
                                           states and actions in float16, the episode table, the state
@@ -17,7 +18,7 @@ for a few tens of MB of files. So the three steps are split by what they need:
 
     python -m lerobot_dcrl.experiments.gpu_path pack --dataset.root data/mw_fold1_train --out demos.safetensors
     python scripts/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run    # on the GPU
-    python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset.root data/mw_fold1_train \
+    python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset.root data/mw_fold1_train \\
         --out pretrained/dcbc_mt_gpu
 
 Each command's flags are a draccus config (``PackConfig``, ``CheckpointConfig``; ``gpu_path pack --help``).

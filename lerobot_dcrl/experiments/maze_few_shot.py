@@ -32,7 +32,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.atomic import write_json, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import MAZE, family_derangement
@@ -43,7 +42,14 @@ from lerobot_dcrl.experiments.protocol import task_summary
 from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure, success_bars
+from lerobot_dcrl.experiments.tables import (
+    RULE,
+    markdown_table,
+    row_success,
+    save_figure,
+    success_bars,
+    write_result,
+)
 from lerobot_dcrl.extras import pyplot
 
 STATE_FEATURES = "--policy.state_features=maze_egocentric"
@@ -302,9 +308,7 @@ def write_results(variants: list[Variant], cells: list[Cell], scale: str, result
              "demonstrations; `other_goal`: the same maze's next goal's; `none`: no demonstration.")  # fmt: skip
     report = {"intro": intro, "variants": [v.name for v in variants], "rows": rows, "claims": claims,
               "budgets": {"scale": scale, "bc": asdict(s.bc), "rl": asdict(s.rl)}}  # fmt: skip
-    write_json(results.with_suffix(".json"), report)
-    write_text(results.with_suffix(".md"), markdown(report))
-    figure(report, results.with_suffix(".png"))
+    write_result(results, report, markdown(report), figure)
     return report
 
 

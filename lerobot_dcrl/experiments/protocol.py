@@ -38,6 +38,7 @@ from lerobot_dcrl import returns
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.configs import config_tasks
+from lerobot_dcrl.experiments.tables import markdown_table
 
 RESULTS_FILE = "protocol.json"
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")
@@ -269,17 +270,13 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
 def protocol_table(results: dict) -> str:
     """Markdown: per n, the mean of means (mean of standard deviations) of each metric over tasks, the 95%
     interval of success, and the episodes."""
-    lines = ["| n | " + " | ".join(METRICS) + " | success 95% CI | tasks | episodes |",
-             "|" + " --- |" * (len(METRICS) + 4)]  # fmt: skip
+    rows = []
     for n, per_n in sorted(results["per_n"].items(), key=lambda item: int(item[0])):
         across = per_n["across_tasks"]
         cells = [f"{across[m]['mean_of_means']:.3f} ({across[m]['mean_of_stds']:.3f})" for m in METRICS]
         low, high = across["success"]["ci95"]
-        lines.append(
-            f"| {n} | " + " | ".join(cells) + f" | [{low:.3f}, {high:.3f}] | {len(per_n['per_task'])} | "
-            f"{across['episodes']} |"
-        )
-    return "\n".join(lines)
+        rows.append([n, *cells, f"[{low:.3f}, {high:.3f}]", len(per_n["per_task"]), across["episodes"]])
+    return "\n".join(markdown_table(["n", *METRICS, "success 95% CI", "tasks", "episodes"], rows))
 
 
 @parser.wrap()

@@ -258,18 +258,24 @@ def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
     """Per entry and n: mean of means (mean of standard deviations) over tasks of each metric, the 95%
     interval of success, the episodes behind it, frames used. ``solved at first step`` is the floor: episodes
     any policy succeeds in (a start within the goal radius)."""
-    lines = [f"| method | {n_label} | " + " | ".join(m.replace("_", " ") for m in METRICS)
-             + " | success 95% CI | episodes | frames |", "|" + " --- |" * (len(METRICS) + 5)]  # fmt: skip
+    rows = []
     for label, entry in entries.items():
         for n, at_n in sorted(per_n(entry).items()):
             across = at_n.across_tasks
             cells = [f"{across.mean(m):.3f} ({across.mean_of_stds[m]:.3f})" for m in METRICS]
             low, high = across.success_ci95
-            lines.append(
-                f"| {label} | {n} | " + " | ".join(cells) + f" | [{low:.3f}, {high:.3f}] | "
-                f"{across.episodes} | {frames_used(entry):,} |"
+            rows.append(
+                [label, n, *cells, f"[{low:.3f}, {high:.3f}]", across.episodes, f"{frames_used(entry):,}"]
             )
-    return "\n".join(lines)
+    header = [
+        "method",
+        n_label,
+        *(m.replace("_", " ") for m in METRICS),
+        "success 95% CI",
+        "episodes",
+        "frames",
+    ]
+    return "\n".join(markdown_table(header, rows))
 
 
 def finetuning_budget(finetuning: dict) -> str:
@@ -311,13 +317,10 @@ def ours(settings: dict[str, dict[str, dict]], key: tuple) -> tuple[str, str, st
 
 
 def comparison_table(settings: dict[str, dict[str, dict]]) -> str:
-    lines = [
-        "| result | paper | ours | scale | frames (BC samples + RL frames) |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    for what, paper, key in PAPER_ROWS:
-        lines.append(f"| {what} | {paper} | " + " | ".join(ours(settings, key)) + " |")
-    return "\n".join(lines)
+    rows = [[what, paper, *ours(settings, key)] for what, paper, key in PAPER_ROWS]
+    return "\n".join(
+        markdown_table(["result", "paper", "ours", "scale", "frames (BC samples + RL frames)"], rows)
+    )
 
 
 # -- the report -----------------------------------------------------------------------------------------------
@@ -368,9 +371,9 @@ def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
             "",
         ]
     if "suboptimal" in results:
-        rows = "\n".join(f"| {s:g} | {x:.3f} | {y:.3f} |" for s, x, y in sigma_points(results))
-        lines += ["### Suboptimal demonstrators", "", "| sigma | demonstrators' discounted return | DCRL's |",
-                  "| --- | --- | --- |", rows, ""]  # fmt: skip
+        rows = [[f"{s:g}", f"{x:.3f}", f"{y:.3f}"] for s, x, y in sigma_points(results)]
+        lines += ["### Suboptimal demonstrators", "",
+                  *markdown_table(["sigma", "demonstrators' discounted return", "DCRL's"], rows), ""]  # fmt: skip
         pictures.append(
             ("suboptimal demonstrators", sigma_curve(results, figures / f"{sid}_sigma.png", label))
         )
@@ -452,7 +455,7 @@ def write_report(
     for results in settings.values():
         lines += setting_section(results, figures)
     report = out / "report.md"
-    report.write_text("\n".join(lines))
+    write_text(report, "\n".join(lines))
     return report
 
 

@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
@@ -30,7 +29,7 @@ from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.results import ProtocolResult
 from lerobot_dcrl.experiments.stages import BIN, run
-from lerobot_dcrl.experiments.tables import markdown_table
+from lerobot_dcrl.experiments.tables import markdown_table, save_figure, write_result
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import tracking_off_flags
 
@@ -149,7 +148,7 @@ def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(results: dict[str, dict], metrics: Path, png: Path) -> None:
+def plot(results: dict[str, dict], metrics: Path, png: Path) -> Path:
     plt = pyplot()
 
     tasks = list(results["bc"])
@@ -165,8 +164,7 @@ def plot(results: dict[str, dict], metrics: Path, png: Path) -> None:
     axes[2].plot([r["frames"] for r in rows], [r["discounted_return"] for r in rows])
     axes[2].set_xlabel("RL frames")
     axes[2].set_ylabel("discounted return of the update's episodes")
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    return save_figure(fig, png, dpi=100)
 
 
 @one_line_errors("lerobot_dcrl.experiments.rl_improves_on_bc")
@@ -181,10 +179,8 @@ def main(argv: list[str] | None = None) -> None:
     text = table(settings, results, json.loads(metrics.read_text().splitlines()[-1])["frames"])
     print(text)
     if settings.results:
-        settings.results.parent.mkdir(parents=True, exist_ok=True)
-        settings.results.with_suffix(".md").write_text(f"# RL from a BC checkpoint\n\n{text}")
-        write_json(settings.results.parent / f"{settings.results.name}.json", results)
-        plot(results, metrics, settings.results.with_suffix(".png"))
+        write_result(settings.results, results, f"# RL from a BC checkpoint\n\n{text}",
+                     lambda r, png: plot(r, metrics, png))  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from lerobot_dcrl.atomic import write_json, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments import paired, stages
@@ -34,7 +33,7 @@ from lerobot_dcrl.experiments.few_shot_heldout import evaluate_cell
 from lerobot_dcrl.experiments.results import Measured
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure
+from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure, write_result
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 
@@ -159,9 +158,7 @@ def write_results(s: Setting, results: Path, finished_only: bool = False) -> dic
                     "no_demo_rl_finished": ("no_demo_rl", "train") in cells},
         "lerobot_version": str(LEROBOT_VERSION),
     }  # fmt: skip
-    write_json(results.with_suffix(".json"), report)
-    write_text(results.with_suffix(".md"), markdown(report))
-    figure(report, results.with_suffix(".png"))
+    write_result(results, report, markdown(report), figure)
     return report
 
 

@@ -1,10 +1,16 @@
 """The experiments' one reporting layer: Markdown tables, success cells with their intervals, the rule's
-sentence, and PNG figures. Every result writer (the report, demos_matter, the held-out experiment, the RL
-proof, the quality check, the model cards' "Measured" sections) formats through these."""
+sentence, PNG figures, and the result files. Every result writer (the report, demos_matter, the held-out and
+maze studies, the RL proof, the quality check, the model cards' "Measured" sections, the dataset and expert
+cards) formats through these, and every ``results/<name>.{json,md,png}`` is written by ``write_result``, each file
+atomically (a kill leaves the old file or the new one, whole). A test fails on a Markdown table rule or a
+``savefig`` anywhere else."""
 
-from collections.abc import Iterable, Mapping, Sequence
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
+from lerobot_dcrl.atomic import write_json, write_text
 from lerobot_dcrl.experiments.paired import ALPHA
 from lerobot_dcrl.extras import pyplot
 
@@ -62,10 +68,29 @@ def success_bars(ax, tasks: Sequence[str], series: Mapping[str, Mapping[str, tup
 
 
 def save_figure(fig, png: Path, dpi: int = 90) -> Path:
-    """Lay out, write (its folder made if needed) and close a figure: every figure of the experiments."""
+    """Lay out, write atomically (its folder made if needed) and close a figure: every figure of the experiments."""
     plt = pyplot()
+    png = Path(png)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=dpi)
+    with tempfile.NamedTemporaryFile(
+        dir=png.parent, prefix=f".{png.name}.", suffix=".png", delete=False
+    ) as f:
+        fig.savefig(f, dpi=dpi, format="png")
+    os.replace(f.name, png)
     plt.close(fig)
     return png
+
+
+def write_result(
+    results: Path, report: Mapping, text: str, figure: Callable[[Mapping, Path], Path] | None = None
+) -> dict[str, Path]:
+    """``<results>.json`` (``report``), ``<results>.md`` (``text``) and, with ``figure``, ``<results>.png``
+    (``figure(report, png)``), each written atomically; their paths."""
+    results = Path(results)
+    written = {"json": results.with_suffix(".json"), "md": results.with_suffix(".md")}
+    write_json(written["json"], report)
+    write_text(written["md"], text)
+    if figure is not None:
+        written["png"] = figure(report, results.with_suffix(".png"))
+    return written
