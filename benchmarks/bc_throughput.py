@@ -43,7 +43,7 @@ from model_flops import matmul_flops_per_s, network_flops
 
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.cli_flags import DatasetRootFlags, parse_config
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import TrainingBatch, sample_training_batch, uniform_frames
@@ -109,17 +109,11 @@ def real_step_shares(batch: TrainingBatch) -> dict[str, float]:
 
 
 @dataclass
-class DatasetRoot:
-    # A dataset of fold 1's training tasks (lerobot-dcrl-export); unset, one is exported to a scratch directory.
-    root: Path | None = None
-
-
-@dataclass
 class BCThroughputConfig:
     """``python benchmarks/bc_throughput.py``: dcrl's BC throughput under lerobot-train, new/old sample, packed/padded."""
 
     # The dataset lerobot-train trains on (--dataset.root).
-    dataset: DatasetRoot = field(default_factory=DatasetRoot)
+    dataset: DatasetRootFlags = field(default_factory=DatasetRootFlags)
     # Episodes per task when exporting (without --dataset.root).
     episodes: int = 10
     # lerobot-train steps of each run; samples/s is averaged over the last half of them.

@@ -13,7 +13,6 @@ to the old sample's, and the encoded demonstration steps per supervised step.
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -22,7 +21,7 @@ from lerobot.policies.factory import make_policy
 
 from datasets_build.export import DEFAULT_REPO_ID
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import parse_config, required
+from lerobot_dcrl.cli_flags import DatasetRootFlags, parse_config, required
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_training_batch, uniform_frames
@@ -31,17 +30,11 @@ RUNS = {"old": (True, 1), "k=1": (False, 1), "k=2": (False, 2), "k=4": (False, 4
 
 
 @dataclass
-class DatasetRoot:
-    # The dataset's directory: a lerobot-dcrl-export dataset, e.g. of fold 1's training tasks (required).
-    root: Path | None = None
-
-
-@dataclass
 class HistoriesPerCollectionConfig:
     """``python benchmarks/histories_per_collection.py``: BC supervised steps/s against histories_per_collection."""
 
     # The dataset the batches are drawn from (--dataset.root).
-    dataset: DatasetRoot = field(default_factory=DatasetRoot)
+    dataset: DatasetRootFlags = field(default_factory=DatasetRootFlags)
     # Timed steps of each run (after one warm-up step); each figure is their median.
     steps: int = 5
     # Histories per batch (the paper's 256).

@@ -31,7 +31,7 @@ from model_flops import matmul_flops_per_s, network_flops
 
 from datasets_build.export import DEFAULT_REPO_ID, ExportSettings, export_dataset
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.cli_flags import DatasetRootFlags, parse_config
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
 from lerobot_dcrl.envs.freeze import NEW_ROLLOUT_OPTION
@@ -145,12 +145,6 @@ def rl_loop(
 
 
 @dataclass
-class DatasetRoot:
-    # A dataset of the tasks (lerobot-dcrl-export); unset, a scripted-expert one is exported to a scratch directory.
-    root: Path | None = None
-
-
-@dataclass
 class RLThroughputConfig:
     """``python benchmarks/rl_throughput.py``: the RL stage's frames per second against the simulator's."""
 
@@ -161,7 +155,7 @@ class RLThroughputConfig:
     # Timed PPO updates (after one warm-up update).
     updates: int = 3
     # The demonstrations' dataset (--dataset.root).
-    dataset: DatasetRoot = field(default_factory=DatasetRoot)
+    dataset: DatasetRootFlags = field(default_factory=DatasetRootFlags)
 
     def __post_init__(self):
         for flag in ("n_envs", "n_workers", "updates"):

@@ -378,6 +378,17 @@ def _provenance(tasks: list[str], records: dict[str, dict], settings: ExportSett
     }
 
 
+def aggregate_parts(parts: list[Path], repo_id: str, out: Path) -> None:
+    """The per-task part datasets ``parts`` as one LeRobot dataset at ``out`` (LeRobot's ``aggregate_datasets``),
+    each part's data file kept as a file of its own (``concatenate_data=False``): concatenating appends every
+    part to one growing parquet file, rewritten each time, so its cost grows with the square of the parts
+    (``benchmarks/aggregate_speed.py``: 300 maze parts took 33 minutes, the last ones 15 s each)."""
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    aggregate_datasets(repo_ids=[f"parts/{p.name}" for p in parts], aggr_repo_id=repo_id, roots=list(parts),
+                       aggr_root=out, concatenate_data=False)  # fmt: skip
+
+
 def export_dataset(
     tasks: list[str],
     root: str | Path,
@@ -392,7 +403,6 @@ def export_dataset(
     ``parts_dir`` (default ``<root>.parts``) holds the finished per-task parts; datasets that share one
     (see ``subset_dataset``) reuse each other's episodes.
     """
-    from lerobot.datasets.aggregate import aggregate_datasets
 
     for task in tasks:
         settings.bench.benchmark.check_task(task)
@@ -414,12 +424,7 @@ def export_dataset(
             )
         remove_stale(root)
         with building(root) as staging:
-            aggregate_datasets(
-                repo_ids=[f"parts/{t}" for t in tasks],
-                aggr_repo_id=repo_id,
-                roots=[parts_dir / t for t in tasks],
-                aggr_root=staging,
-            )
+            aggregate_parts([parts_dir / t for t in tasks], repo_id, staging)
             _finish(staging, _provenance(tasks, records, settings), repo_id, command)
     return root
 
@@ -525,10 +530,7 @@ def subset_dataset(
         parts = _finished_parts(parts_dir_for(source), ordered, settings) if not hold_out_share else None
         with building(target) as staging:
             if parts is not None:
-                from lerobot.datasets.aggregate import aggregate_datasets
-
-                aggregate_datasets(repo_ids=[f"parts/{t}" for t in ordered], aggr_repo_id=repo_id,
-                                   roots=parts, aggr_root=staging)  # fmt: skip
+                aggregate_parts(parts, repo_id, staging)
             elif dropped:
                 delete_episodes(dataset, dropped, output_dir=staging, repo_id=repo_id)
             else:

@@ -21,6 +21,12 @@ class DatasetFlags:
 
 
 @dataclasses.dataclass
+class DatasetRootFlags:
+    # The dataset's directory (a dataset of lerobot-dcrl-export; what each command needs of it: its --help).
+    root: Path | None = None
+
+
+@dataclasses.dataclass
 class HubPushFlags:
     # Upload the result, with its model card, to --policy.repo_id (the token of huggingface-cli login).
     push_to_hub: bool = False
@@ -41,6 +47,25 @@ def required(value, flag: str, what: str):
     if value is None:
         raise ValueError(f"--{flag} is required: {what}")
     return value
+
+
+def split_command(
+    commands: Sequence[str], usage: str, doc: str, argv: Sequence[str] | None
+) -> tuple[str | None, list[str]]:
+    """A command with sub-commands (``prog run ...``, ``prog report ...``): the sub-command and the rest of the
+    command line (``--help`` alone prints ``usage`` and ``doc`` and gives ``(None, [])``); no or an unknown
+    sub-command is a ``ValueError`` naming them."""
+    import sys
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] in (["-h"], ["--help"]):
+        print(f"usage: {usage}\n\n{doc}")
+        return None, []
+    if not argv or argv[0] not in commands:
+        raise ValueError(
+            f"name a command ({' or '.join(commands)}), got {' '.join(argv[:1]) or 'none'}: {usage}"
+        )
+    return argv[0], argv[1:]
 
 
 def parse_config(config_class: type, argv: Sequence[str] | None, prog: str):

@@ -2,6 +2,7 @@
 LeRobot's eval loop), its result's contract, and a rerun that evaluates nothing again."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -45,9 +46,11 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     assert all(set(r) >= ROW_KEYS for r in rows)
     test_tasks = metaworld_tasks.fold_test_tasks(1)[:2]  # the smoke scale keeps two, of two families
     cells = {(r["policy"], r["demos"], r["n"]) for r in rows if r["split"] == "test" and "step" not in r}
-    assert cells == {(p, d, n) for p in ("dcbc_mt", "dcrl") for d, n in few_shot_heldout.TEST_CONDITIONS} | {
-        ("no_demo", "none", 0)
-    }
+    assert cells == {
+        (p, d, n)
+        for p in ("dcbc_mt", "dcrl", "dcbc_mt_seed2000")
+        for d, n in few_shot_heldout.TEST_CONDITIONS
+    } | {("no_demo", "none", 0), ("no_demo_bc", "none", 0)}
     for policy, demos, n in cells:
         mine = [r for r in rows if (r["split"], r["policy"], r["demos"], r["n"]) == ("test", policy, demos, n)
                 and "step" not in r]  # fmt: skip
@@ -93,7 +96,7 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
                        if (r["task"], r["policy"], r["demos"], r["n"]) == ("all", policy, demos, n)]  # fmt: skip
         assert (row["episodes"], row["success"]) == (fold_row["episodes"], fold_row["success"])
     table = few_shot_heldout.summary_table(report)
-    assert "\n".join(table) in text and len(table) == 2 + 3  # header, rule, one row per policy
+    assert "\n".join(table) in text and len(table) == 2 + 5  # header, rule, one row per policy
     own_vs_other = next(
         c for c in report["claims"] if c["claim"] == "dcrl: own n=1 beats other n=3 (held out)"
     )
@@ -285,3 +288,28 @@ def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_p
     assert [p["update"] for p in curve] == sorted(p["update"] for p in curve) and curve[-1]["seconds"] > 0
     assert results.with_suffix(".png").stat().st_size > 10_000
     assert "B beats its start on the 45 training tasks" in results.with_suffix(".md").read_text()
+
+
+def test_the_registered_claims_are_decided_each_by_its_id_and_scope(heldout):
+    """Every claim of results/preregistered/ten_folds.json is in the result under its id, over all the folds
+    evaluated and over folds 4-10 alone (none here: not measured), the ones on dcbc_mt again with the second BC
+    seed; the budget claim is fold 2 and 3's (not evaluated here: not measured); the earlier claims follow,
+    unregistered, and the Markdown keeps the two apart."""
+    _, results = heldout
+    report = json.loads(results.with_suffix(".json").read_text())
+    registration = json.loads((Path(__file__).parent.parent / few_shot_heldout.REGISTRATION).read_text())
+    ours = [c for c in report["claims"] if c.get("registered")]
+    assert {c["id"] for c in registration["claims"]} <= {c["id"] for c in ours}
+    by_scope = {(c["id"], c["scope"], c.get("policy")): c for c in ours}
+    measured = by_scope[("own1_beats_other3_pooled", "all folds", "dcrl")]
+    assert (
+        measured["verdict"] in VERDICTS and measured["verdict"] != "not measured" and measured["tasks"] == 2
+    )
+    assert by_scope[("own1_beats_other3_pooled", "folds 4-10", "dcrl")]["verdict"] == "not measured"
+    assert by_scope[("bc_2400_beats_1200", "folds 2 and 3", None)]["verdict"] == "not measured"
+    assert by_scope[("dcrl_beats_no_demo", "all folds", None)]["verdict"] != "not measured"
+    assert ("own1_beats_other3_pooled", "folds 1-3, BC seed 2000", "dcbc_mt") in by_scope
+    assert [d["fold"] for d in report["summary"]["seed_differences"]] == [1]
+    assert all(c["verdict"] in VERDICTS for c in ours)
+    text = results.with_suffix(".md").read_text()
+    assert text.index("Registered claims") < text.index("before the registration (exploratory)")

@@ -13,13 +13,12 @@ config (``RunConfig``, ``ReportConfig``; ``lerobot-dcrl-experiment run --help``)
 """
 
 import dataclasses
-import sys
 from pathlib import Path
 
 from tqdm import tqdm
 
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import parse_config, required
+from lerobot_dcrl.cli_flags import parse_config, required, split_command
 from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import (
@@ -116,13 +115,9 @@ USAGE = (
 
 @one_line_errors("lerobot-dcrl-experiment")
 def main(argv: list[str] | None = None) -> None:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] in (["-h"], ["--help"]):
-        print(f"usage: {USAGE}\n\n{__doc__}")
+    command, rest = split_command(COMMANDS, USAGE, __doc__, argv)
+    if command is None:
         return
-    if not argv or argv[0] not in COMMANDS:
-        raise ValueError(f"name a command (run or report), got {' '.join(argv[:1]) or 'none'}: {USAGE}")
-    command, rest = argv[0], argv[1:]
     if command == "report":
         config = parse_config(ReportConfig, rest, "lerobot-dcrl-experiment report")
         from lerobot_dcrl.experiments.report import relink_report, write_report

@@ -6,14 +6,21 @@ with the few-shot experiment and demos_matter):
     dcbc_mt   behaviour cloning on the fold's 45 training tasks (``lerobot-train``)
     dcrl      the RL stage from it (``lerobot-dcrl-rl``, the experiments' RL settings)
     no_demo   the no-demonstration policy: the same architecture and budgets, no demonstration input
-              (supplementary 4.7)
+              (supplementary 4.7), after its RL stage
+    no_demo_bc  its BC checkpoint (the same, before the RL stage)
+    dcbc_mt_seed2000  dcbc_mt trained again with lerobot-train's --seed=2000 (folds 1-3: training variance)
 
 evaluated by the protocol on the fold's 5 held-out tasks under ``own`` n = 1, ``own`` n = 3, ``other`` n = 3
 (demonstrations of a task of ANOTHER FAMILY of the split: ``--env.demos_of=other``, a fixed derangement whose
 mapping the result records) and ``none`` (n = 0); the no-demonstration policy under ``none``. On fold 1
 also its 45 training tasks with dcbc_mt under own n = 1, other n = 1 and none (the in-distribution reference),
 and a budget curve: the dcbc_mt run continued to twice the scale's steps, its checkpoints at 1/4, 1/2, 1 and 2
-of them evaluated on the held-out tasks under own n = 1 and other n = 3.
+of them evaluated on the held-out tasks under own n = 1 and other n = 3; on folds 2 and 3 the continued run's
+last checkpoint (twice the steps) under own n = 1 (the registered budget claim).
+
+The claims registered before folds 4-10 were evaluated (``results/preregistered/ten_folds.json``) are decided by
+``registered_claims`` over every fold given, again over folds 4-10 alone, and with the second BC seed; the
+earlier claims (found on folds 1-3 before the registration) are reported apart, as exploratory.
 
 Every condition runs on the protocol's seeds (1000 + i), so conditions and policies pair episode by episode:
 the claims are exact McNemar tests pooled over tasks and sign tests across tasks (``paired``), and their
@@ -29,7 +36,7 @@ Writes ``<results>.json`` (``rows``, ``claims``, ``summary``, ``derangements``, 
 
 import json
 import shutil
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -62,10 +69,17 @@ TRAIN_CONDITIONS = (("own", 1), ("other", 1), ("none", 0))
 CURVE_CONDITIONS = (("own", 1), ("other", 3))
 CURVE_FRACTIONS = (0.25, 0.5, 1.0, 2.0)  # of the scale's BC steps
 CURVE_FOLD = 1  # the fold that also gets its training tasks evaluated and the budget curve
-SUMMARY_CELLS = [(p, d, n) for p in ("dcrl", "dcbc_mt") for d, n in TEST_CONDITIONS] + [
-    ("no_demo", "none", 0)
-]
-POLICY_NAMES = {"dcrl": "DCRL", "dcbc_mt": "DCBC+MT", "no_demo": "no demonstration"}
+SUMMARY_CELLS = [(p, d, n) for p in ("dcrl", "dcbc_mt", "dcbc_mt_seed2000") for d, n in TEST_CONDITIONS] + [
+    ("no_demo", "none", 0),
+    ("no_demo_bc", "none", 0),
+]  # (a column of a result only where its rows are)
+POLICY_NAMES = {"dcrl": "DCRL", "dcbc_mt": "DCBC+MT", "no_demo": "no demonstration",
+                "no_demo_bc": "no demonstration (BC)", "dcbc_mt_seed2000": "DCBC+MT, BC seed 2000"}  # fmt: skip
+NO_DEMONSTRATION = ("no_demo", "no_demo_bc")  # evaluated under none only
+SECOND_SEED, SEED_FOLDS = 2000, (1, 2, 3)  # the second BC seed and the folds that get it
+BUDGET_FOLDS = (2, 3)  # where the registered budget claim is tested (fold 1's curve is where it was found)
+NEW_FOLDS = tuple(range(4, 11))  # the folds no result had seen when the claims were registered
+REGISTRATION = Path("results/preregistered/ten_folds.json")
 EPISODES = {"smoke": (2, 1), "cpu": (50, 5), "paper": (300, 5)}  # per task: held-out tasks, training tasks
 PAPER = {  # supplementary 4.6 and 4.7: Meta-World v1, 10 folds; per-task values only in Figures 3 and 16 (plots)
     "dcrl_own_n1_mean": 0.48,
@@ -164,9 +178,17 @@ def trained_policies(
     if "dcrl" in policies:
         checkpoint, frames = s.dcrl("dcrl", train)
         yield "dcrl", checkpoint, {**bc_budget, **frames}
+    if "no_demo_bc" in policies:
+        yield "no_demo_bc", s.bc("no_demonstration_bc", train, "--policy.max_demos=0"), bc_budget
     if "no_demo" in policies:
         checkpoint, frames = no_demonstration_policy(s)
         yield "no_demo", checkpoint, {**bc_budget, **frames}
+    if "dcbc_mt_seed2000" in policies and s.fold in SEED_FOLDS:
+        yield (
+            "dcbc_mt_seed2000",
+            s.bc(f"dcrl_bc_seed{SECOND_SEED}", train, f"--seed={SECOND_SEED}"),
+            bc_budget,
+        )
 
 
 def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY_NAMES)) -> list[Cell]:
@@ -180,7 +202,7 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
     bc_budget = {"bc_steps": s.scale.bc.steps, "bc_batch_size": s.scale.bc.batch_size}
     cells = []
     for policy, checkpoint, budget in trained_policies(s, train, bc_budget, policies):
-        for demos, n in TEST_CONDITIONS if policy != "no_demo" else (("none", 0),):
+        for demos, n in TEST_CONDITIONS if policy not in NO_DEMONSTRATION else (("none", 0),):
             if demos != "other":
                 per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
                 cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
@@ -193,6 +215,15 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
                 cells.append(
                     Cell(s.fold, "test", policy, demos, n, evaluated[mapping], budget, derangement=d)
                 )
+    if s.fold in BUDGET_FOLDS and "dcbc_mt" in policies and not curve:
+        dcbc_mt = s.bc("dcrl_bc", train)
+        steps = 2 * s.scale.bc.steps
+        extended = continued_bc(s, dcbc_mt.parent.parent.parent, steps)
+        checkpoint = extended / "checkpoints" / f"{steps:06d}" / stages.PRETRAINED
+        per_task = evaluate_cell(s, "dcbc_mt", checkpoint, "test", "own", 1, f"dcbc_mt_step{steps}")
+        cells.append(
+            Cell(s.fold, "test", "dcbc_mt", "own", 1, per_task, {**bc_budget, "bc_steps": steps}, steps)
+        )
     if curve:
         dcbc_mt = s.bc("dcrl_bc", train)
         for demos, n in TRAIN_CONDITIONS:
@@ -324,13 +355,106 @@ def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
 def curve_claim(cells: list[Cell]) -> dict | None:
     """ "More BC buys more": the budget curve's last checkpoint against the scale's own budget (dcbc_mt's
     checkpoint), own n=1 on the curve fold's held-out tasks, paired; None without a curve."""
-    own = {c.step: c for c in cells if c.step is not None and (c.demos, c.n) == ("own", 1)}
+    own = {
+        c.step: c
+        for c in cells
+        if c.step is not None and (c.demos, c.n) == ("own", 1) and c.fold == CURVE_FOLD
+    }
     budget = next((c.budget["bc_steps"] for c in _find(cells, policy="dcbc_mt")), None)
     if budget not in own or max(own) == budget:
         return None
     top = max(own)
     return paired_claim(f"dcbc_mt: own n=1 after {top} BC steps beats after {budget} (fold {CURVE_FOLD}, held out)",
                         [own[top]], [own[budget]])  # fmt: skip
+
+
+def registered(claim_id: str, scope: str, claim: dict, **extra) -> dict:
+    return {"id": claim_id, "scope": scope, "registered": True, **claim, **extra}
+
+
+def not_below(claim: str, beats: dict) -> dict:
+    """ "A is not below B": holds unless "A beats B" is contradicted (not measured when it is)."""
+    verdict = beats["verdict"]
+    decided = verdict if verdict in ("contradicted", paired.NOT_MEASURED) else "holds"
+    return {**beats, "claim": claim, "test": f"{beats['test']} (not below: holds unless A beats B is contradicted)",
+            "verdict": decided}  # fmt: skip
+
+
+def registered_claims(cells: list[Cell]) -> list[dict]:
+    """The claims of ``REGISTRATION`` (their ids), decided over the folds evaluated (``folds 1-10`` once all
+    are), again over folds 4-10 alone, and the ones involving dcbc_mt again with its second BC seed (folds 1-3);
+    a claim whose cells are missing reads ``not measured``."""
+    claims = []
+    scopes = [("all folds", cells), ("folds 4-10", [c for c in cells if c.fold in NEW_FOLDS])]
+    for scope, these in scopes:
+        test = {"split": "test"}
+        own1 = {p: _find(these, policy=p, demos="own", n=1, **test) for p in ("dcrl", "dcbc_mt")}
+        for policy in ("dcrl", "dcbc_mt"):
+            combined, *rest = against_other(policy, own1[policy], these)
+            strongest = (
+                rest[-1] if rest else {**combined, "claim": f"{policy}: against the strongest partner"}
+            )
+            claims.append(registered("own1_beats_other3_pooled", scope, combined, policy=policy))
+            by_task = {"claim": f"{policy}: own n=1 beats other n=3 task by task (held out)",
+                       "test": "sign test over the tasks, other n=3 averaged over the derangements",
+                       "p_value": combined.get("sign_test_p"), "tasks": combined.get("tasks"),
+                       "tasks_a_ahead": combined.get("tasks_a_ahead"), "tasks_b_ahead": combined.get("tasks_b_ahead"),
+                       "verdict": combined.get("sign_test_verdict", paired.NOT_MEASURED)}  # fmt: skip
+            claims.append(registered("own1_beats_other3_by_task", scope, by_task, policy=policy))
+            claims.append(registered("own1_beats_other3_pooled:strongest_partner", scope, strongest, policy=policy,
+                                     deciding=False))  # fmt: skip
+        no_demo = _find(these, policy="no_demo", demos="none", **test)
+        claims.append(registered("dcrl_beats_no_demo", scope, paired_claim(
+            "dcrl: own n=1 beats the no-demonstration policy (held out)", own1["dcrl"], no_demo)))  # fmt: skip
+        claims.append(registered("dcrl_beats_no_demo:bc", scope, paired_claim(
+            "dcrl: own n=1 beats the no-demonstration BC checkpoint (held out)", own1["dcrl"],
+            _find(these, policy="no_demo_bc", demos="none", **test)), deciding=False))  # fmt: skip
+        beats = paired_claim("dcrl beats dcbc_mt with own n=1 (held out)", own1["dcrl"], own1["dcbc_mt"])
+        claims.append(registered("dcrl_not_below_dcbc_mt", scope,
+                                 not_below("dcrl is not below dcbc_mt with own n=1 (held out)", beats)))  # fmt: skip
+        for policy in ("dcrl", "dcbc_mt"):
+            text = f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)"
+            level = (level_claim(text, own1[policy], TARGET_OWN_MEAN) if own1[policy]
+                     else {"claim": text, "p_value": None, "verdict": paired.NOT_MEASURED})  # fmt: skip
+            claims.append(registered("own1_mean_at_least_40", scope, level, policy=policy,
+                                     deciding=policy == "dcrl"))  # fmt: skip
+    steps = {c.step for c in cells if c.step is not None and c.fold in BUDGET_FOLDS}
+    top = [c for c in cells if c.fold in BUDGET_FOLDS and c.step is not None and c.step == max(steps, default=None)
+           and (c.demos, c.n) == ("own", 1)]  # fmt: skip
+    base = [c for c in _find(cells, policy="dcbc_mt", split="test", demos="own", n=1)
+            if c.fold in {t.fold for t in top}]  # fmt: skip
+    claims.append(registered("bc_2400_beats_1200", "folds 2 and 3", paired_claim(
+        "dcbc_mt: own n=1 after twice the BC steps beats after the scale's (folds 2 and 3, held out)",
+        sorted(top, key=lambda c: c.fold), sorted(base, key=lambda c: c.fold)) if len(top) == len(BUDGET_FOLDS)
+        else {"claim": "dcbc_mt: own n=1 after twice the BC steps beats after the scale's", "p_value": None,
+              "verdict": paired.NOT_MEASURED}))  # fmt: skip
+    second = [c for c in cells if c.policy == "dcbc_mt_seed2000"]
+    if second:  # secondary: dcbc_mt's claims with the second BC seed in its place (folds 1-3)
+        swapped = [replace(c, policy="dcbc_mt") for c in second] + [c for c in cells if c.fold in SEED_FOLDS
+                                                                    and c.policy not in ("dcbc_mt", "dcbc_mt_seed2000")]  # fmt: skip
+        own1 = _find(swapped, policy="dcbc_mt", split="test", demos="own", n=1)
+        combined = against_other("dcbc_mt", own1, swapped)[0]
+        claims.append(
+            registered("own1_beats_other3_pooled", "folds 1-3, BC seed 2000", combined, policy="dcbc_mt")
+        )
+        claims.append(registered("dcrl_not_below_dcbc_mt", "folds 1-3, BC seed 2000", not_below(
+            "dcrl is not below dcbc_mt (seed 2000) with own n=1 (held out)", paired_claim(
+                "dcrl beats dcbc_mt (seed 2000)", _find(swapped, policy="dcrl", split="test", demos="own", n=1), own1))))  # fmt: skip
+    return claims
+
+
+def seed_differences(cells: list[Cell]) -> list[dict]:
+    """Per fold with both BC seeds: own n=1 success of each and their paired comparison (training variance)."""
+    out = []
+    for fold in SEED_FOLDS:
+        first = _find(cells, policy="dcbc_mt", split="test", demos="own", n=1, fold=fold)
+        second = _find(cells, policy="dcbc_mt_seed2000", split="test", demos="own", n=1, fold=fold)
+        if first and second:
+            a, b = (Measured.pooled(c[0].per_task.values()) for c in (first, second))
+            out.append({"fold": fold, "seed_1000": a.success, "seed_2000": b.success, "difference": b.success - a.success,
+                        **{k: v for k, v in paired_claim(f"fold {fold}: seed 2000 beats seed 1000", second, first).items()
+                           if k in ("a_ahead", "b_ahead", "p_value", "verdict")}})  # fmt: skip
+    return out
 
 
 def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict], dict]:
@@ -384,7 +508,7 @@ def summary_table(report: dict) -> list[str]:
 
     columns = [(d, n) for p, d, n in SUMMARY_CELLS if p == "dcrl"]
     table = []
-    for policy in ("dcrl", "dcbc_mt", "no_demo"):
+    for policy in POLICY_NAMES:
         found = [pooled.get((policy, d, n)) for d, n in columns]
         if not any(found):
             continue
@@ -457,9 +581,26 @@ def partners_table(rows: list[dict]) -> list[str]:
     )
 
 
+def claim_cells(c: dict) -> list:
+    """A claim's cells in the claims tables: a paired claim's episodes ahead and task-level sign test, a level
+    claim's success, or ``not measured``."""
+    if "a_ahead" in c:
+        tasks = (f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']} ({c['sign_test_p']:.3g}, {c['sign_test_verdict']})"
+                 if "sign_test_p" in c else "")  # fmt: skip
+        return [c["claim"], c["test"], c["a_ahead"], c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"], tasks]
+    if "success" in c:
+        return [c["claim"], c["test"], f"{c['success']:.1%} of {c['episodes']}", "", f"{c['p_value']:.3g}",
+                c["verdict"], ""]  # fmt: skip
+    if "tasks_a_ahead" in c and c.get("p_value") is not None:  # a sign test only
+        return [c["claim"], c["test"], "", "", f"{c['p_value']:.3g}", c["verdict"],
+                f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}"]  # fmt: skip
+    return [c["claim"], c.get("test", ""), "", "", "", c["verdict"], ""]
+
+
 def markdown(report: dict) -> str:
     rows, summary = report["rows"], report["summary"]
-    columns = SUMMARY_CELLS  # every policy under each of its conditions
+    present = {(r["policy"], r["demos"], r["n"]) for r in rows}
+    columns = [c for c in SUMMARY_CELLS if c in present]  # every policy under each of its conditions
     lines = [
         "# Few-shot imitation of held-out Meta-World tasks",
         "",
@@ -489,18 +630,27 @@ def markdown(report: dict) -> str:
     if partners := partners_table(rows):
         lines += ["", "The unrelated-task control's partners (other n = 3 under each derangement seed; pooled above over "
                   "the distinct partners):", "", *partners]  # fmt: skip
-    lines += ["", f"Claims (the project's rule: {RULE}):", ""]
-    claim_rows = []
-    for c in report["claims"]:
-        if "a_ahead" in c:
-            claim_rows.append([c["claim"], c["test"], c["a_ahead"], c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"],
-                               f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']} ({c['sign_test_p']:.3g}, "
-                               f"{c['sign_test_verdict']})"])  # fmt: skip
-        else:
-            claim_rows.append([c["claim"], c["test"], f"{c['success']:.1%} of {c['episodes']}", "",
-                               f"{c['p_value']:.3g}", c["verdict"], ""])  # fmt: skip
-    lines += markdown_table(["claim", "test", "A ahead", "B ahead", "p", "verdict",
-                             "tasks A ahead / B ahead (sign test p, verdict)"], claim_rows)  # fmt: skip
+    header = [
+        "claim",
+        "test",
+        "A ahead",
+        "B ahead",
+        "p",
+        "verdict",
+        "tasks A ahead / B ahead (sign test p, verdict)",
+    ]
+    ours = [c for c in report["claims"] if c.get("registered")]
+    earlier = [c for c in report["claims"] if not c.get("registered")]
+    if ours:
+        lines += ["", f"Registered claims ([{REGISTRATION}](../{REGISTRATION}), committed before any evaluation of "
+                  f"folds 4-10; the project's rule: {RULE}; `deciding: no` rows are reported, not deciding):", ""]  # fmt: skip
+        lines += markdown_table(["id", "scope", "deciding", *header],
+                                [[c["id"], c["scope"], "yes" if c.get("deciding", True) else "no", *claim_cells(c)]
+                                 for c in ours])  # fmt: skip
+        lines += ["", "Claims found on folds 1-3 before the registration (exploratory):", ""]
+    else:
+        lines += ["", f"Claims (the project's rule: {RULE}):", ""]
+    lines += markdown_table(header, [claim_cells(c) for c in earlier])
     s = summary
     lines += ["", f"Mean over the {s['heldout_tasks']} held-out tasks (DCRL): own n=1 {s['own_n1_mean']:.1%}, other "
               f"n=3 {s['other_n3_mean']:.1%}, none {s['none_mean']:.1%}; the no-demonstration policy "
@@ -509,7 +659,7 @@ def markdown(report: dict) -> str:
               "The unrelated-task mapping (`other`), per fold: " + "; ".join(
                   f"fold {fold}: " + ", ".join(f"{a} <- {b}" for a, b in m.items())
                   for fold, m in report["derangements"].items())]  # fmt: skip
-    curve = [r for r in rows if "step" in r and r["task"] == "all"]
+    curve = [r for r in rows if "step" in r and r["task"] == "all" and r["fold"] == CURVE_FOLD]
     if curve:
         lines += ["", "Budget curve (fold 1's DCBC+MT, held-out tasks): " + "; ".join(
             f"step {r['step']} {r['demos']} n={r['n']} {row_success(r)}" for r in sorted(curve, key=lambda r: (r["step"], r["demos"])))]  # fmt: skip
@@ -526,7 +676,10 @@ def figure(report: dict, png: Path) -> Path:
     folds = {r["task"]: r["fold"] for r in test if r["policy"] in policies}
     tasks = list(folds)
     no_demo = {r["task"]: (r["success"], r["success_ci95"]) for r in test if r["policy"] == "no_demo"}
-    curve = sorted((r for r in rows if "step" in r and r["task"] == "all"), key=lambda r: r["step"])
+    curve = sorted(
+        (r for r in rows if "step" in r and r["task"] == "all" and r["fold"] == CURVE_FOLD),
+        key=lambda r: r["step"],
+    )
     fig, axes = plt.subplots(len(policies), 2 if curve else 1, figsize=(14 if curve else 10, 4 * len(policies)),
                              squeeze=False, gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
     for ax, policy in zip(axes[:, 0], policies, strict=True):
@@ -564,6 +717,8 @@ def write_results(settings: list[Setting], results: Path) -> dict:
         key = cell.fold if cell.split == "test" else f"{cell.fold}-train"
         rows += rows_of(cell, derangements[key])
     claims, summary = claims_and_summary(cells, [s.fold for s in settings])
+    claims = [*registered_claims(cells), *claims]
+    summary["seed_differences"] = seed_differences(cells)
     s = settings[0]
     budgets = {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
                "episodes_per_task": EPISODES[s.scale.name][0], "train_episodes_per_task": EPISODES[s.scale.name][1],

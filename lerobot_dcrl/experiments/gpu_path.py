@@ -25,7 +25,6 @@ Each command's flags are a draccus config (``PackConfig``, ``CheckpointConfig``;
 """
 
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,7 +32,7 @@ import numpy as np
 
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
-from lerobot_dcrl.cli_flags import parse_config, required
+from lerobot_dcrl.cli_flags import parse_config, required, split_command
 
 PACKED_FORMAT = "dcrl-packed-demonstrations-v1"
 WEIGHTS_FILE = "weights.safetensors"
@@ -172,13 +171,9 @@ USAGE = (
 
 @one_line_errors("gpu_path")
 def main(argv: list[str] | None = None) -> None:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] in (["-h"], ["--help"]):
-        print(f"usage: {USAGE}\n\n{__doc__}")
+    command, rest = split_command(COMMANDS, USAGE, __doc__, argv)
+    if command is None:
         return
-    if not argv or argv[0] not in COMMANDS:
-        raise ValueError(f"name a command (pack or checkpoint), got {' '.join(argv[:1]) or 'none'}: {USAGE}")
-    command, rest = argv[0], argv[1:]
     config = parse_config(COMMANDS[command], rest, f"lerobot_dcrl.experiments.gpu_path {command}")
     if command == "pack":
         pack(config.dataset.root, config.out, config.dataset.repo_id)
