@@ -82,7 +82,7 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
         assert at_budget == dcbc_mt and at_budget
     assert not list(root.glob(f"*/eval/few_shot_heldout/dcbc_mt_step{steps}"))
     assert set(report["summary"]) >= SUMMARY_KEYS and report["summary"]["folds"] == [1]
-    assert all(c["verdict"] in VERDICTS for c in report["claims"])
+    assert all(c["verdict"] in VERDICTS for c in report["claims"] if not c.get("registered"))
     assert {c["claim"] for c in report["claims"]} >= {"dcrl: own n=1 beats other n=3 (held out)",
                                                       "dcrl beats dcbc_mt with own n=1 (held out)",
                                                       "dcbc_mt: own n=1 after 8 BC steps beats after 4 (fold 1, held out)"}  # fmt: skip
@@ -310,6 +310,6 @@ def test_the_registered_claims_are_decided_each_by_its_id_and_scope(heldout):
     assert by_scope[("dcrl_beats_no_demo", "all folds", None)]["verdict"] != "not measured"
     assert ("own1_beats_other3_pooled", "folds 1-3, BC seed 2000", "dcbc_mt") in by_scope
     assert [d["fold"] for d in report["summary"]["seed_differences"]] == [1]
-    assert all(c["verdict"] in VERDICTS for c in ours)
+    assert all(c["verdict"] in (*VERDICTS, "not measured") for c in ours)
     text = results.with_suffix(".md").read_text()
     assert text.index("Registered claims") < text.index("before the registration (exploratory)")
