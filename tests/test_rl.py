@@ -268,7 +268,7 @@ def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_p
     out = tmp_path / "rl"
     run_cli(rl_cli(exported_root, out, f"--policy.path={bc}", "--total_frames=120", "--ppo.value_warmup_updates=1",
                    "--ppo.bc_coef=0.5", "--eval_task=push-v3", "--env_eval_freq=2", "--eval.n_episodes=2",
-                   "--eval.batch_size=2"))  # fmt: skip
+                   "--eval.batch_size=2", "--save_freq=1"))  # fmt: skip
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert [r["update"] for r in rows] == [1, 2] and rows[-1]["frames"] >= 120
     assert rows[0]["warm_up_value"] and not rows[1]["warm_up_value"] and "bc_loss" in rows[1]
@@ -276,9 +276,18 @@ def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_p
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == "dcrl"
     bc_weights, rl_weights = load_file(bc / "model.safetensors"), load_file(checkpoint / "model.safetensors")
+    after_value_only = load_file(out / "checkpoints" / "000001" / "pretrained_model" / "model.safetensors")
+    actor = [k for k in bc_weights if k.startswith("network.") and not k.startswith("network.value_head.")]
+    assert actor and all(
+        torch.equal(bc_weights[k], after_value_only[k]) for k in actor
+    )  # update 1: the critic's
     assert not torch.equal(
-        bc_weights["network.value_head.0.weight"], rl_weights["network.value_head.0.weight"]
+        bc_weights["network.value_head.0.weight"], after_value_only["network.value_head.0.weight"]
     )
+    moved = [k for k in actor if not torch.equal(after_value_only[k], rl_weights[k])]
+    assert (
+        "network.action_head.mean.4.weight" in moved and len(moved) > len(actor) // 2
+    )  # update 2 moved the actor
     info = lerobot_eval(checkpoint, tmp_path / "eval", "--env.type=dcrl_metaworld", "--env.task=push-v3",
                         "--env.n_demos=1", f"--env.demo_root={exported_root}", "--env.episode_length=30",
                         "--env.render_frames=false", "--env.render_size=32")  # fmt: skip
