@@ -159,8 +159,9 @@ def prepare_run(cfg: RLTrainConfig) -> Path | None:
     ``--policy.type``; its metrics rows are dropped: every update is redone), or, without one, says so."""
     output_dir = Path(cfg.output_dir)
     if cfg.resume:
-        if checkpoints_dir(output_dir).is_dir():  # what a killed run left building or deleting (we hold the lock),
-            remove_stale_in(checkpoints_dir(output_dir))  # even when it has nothing left to train
+        # what a killed run left building or deleting (we hold the lock), even when it has nothing left to train
+        if checkpoints_dir(output_dir).is_dir():
+            remove_stale_in(checkpoints_dir(output_dir))
         if not complete_checkpoints(output_dir):
             if cfg.policy is None:
                 raise FileNotFoundError(
