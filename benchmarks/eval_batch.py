@@ -24,7 +24,7 @@ import torch
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
-from lerobot_dcrl.experiments.protocol import protocol_config, run_protocol
+from lerobot_dcrl.evaluation.protocol import protocol_config, run_protocol
 
 
 @dataclass

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root
-from lerobot_dcrl.experiments.tables import markdown_table
+from lerobot_dcrl.reporting.tables import markdown_table
 
 PAPER = (
     "Dance, Perez and Cachet, Demonstration-Conditioned Reinforcement Learning for Few-Shot Imitation, "

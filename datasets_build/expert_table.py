@@ -9,7 +9,7 @@ from pathlib import Path
 
 from datasets_build.benchmarks import DEMONSTRATORS
 from datasets_build.expert_store import EXPERTS_DIR, MANIFEST_FILE
-from lerobot_dcrl.experiments.tables import markdown_table
+from lerobot_dcrl.reporting.tables import markdown_table
 
 TABLE_FILE = "README.md"
 

@@ -55,9 +55,9 @@ from lerobot_dcrl.checks import require_finite_numbers
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, settings_of
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, check_dataset_root, episodes_by_task
-from lerobot_dcrl.early_stopping import held_out_episodes
 from lerobot_dcrl.hub import check_push
 from lerobot_dcrl.returns import episode_metrics
+from lerobot_dcrl.training.early_stopping import held_out_episodes
 
 DEFAULT_REPO_ID = DEMONSTRATORS["metaworld"].benchmark.repo_id
 DEFAULT_SEED = 100_000  # far from lerobot-eval's seeds (1000 + i), so demonstrations and eval starts differ
@@ -412,7 +412,7 @@ def export_dataset(
     _check_replaceable(root)  # before the lock: a refused root gets no lock file beside it
     with exclusive(lock_file_for(root), f"the dataset root {root}"):
         if _is_complete(root, tasks, settings):
-            return root
+            return _record_policy_inputs(root, settings)
         _check_replaceable(root)
         parts_dir = parts_dir or parts_dir_for(root)
         _check_parts_settings(parts_dir, settings)
@@ -487,7 +487,7 @@ def subset_dataset(
     hold_out_share: float = 0.0,
 ) -> Path:
     """A dataset at ``root`` holding only ``tasks`` of an exported ``source`` dataset; with ``hold_out_share``,
-    without the last share of each task's episodes (``lerobot_dcrl.early_stopping.held_out_episodes``: the
+    without the last share of each task's episodes (``lerobot_dcrl.training.early_stopping.held_out_episodes``: the
     episodes early stopping validates on, recorded in the subset's provenance as ``held_out``).
 
     This is how a fold's training set is made: ``--subset_of data/all --tasks fold3-train`` writes a dataset
@@ -515,7 +515,7 @@ def subset_dataset(
     held_out_record = {"share": hold_out_share}
     with exclusive(lock_file_for(target), f"the dataset root {target}"):
         if _is_complete(target, tasks, settings, hold_out_share):
-            return target
+            return _record_policy_inputs(target, settings)
         _check_replaceable(target)
         dataset = LeRobotDataset(repo_id, root=source)
         wanted = {provenance["tasks"][t]["description"] for t in tasks}
@@ -550,6 +550,16 @@ def _finished_parts(parts_dir: Path, tasks: list[str], settings: ExportSettings)
         return None
     parts = [parts_dir / t for t in tasks]
     return parts if all((p / PART_RECORD_FILE).is_file() for p in parts) else None
+
+
+def _record_policy_inputs(root: Path, settings: ExportSettings) -> Path:
+    """A finished dataset exported before its provenance recorded ``policy_inputs`` gets them (the only key
+    added; nothing else is rewritten, nothing rolled out again): re-running its export command upgrades it."""
+    path = root / PROVENANCE_FILE
+    stored = json.loads(path.read_text())
+    if "policy_inputs" not in stored:
+        write_json(path, {**stored, "policy_inputs": _provenance([], {}, settings)["policy_inputs"]})
+    return root
 
 
 def _is_complete(root: Path, tasks: list[str], settings: ExportSettings, hold_out_share: float = 0.0) -> bool:

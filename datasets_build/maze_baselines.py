@@ -29,8 +29,8 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import MAZE
 from lerobot_dcrl.envs.maze.maze_env import ACTIONS, DcrlMazeEnv
-from lerobot_dcrl.experiments.protocol import success_interval, task_summary
-from lerobot_dcrl.experiments.tables import markdown_table, success_cell, write_result
+from lerobot_dcrl.evaluation.protocol import success_interval, task_summary
+from lerobot_dcrl.reporting.tables import markdown_table, success_cell, write_result
 from lerobot_dcrl.returns import episode_metrics
 
 GREEDY_TURN_THRESHOLD = 10.0  # degrees

@@ -1,7 +1,7 @@
 """Behaviour cloning of the demonstration-conditioned network in plain PyTorch (no LeRobot import).
 
 What the ``dcrl`` policy computes on a training sample, kept apart from LeRobot so that a machine with nothing
-but PyTorch can train the same network on the same samples (``scripts/gpu_train_dcbc.py``):
+but PyTorch can train the same network on the same samples (``tools/gpu_train_dcbc.py``):
 
 - ``DcrlInputs``: raw states and demonstrations -> the network's inputs (standardized with the training
   dataset's statistics, the selected state coordinates, one-hot discrete actions);

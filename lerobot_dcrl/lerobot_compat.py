@@ -28,7 +28,7 @@ from packaging.version import Version
 
 try:
     LEROBOT_VERSION: Version | None = Version(version("lerobot"))
-except PackageNotFoundError:  # scripts/gpu_train_dcbc.py (the GPU path) runs where LeRobot is not installed
+except PackageNotFoundError:  # tools/gpu_train_dcbc.py (the GPU path) runs where LeRobot is not installed
     LEROBOT_VERSION = None
 LEROBOT_07 = LEROBOT_VERSION is not None and Version("0.7") <= LEROBOT_VERSION
 

@@ -245,9 +245,9 @@ class DcrlPolicy(PreTrainedPolicy):
         return action.unsqueeze(-1).float() if self.config.discrete_actions else action
 
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
-        """The plugin's card (``lerobot_dcrl.model_card``) in place of LeRobot's generic one: what the policy
+        """The plugin's card (``lerobot_dcrl.reporting.model_card``) in place of LeRobot's generic one: what the policy
         takes, how to evaluate it with demonstrations, its training data and budget, the BibTeX."""
-        from lerobot_dcrl.model_card import model_card
+        from lerobot_dcrl.reporting.model_card import model_card
 
         budget = (
             f"{cfg.steps:,} steps at batch {cfg.batch_size}" if cfg is not None else "budget not recorded"

@@ -57,7 +57,7 @@ for N in 1 3; do
 done
 
 echo "== SMOKE-SCALE results (held-out fold-1 tasks, $STEPS training steps) =="
-$BIN/python -m lerobot_dcrl.experiments.eval_table --evals="[1=$OUT/eval_1demo,3=$OUT/eval_3demo,rl:3=$OUT/eval_rl_3demo]"
+$BIN/python -m lerobot_dcrl.evaluation.eval_table --evals="[1=$OUT/eval_1demo,3=$OUT/eval_3demo,rl:3=$OUT/eval_rl_3demo]"
 
 echo "== PRETRAINED maze checkpoint (pretrained/dcrl_maze_cpu; not the smoke run above) on held-out mazes =="
 $BIN/lerobot-dcrl-export --benchmark maze --tasks test --episodes 5 --dataset.root "$OUT/maze_test"
@@ -67,5 +67,5 @@ for N in 0 3; do
         --env.n_demos="$N" --env.demo_repo_id=local/dcrl_maze --env.demo_root="$OUT/maze_test" --env.render_size=32 \
         --eval.n_episodes=10 --eval.batch_size=10 --output_dir="$OUT/eval_maze_${N}demo"
 done
-$BIN/python -m lerobot_dcrl.experiments.eval_table --benchmark=maze \
+$BIN/python -m lerobot_dcrl.evaluation.eval_table --benchmark=maze \
     --evals="[pretrained:0=$OUT/eval_maze_0demo,pretrained:3=$OUT/eval_maze_3demo]"

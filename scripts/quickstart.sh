@@ -9,7 +9,7 @@
 # where it fails with `other` and `none`. Steps:
 #   1. lerobot-dcrl-export: 5 demonstrations of each of the two tasks by their committed PPO experts;
 #   2. lerobot-eval under each condition (10 episodes a task);
-#   3. the table and outputs/quickstart/few_shot.png (lerobot_dcrl.experiments.eval_table);
+#   3. the table and outputs/quickstart/few_shot.png (lerobot_dcrl.evaluation.eval_table);
 #   4. the same tools from scratch, tiny, so that each command is seen once: 20 lerobot-train steps of a new
 #      dcrl policy on the exported demonstrations, then lerobot-eval of it (it learns nothing in 20 steps).
 # The whole path from scratch (export -> lerobot-train -> lerobot-dcrl-rl -> lerobot-eval) at smoke scale is
@@ -40,7 +40,7 @@ for CONDITION in own other none; do
 done
 
 echo "== $CHECKPOINT on held-out fold-1 tasks it never trained on ($EPISODES episodes a cell, the same seeds) =="
-$BIN/python -m lerobot_dcrl.experiments.eval_table --png="$OUT/few_shot.png" \
+$BIN/python -m lerobot_dcrl.evaluation.eval_table --png="$OUT/few_shot.png" \
     --evals="[own:1=$OUT/eval_own,other:1=$OUT/eval_other,none:0=$OUT/eval_none]"
 
 echo "== the tools from scratch, tiny: lerobot-train (20 steps of a new dcrl policy), then lerobot-eval =="
@@ -52,4 +52,4 @@ $BIN/lerobot-eval --policy.path="$OUT/train/checkpoints/last/pretrained_model" -
     --env.task="$TASKS" --env.n_demos=1 --env.demo_root="$OUT/heldout_demos" --env.render_frames=false \
     --env.episode_length=100 --eval.n_episodes=2 --eval.batch_size=2 --eval.use_async_envs=false \
     --output_dir="$OUT/eval_train"
-$BIN/python -m lerobot_dcrl.experiments.eval_table --evals="[new:1=$OUT/eval_train]"
+$BIN/python -m lerobot_dcrl.evaluation.eval_table --evals="[new:1=$OUT/eval_train]"

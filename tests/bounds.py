@@ -2,7 +2,7 @@
 
 from scipy.stats import binom
 
-from lerobot_dcrl.experiments.protocol import success_interval
+from lerobot_dcrl.evaluation.protocol import success_interval
 
 ALPHA = 0.01  # how often a healthy checkpoint may fail its check
 

@@ -14,6 +14,17 @@ BIN = Path(sys.executable).parent
 REPO = Path(__file__).resolve().parent.parent
 
 
+def load_tool(name: str):
+    """The operations tool ``tools/<name>.py`` (outside the wheel, run by path) as a module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"tools_{name}", REPO / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # where inspect (draccus's --help comments) finds its source
+    spec.loader.exec_module(module)
+    return module
+
+
 def run_cli(args: list[str], timeout: int = 600, env: dict | None = None) -> subprocess.CompletedProcess:
     """Run a command-line tool offline (``env``: variables to add); its exit code must be 0."""
     env = {**os.environ, "HF_HUB_OFFLINE": "1", **(env or {})}

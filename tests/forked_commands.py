@@ -33,8 +33,8 @@ def _preimport() -> None:
     import vizdoom  # noqa: F401
 
     import datasets_build.export  # noqa: F401
+    import lerobot_dcrl.evaluation.protocol
     import lerobot_dcrl.experiments.cli
-    import lerobot_dcrl.experiments.protocol
     import lerobot_dcrl.rl.trainer  # noqa: F401
 
     assert "lerobot_policy_dcrl" not in sys.modules, (

@@ -102,7 +102,7 @@ def test_a_damaged_checkpoint_names_its_weights_file(tmp_path, capsys):
 
 
 def test_a_fold_named_twice_is_refused():
-    from lerobot_dcrl.experiments.few_shot_heldout import FewShotHeldoutConfig
+    from lerobot_dcrl.experiments.studies.few_shot_heldout import FewShotHeldoutConfig
 
     with pytest.raises(ValueError, match=r"--folds names fold\(s\) \[1\] more than once"):
         FewShotHeldoutConfig(folds=[1, 1])
@@ -114,7 +114,7 @@ def test_every_n_is_checked_against_the_dataset_before_the_first_episode(
 ):
     """``--n_demos='[1,3]'`` with 2 demonstrations a task fails at once, naming the task, and evaluates nothing
     (it used to fail only after finishing n = 1)."""
-    from lerobot_dcrl.experiments import protocol
+    from lerobot_dcrl.evaluation import protocol
 
     evaluated = []
     monkeypatch.setattr(protocol, "evaluate_task", lambda *args, **kwargs: evaluated.append(args))

@@ -1,10 +1,12 @@
-"""``lerobot_dcrl.experiments.carry`` on a hand-built work directory: what is carried and what stays behind, a
+"""``tools/carry.py`` on a hand-built work directory: what is carried and what stays behind, a
 pack that follows a stage going on, one that would go backwards (refused), and a restore that overwrites nothing.
 (The experiment resumed from a carried pack, end to end: tests/test_few_shot_heldout.py.)"""
 
 import pytest
 
-from lerobot_dcrl.experiments import carry
+from tests.cli import load_tool
+
+carry = load_tool("carry")
 
 
 def _checkpoint(stage, step: int) -> None:

@@ -126,7 +126,7 @@ def test_a_committed_heldout_cell_re_measures_episode_by_episode(exported_root, 
 
 
 def test_the_demonstration_swap_re_measures_fold_3s_door_close(tmp_path):
-    """``scripts/demonstration_swap.py`` on ``pretrained/dcbc_mt_metaworld_fold3_heldout_cpu``, door-close with one
+    """``lerobot_dcrl/experiments/studies/demonstration_swap.py`` on ``pretrained/dcbc_mt_metaworld_fold3_heldout_cpu``, door-close with one
     demonstration of faucet-open and one of its own (5 episodes each, the protocol's first seeds, demonstrations
     freshly exported by the committed experts): faucet-open's closes the door at least as often as its committed
     result allows (results/door_close_demonstration_swap.json: 20 of 20), its own less often, and every figure the

@@ -78,7 +78,7 @@ def test_the_readme_heldout_table_is_the_result():
     """The README's table of the held-out experiment is ``summary_table`` of ``results/few_shot_metaworld.json``
     (15 held-out tasks: own, other, none, the no-demonstration policy, the paired verdicts), and its prose
     quotes the summary's means."""
-    from lerobot_dcrl.experiments.few_shot_heldout import summary_table
+    from lerobot_dcrl.experiments.studies.few_shot_heldout import summary_table
 
     report = json.loads((ROOT / "results" / "few_shot_metaworld.json").read_text())
     readme = (ROOT / "README.md").read_text()
@@ -102,7 +102,7 @@ def test_every_committed_row_with_outcomes_is_rederived_from_them():
     """Each committed figure that stores its episodes (a task's row of a held-out or RL-vs-BC result, a maze
     baseline's task) is what those episodes give: episodes, success and its 95% interval, the floor; so every
     figure and claim can be re-derived from the repository alone."""
-    from lerobot_dcrl.experiments.results import Measured
+    from lerobot_dcrl.evaluation.results import Measured
 
     checked = 0
     for path in sorted((ROOT / "results").glob("*.json")):

@@ -4,9 +4,9 @@ make a claim hold, be contradicted, be unresolved or not measured, by the one ru
 import json
 from pathlib import Path
 
-from lerobot_dcrl.experiments import demos_matter
+from lerobot_dcrl.evaluation.protocol import across_tasks, task_summary
 from lerobot_dcrl.experiments.cli import setting_for
-from lerobot_dcrl.experiments.protocol import across_tasks, task_summary
+from lerobot_dcrl.experiments.studies import demos_matter
 
 
 def _write(s, policy: str, split: str, demos: str, n: int, success_by_task: dict[str, list[float]]) -> None:

@@ -6,10 +6,10 @@ import pytest
 
 from datasets_build.export import ExportSettings, export_dataset
 from lerobot_dcrl.demos.dataset import DemonstrationBank, episodes_by_task, read_provenance
-from lerobot_dcrl.early_stopping import held_out_episodes, validation_loss
 from lerobot_dcrl.envs.benchmarks import MAZE
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+from lerobot_dcrl.training.early_stopping import held_out_episodes, validation_loss
 
 
 def test_the_last_share_of_each_task_is_held_out_and_two_episodes_stay():

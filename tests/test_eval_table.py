@@ -1,11 +1,11 @@
-"""The quickstart's table (``lerobot_dcrl.experiments.eval_table``) over a real lerobot-eval run of a task group."""
+"""The quickstart's table (``lerobot_dcrl.evaluation.eval_table``) over a real lerobot-eval run of a task group."""
 
 from pathlib import Path
 
 import pytest
 
 from lerobot_dcrl.envs.maze.generator import resolve_maps
-from lerobot_dcrl.experiments import eval_table
+from lerobot_dcrl.evaluation import eval_table
 from tests.cli import lerobot_eval
 
 PRETRAINED_MAZE = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
@@ -36,7 +36,7 @@ def test_a_group_of_mazes_is_printed_maze_by_maze(tmp_path, capsys):
         "pretrained:0",
     ]
     assert lines[-1].split()[-1] == "20"
-    from lerobot_dcrl.experiments.protocol import success_interval
+    from lerobot_dcrl.evaluation.protocol import success_interval
 
     cells = lines[-1].split()  # all tasks, label, success%, [low, high], return, episodes
     successes = round(float(cells[3].rstrip("%")) / 100 * 20)

@@ -209,7 +209,7 @@ def test_bad_settings_are_clear_errors(tmp_path, capsys):
 @pytest.mark.slow
 def test_demos_matter_rows_claims_and_figure(work_root, tmp_path):
     """The demonstration conditions on the few-shot checkpoints (cached: only evaluations run here)."""
-    from lerobot_dcrl.experiments import demos_matter
+    from lerobot_dcrl.experiments.studies import demos_matter
 
     results = tmp_path / "demos_matter"
     demos_matter.main(["--scale=smoke", "--fold=1", f"--work_root={work_root}", f"--results={results}"])
@@ -254,7 +254,7 @@ def test_demos_matter_evaluates_given_checkpoints_only(work_root, tmp_path):
     """``--checkpoints``: the committed maze DCRL checkpoint under every condition, on both splits, in caches of
     its own (the trained stage's are not taken for it), nothing trained; the claims of the maze's other
     policies read ``not measured``."""
-    from lerobot_dcrl.experiments import demos_matter
+    from lerobot_dcrl.experiments.studies import demos_matter
 
     committed = Path(__file__).resolve().parent.parent / "pretrained" / "dcrl_maze_cpu"
     trained = sorted((work_root / MAZE / "train").rglob("*"))
@@ -315,13 +315,15 @@ def _publish_the_metaworld_checkpoint(work_root: Path, results: Path, out: Path)
 def test_demos_matter_resumes_a_stopped_no_demonstration_run(tmp_path, monkeypatch):
     """A no-demonstration RL run stopped after its first checkpoint (``checkpoints/last`` exists, ``done`` does
     not) is resumed before its evaluations, not evaluated as if trained."""
-    from lerobot_dcrl.experiments import demos_matter
+    from lerobot_dcrl.experiments.studies import demos_matter
 
     s = setting_for("maze", None, "smoke", tmp_path, "cpu")
     for data in ("plain", "plain_train"):  # the exports, cached
         (s.work / "data" / data / "meta").mkdir(parents=True)
         (s.work / "data" / data / "meta" / "info.json").write_text("{}")
-        (s.work / "data" / data / PROVENANCE_FILE).write_text(json.dumps({"tasks": {"MAP01": {}}}))
+        (s.work / "data" / data / PROVENANCE_FILE).write_text(
+            json.dumps({"tasks": {"MAP01": {}}, "policy_inputs": {}})
+        )
     for stage in ("dcrl_bc", "dcrl", "no_demonstration_bc"):  # finished stages
         (s.work / "train" / stage).mkdir(parents=True)
         (s.work / "train" / stage / "done").write_text("")
@@ -433,13 +435,9 @@ def test_the_ten_fold_lanes_share_every_bc_stage_once():
     """tools/ten_fold_bc_lanes.py: lanes A and B together train each registered BC stage exactly once (every new
     fold's DCBC+MT and no-demonstration BC, folds 1-3's second seed and no-demonstration BC, the budget
     continuation of folds 2 and 3), A taking every other one, each fold's DCBC+MT first."""
-    import importlib.util
+    from tests.cli import load_tool
 
-    spec = importlib.util.spec_from_file_location(
-        "lanes", Path(__file__).parent.parent / "tools" / "ten_fold_bc_lanes.py"
-    )
-    lanes = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(lanes)
+    lanes = load_tool("ten_fold_bc_lanes")
     a, b = (lanes.jobs(lanes.LanesConfig(lane=lane)) for lane in ("A", "B"))
     together = {(k, name) for k, name, _ in a + b}
     assert len(together) == len(a) + len(b) and abs(len(a) - len(b)) <= 1

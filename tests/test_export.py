@@ -402,3 +402,26 @@ def test_a_second_export_to_a_root_in_use_refuses_at_once(tmp_path):
         assert not root.exists() and not export.parts_dir_for(root).exists()
     with exclusive(export.lock_file_for(root), "the root"):  # a killed holder leaves no stuck lock
         pass
+
+
+def test_an_export_without_policy_inputs_is_refused_then_upgraded_by_its_export_command(
+    exported_root, tmp_path
+):
+    """A dataset exported before provenance recorded ``policy_inputs``: the policy's reader refuses it in one line
+    naming the fix, and re-running the export on it adds exactly the registry's ``policy_inputs`` (every other
+    key as it was; nothing rolled out again)."""
+    import shutil
+
+    from lerobot_dcrl.demos.dataset import policy_inputs
+
+    old = tmp_path / "old_export"
+    shutil.copytree(exported_root, old)
+    provenance = json.loads((old / PROVENANCE_FILE).read_text())
+    recorded = provenance.pop("policy_inputs")
+    (old / PROVENANCE_FILE).write_text(json.dumps(provenance))
+    with pytest.raises(ValueError, match="re-run its export command"):
+        policy_inputs(old)
+    export_dataset(EXPORT_TASKS, old, ExportSettings(episodes=EXPORT_EPISODES), workers=1)
+    upgraded = json.loads((old / PROVENANCE_FILE).read_text())
+    assert upgraded == {**provenance, "policy_inputs": recorded}
+    assert policy_inputs(old) == policy_inputs(exported_root)

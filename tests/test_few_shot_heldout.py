@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from lerobot_dcrl.envs import metaworld_tasks
-from lerobot_dcrl.experiments import few_shot_heldout
-from lerobot_dcrl.experiments.paired import VERDICTS
+from lerobot_dcrl.evaluation.paired import VERDICTS
 from lerobot_dcrl.experiments.scales import get_scale
+from lerobot_dcrl.experiments.studies import few_shot_heldout
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("experiments")]  # processes; the experiments' fixture
 
@@ -132,7 +132,7 @@ def test_the_unrelated_task_control_is_three_derangements_each_decided_and_poole
 def test_every_row_carries_its_episodes_and_is_rederived_from_them(heldout):
     """A task's row stores its episodes (seed, success, returns, solved at the first step); the row's figures and
     its cell's pooled ``all`` row are what they give."""
-    from lerobot_dcrl.experiments.results import Measured
+    from lerobot_dcrl.evaluation.results import Measured
 
     _, results = heldout
     rows = json.loads(results.with_suffix(".json").read_text())["rows"]
@@ -156,7 +156,8 @@ def test_every_row_carries_its_episodes_and_is_rederived_from_them(heldout):
 
 def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):
     root, results = heldout
-    from lerobot_dcrl.experiments import protocol, stages
+    from lerobot_dcrl.evaluation import protocol
+    from lerobot_dcrl.experiments import stages
 
     monkeypatch.setattr(
         protocol, "run_protocol", lambda cfg: pytest.fail("a finished cell was evaluated again")
@@ -168,7 +169,7 @@ def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):
 
 
 def test_a_lane_trains_and_evaluates_only_its_share_of_a_fold(heldout, monkeypatch):
-    """``fold_cells(policies=...)``, how two lanes share fold 3 (``scripts/heldout_lanes.py``): the no-demonstration
+    """``fold_cells(policies=...)``, how two lanes share fold 3 (``tools/heldout_lanes.py``): the no-demonstration
     policy's share neither trains nor reads the DCBC+MT and DCRL stages, and its cells are the result's."""
     root, results = heldout
     from lerobot_dcrl.experiments.cli import setting_for
@@ -208,7 +209,11 @@ def test_carried_work_resumes_on_a_new_machine_training_and_evaluating_nothing_a
     """``carry``: the work directory packed without its datasets, restored into an empty work root (another
     machine's), reruns the experiment by exporting the datasets again and nothing else."""
     root, results = heldout
-    from lerobot_dcrl.experiments import carry, protocol, stages
+    from lerobot_dcrl.evaluation import protocol
+    from lerobot_dcrl.experiments import stages
+    from tests.cli import load_tool
+
+    carry = load_tool("carry")
 
     runs, fresh, again = tmp_path / "runs", tmp_path / "fresh", tmp_path / "again"
     pack = [
@@ -266,7 +271,7 @@ def test_the_folds_share_one_export_of_the_fifty_tasks(tmp_path):
 def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_path):
     """The equal-CPU comparison on the smoke stages: every arm's cells (the held-out experiment's own, cached),
     the four registered claims decided by the rule, B's per-update curve, and the figure."""
-    from lerobot_dcrl.experiments import rl_vs_bc
+    from lerobot_dcrl.experiments.studies import rl_vs_bc
 
     root, _ = heldout
     results = tmp_path / "rl_vs_bc"

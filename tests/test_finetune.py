@@ -9,7 +9,7 @@ import torch
 from datasets_build.export import DEFAULT_REPO_ID
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.demos.training import sample_finetuning_batch
-from lerobot_dcrl.experiments.finetune import FinetuneSettings, finetune_policy
+from lerobot_dcrl.training.finetune import FinetuneSettings, finetune_policy
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +76,7 @@ def test_finetuning_stops_at_the_first_step_under_the_threshold(policy, bank):
 
 
 def test_default_threshold_is_the_papers_squared_error_one(policy):
-    from lerobot_dcrl.experiments.finetune import loss_threshold
+    from lerobot_dcrl.training.finetune import loss_threshold
 
     assert loss_threshold(policy, FinetuneSettings()) == 0.05  # continuous Meta-World actions
 

@@ -11,12 +11,13 @@ from safetensors.numpy import load_file
 
 from datasets_build.export import DEFAULT_REPO_ID
 from lerobot_dcrl.demos.dataset import DemonstrationBank
-from lerobot_dcrl.experiments import gpu_path
-from tests.cli import lerobot_eval
+from tests.cli import lerobot_eval, load_tool
+
+gpu_path = load_tool("gpu_path")
 
 pytestmark = pytest.mark.slow  # every test here starts a process
 
-SCRIPT = gpu_path.__file__.replace("lerobot_dcrl/experiments/gpu_path.py", "scripts/gpu_train_dcbc.py")
+SCRIPT = gpu_path.__file__.replace("tools/gpu_path.py", "tools/gpu_train_dcbc.py")
 WITHOUT_LEROBOT = "import sys, runpy; sys.modules['lerobot'] = None; sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')"
 
 

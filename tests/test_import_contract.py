@@ -1,9 +1,11 @@
-"""The import contract: dependencies run one way, and no module imports one that imports it back.
+"""The import contract: dependencies run one way, down the layers of docs/architecture.md, and no module
+imports one that imports it back.
 
-The library (``lerobot_dcrl`` and the plugin entry module) never imports the build tools (``datasets_build``);
-the library outside ``lerobot_dcrl.experiments`` never imports the experiments; the experiments reach the
-exporter and the experts through their commands only. Imports inside functions count: a lazy import is still a
-dependency.
+Every module of the package and of the build tools has a layer (``LAYERS``, lowest first); an import may go to its
+own layer or a lower one, never up. So the library never imports the build tools (``datasets_build``, the top),
+the experiments reach the exporter and the experts through their commands only, and the operations tools
+(``tools/``, outside the wheel) are imported by nothing of the package. Imports inside functions count: a lazy
+import is still a dependency.
 """
 
 import ast
@@ -80,6 +82,71 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def _is(module: str, package: str) -> bool:
     return module == package or module.startswith(package + ".")
+
+
+# The layers, lowest first: (name, the modules or packages in it). docs/architecture.md's table lists the same.
+LAYERS = [
+    ("helpers", ["lerobot_dcrl.atomic", "lerobot_dcrl.checks", "lerobot_dcrl.cli_errors", "lerobot_dcrl.cli_flags",
+                 "lerobot_dcrl.extras", "lerobot_dcrl.paths", "lerobot_dcrl.returns", "lerobot_dcrl.hub",
+                 "lerobot_dcrl.optimizer", "lerobot_dcrl.lerobot_compat", "lerobot_dcrl_forkserver"]),
+    ("network", ["lerobot_dcrl.network"]),
+    ("demonstrations", ["lerobot_dcrl.demos"]),
+    ("envs", ["lerobot_dcrl.envs"]),
+    ("reporting", ["lerobot_dcrl.reporting"]),
+    ("policy", ["lerobot_dcrl.configuration_dcrl", "lerobot_dcrl.modeling_dcrl", "lerobot_dcrl.processor_dcrl",
+                "lerobot_dcrl.behaviour_cloning", "lerobot_dcrl", "lerobot_policy_dcrl"]),
+    ("rl", ["lerobot_dcrl.rl"]),
+    ("training", ["lerobot_dcrl.training"]),
+    ("evaluation", ["lerobot_dcrl.evaluation"]),
+    ("experiments", ["lerobot_dcrl.experiments"]),
+    ("studies", ["lerobot_dcrl.experiments.studies"]),
+    ("build tools", ["datasets_build"]),
+]  # fmt: skip
+
+
+def layer_of(module: str) -> int:
+    """The rank of ``module``'s layer: its longest matching entry (``lerobot_dcrl.experiments.studies.x`` is a
+    study, ``lerobot_dcrl.experiments.stages`` an experiment, ``lerobot_dcrl`` itself the plugin's registration)."""
+    best = max(
+        ((len(entry), rank) for rank, (_, entries) in enumerate(LAYERS) for entry in entries
+         if module == entry or (entry != "lerobot_dcrl" and _is(module, entry))),
+        default=None,
+    )  # fmt: skip
+    if best is None:
+        raise AssertionError(f"{module} is in no layer: add it to LAYERS (and to docs/architecture.md)")
+    return best[1]
+
+
+def upward_edges(graph: dict[str, set[str]]) -> list[str]:
+    return sorted(
+        f"{module} ({LAYERS[layer_of(module)][0]}) -> {target} ({LAYERS[layer_of(target)][0]})"
+        for module, targets in graph.items() for target in targets if layer_of(target) > layer_of(module)
+    )  # fmt: skip
+
+
+def test_imports_run_down_the_layers():
+    wrong = upward_edges(import_graph(project_modules()))
+    assert not wrong, "imports against the layer order (docs/architecture.md):\n" + "\n".join(wrong)
+
+
+def test_the_layer_check_sees_an_upward_edge():
+    graph = {"lerobot_dcrl.network.attention": {"lerobot_dcrl.envs.benchmarks"},
+             "lerobot_dcrl.experiments.stages": {"lerobot_dcrl.experiments.studies.rl_vs_bc"},
+             "lerobot_dcrl.evaluation.protocol": {"lerobot_dcrl.reporting.tables"}}  # fmt: skip
+    assert [edge.split(" ")[0] for edge in upward_edges(graph)] == [
+        "lerobot_dcrl.experiments.stages", "lerobot_dcrl.network.attention"]  # fmt: skip
+
+
+def test_the_layer_table_of_the_architecture_doc_is_the_tests():
+    """docs/architecture.md's layer table names the layers in this order."""
+    doc = (REPO / "docs" / "architecture.md").read_text()
+    table = doc[doc.index("## The layers") : doc.index("## Where each fact lives")]
+    rows = [
+        line.split("|")[1].strip()
+        for line in table.splitlines()
+        if line.startswith("| ") and "---" not in line
+    ]
+    assert rows[1:] == [name for name, _ in LAYERS] + ["operations tools"], rows
 
 
 def test_the_library_never_imports_the_build_tools_or_the_experiments():

@@ -285,7 +285,8 @@ def test_the_maze_study_runs_both_policies_on_the_hidden_goal_variant_and_decide
     action selection chosen on the training tasks (the higher success of the two, ties to mode) and used for all
     its held-out cells, every condition on the protocol's seeds with its episodes, the claims decided by the rule;
     a second run evaluates nothing again."""
-    from lerobot_dcrl.experiments import maze_few_shot, stages
+    from lerobot_dcrl.experiments import stages
+    from lerobot_dcrl.experiments.studies import maze_few_shot
 
     args = ["--scale=smoke", "--variants=[hidden_goal]", "--policies=[dcbc_mt,no_demo_bc]",
             f"--work_root={tmp_path / 'work'}", f"--results={tmp_path / 'maze_few_shot'}"]  # fmt: skip
@@ -321,6 +322,6 @@ def test_the_maze_study_runs_both_policies_on_the_hidden_goal_variant_and_decide
 
     monkeypatch.setattr(stages, "run", lambda *a, **k: pytest.fail("trained or exported again"))
     monkeypatch.setattr(
-        "lerobot_dcrl.experiments.protocol.run_protocol", lambda *a: pytest.fail("evaluated again")
+        "lerobot_dcrl.evaluation.protocol.run_protocol", lambda *a: pytest.fail("evaluated again")
     )
     maze_few_shot.main(args)

@@ -1,5 +1,5 @@
 """One writer of tables, figures and result files: every Markdown table goes through
-``lerobot_dcrl.experiments.tables.markdown_table``, every PNG through ``save_figure``, every ``results/<name>``
+``lerobot_dcrl.reporting.tables.markdown_table``, every PNG through ``save_figure``, every ``results/<name>``
 file set through ``write_result`` (each file atomic), so that tables look alike and a kill never leaves half a
 result."""
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 FOLDERS = ("lerobot_dcrl", "datasets_build", "scripts", "benchmarks", "tools")
-WRITER = REPO / "lerobot_dcrl" / "experiments" / "tables.py"
+WRITER = REPO / "lerobot_dcrl" / "reporting" / "tables.py"
 HAND_BUILT = {
     "a Markdown table rule": re.compile(r"""["'][|]?\s*---\s*[|]"""),
     "a savefig": re.compile(r"\.savefig\("),

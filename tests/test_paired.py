@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes, sign_test, verdict
+from lerobot_dcrl.evaluation.paired import mcnemar, paired_outcomes, sign_test, verdict
 
 
 def test_mcnemar_counts_only_discordant_pairs_and_gives_the_exact_binomial_p():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_dcrl.experiments.protocol import across_tasks, rollout_metrics, task_summary
+from lerobot_dcrl.evaluation.protocol import across_tasks, rollout_metrics, task_summary
 from tests.cli import lerobot_eval, lerobot_train, run_cli
 from tests.conftest import MAZE_REPO_ID
 
@@ -56,7 +56,7 @@ def maze_checkpoint(maze_root, tmp_path_factory):
 def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint, maze_root, tmp_path):
     env_args = ["--env.type=dcrl_maze", "--env.task=MAP01,MAP51", f"--env.demo_root={maze_root}",
                 "--env.episode_length=40", "--env.render_size=32"]  # fmt: skip
-    protocol = [sys.executable, "-m", "lerobot_dcrl.experiments.protocol", f"--policy.path={maze_checkpoint}",
+    protocol = [sys.executable, "-m", "lerobot_dcrl.evaluation.protocol", f"--policy.path={maze_checkpoint}",
                 *env_args, "--n_demos=[1,2]", "--eval.n_episodes=2", "--eval.batch_size=2", f"--output_dir={tmp_path}"]  # fmt: skip
     done = run_cli(protocol)
     printed = done.stdout
@@ -86,7 +86,7 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
         assert outcomes["success"] == pytest.approx([float(s) for s in task["metrics"]["successes"]])
 
     # the experiments' in-process path: the config built from the same flags evaluates the same episodes
-    from lerobot_dcrl.experiments.protocol import protocol_config, run_protocol
+    from lerobot_dcrl.evaluation.protocol import protocol_config, run_protocol
 
     flags = [*protocol[4:-1], f"--output_dir={tmp_path / 'in_process'}"]
     assert run_protocol(protocol_config(maze_checkpoint, flags))["per_n"] == results["per_n"]
@@ -99,7 +99,7 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
 
 def test_a_policy_is_required(maze_root):
     from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
-    from lerobot_dcrl.experiments.protocol import ProtocolConfig, run_protocol
+    from lerobot_dcrl.evaluation.protocol import ProtocolConfig, run_protocol
 
     with pytest.raises(ValueError, match="give the policy to evaluate"):
         run_protocol(ProtocolConfig(env=DcrlMazeEnvConfig(task="MAP51")))
@@ -110,7 +110,7 @@ def test_in_process_evaluations_take_policy_overrides_of_the_checkpoint(tmp_path
     checkpoint's config, as the command does; the rest of the flags configure the protocol."""
     from pathlib import Path
 
-    from lerobot_dcrl.experiments.protocol import protocol_config
+    from lerobot_dcrl.evaluation.protocol import protocol_config
 
     checkpoint = Path(__file__).parent.parent / "pretrained" / "dcrl_maze_cpu"
     flags = ["--env.type=dcrl_maze", "--env.task=MAP51", "--n_demos=[1]", f"--output_dir={tmp_path}"]

@@ -1,8 +1,8 @@
 """The report's "ours" cells (issue: tests that fail when a feature breaks): computed here from hand-built results
 and compared with what ``comparison_table`` prints, instead of checking only the paper's constants."""
 
+from lerobot_dcrl.evaluation.protocol import across_tasks, task_summary
 from lerobot_dcrl.experiments import report
-from lerobot_dcrl.experiments.protocol import across_tasks, task_summary
 
 
 def _entry(success_by_n: dict[int, list[float]], frames: dict) -> dict:

@@ -8,9 +8,9 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-import lerobot_dcrl.experiments.reptile as reptile
+import lerobot_dcrl.training.reptile as reptile
 from datasets_build.export import DEFAULT_REPO_ID
-from lerobot_dcrl.experiments.reptile import ReptileSettings, build_policy, meta_train
+from lerobot_dcrl.training.reptile import ReptileSettings, build_policy, meta_train
 
 TINY = ReptileSettings(inner_updates=2, outer_updates=4, batch_size=4, save_every=2, meta_learning_rate=0.5)
 

@@ -1,4 +1,4 @@
-"""The typed results (``lerobot_dcrl.experiments.results``): they read what the protocol writes and what is
+"""The typed results (``lerobot_dcrl.evaluation.results``): they read what the protocol writes and what is
 committed under ``results/``, and one pooling serves every table."""
 
 import json
@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_dcrl.experiments.protocol import across_tasks, success_interval, task_summary
-from lerobot_dcrl.experiments.results import Measured, ProtocolResult, ResultRow
+from lerobot_dcrl.evaluation.protocol import across_tasks, success_interval, task_summary
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow
 
 REPO = Path(__file__).resolve().parent.parent
 

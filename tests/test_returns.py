@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_dcrl.experiments.protocol import rollout_metrics
+from lerobot_dcrl.evaluation.protocol import rollout_metrics
 from lerobot_dcrl.returns import discounted_return, episode_metrics, mean_metrics, returns_to_go
 
 

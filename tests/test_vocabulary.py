@@ -12,21 +12,22 @@ from pathlib import Path
 import pytest
 
 from datasets_build import export, maze_baselines, ppo_experts
-from lerobot_dcrl.experiments import (
-    carry,
-    cli,
+from lerobot_dcrl.evaluation import eval_table
+from lerobot_dcrl.experiments import cli, pretrained
+from lerobot_dcrl.experiments.studies import (
+    bc_sampler_quality,
+    demonstration_swap,
     demos_matter,
-    eval_table,
     few_shot_heldout,
-    finetune,
-    gpu_path,
     maze_few_shot,
-    pretrained,
-    reptile,
+    maze_reward_scaling,
     rl_improves_on_bc,
     rl_vs_bc,
 )
-from tests.cli import BIN
+from lerobot_dcrl.training import finetune, reptile
+from tests.cli import BIN, load_tool
+
+carry, gpu_path = load_tool("carry"), load_tool("gpu_path")
 
 REPO = Path(__file__).resolve().parent.parent
 FLAG = re.compile(r"^--[a-z0-9_]+(\.[a-z0-9_*]+)*$")
@@ -92,17 +93,35 @@ DRACCUS_COMMANDS = {
     "train-experts": (ppo_experts.TrainExpertsConfig, "lerobot-dcrl-train-experts"),
     "experiment run": (cli.RunConfig, "lerobot-dcrl-experiment run"),
     "experiment report": (cli.ReportConfig, "lerobot-dcrl-experiment report"),
-    "few_shot_heldout": (few_shot_heldout.FewShotHeldoutConfig, "lerobot_dcrl.experiments.few_shot_heldout"),
-    "demos_matter": (demos_matter.DemosMatterConfig, "lerobot_dcrl.experiments.demos_matter"),
+    "few_shot_heldout": (
+        few_shot_heldout.FewShotHeldoutConfig,
+        "lerobot_dcrl.experiments.studies.few_shot_heldout",
+    ),
+    "demos_matter": (demos_matter.DemosMatterConfig, "lerobot_dcrl.experiments.studies.demos_matter"),
     "pretrained": (pretrained.PublishConfig, "lerobot_dcrl.experiments.pretrained"),
-    "eval_table": (eval_table.EvalTableConfig, "lerobot_dcrl.experiments.eval_table"),
-    "carry": (carry.CarryConfig, "lerobot_dcrl.experiments.carry"),
-    "rl_improves_on_bc": (rl_improves_on_bc.ProofSettings, "lerobot_dcrl.experiments.rl_improves_on_bc"),
-    "rl_vs_bc": (rl_vs_bc.RLvsBCConfig, "lerobot_dcrl.experiments.rl_vs_bc"),
-    "maze_few_shot": (maze_few_shot.MazeFewShotConfig, "lerobot_dcrl.experiments.maze_few_shot"),
+    "eval_table": (eval_table.EvalTableConfig, "lerobot_dcrl.evaluation.eval_table"),
+    "carry": (carry.CarryConfig, "tools/carry.py"),
+    "rl_improves_on_bc": (
+        rl_improves_on_bc.ProofSettings,
+        "lerobot_dcrl.experiments.studies.rl_improves_on_bc",
+    ),
+    "rl_vs_bc": (rl_vs_bc.RLvsBCConfig, "lerobot_dcrl.experiments.studies.rl_vs_bc"),
+    "maze_few_shot": (maze_few_shot.MazeFewShotConfig, "lerobot_dcrl.experiments.studies.maze_few_shot"),
     "maze_baselines": (maze_baselines.MazeBaselinesConfig, "datasets_build.maze_baselines"),
-    "gpu_path pack": (gpu_path.PackConfig, "lerobot_dcrl.experiments.gpu_path pack"),
-    "gpu_path checkpoint": (gpu_path.CheckpointConfig, "lerobot_dcrl.experiments.gpu_path checkpoint"),
+    "bc_sampler_quality": (
+        bc_sampler_quality.BCSamplerQualityConfig,
+        "lerobot_dcrl.experiments.studies.bc_sampler_quality",
+    ),
+    "demonstration_swap": (
+        demonstration_swap.DemonstrationSwapConfig,
+        "lerobot_dcrl.experiments.studies.demonstration_swap",
+    ),
+    "maze_reward_scaling": (
+        maze_reward_scaling.SummaryConfig,
+        "lerobot_dcrl.experiments.studies.maze_reward_scaling",
+    ),
+    "gpu_path pack": (gpu_path.PackConfig, "tools/gpu_path.py pack"),
+    "gpu_path checkpoint": (gpu_path.CheckpointConfig, "tools/gpu_path.py checkpoint"),
 }
 
 
@@ -116,19 +135,18 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_no_experiment_script_builds_its_flags_with_argparse():
-    """The experiments' ``python -m`` scripts parse draccus configs too (listed above, so their --help is checked)."""
-    scripts = {
-        p.stem for p in (REPO / "lerobot_dcrl" / "experiments").glob("*.py") if "def main(" in p.read_text()
-    }
-    consoles = {"cli", "protocol", "finetune", "reptile"}  # console scripts, checked above
-    assert scripts - consoles == {
-        prog.split()[0].removeprefix("lerobot_dcrl.experiments.")
-        for _, prog in DRACCUS_COMMANDS.values()
-        if prog.startswith("lerobot_dcrl.experiments.")
-    }
-    for name in scripts:
-        path = REPO / "lerobot_dcrl" / "experiments" / f"{name}.py"
-        assert "argparse" not in _imports(path), f"lerobot_dcrl.experiments.{name} imports argparse"
+    """Every ``python -m`` command of the package (a module with a ``main``) parses a draccus config and is listed
+    above (so its --help is checked); the console scripts' modules are checked above."""
+    modules = {
+        ".".join(p.relative_to(REPO).with_suffix("").parts): p
+        for p in (REPO / "lerobot_dcrl").rglob("*.py") if "def main(" in p.read_text()
+    }  # fmt: skip
+    consoles = {target.split(":")[0] for target in
+                tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"].values()}  # fmt: skip
+    listed = {prog.split()[0] for _, prog in DRACCUS_COMMANDS.values() if prog.startswith("lerobot_dcrl.")}
+    assert set(modules) - consoles == listed
+    for name, path in modules.items():
+        assert "argparse" not in _imports(path), f"{name} imports argparse"
 
 
 def test_no_benchmark_or_script_builds_its_flags_with_argparse():
@@ -139,12 +157,12 @@ def test_no_benchmark_or_script_builds_its_flags_with_argparse():
     text, on the line above it, and a file with a config parses it with ``parse_config``."""
     import ast
 
-    folders = [REPO / "benchmarks", REPO / "scripts", REPO / "lerobot_dcrl" / "experiments"]
-    files = sorted(path for folder in folders for path in folder.glob("*.py"))
+    folders = [REPO / "benchmarks", REPO / "scripts", REPO / "tools", REPO / "lerobot_dcrl"]
+    files = sorted(path for folder in folders for path in folder.rglob("*.py"))
     assert len(files) > 20, files
     for path in files:
         assert "argparse" not in _imports(path), f"{path.relative_to(REPO)} imports argparse"
-    for path in (p for p in files if p.parent.name in ("benchmarks", "scripts")):
+    for path in (p for p in files if p.parent.name in ("benchmarks", "scripts", "tools")):
         source = path.read_text()
         lines = source.splitlines()
         dataclasses_here = [

@@ -27,7 +27,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
 from lerobot_dcrl.experiments.cli import setting_for
-from lerobot_dcrl.experiments.few_shot_heldout import continued_bc, share_export
+from lerobot_dcrl.experiments.studies.few_shot_heldout import continued_bc, share_export
 
 BUDGET = "dcbc_mt_budget"  # the continued run's directory (few_shot_heldout.continued_bc)
 SECOND_SEED = 2000  # lerobot-train's default seed is 1000: the committed folds 1-3 checkpoints used it

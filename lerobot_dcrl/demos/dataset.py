@@ -90,14 +90,15 @@ class PolicyInputs:
 
 
 def policy_inputs(root: str | Path) -> PolicyInputs | None:
-    """The dataset's ``PolicyInputs``: from its provenance, or, for an export written before they were recorded,
-    from the registry entry of the benchmark it names; None for a dataset this project did not export."""
+    """The dataset's ``PolicyInputs``, from its provenance; None for a dataset this project did not export."""
     provenance = read_provenance(root)
     stored = provenance.get("policy_inputs")
     if stored is None and "benchmark" in provenance:
-        from lerobot_dcrl.envs.benchmarks import get_benchmark
-
-        stored = get_benchmark(provenance["benchmark"]).policy_inputs()
+        raise ValueError(
+            f"{Path(root) / PROVENANCE_FILE} was exported before datasets recorded what a policy reads "
+            f"(policy_inputs): re-run its export command (it adds them; nothing is rolled out again): "
+            f"{provenance.get('command', 'lerobot-dcrl-export --dataset.root ' + str(root) + ' ...')}"
+        )
     if stored is None:
         return None
     indices = stored["paper_state_indices"]

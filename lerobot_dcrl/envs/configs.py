@@ -257,7 +257,7 @@ def check_demonstrations(tasks: list[str], config, n_demos: int) -> None:
 
 def make_task_env(config, task: str, n_envs: int, demo_task: str | None = None) -> gym.vector.VectorEnv:
     """One task's vector env of ``n_envs`` sub-envs in this process, as LeRobot's ``make_env`` builds it, its
-    demonstrations from ``demo_task`` (default: the config's own choice; ``scripts/demonstration_swap.py`` gives
+    demonstrations from ``demo_task`` (default: the config's own choice; ``lerobot_dcrl/experiments/studies/demonstration_swap.py`` gives
     any task's)."""
     demo_task = demo_task or demo_task_of(config)[task]
     if LEROBOT_07:

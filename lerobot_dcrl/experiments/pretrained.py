@@ -8,7 +8,7 @@ of the result: demos_matter's splits and conditions, or one fold's held-out task
 and, once a published checkpoint is evaluated again (``demos_matter --checkpoints``), ``--remeasure=true
 --policy.name=dcrl --benchmark=maze --output_dir=pretrained/dcrl_maze_cpu`` rewrites its card's Measured section.
 
-The card is the plugin's model card (``lerobot_dcrl.model_card``) with a ``Measured`` section: one line per
+The card is the plugin's model card (``lerobot_dcrl.reporting.model_card``) with a ``Measured`` section: one line per
 (split, demonstration condition) of the result, with its episodes, 95% interval and floor. An existing
 ``--output_dir`` is replaced only with ``--overwrite=true``; the new one is built beside it and renamed into place.
 """
@@ -23,8 +23,8 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments.stages import benchmark_rl_options
-from lerobot_dcrl.experiments.tables import markdown_table, row_success
-from lerobot_dcrl.model_card import CARD_FILE, write_model_card
+from lerobot_dcrl.reporting.model_card import CARD_FILE, write_model_card
+from lerobot_dcrl.reporting.tables import markdown_table, row_success
 
 POLICIES = {  # demos_matter's policy names: how each was trained
     "dcbc_mt": "DCBC+MT (behaviour cloning with `lerobot-train --policy.type=dcrl`)",
@@ -83,7 +83,7 @@ def training_text(
     bc, rl, paper = budget["bc"], budget["rl"], budget["paper_fraction"]
     fold_text = "" if fold is None else f" fold {fold}"
     tasks = "training maze MAP01-50" if benchmark == "maze" else f"training task of Meta-World{fold_text}"
-    text = (f"{POLICIES[policy]} at the `{budget['scale']}` scale (`python -m lerobot_dcrl.experiments.demos_matter "
+    text = (f"{POLICIES[policy]} at the `{budget['scale']}` scale (`python -m lerobot_dcrl.experiments.studies.demos_matter "
             f"--scale {budget['scale']}`): {budget['episodes_per_task']} PPO-expert episodes of each "
             f"{tasks} (`lerobot-dcrl-export --benchmark {benchmark}`); behaviour cloning {bc['steps']} steps at batch "
             f"{bc['batch_size']} = {bc['steps'] * bc['batch_size']:,} samples ({paper['bc_samples']:.1%} of the "
@@ -167,7 +167,7 @@ def heldout_training_text(report: dict, policy: str, fold: int, code: str) -> st
     budgets = report["budgets"]
     bc, rl = budgets["bc"], budgets["rl"]
     text = (f"{POLICIES[policy]} at the `{budgets['scale']}` scale (`python -m "
-            f"lerobot_dcrl.experiments.few_shot_heldout --folds='[{fold}]' --scale={budgets['scale']}`) on fold {fold}'s 45 "
+            f"lerobot_dcrl.experiments.studies.few_shot_heldout --folds='[{fold}]' --scale={budgets['scale']}`) on fold {fold}'s 45 "
             f"training tasks of Meta-World: behaviour cloning {bc['steps']} steps at batch {bc['batch_size']} "
             f"({budgets['paper_fraction_bc']:.1%} of the 100k x 256 we assume for the paper, whose Table 3 gives no "
             "step count)")  # fmt: skip
@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> None:
     checkpoint, policy = config.policy.path, config.policy.name
     if not config.results.is_file():
         raise FileNotFoundError(
-            f"no result at {config.results}; run lerobot_dcrl.experiments.demos_matter first"
+            f"no result at {config.results}; run lerobot_dcrl.experiments.studies.demos_matter first"
         )
     report = json.loads(config.results.read_text())
     if config.remeasure:

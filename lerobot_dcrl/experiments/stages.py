@@ -20,7 +20,7 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import exclusive, write_json
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark
-from lerobot_dcrl.experiments.results import ProtocolResult
+from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.lerobot_compat import tracking_off_flags
 
 BIN = Path(sys.executable).parent
@@ -65,9 +65,16 @@ def run(command: list, log: Path, poll_s: float = 2.0) -> None:
 
 
 # -- datasets -----------------------------------------------------------------------------------------------
+def exported(root: Path) -> bool:
+    """Whether ``root`` is a finished export that records what a policy reads (an older one is upgraded by
+    re-running its export command, which adds ``policy_inputs`` and rolls nothing out again)."""
+    path = root / PROVENANCE_FILE
+    return path.is_file() and "policy_inputs" in json.loads(path.read_text())
+
+
 def export(bench: Benchmark, tasks: list[str], episodes: int, root: Path, *options: str) -> Path:
     """``lerobot-dcrl-export`` of ``tasks`` (the committed PPO experts; ``options``: demonstrator variants)."""
-    if not (root / PROVENANCE_FILE).is_file():
+    if not exported(root):
         run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--tasks={','.join(tasks)}",
              f"--episodes={episodes}", f"--dataset.root={root}", f"--dataset.repo_id={bench.repo_id}", *options],
             root.with_name(root.name + ".log"))  # fmt: skip
@@ -77,7 +84,7 @@ def export(bench: Benchmark, tasks: list[str], episodes: int, root: Path, *optio
 def subset(bench: Benchmark, source: Path, tasks: list[str], root: Path, hold_out_share: float = 0.0) -> Path:
     """The episodes of ``tasks`` only (a fold's training set), cut from ``source`` (``lerobot-dcrl-export --subset_of``);
     ``hold_out_share``: without the last share of each task's episodes (held out for early stopping)."""
-    if not (root / PROVENANCE_FILE).is_file():
+    if not exported(root):
         hold_out = [f"--hold_out_share={hold_out_share}"] if hold_out_share else []
         run([BIN / "lerobot-dcrl-export", f"--benchmark={bench.name}", f"--subset_of={source}",
              f"--tasks={','.join(tasks)}", f"--dataset.root={root}", f"--dataset.repo_id={bench.repo_id}", *hold_out],
@@ -101,8 +108,8 @@ def early_stop(bench: Benchmark, dataset: Path, out: Path, share: float) -> Path
     record = out / EARLY_STOPPING_FILE
     if not record.is_file():
         from lerobot_dcrl.demos.dataset import DemonstrationBank, episodes_by_task
-        from lerobot_dcrl.early_stopping import held_out_episodes, select_checkpoint
         from lerobot_dcrl.modeling_dcrl import DcrlPolicy
+        from lerobot_dcrl.training.early_stopping import held_out_episodes, select_checkpoint
 
         held_out = held_out_episodes(episodes_by_task(bench.repo_id, dataset), share)
         checkpoints = {
@@ -297,7 +304,7 @@ def protocol(
                  f"--eval.n_episodes={budget.episodes}", f"--eval.batch_size={budget.batch_size}", *options,
                  f"--output_dir={out}"]  # fmt: skip
         if in_process:
-            from lerobot_dcrl.experiments.protocol import protocol_config, run_protocol
+            from lerobot_dcrl.evaluation.protocol import protocol_config, run_protocol
 
             run_protocol(protocol_config(policy, flags))
         else:

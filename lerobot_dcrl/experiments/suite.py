@@ -17,8 +17,8 @@ import numpy as np
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import demonstrator_figures, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark, get_benchmark
+from lerobot_dcrl.evaluation.protocol import across_tasks
 from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.protocol import across_tasks
 from lerobot_dcrl.experiments.scales import Scale
 
 FOLD_SEED = 0  # which training tasks the number-of-training-tasks experiment keeps

@@ -72,7 +72,7 @@ def save_pretrained_model(
     preprocessor.save_pretrained(directory)
     postprocessor.save_pretrained(directory)
     if training is not None:
-        from lerobot_dcrl.model_card import write_model_card
+        from lerobot_dcrl.reporting.model_card import write_model_card
 
         write_model_card(directory, policy.config, dataset_repo_id, training)
 

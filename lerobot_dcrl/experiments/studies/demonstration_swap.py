@@ -5,7 +5,7 @@ how the task's object moved (its distance to the goal at the start and after the
 went (its closest approach to the object, its distance to the goal at the end); Meta-World's state: the hand at
 [0:3], the object at [4:7], the goal at [36:39]. Prints and writes the means per demonstration task.
 
-    .venv/bin/python scripts/demonstration_swap.py \\
+    .venv/bin/python -m lerobot_dcrl.experiments.studies.demonstration_swap \\
         --policy pretrained/dcbc_mt_metaworld_fold3_heldout_cpu --task door-close-v3 \\
         --demo_tasks='[door-close-v3,faucet-open-v3,door-open-v3]' --demos outputs/experiments/metaworld_fold1_cpu/data/plain
 
@@ -28,7 +28,7 @@ HAND, OBJECT, GOAL = slice(0, 3), slice(4, 7), slice(36, 39)  # Meta-World v3's 
 
 @dataclass
 class DemonstrationSwapConfig:
-    """``python scripts/demonstration_swap.py``: one task played with each of several tasks' demonstrations."""
+    """``python -m lerobot_dcrl.experiments.studies.demonstration_swap``: one task played with each of several tasks' demonstrations."""
 
     # The dcrl checkpoint (a pretrained_model directory; required).
     policy: Path | None = None
@@ -61,12 +61,14 @@ class DemonstrationSwapConfig:
 
 @one_line_errors("demonstration_swap")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(DemonstrationSwapConfig, argv, "scripts/demonstration_swap.py")
+    config = parse_config(
+        DemonstrationSwapConfig, argv, "lerobot_dcrl/experiments/studies/demonstration_swap.py"
+    )
 
     from lerobot.scripts.lerobot_eval import rollout
 
     from lerobot_dcrl.envs.configs import check_demonstrations, make_task_env
-    from lerobot_dcrl.experiments.protocol import (
+    from lerobot_dcrl.evaluation.protocol import (
         episode_ends,
         load_protocol_policy,
         protocol_config,

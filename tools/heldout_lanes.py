@@ -1,12 +1,12 @@
-"""The held-out experiment (``lerobot_dcrl.experiments.few_shot_heldout``) on two cores: two processes, each
+"""The held-out experiment (``lerobot_dcrl.experiments.studies.few_shot_heldout``) on two cores: two processes, each
 training and evaluating its share of the folds' cached stages, one export of the 50 tasks for all folds.
 
-    OMP_NUM_THREADS=1 nohup nice python scripts/heldout_lanes.py --lane=A > laneA.log 2>&1 &   # the export, fold 1 (with its curve), fold 3's no-demonstration policy
-    OMP_NUM_THREADS=1 nohup nice python scripts/heldout_lanes.py --lane=B > laneB.log 2>&1 &   # waits for the export, then fold 2 and fold 3's DCBC+MT and DCRL
+    OMP_NUM_THREADS=1 nohup nice python tools/heldout_lanes.py --lane=A > laneA.log 2>&1 &   # the export, fold 1 (with its curve), fold 3's no-demonstration policy
+    OMP_NUM_THREADS=1 nohup nice python tools/heldout_lanes.py --lane=B > laneB.log 2>&1 &   # waits for the export, then fold 2 and fold 3's DCBC+MT and DCRL
 
 (the two shares take about the same CPU time: fold 1's curve and training-task cells against fold 3's
-policies), then ``python -m lerobot_dcrl.experiments.few_shot_heldout --folds='[1,2,3]' --scale=cpu`` writes the
-result from the caches. On another machine, ``python -m lerobot_dcrl.experiments.carry --action=restore`` first
+policies), then ``python -m lerobot_dcrl.experiments.studies.few_shot_heldout --folds='[1,2,3]' --scale=cpu`` writes the
+result from the caches. On another machine, ``python tools/carry.py --action=restore`` first
 (runs/).
 """
 
@@ -18,15 +18,20 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
 from lerobot_dcrl.experiments.cli import setting_for
-from lerobot_dcrl.experiments.few_shot_heldout import CURVE_FOLD, POLICY_NAMES, fold_cells, share_export
 from lerobot_dcrl.experiments.scales import get_scale
+from lerobot_dcrl.experiments.studies.few_shot_heldout import (
+    CURVE_FOLD,
+    POLICY_NAMES,
+    fold_cells,
+    share_export,
+)
 
 LAST_FOLD = 3  # its policies are shared between the lanes
 
 
 @dataclass
 class HeldoutLanesConfig:
-    """``python scripts/heldout_lanes.py``: one of the held-out experiment's two lanes (see the module's doc)."""
+    """``python tools/heldout_lanes.py``: one of the held-out experiment's two lanes (see the module's doc)."""
 
     # The lane: A (the export, fold 1 with its curve, fold 3's no-demonstration policy) or B (waits for the
     # export, then fold 2 and fold 3's DCBC+MT and DCRL) (required).
@@ -44,7 +49,7 @@ class HeldoutLanesConfig:
 
 @one_line_errors("heldout_lanes")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(HeldoutLanesConfig, argv, "scripts/heldout_lanes.py")
+    config = parse_config(HeldoutLanesConfig, argv, "tools/heldout_lanes.py")
     settings = {k: setting_for("metaworld", k, config.scale, config.work_root, "cpu") for k in (1, 2, 3)}
     first = settings[CURVE_FOLD]
     if config.lane == "A":

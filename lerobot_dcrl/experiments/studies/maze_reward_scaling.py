@@ -2,7 +2,7 @@
 scaling (``--ppo.normalize_rewards``), per update (training success and return of the sampled policy, value
 loss, entropy) and evaluated by the protocol on 10 training mazes with 3 of their own demonstrations.
 
-    .venv/bin/python scripts/summarize_maze_reward_scaling.py --work=outputs/maze_rl --out=results/maze_reward_scaling
+    .venv/bin/python -m lerobot_dcrl.experiments.studies.maze_reward_scaling --work=outputs/maze_rl --out=results/maze_reward_scaling
 """
 
 import json
@@ -11,9 +11,9 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
-from lerobot_dcrl.experiments.results import ProtocolResult
-from lerobot_dcrl.experiments.tables import markdown_table, save_figure, write_result
+from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.reporting.tables import markdown_table, save_figure, write_result
 
 RUNS = {
     "bc": "BC checkpoint (start)",
@@ -24,7 +24,7 @@ RUNS = {
 
 @dataclass
 class SummaryConfig:
-    """``scripts/summarize_maze_reward_scaling.py``: the summary of scripts/maze_reward_scaling.sh's runs."""
+    """``lerobot_dcrl/experiments/studies/maze_reward_scaling.py``: the summary of scripts/maze_reward_scaling.sh's runs."""
 
     # The runs' directory (maze_reward_scaling.sh's W).
     work: Path = Path("outputs/maze_rl")
@@ -32,9 +32,9 @@ class SummaryConfig:
     out: Path = Path("results/maze_reward_scaling")
 
 
-@one_line_errors("scripts/summarize_maze_reward_scaling.py")
+@one_line_errors("lerobot_dcrl/experiments/studies/maze_reward_scaling.py")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(SummaryConfig, argv, "scripts/summarize_maze_reward_scaling.py")
+    config = parse_config(SummaryConfig, argv, "lerobot_dcrl/experiments/studies/maze_reward_scaling.py")
     work, out = config.work, config.out
     curves = {
         name: [json.loads(line) for line in (work / name / "metrics.jsonl").read_text().splitlines()]

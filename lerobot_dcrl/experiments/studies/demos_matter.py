@@ -18,7 +18,7 @@ beating ``other`` shows that the policy reads the task from the demonstrations.
 Every evaluation is the protocol (LeRobot's eval loop, seeds 1000 + i, episodes spread evenly over the split's
 tasks, at least the scale's ``condition_episodes`` per condition), cached per (checkpoint, split, condition).
 
-    python -m lerobot_dcrl.experiments.demos_matter --scale=cpu --fold=1 --results=results/demos_matter
+    python -m lerobot_dcrl.experiments.studies.demos_matter --scale=cpu --fold=1 --results=results/demos_matter
 
 or, with checkpoints already trained (committed ones: nothing is trained, only these are evaluated on their
 benchmark), ``--checkpoints='{maze/dcrl: pretrained/dcrl_maze_cpu}'``.
@@ -37,21 +37,20 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.evaluation.paired import NOT_MEASURED, RULE, paired_claim
+from lerobot_dcrl.evaluation.results import ProtocolResult, TaskResult
 from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.paired import NOT_MEASURED, paired_claim
-from lerobot_dcrl.experiments.results import ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import (
-    RULE,
+from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
+from lerobot_dcrl.reporting.tables import (
     markdown_table,
     row_errors,
     row_success,
     save_figure,
     write_result,
 )
-from lerobot_dcrl.extras import pyplot
-from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 
 OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
 
@@ -427,7 +426,7 @@ def write_results(
 
 @dataclasses.dataclass
 class DemosMatterConfig:
-    """``python -m lerobot_dcrl.experiments.demos_matter``: evaluate (or resume) the conditions, write the result."""
+    """``python -m lerobot_dcrl.experiments.studies.demos_matter``: evaluate (or resume) the conditions, write the result."""
 
     # The budgets of the cached stages: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
     scale: str = "cpu"
@@ -466,7 +465,7 @@ class DemosMatterConfig:
 def main(argv: list[str] | None = None) -> None:
     from lerobot_dcrl.experiments.cli import setting_for
 
-    config = parse_config(DemosMatterConfig, argv, "lerobot_dcrl.experiments.demos_matter")
+    config = parse_config(DemosMatterConfig, argv, "lerobot_dcrl.experiments.studies.demos_matter")
     settings = [
         setting_for(b, config.fold if b == "metaworld" else None, config.scale, config.work_root, "cpu")
         for b in config.benchmarks

@@ -1,7 +1,7 @@
 """Print a table (task, demonstrations, success rate, mean return) from lerobot-eval's ``eval_info.json`` files,
 and plot it (``--png``).
 
-    python -m lerobot_dcrl.experiments.eval_table --evals='[own:1=outputs/eval_own,none:0=outputs/eval_none]' \
+    python -m lerobot_dcrl.evaluation.eval_table --evals='[own:1=outputs/eval_own,none:0=outputs/eval_none]' \
         [--benchmark=maze|metaworld] [--png=outputs/table.png]
 
 Each item of ``--evals`` is ``label=directory``; the label (e.g. the number of demonstrations) fills the second
@@ -18,14 +18,14 @@ from pathlib import Path
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import BENCHMARKS, Benchmark
-from lerobot_dcrl.experiments.protocol import success_interval
-from lerobot_dcrl.experiments.tables import save_figure, success_bars
+from lerobot_dcrl.evaluation.protocol import success_interval
 from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.reporting.tables import save_figure, success_bars
 
 
 @dataclasses.dataclass
 class EvalTableConfig:
-    """``python -m lerobot_dcrl.experiments.eval_table``: the table of lerobot-eval runs, and its figure."""
+    """``python -m lerobot_dcrl.evaluation.eval_table``: the table of lerobot-eval runs, and its figure."""
 
     # lerobot-eval output directories with their labels: --evals='[own:1=outputs/eval_own,none:0=outputs/eval_none]'.
     evals: list[str] = dataclasses.field(default_factory=list)

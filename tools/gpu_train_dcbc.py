@@ -1,6 +1,6 @@
 """DCBC+MT on a GPU machine that has PyTorch and nothing of LeRobot: the project's own network, sampler and loss.
 
-Reads a file written by ``python -m lerobot_dcrl.experiments.gpu_path pack`` (states and actions in float16,
+Reads a file written by ``python tools/gpu_path.py pack`` (states and actions in float16,
 the episode table, the state statistics), and trains the paper's network (Table 1) by behaviour cloning
 (Table 3: AdamW, lr 1e-4, weight decay 1e-2, batch 256) on samples drawn as ``lerobot-train`` draws them (a
 frame uniform over the dataset, its whole episode as the history, a collection of n ~ Uniform{1..5} other
@@ -8,14 +8,14 @@ demonstrations of its task shared by up to ``--histories_per_collection`` histor
 ``lerobot_dcrl.demos.training.sample_training_batch``), in the packed layout, for ``--minutes`` of wall
 time or ``--max_steps``. Writes ``weights.safetensors`` (the policy's ``inputs.*`` and ``network.*``),
 ``train_log.jsonl`` (a line every ``--log_every`` steps) and ``run.json``; turn them into a ``dcrl``
-checkpoint with ``python -m lerobot_dcrl.experiments.gpu_path checkpoint``.
+checkpoint with ``python tools/gpu_path.py checkpoint``.
 
 Only torch, numpy, safetensors and draccus (the flags' parser, pure Python) are imported: the package's
 plain-PyTorch modules and its flag helpers are loaded without its ``__init__`` (which registers the LeRobot
 types and so imports LeRobot). A machine without draccus takes it along with its few small dependencies
 (``pip install --target DIR draccus`` here, ``PYTHONPATH=DIR`` there).
 
-    python scripts/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run [--device cuda]
+    python tools/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run [--device cuda]
 """
 
 import importlib.util
@@ -75,9 +75,9 @@ def load_bank(path: Path, dataset):
 
 @dataclass
 class GpuTrainConfig:
-    """``python scripts/gpu_train_dcbc.py``: DCBC+MT on a packed demonstration file, for a wall time."""
+    """``python tools/gpu_train_dcbc.py``: DCBC+MT on a packed demonstration file, for a wall time."""
 
-    # The packed demonstration file (python -m lerobot_dcrl.experiments.gpu_path pack writes it; required).
+    # The packed demonstration file (python tools/gpu_path.py pack writes it; required).
     demos: Path | None = None
     # The run's directory, new or empty: weights.safetensors, train_log.jsonl and run.json go there (required).
     out: Path | None = None
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
     from lerobot_dcrl.cli_flags import parse_config
 
     with one_line_errors("gpu_train_dcbc"):
-        train(parse_config(GpuTrainConfig, argv, "scripts/gpu_train_dcbc.py"))
+        train(parse_config(GpuTrainConfig, argv, "tools/gpu_train_dcbc.py"))
 
 
 def train(config: GpuTrainConfig) -> None:

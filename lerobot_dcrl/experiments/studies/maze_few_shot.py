@@ -21,8 +21,8 @@ policies never trained on); the no-demonstration policies none only. 20 episodes
 (the hidden-goal variant: 4 for each of a maze's 5 goals), the baselines' seeds (``datasets_build.maze_baselines``,
 whose committed result each variant's rows sit beside), so that every comparison is paired.
 
-    python -m lerobot_dcrl.experiments.maze_few_shot --variants='[hidden_goal]' --policies='[dcbc_mt,no_demo_bc]'
-    python -m lerobot_dcrl.experiments.maze_few_shot --part=report     # only what has been evaluated
+    python -m lerobot_dcrl.experiments.studies.maze_few_shot --variants='[hidden_goal]' --policies='[dcbc_mt,no_demo_bc]'
+    python -m lerobot_dcrl.experiments.studies.maze_few_shot --part=report     # only what has been evaluated
 """
 
 import json
@@ -37,20 +37,21 @@ from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import MAZE, family_derangement
 from lerobot_dcrl.envs.configs import next_goal_task
 from lerobot_dcrl.envs.maze.generator import split_goal_task
-from lerobot_dcrl.experiments import paired, stages
-from lerobot_dcrl.experiments.protocol import task_summary
-from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.evaluation import paired
+from lerobot_dcrl.evaluation.paired import RULE
+from lerobot_dcrl.evaluation.protocol import task_summary
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting
-from lerobot_dcrl.experiments.tables import (
-    RULE,
+from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.reporting.tables import (
     markdown_table,
     row_success,
     save_figure,
     success_bars,
     write_result,
 )
-from lerobot_dcrl.extras import pyplot
 
 STATE_FEATURES = "--policy.state_features=maze_egocentric"
 SELECTIONS = ("mode", "sample")  # --policy.action_selection
@@ -314,7 +315,7 @@ def write_results(variants: list[Variant], cells: list[Cell], scale: str, result
 
 @dataclass
 class MazeFewShotConfig:
-    """``python -m lerobot_dcrl.experiments.maze_few_shot``: train, evaluate, write the maze result."""
+    """``python -m lerobot_dcrl.experiments.studies.maze_few_shot``: train, evaluate, write the maze result."""
 
     # The variants, as a list: --variants='[paper,hidden_goal]'.
     variants: list[str] = field(default_factory=lambda: ["paper", "hidden_goal"])
@@ -357,7 +358,7 @@ def evaluated_cells(s: Setting, variant: Variant, policies: list[str]) -> list[C
 
 @one_line_errors("maze_few_shot")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(MazeFewShotConfig, argv, "lerobot_dcrl.experiments.maze_few_shot")
+    config = parse_config(MazeFewShotConfig, argv, "lerobot_dcrl.experiments.studies.maze_few_shot")
     variants = [VARIANTS[name] for name in config.variants]
     cells = []
     for v in variants:

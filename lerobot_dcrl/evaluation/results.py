@@ -11,7 +11,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lerobot_dcrl.experiments.protocol import success_interval
+from lerobot_dcrl.evaluation.protocol import success_interval
 
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")  # their names in the JSON
 _ATTRIBUTES = {"success": "success", "discounted_return": "discounted_return", "return": "undiscounted_return",

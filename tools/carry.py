@@ -17,8 +17,8 @@ link or metrics, is updated there, and a pack ahead of the work directory is ref
 them back into the work root, never over a file that is there. Datasets (``data/``), logs and other checkpoints
 stay behind; a checkpoint the pack carried as an earlier ``last`` is removed from it once superseded.
 
-    python -m lerobot_dcrl.experiments.carry --action=pack --settings='[metaworld_fold1_cpu]' --into=runs
-    python -m lerobot_dcrl.experiments.carry --action=restore --into=runs
+    python tools/carry.py --action=pack --settings='[metaworld_fold1_cpu]' --into=runs
+    python tools/carry.py --action=restore --into=runs
 """
 
 import os
@@ -29,8 +29,8 @@ from pathlib import Path
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.few_shot_heldout import curve_steps
 from lerobot_dcrl.experiments.scales import get_scale
+from lerobot_dcrl.experiments.studies.few_shot_heldout import curve_steps
 
 STAGE_FILES = ("done", "metrics.jsonl")
 SKIPPED_SUFFIXES = (".log", ".lock", ".tmp")
@@ -84,7 +84,7 @@ def _pack_file(source: Path, target: Path) -> int:
         new, old = source.readlink().name, target.readlink().name
         if new < old:  # the checkpoints are named by their zero-padded step
             raise ValueError(f"{target} links to {old}, ahead of the work directory's {new}: restore first "
-                             "(python -m lerobot_dcrl.experiments.carry --action=restore)")  # fmt: skip
+                             "(python tools/carry.py --action=restore)")  # fmt: skip
         if new == old:
             return 0
         target.unlink()
@@ -138,7 +138,7 @@ def restore(into: Path, work_root: Path) -> int:
 
 @dataclass
 class CarryConfig:
-    """``python -m lerobot_dcrl.experiments.carry``: pack a work root's stages for a commit, or restore them."""
+    """``python tools/carry.py``: pack a work root's stages for a commit, or restore them."""
 
     # pack (work root -> --into) or restore (--into -> work root).
     action: str = "pack"
@@ -163,7 +163,7 @@ class CarryConfig:
 
 @one_line_errors("carry")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(CarryConfig, argv, "lerobot_dcrl.experiments.carry")
+    config = parse_config(CarryConfig, argv, "tools/carry.py")
     if config.action == "pack":
         bc = get_scale(config.scale).bc
         copied = pack(config.work_root, config.settings, config.into, curve_steps(bc.steps, bc.save_freq))

@@ -13,9 +13,9 @@ training tasks (5 episodes each) and the 5 held-out tasks (50 each); the no-demo
 training tasks. The claims were registered before arm B ran (``results/preregistered/rl_vs_bc.json``) and are
 decided by the project's rule (``paired``).
 
-    python -m lerobot_dcrl.experiments.rl_vs_bc --part=static   # A, the start and the no-demonstration BC cells
-    python -m lerobot_dcrl.experiments.rl_vs_bc --part=rl       # B and the no-demonstration RL, then their cells
-    python -m lerobot_dcrl.experiments.rl_vs_bc                 # everything (cached), then the result
+    python -m lerobot_dcrl.experiments.studies.rl_vs_bc --part=static   # A, the start and the no-demonstration BC cells
+    python -m lerobot_dcrl.experiments.studies.rl_vs_bc --part=rl       # B and the no-demonstration RL, then their cells
+    python -m lerobot_dcrl.experiments.studies.rl_vs_bc                 # everything (cached), then the result
 
 Writes ``<results>.json`` (``cells``, ``claims``, ``curves``, ``budgets``), ``.md`` and ``.png`` (both arms'
 training-task success against wall seconds; the paired cells).
@@ -27,15 +27,17 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
-from lerobot_dcrl.experiments import paired, stages
+from lerobot_dcrl.evaluation import paired
+from lerobot_dcrl.evaluation.paired import RULE
+from lerobot_dcrl.evaluation.results import Measured
+from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
-from lerobot_dcrl.experiments.few_shot_heldout import evaluate_cell
-from lerobot_dcrl.experiments.results import Measured
 from lerobot_dcrl.experiments.scales import get_scale
+from lerobot_dcrl.experiments.studies.few_shot_heldout import evaluate_cell
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, save_figure, write_result
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
+from lerobot_dcrl.reporting.tables import markdown_table, row_success, save_figure, write_result
 
 FOLD = 1
 PREREGISTERED = Path("results/preregistered/rl_vs_bc.json")
@@ -236,7 +238,7 @@ def figure(report: dict, png: Path) -> Path:
 
 @dataclass
 class RLvsBCConfig:
-    """``python -m lerobot_dcrl.experiments.rl_vs_bc``: run (or resume) the comparison and write its result."""
+    """``python -m lerobot_dcrl.experiments.studies.rl_vs_bc``: run (or resume) the comparison and write its result."""
 
     # static (A, the start and the no-demonstration BC: evaluations only), rl (the two RL stages and their cells),
     # all (both, then the result) or report (the result of what has finished: an RL arm still training is left
@@ -257,7 +259,7 @@ class RLvsBCConfig:
 
 @one_line_errors("rl_vs_bc")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(RLvsBCConfig, argv, "lerobot_dcrl.experiments.rl_vs_bc")
+    config = parse_config(RLvsBCConfig, argv, "lerobot_dcrl.experiments.studies.rl_vs_bc")
     s = setting_for("metaworld", FOLD, config.scale, config.work_root, "cpu")
     if config.part in ("static", "rl"):
         for (arm, split), per_task in evaluate(s, config.part).items():

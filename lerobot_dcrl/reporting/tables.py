@@ -11,13 +11,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 from lerobot_dcrl.atomic import write_json, write_text
-from lerobot_dcrl.experiments.paired import ALPHA
 from lerobot_dcrl.extras import pyplot
-
-RULE = (
-    f"holds when the paired test gives p < {ALPHA} in the claimed direction, contradicted when p < {ALPHA} "
-    "against it, unresolved otherwise (lerobot_dcrl/experiments/paired.py)"
-)
 
 
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence]) -> list[str]:

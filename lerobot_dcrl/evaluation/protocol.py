@@ -38,7 +38,7 @@ from lerobot_dcrl import returns
 from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.envs.configs import config_tasks
-from lerobot_dcrl.experiments.tables import markdown_table
+from lerobot_dcrl.reporting.tables import markdown_table
 
 RESULTS_FILE = "protocol.json"
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")

@@ -8,9 +8,9 @@ seeds: on the fold's 45 training tasks (``--train_episodes`` a task) and on its 
 two checkpoints can be evaluated at different times (``--only old``). With both evaluated, writes
 ``<out>.json`` and ``<out>.md``: success with its 95% Wilson interval, the floor and the episodes per
 checkpoint and split, and the exact McNemar test of new against old on the paired episodes, with its verdict
-by the project's rule (``lerobot_dcrl.experiments.paired``).
+by the project's rule (``lerobot_dcrl.evaluation.paired``).
 
-    python scripts/bc_sampler_quality.py --old pretrained/dcbc_mt_metaworld_fold1_cpu \
+    python -m lerobot_dcrl.experiments.studies.bc_sampler_quality --old pretrained/dcbc_mt_metaworld_fold1_cpu \
         --new outputs/experiments/metaworld_fold1_cpu/train/dcrl_bc/checkpoints/last/pretrained_model \
         --demos outputs/experiments/metaworld_fold1_cpu/data/plain --work outputs/bc_sampler_quality \
         --old_label "..." --new_label "..." --out results/bc_sampler_quality
@@ -26,10 +26,10 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
+from lerobot_dcrl.evaluation.paired import RULE, mcnemar, paired_outcomes
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.paired import mcnemar, paired_outcomes
-from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
-from lerobot_dcrl.experiments.tables import RULE, markdown_table, row_success, write_result
+from lerobot_dcrl.reporting.tables import markdown_table, row_success, write_result
 
 SPLITS = {"train": "fold{fold}-train", "test": "fold{fold}"}
 
@@ -81,7 +81,7 @@ def markdown(result: dict) -> str:
 
 @dataclass
 class BCSamplerQualityConfig:
-    """``python scripts/bc_sampler_quality.py``: the old and the new BC sample's checkpoints, evaluated and compared."""
+    """``python -m lerobot_dcrl.experiments.studies.bc_sampler_quality``: the old and the new BC sample's checkpoints, evaluated and compared."""
 
     # The old sample's checkpoint (a dcrl pretrained_model directory; required).
     old: Path | None = None
@@ -123,7 +123,9 @@ class BCSamplerQualityConfig:
 
 @one_line_errors("bc_sampler_quality")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(BCSamplerQualityConfig, argv, "scripts/bc_sampler_quality.py")
+    config = parse_config(
+        BCSamplerQualityConfig, argv, "lerobot_dcrl/experiments/studies/bc_sampler_quality.py"
+    )
     arms = {"old": config.old, "new": config.new}
     if config.only:
         arms = {config.only: arms[config.only]}

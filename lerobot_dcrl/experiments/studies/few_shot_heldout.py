@@ -26,9 +26,9 @@ Every condition runs on the protocol's seeds (1000 + i), so conditions and polic
 the claims are exact McNemar tests pooled over tasks and sign tests across tasks (``paired``), and their
 verdicts follow the one rule written there (p < 0.01). Every stage and evaluation is cached; a rerun evaluates
 only the (policy, task, condition) cells not yet done. The folds share one export of the 50 tasks
-(``share_export``); ``scripts/heldout_lanes.py`` runs the folds in two processes, one per core.
+(``share_export``); ``tools/heldout_lanes.py`` runs the folds in two processes, one per core.
 
-    python -m lerobot_dcrl.experiments.few_shot_heldout --folds='[1,2,3]' --scale=cpu --results=results/few_shot_metaworld
+    python -m lerobot_dcrl.experiments.studies.few_shot_heldout --folds='[1,2,3]' --scale=cpu --results=results/few_shot_metaworld
 
 Writes ``<results>.json`` (``rows``, ``claims``, ``summary``, ``derangements``, ``budgets``), ``<results>.md`` and
 ``<results>.png`` (per-task bars of own n = 1, other n = 3 and none with their intervals; the budget curve).
@@ -45,15 +45,17 @@ from lerobot_dcrl.atomic import building, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import family_derangement
-from lerobot_dcrl.experiments import paired, stages
+from lerobot_dcrl.evaluation import paired
+from lerobot_dcrl.evaluation.paired import RULE, verdict
+from lerobot_dcrl.evaluation.protocol import success_interval
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
-from lerobot_dcrl.experiments.paired import verdict
-from lerobot_dcrl.experiments.protocol import success_interval
-from lerobot_dcrl.experiments.results import Measured, ProtocolResult, TaskResult
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
-from lerobot_dcrl.experiments.tables import (
-    RULE,
+from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
+from lerobot_dcrl.reporting.tables import (
     markdown_table,
     row_errors,
     row_success,
@@ -61,8 +63,6 @@ from lerobot_dcrl.experiments.tables import (
     success_bars,
     write_result,
 )
-from lerobot_dcrl.extras import pyplot
-from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 
 TEST_CONDITIONS = (("own", 1), ("own", 3), ("other", 3), ("none", 0))
 TRAIN_CONDITIONS = (("own", 1), ("other", 1), ("none", 0))
@@ -195,7 +195,7 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
     """Train (cached) and evaluate (cached) the fold's ``policies`` (all three unless told) under their
     conditions, each policy's evaluations as soon as it is trained (a stopped run has measured the earlier
     policies); ``curve``: also the training tasks and the budget curve. Two processes may share a fold's
-    policies (``scripts/heldout_lanes.py``): their stages differ."""
+    policies (``tools/heldout_lanes.py``): their stages differ."""
     if unknown := sorted(set(policies) - set(POLICY_NAMES)):
         raise ValueError(f"unknown policies {unknown}: the held-out experiment's are {list(POLICY_NAMES)}")
     train = s.train_demos()
@@ -731,7 +731,7 @@ def write_results(settings: list[Setting], results: Path) -> dict:
 
 @dataclass
 class FewShotHeldoutConfig:
-    """``python -m lerobot_dcrl.experiments.few_shot_heldout``: run (or resume) the experiment and write its result."""
+    """``python -m lerobot_dcrl.experiments.studies.few_shot_heldout``: run (or resume) the experiment and write its result."""
 
     # Meta-World folds, as a list: --folds='[1,2,3]' (fold 1 also gets its training tasks and the budget curve).
     folds: list[int] = field(default_factory=lambda: [1, 2, 3])
@@ -752,7 +752,7 @@ class FewShotHeldoutConfig:
 
 @one_line_errors("few_shot_heldout")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(FewShotHeldoutConfig, argv, "lerobot_dcrl.experiments.few_shot_heldout")
+    config = parse_config(FewShotHeldoutConfig, argv, "lerobot_dcrl.experiments.studies.few_shot_heldout")
     # the work directories of `lerobot-dcrl-experiment run --fold=k`: their cached stages serve both
     settings = [
         setting_for("metaworld", fold, config.scale, config.work_root, "cpu") for fold in config.folds

@@ -10,7 +10,7 @@ of Meta-World training tasks with suboptimal (Gaussian-noise) demonstrations, wi
 Prints and writes (``--results``: markdown + PNG) the table per task: demonstrators, BC and RL (the paper's
 section 4.5 claim: DCRL improves on suboptimal demonstrations).
 
-    .venv/bin/python -m lerobot_dcrl.experiments.rl_improves_on_bc --work_dir=outputs/rl_proof \
+    .venv/bin/python -m lerobot_dcrl.experiments.studies.rl_improves_on_bc --work_dir=outputs/rl_proof \
         --results=results/rl_improves_on_bc
 Every stage is skipped when its output exists, so a killed run resumes.
 """
@@ -26,12 +26,12 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.demos.dataset import demonstrator_figures
 from lerobot_dcrl.envs.benchmarks import METAWORLD
+from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.experiments import stages
-from lerobot_dcrl.experiments.results import ProtocolResult
 from lerobot_dcrl.experiments.stages import BIN, run
-from lerobot_dcrl.experiments.tables import markdown_table, save_figure, write_result
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import tracking_off_flags
+from lerobot_dcrl.reporting.tables import markdown_table, save_figure, write_result
 
 REPO_ID = "local/dcrl_rl_proof"
 METRICS = ("success", "return", "discounted_return")
@@ -39,7 +39,7 @@ METRICS = ("success", "return", "discounted_return")
 
 @dataclass
 class ProofSettings:
-    """``python -m lerobot_dcrl.experiments.rl_improves_on_bc``: the proof's stages and where they go."""
+    """``python -m lerobot_dcrl.experiments.studies.rl_improves_on_bc``: the proof's stages and where they go."""
 
     # The Meta-World training tasks, comma-separated.
     tasks: str = "reach-v3,door-close-v3,faucet-open-v3"
@@ -167,9 +167,9 @@ def plot(results: dict[str, dict], metrics: Path, png: Path) -> Path:
     return save_figure(fig, png, dpi=100)
 
 
-@one_line_errors("lerobot_dcrl.experiments.rl_improves_on_bc")
+@one_line_errors("lerobot_dcrl.experiments.studies.rl_improves_on_bc")
 def main(argv: list[str] | None = None) -> None:
-    settings = parse_config(ProofSettings, argv, "lerobot_dcrl.experiments.rl_improves_on_bc")
+    settings = parse_config(ProofSettings, argv, "lerobot_dcrl.experiments.studies.rl_improves_on_bc")
     paths = train_stages(settings, settings.work_dir)
     results = {
         "demonstrators": demonstrator_figures(paths["data"]),

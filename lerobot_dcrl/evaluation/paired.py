@@ -22,6 +22,11 @@ import numpy as np
 
 ALPHA = 0.01
 VERDICTS = ("holds", "contradicted", "unresolved")
+# THE RULE in a sentence, for the result files that state it
+RULE = (
+    f"holds when the paired test gives p < {ALPHA} in the claimed direction, contradicted when p < {ALPHA} "
+    "against it, unresolved otherwise (lerobot_dcrl/evaluation/paired.py)"
+)
 
 
 @dataclass(frozen=True)
@@ -98,7 +103,7 @@ NOT_MEASURED = (
 
 def paired_claim(claim: str, a: Sequence[Mapping], b: Sequence[Mapping]) -> dict:
     """ "A beats B" over matching groups of per-task results (e.g. one per fold: task -> a result with
-    ``outcomes``, ``lerobot_dcrl.experiments.results.TaskResult``), pooled (``mcnemar``) and task by task
+    ``outcomes``, ``lerobot_dcrl.evaluation.results.TaskResult``), pooled (``mcnemar``) and task by task
     (``sign_test``); the verdict by the rule. A group missing on either side, or results without per-episode
     outcomes (evaluated before they were recorded), give ``not measured``."""
     if (

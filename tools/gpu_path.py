@@ -8,7 +8,7 @@ Python, small enough to carry along). So the three steps are split by what they 
                                           states and actions in float16, the episode table, the state
                                           statistics and the task list (fold 1's 45 training tasks x 200
                                           PPO episodes: ~50 MB)
-    2. scripts/gpu_train_dcbc.py (GPU)    DCBC+MT at batch 256 on ``cuda`` for a wall time, with the
+    2. tools/gpu_train_dcbc.py (GPU)    DCBC+MT at batch 256 on ``cuda`` for a wall time, with the
                                           project's plain-PyTorch network (``lerobot_dcrl.network``), its
                                           collection sampler (``lerobot_dcrl.demos.training``) and loss
                                           (``lerobot_dcrl.behaviour_cloning``), the packed layout; writes
@@ -16,9 +16,9 @@ Python, small enough to carry along). So the three steps are split by what they 
     3. checkpoint (here, with LeRobot)    those weights + the dataset -> a ``dcrl`` checkpoint that
                                           ``lerobot-eval --policy.path`` loads
 
-    python -m lerobot_dcrl.experiments.gpu_path pack --dataset.root data/mw_fold1_train --out demos.safetensors
-    python scripts/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run    # on the GPU
-    python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights gpu_run --dataset.root data/mw_fold1_train \\
+    python tools/gpu_path.py pack --dataset.root data/mw_fold1_train --out demos.safetensors
+    python tools/gpu_train_dcbc.py --demos demos.safetensors --minutes 8 --out gpu_run    # on the GPU
+    python tools/gpu_path.py checkpoint --weights gpu_run --dataset.root data/mw_fold1_train \\
         --out pretrained/dcbc_mt_gpu
 
 Each command's flags are a draccus config (``PackConfig``, ``CheckpointConfig``; ``gpu_path pack --help``).
@@ -112,7 +112,7 @@ def checkpoint(weights: Path, dataset_root: Path, out: Path, repo_id: str | None
     with torch.no_grad():
         policy.inputs.set_state_statistics(state["inputs.state_mean"], state["inputs.state_std"])
     preprocessor, postprocessor = make_pre_post_processors(policy.config, dataset_stats=meta.stats)
-    training = (f"DCBC+MT on a GPU (`scripts/gpu_train_dcbc.py`, {run['device']}): {run['steps']} steps, "
+    training = (f"DCBC+MT on a GPU (`tools/gpu_train_dcbc.py`, {run['device']}): {run['steps']} steps, "
                 f"{run['samples']:,} samples; `gpu_run.json` has the run.")  # fmt: skip
     save_pretrained_model(out, policy, preprocessor, postprocessor, training, repo_id)
     write_json(out / "gpu_run.json", run)
@@ -132,7 +132,7 @@ class PackedDatasetFlags:
 
 @dataclass
 class PackConfig:
-    """``python -m lerobot_dcrl.experiments.gpu_path pack``: a LeRobot demonstration dataset -> one safetensors file."""
+    """``python tools/gpu_path.py pack``: a LeRobot demonstration dataset -> one safetensors file."""
 
     # The dataset that is packed (--dataset.root, --dataset.repo_id).
     dataset: PackedDatasetFlags = field(default_factory=PackedDatasetFlags)
@@ -146,9 +146,9 @@ class PackConfig:
 
 @dataclass
 class CheckpointConfig:
-    """``python -m lerobot_dcrl.experiments.gpu_path checkpoint``: a GPU run's weights -> a dcrl checkpoint."""
+    """``python tools/gpu_path.py checkpoint``: a GPU run's weights -> a dcrl checkpoint."""
 
-    # The GPU run's output directory (scripts/gpu_train_dcbc.py --out; required).
+    # The GPU run's output directory (tools/gpu_train_dcbc.py --out; required).
     weights: Path | None = None
     # The dataset that was packed (--dataset.root, --dataset.repo_id): its features and statistics.
     dataset: PackedDatasetFlags = field(default_factory=PackedDatasetFlags)
@@ -163,8 +163,8 @@ class CheckpointConfig:
 
 COMMANDS = {"pack": PackConfig, "checkpoint": CheckpointConfig}
 USAGE = (
-    "python -m lerobot_dcrl.experiments.gpu_path pack --dataset.root=DIR --out=FILE | "
-    "python -m lerobot_dcrl.experiments.gpu_path checkpoint --weights=DIR --dataset.root=DIR --out=DIR "
+    "python tools/gpu_path.py pack --dataset.root=DIR --out=FILE | "
+    "python tools/gpu_path.py checkpoint --weights=DIR --dataset.root=DIR --out=DIR "
     "(--help after a command lists its flags)"
 )
 
@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> None:
     command, rest = split_command(COMMANDS, USAGE, __doc__, argv)
     if command is None:
         return
-    config = parse_config(COMMANDS[command], rest, f"lerobot_dcrl.experiments.gpu_path {command}")
+    config = parse_config(COMMANDS[command], rest, f"tools/gpu_path.py {command}")
     if command == "pack":
         pack(config.dataset.root, config.out, config.dataset.repo_id)
     else:
