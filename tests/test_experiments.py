@@ -14,7 +14,7 @@ from lerobot_dcrl.envs.metaworld_tasks import fold_test_tasks
 from lerobot_dcrl.experiments import analysis, stages
 from lerobot_dcrl.experiments.cli import main as experiment_main
 from lerobot_dcrl.experiments.cli import setting_for
-from lerobot_dcrl.experiments.suite import EXPERIMENTS, METAWORLD_ONLY
+from lerobot_dcrl.experiments.suite import CONTINUOUS_ACTIONS_ONLY, EXPERIMENTS
 from lerobot_dcrl.lerobot_compat import TRACKER
 
 pytestmark = pytest.mark.xdist_group("experiments")  # one worker builds and reads experiments_root
@@ -191,10 +191,17 @@ def test_attention_received_sums_to_the_attending_steps(work_root):
 def test_bad_settings_are_clear_errors(tmp_path, capsys):
     with pytest.raises(ValueError, match=r"need --fold 1\.\.10"):
         setting_for("metaworld", None, "smoke", tmp_path, "cpu")
+    with pytest.raises(ValueError, match="one split"):
+        setting_for("maze", 3, "smoke", tmp_path, "cpu")
+    assert setting_for("metaworld", 3, "smoke", tmp_path, "cpu").bench.split(3) == ("fold3-train", "fold3")
+    assert setting_for("maze", None, "smoke", tmp_path, "cpu").bench.split(None) == ("train", "test")
     with pytest.raises(ValueError, match="unknown scale 'huge'"):
         setting_for("maze", None, "huge", tmp_path, "cpu")
     for argv, message in (
-        (["run", METAWORLD_ONLY[0], "--benchmark=maze", f"--work_root={tmp_path}"], "is for Meta-World"),
+        (
+            ["run", CONTINUOUS_ACTIONS_ONLY[0], "--benchmark=maze", f"--work_root={tmp_path}"],
+            "continuous actions",
+        ),
         (["report", f"--work_dirs=[{tmp_path}]", "--out", str(tmp_path / "r")], "no results under"),
         (["run", "bogus"], "run needs the experiment first"),
         (["run", "few_shot", "--fold=x"], "`fold`"),

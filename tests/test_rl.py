@@ -638,12 +638,12 @@ def fine_tune(exported_root: Path, out: Path, *recipe: str) -> tuple[list[Path],
 
 def cpu_recipe() -> list[str]:
     """The experiments' cpu-scale RL recipe (its fine-tuning options and Meta-World's), as lerobot-dcrl-rl flags."""
+    from lerobot_dcrl.envs.benchmarks import METAWORLD
     from lerobot_dcrl.experiments.scales import get_scale
-    from lerobot_dcrl.experiments.stages import benchmark_rl_options
 
     rl = get_scale("cpu").rl
     return [f"--ppo.actor_warmup_updates={rl.actor_warmup_updates}", f"--ppo.bc_coef={rl.bc_coef}",
-            f"--ppo.bc_coef_decay={rl.bc_coef_decay}", *benchmark_rl_options("metaworld")]  # fmt: skip
+            f"--ppo.bc_coef_decay={rl.bc_coef_decay}", *METAWORLD.rl_options]  # fmt: skip
 
 
 @pytest.mark.slow

@@ -46,6 +46,11 @@ class Benchmark:
     paper_state_indices: tuple[int, ...] | None = None
     n_discrete_actions: int | None = None  # how many action indices (discrete_actions only)
     env_options: tuple[str, ...] = ()  # what the experiments give `lerobot-eval` and the RL stage on it
+    # what the experiments' RL stage adds on it (the measured reasons are beside each entry)
+    rl_options: tuple[str, ...] = ()
+    # its cross-validation folds (Meta-World's 10 of supplementary 4.1.1: fold k holds out 5 tasks); 0: one split,
+    # the tasks ``train`` and ``test`` (the mazes' MAP01-50 and MAP51-60)
+    n_folds: int = 0
     simulator_modules: tuple[str, ...] = ()  # modules a worker process imports ahead (seconds each)
 
     @property
@@ -62,6 +67,19 @@ class Benchmark:
                 "discrete_actions": self.discrete_actions,
                 "action_size": self.n_discrete_actions if self.discrete_actions else self.action_feature["shape"][0],
                 "demo_max_len": self.episode_length}  # fmt: skip
+
+    def split(self, fold: int | None) -> tuple[str, str]:
+        """The task specs of the training and the held-out tasks: fold ``k``'s (``fold<k>-train``, ``fold<k>``) on a
+        benchmark with folds, else (``train``, ``test``); a one-line error for a fold it does not have."""
+        if self.n_folds:
+            if fold is None or not 1 <= fold <= self.n_folds:
+                raise ValueError(f"{self.name} experiments need --fold 1..{self.n_folds}, got {fold}")
+            return f"fold{fold}-train", f"fold{fold}"
+        if fold is not None:
+            raise ValueError(
+                f"--fold is for a benchmark with folds; {self.name} has one split (train / test)"
+            )
+        return "train", "test"
 
     def make_env(self, task: str, **kwargs) -> gym.Env:
         """One env of ``task`` (``kwargs``: the env's options, e.g. ``n_demos``, ``demo_root``)."""
@@ -92,6 +110,11 @@ METAWORLD = Benchmark(
     task_family=metaworld_tasks.task_family,
     paper_state_indices=metaworld_tasks.PAPER_STATE_INDICES,  # 13 of the 39 (supplementary 4.1.2)
     env_options=("--env.render_frames=false",),  # no frames: software rendering costs ~150 ms each
+    # a smaller initial log-std (BC never trained it) and stable-baselines3's early stop at a KL of 1.5 x 0.02
+    # (without it, fold 1's first policy update moved the BC policy by a KL of 0.59, and its training-task success
+    # fell from 54% to 35% on average: docs/results.md)
+    rl_options=("--ppo.initial_log_std=-1.0", "--ppo.target_kl=0.02"),
+    n_folds=metaworld_tasks.N_FOLDS,
     simulator_modules=("metaworld", "metaworld.policies"),
 )
 
@@ -115,6 +138,9 @@ MAZE = Benchmark(
     # every maze its own (the free space is the same, the walls differ); a hidden-goal task's is its maze's
     task_family=lambda task: maze_generator.split_goal_task(task)[0],
     n_discrete_actions=4,  # forward, backward, turn left, turn right (maze_env.ACTIONS)
+    # rewards scaled for the losses (unscaled, the +100 goal and -20 a step near walls wreck the shared critic and
+    # the policy with it: results/maze_reward_scaling.md)
+    rl_options=("--ppo.normalize_rewards=true",),
     simulator_modules=("vizdoom",),
 )
 

@@ -19,11 +19,11 @@ from tqdm import tqdm
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required, split_command
-from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
+from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import (
+    CONTINUOUS_ACTIONS_ONLY,
     EXPERIMENTS,
-    METAWORLD_ONLY,
     Setting,
     check_experiment,
     run_experiment,
@@ -34,11 +34,7 @@ from lerobot_dcrl.lerobot_compat import TRACKER, TrackingConfig, tracking_config
 def setting_for(
     benchmark: str, fold: int | None, scale: str, work_root: Path, device: str, tracking: tuple[str, ...] = ()
 ) -> Setting:
-    if benchmark == "metaworld":
-        if fold is None or not 1 <= fold <= N_FOLDS:
-            raise ValueError(f"Meta-World experiments need --fold 1..{N_FOLDS}, got {fold}")
-    elif fold is not None:
-        raise ValueError("--fold is for Meta-World; the mazes have one split (MAP01-50 / MAP51-60)")
+    get_benchmark(benchmark).split(fold)  # a one-line error for a fold the benchmark does not have
     name = f"{benchmark}{'' if fold is None else f'_fold{fold}'}_{scale}"
     return Setting(benchmark, fold, get_scale(scale), work_root / name, device, tracking)
 
@@ -46,7 +42,8 @@ def setting_for(
 def experiments_for(name: str, benchmark: str) -> list[str]:
     if name != "all":
         return [name]
-    return [e for e in EXPERIMENTS if benchmark == "metaworld" or e not in METAWORLD_ONLY]
+    continuous = not get_benchmark(benchmark).discrete_actions
+    return [e for e in EXPERIMENTS if continuous or e not in CONTINUOUS_ACTIONS_ONLY]
 
 
 @dataclasses.dataclass

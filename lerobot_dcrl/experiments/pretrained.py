@@ -22,7 +22,6 @@ from lerobot_dcrl.atomic import building, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
-from lerobot_dcrl.experiments.stages import benchmark_rl_options
 from lerobot_dcrl.reporting.model_card import CARD_FILE, write_model_card
 from lerobot_dcrl.reporting.tables import markdown_table, row_success
 
@@ -94,7 +93,7 @@ def training_text(
         frames = curve[-1][0] if curve else rl["frames"]
         text += (f"; then `lerobot-dcrl-rl`, {frames:,} frames ({frames / rl['frames'] * paper['rl_frames']:.2%} of the paper's) in "
                  f"{rl['n_envs']} sub-envs, learning rate {rl['learning_rate']:g}, {rl['value_warmup_updates']} "
-                 f"value warm-up updates, `{' '.join(benchmark_rl_options(benchmark))}` (`rl_config.json` has every "
+                 f"value warm-up updates, `{' '.join(get_benchmark(benchmark).rl_options)}` (`rl_config.json` has every "
                  "RL setting)")  # fmt: skip
     code = code or report.get("measured_with") or f"the plugin of commit `{report['commit'][:7]}`"
     return f"{text}. Code: {code}."
@@ -237,8 +236,9 @@ class PublishConfig:
         required(self.policy.name, "policy.name", f"its name in the result's rows ({', '.join(POLICIES)})")
         if self.policy.name not in POLICIES:
             raise ValueError(f"--policy.name is one of {', '.join(POLICIES)}, got {self.policy.name!r}")
-        if required(self.benchmark, "benchmark", "maze or metaworld") not in ("maze", "metaworld"):
-            raise ValueError(f"--benchmark is maze or metaworld, got {self.benchmark!r}")
+        get_benchmark(
+            required(self.benchmark, "benchmark", "maze or metaworld")
+        )  # a one-line error if unknown
         required(self.output_dir, "output_dir", "where to publish it (pretrained/<name>)")
 
 

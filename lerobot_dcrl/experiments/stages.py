@@ -195,17 +195,6 @@ class RLBudget:
     bc_coef_decay: float = 1.0
 
 
-def benchmark_rl_options(benchmark: str) -> list[str]:
-    """What the experiments' RL stage adds for a benchmark. Mazes: rewards scaled for the losses (unscaled, the
-    +100 goal and -20 a step near walls wreck the shared critic and the policy with it:
-    results/maze_reward_scaling.md); Meta-World: a smaller initial log-std (BC never trained it) and
-    stable-baselines3's early stop at a KL of 1.5 x 0.02 (without it, fold 1's first policy update moved the BC
-    policy by a KL of 0.59, and its training-task success fell from 54% to 35% on average: docs/results.md)."""
-    if benchmark == "maze":
-        return ["--ppo.normalize_rewards=true"]
-    return ["--ppo.initial_log_std=-1.0", "--ppo.target_kl=0.02"]
-
-
 def rl_flags(
     bench: Benchmark, start: Path, dataset: Path, tasks: list[str], out: Path, budget: RLBudget, *options: str
 ) -> list[str]:
@@ -217,7 +206,7 @@ def rl_flags(
             f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}",
             *([f"--ppo.actor_warmup_updates={budget.actor_warmup_updates}"] if budget.actor_warmup_updates else []),
             *([f"--ppo.bc_coef={budget.bc_coef}", f"--ppo.bc_coef_decay={budget.bc_coef_decay}"] if budget.bc_coef else []),
-            *benchmark_rl_options(bench.name), f"--use_async_envs={str(budget.async_envs).lower()}",
+            *bench.rl_options, f"--use_async_envs={str(budget.async_envs).lower()}",
             "--env_eval_freq=0", *options, *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
             f"--output_dir={out}"]  # fmt: skip
 

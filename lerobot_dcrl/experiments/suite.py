@@ -56,10 +56,8 @@ class Setting:
         resolve = self.bench.resolve_tasks
         if self.split is not None:
             train, test = resolve(self.split[0]), resolve(self.split[1])
-        elif self.benchmark == "metaworld":
-            train, test = resolve(f"fold{self.fold}-train"), resolve(f"fold{self.fold}")
         else:
-            train, test = resolve("train"), resolve("test")
+            train, test = map(resolve, self.bench.split(self.fold))
         return train[: self.scale.train_tasks], test[: self.scale.test_tasks]
 
     @property
@@ -304,16 +302,21 @@ EXPERIMENTS: dict[str, Callable[[Setting], dict]] = {
     "no_history": no_history,
     "state_only": state_only,
 }
-METAWORLD_ONLY = ("n_train_tasks", "domain_shift", "suboptimal")  # continuous-action demonstrator variants
+CONTINUOUS_ACTIONS_ONLY = (
+    "n_train_tasks",
+    "domain_shift",
+    "suboptimal",
+)  # continuous-action demonstrator variants
 
 
 def check_experiment(name: str, s: Setting) -> None:
     """A clear error for an experiment that does not exist or does not apply to the setting's benchmark."""
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r}; use one of {sorted(EXPERIMENTS)}")
-    if s.benchmark != "metaworld" and name in METAWORLD_ONLY:
+    if s.bench.discrete_actions and name in CONTINUOUS_ACTIONS_ONLY:
         raise ValueError(
-            f"the {name} experiment is for Meta-World (demonstrator variants need continuous actions)"
+            f"the {name} experiment is for a benchmark of continuous actions (its demonstrator variants), "
+            f"not {s.benchmark}"
         )
 
 

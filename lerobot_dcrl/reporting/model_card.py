@@ -37,7 +37,7 @@ def eval_command(
     if benchmark is None:
         return (f"lerobot-eval --policy.path={policy} --env.type=<a dcrl env type> --env.n_demos=3 "
                 "--env.demo_repo_id=<demonstrations of the tasks> --env.demo_root=<their local copy>")  # fmt: skip
-    test = eval_task or ("fold1" if benchmark.name == "metaworld" else "test")
+    test = eval_task or benchmark.split(1 if benchmark.n_folds else None)[1]
     demos = dataset_repo_id or benchmark.repo_id
     options = " ".join(benchmark.env_options)
     return (f"lerobot-eval --policy.path={policy} --env.type={benchmark.env_type} --env.task={test} --env.n_demos=3 "

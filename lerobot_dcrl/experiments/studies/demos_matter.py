@@ -107,7 +107,7 @@ def benchmark_rows(s: Setting, given: dict[str, Path] | None = None) -> list[dic
     train = s.train_demos()
     dcbc_mt = s.bc("dcrl_bc", train)  # the few-shot experiment's stages (the same names: cached once)
     rows = evaluate_conditions(s, "dcbc_mt", dcbc_mt, "train", s.train_tasks, True)
-    if s.benchmark == "metaworld":
+    if s.bench.n_folds:  # its held-out tasks are few_shot_heldout's
         return rows
     rows += evaluate_conditions(s, "dcbc_mt", dcbc_mt, "test", s.test_tasks, True)
     dcrl, _ = s.dcrl("dcrl", train)
@@ -129,8 +129,9 @@ CHECKPOINTS = {
 
 
 def splits(s: Setting) -> list[tuple[str, list[str]]]:
-    """The splits evaluated: Meta-World's training tasks (in distribution), the mazes' training and test mazes."""
-    if s.benchmark == "metaworld":
+    """The splits evaluated: a benchmark with folds (Meta-World), its training tasks (in distribution; its held-out
+    tasks are few_shot_heldout's); one without (the mazes), its training and test tasks."""
+    if s.bench.n_folds:
         return [("train", s.train_tasks)]
     return [("train", s.train_tasks), ("test", s.test_tasks)]
 
