@@ -25,6 +25,7 @@ import torch
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.evaluation.protocol import protocol_config, run_protocol
+from lerobot_dcrl.evaluation.results import ProtocolResult, TaskResult
 
 
 @dataclass
@@ -72,19 +73,20 @@ def main(argv: list[str] | None = None) -> None:
 
             demos = export_dataset([config.task], Path(work) / "demos", ExportSettings(episodes=3))
 
-        def evaluate(size: int, episodes: int, name: str) -> tuple[dict, float]:
+        def evaluate(size: int, episodes: int, name: str) -> tuple[TaskResult, float]:
             flags = ["--env.type=dcrl_metaworld", f"--env.task={config.task}", f"--env.demo_root={demos}",
                      "--env.render_frames=false", f"--n_demos=[{config.n_demos}]", f"--eval.n_episodes={episodes}",
                      f"--eval.batch_size={size}", f"--output_dir={Path(work) / name}"]  # fmt: skip
             start = time.perf_counter()
             result = run_protocol(protocol_config(config.policy, flags))
-            return result["per_n"][str(config.n_demos)]["per_task"][config.task], time.perf_counter() - start
+            task = ProtocolResult.from_json(result).at(config.n_demos).per_task[config.task]
+            return task, time.perf_counter() - start
 
         evaluate(sizes[0], 1, "warm-up")  # imports, the simulator's and the policy's first use: not timed
         for i, size in enumerate(sizes):
             task, seconds = evaluate(size, config.episodes, f"run{i}_batch{size}")
             rates[size] = config.episodes / seconds
-            outcomes[size] = json.dumps(task["outcomes"]["success"])
+            outcomes[size] = json.dumps(task.outcomes["success"])
             print(f"batch {size}: {config.episodes} episodes in {seconds:.1f} s ({rates[size]:.2f} episodes/s), "
                   f"success {task['success']['mean']:.0%}")  # fmt: skip
     if len(set(outcomes.values())) != 1:

@@ -38,7 +38,7 @@ def test_the_readme_table_is_the_result():
         split, policy, floor, *cells = [c.strip() for c in line.strip("|").split("|")]
         benchmark, split = SPLIT[split]
         none = _row(benchmark, POLICY[policy], split, "none", 0)
-        assert floor == f"{none['solved_at_first_step']:.1%}", line
+        assert floor == f"{none['floor']:.1%}", line
         for column, cell in zip(columns, cells, strict=True):
             if not cell:
                 continue

@@ -148,7 +148,7 @@ def test_remeasure_replaces_only_the_cards_measured_section(tmp_path):
     before = (published / "README.md").read_text()
     weights = (published / "model.safetensors").read_bytes()
     row = {"benchmark": "maze", "policy": "dcrl", "split": "test", "demos": "other", "n": 3, "episodes": 200,
-           "success": 0.125, "success_ci95": [0.08, 0.18], "solved_at_first_step": 0.03}  # fmt: skip
+           "success": 0.125, "success_ci95": [0.08, 0.18], "floor": 0.03}  # fmt: skip
     other = {**row, "policy": "dcbc_mt", "success": 0.9}
     results = tmp_path / "demos_matter.json"
     results.write_text(json.dumps({"rows": [row, other]}))

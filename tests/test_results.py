@@ -2,6 +2,7 @@
 committed under ``results/``, and one pooling serves every table."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -53,15 +54,60 @@ def test_a_protocol_result_reads_as_written_and_pools_its_episodes():
     assert ProtocolResult.from_json(stored).at(1).updates == {"reach-v3": 7, "push-v3": 3}
 
 
-@pytest.mark.parametrize("name", ["demos_matter", "maze_reward_scaling"])
-def test_the_committed_result_rows_are_consistent(name):
-    """Every row of a committed results table reads as a ``ResultRow`` whose interval is the Wilson interval of
-    its own successes and whose floor (episodes solved at their first step, all successes) is at most its
-    success rate."""
+COMMITTED_ROWS = sorted(
+    p.stem for p in (REPO / "results").glob("*.json") if "rows" in json.loads(p.read_text())
+)
+
+
+def test_every_committed_result_with_rows_is_checked():
+    assert {"demos_matter", "few_shot_metaworld", "rl_vs_bc", "bc_sampler_quality"} <= set(COMMITTED_ROWS)
+
+
+@pytest.mark.parametrize("name", [*COMMITTED_ROWS, "maze_reward_scaling"])
+def test_the_committed_result_rows_are_one_row_type_with_one_floor_key(name):
+    """Every row of a committed results table (``rows``, a list) reads as a ``ResultRow`` (which refuses the floor
+    under the protocol's per-episode name, ``solved_at_first_step``): its interval is the Wilson interval of its
+    own successes and its floor (episodes solved at their first step, all successes) is at most its success rate."""
     stored = json.loads((REPO / "results" / f"{name}.json").read_text())
     rows = stored["rows"] if "rows" in stored else list(stored["evaluation"].values())
-    assert rows
+    assert isinstance(rows, list) and rows
     for row in map(ResultRow.from_json, rows):
         assert row.episodes > 0 and 0 <= row.success <= 1
         np.testing.assert_allclose(row.success_ci95, success_interval(row.successes, row.episodes), atol=1e-9)
         assert row.floor is not None and row.floor <= row.success + 1e-9, row
+
+
+def test_a_row_with_the_floor_under_the_protocols_name_is_refused():
+    with pytest.raises(ValueError, match="as 'floor'"):
+        ResultRow.from_json(
+            {"episodes": 4, "success": 0.5, "success_ci95": [0.1, 0.9], "solved_at_first_step": 0.0}
+        )
+
+
+# The protocol's own keys (``protocol.json``, lerobot-dcrl-eval): read through ``ProtocolResult`` only.
+PROTOCOL_KEYS = re.compile(
+    r"""\[\s*["'](per_n|per_task|across_tasks|mean_of_means|mean_of_stds)["']\s*\]|\.get\(\s*["'](per_n|per_task|across_tasks)["']"""
+)
+SCHEMA_HOMES = {
+    "lerobot_dcrl/evaluation/results.py",
+    "lerobot_dcrl/evaluation/protocol.py",
+}  # the reader, the writer
+# LeRobot's eval_info.json has a "per_task" list of its own (lerobot-eval's schema, not the protocol's)
+LEROBOTS_SCHEMA = {"lerobot_dcrl/evaluation/eval_table.py"}
+
+
+def protocol_key_lookups(paths) -> list[str]:
+    return [f"{path.relative_to(REPO)}:{i}: {line.strip()}" for path in paths
+            for i, line in enumerate(path.read_text().splitlines(), 1) if PROTOCOL_KEYS.search(line)]  # fmt: skip
+
+
+def test_the_protocols_results_are_read_through_the_results_module_only():
+    """Outside ``evaluation/results.py`` (and the protocol that writes them) no code walks ``protocol.json`` by
+    string: ``ProtocolResult.load(path).at(n).per_task[task]``, not ``["per_n"][str(n)]["per_task"][task]``."""
+    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
+    paths = [p for folder in folders for p in (REPO / folder).rglob("*.py")
+             if str(p.relative_to(REPO)) not in SCHEMA_HOMES | LEROBOTS_SCHEMA]  # fmt: skip
+    assert len(paths) > 100
+    assert protocol_key_lookups(paths) == []
+    planted = REPO / "lerobot_dcrl" / "evaluation" / "results.py"  # the scan sees what it looks for
+    assert protocol_key_lookups([planted]) and protocol_key_lookups([REPO / next(iter(LEROBOTS_SCHEMA))])

@@ -89,6 +89,12 @@ class AcrossTasks:
                    {m: float(stored[m]["mean_of_stds"]) for m in METRICS})  # fmt: skip
 
 
+def per_task_results(stored: Mapping) -> dict[str, TaskResult]:
+    """A block of per-task summaries (``{"per_task": {task: summary}}``, as a protocol's n or a committed
+    baseline stores them) as ``TaskResult``s."""
+    return {task: TaskResult.from_json(summary) for task, summary in stored["per_task"].items()}
+
+
 @dataclass(frozen=True)
 class NResult:
     per_task: dict[str, TaskResult]
@@ -107,7 +113,7 @@ class ProtocolResult:
     def from_json(cls, stored: Mapping) -> "ProtocolResult":
         per_n = {
             int(n): NResult(
-                {task: TaskResult.from_json(t) for task, t in result["per_task"].items()},
+                per_task_results(result),
                 AcrossTasks.from_json(result["across_tasks"]),
                 {task: int(u) for task, u in result["updates"].items()} if "updates" in result else None,
             )
@@ -123,6 +129,12 @@ class ProtocolResult:
     def covers(self, n: int, tasks: Iterable[str]) -> bool:
         """Whether n was evaluated on every one of ``tasks`` (a stopped evaluation holds fewer)."""
         return n in self.per_n and set(tasks) <= set(self.per_n[n].per_task)
+
+    def stored_task(self, n: int, task: str) -> Mapping:
+        """One task's summary at n as the file stores it (``protocol.task_summary``), for a result that re-stores
+        it (the fine-tuning experiment's per-task evaluations gathered into one ``per_n``)."""
+        self.at(n).per_task[task]  # a clear error for a missing n, a KeyError for a missing task
+        return self.stored["per_n"][str(n)]["per_task"][task]
 
     def at(self, n: int) -> NResult:
         if n not in self.per_n:
@@ -180,7 +192,7 @@ class ResultRow:
     episodes: int
     success: float
     success_ci95: tuple[float, float]
-    floor: float | None  # "solved_at_first_step" or "floor" in the JSON
+    floor: float | None  # the share of episodes solved at their first step ("floor" in the JSON)
     discounted_return: float | None = None
     undiscounted_return: float | None = None
 
@@ -188,7 +200,6 @@ class ResultRow:
         "episodes",
         "success",
         "success_ci95",
-        "solved_at_first_step",
         "floor",
         "discounted_return",
         "return",
@@ -196,7 +207,11 @@ class ResultRow:
 
     @classmethod
     def from_json(cls, stored: Mapping) -> "ResultRow":
-        floor = stored.get("solved_at_first_step", stored.get("floor"))
+        if "solved_at_first_step" in stored:
+            raise ValueError(
+                f"a results row stores the floor as 'floor', not 'solved_at_first_step': {dict(stored)}"
+            )
+        floor = stored.get("floor")
         low, high = stored["success_ci95"]
         return cls(
             labels={k: v for k, v in stored.items() if k not in cls.FIGURES},

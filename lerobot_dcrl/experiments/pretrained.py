@@ -65,7 +65,7 @@ def measured_section(rows: list[dict], fold: int | None = None) -> str:
     lines += markdown_table(
         [unit, "demonstrations", "episodes", "success [95% CI]", "floor"],
         [[SPLITS[r["benchmark"]][r["split"]].format(fold=fold), _demos(r), r["episodes"], row_success(r),
-          f"{r['solved_at_first_step']:.1%}"] for r in rows],
+          f"{r['floor']:.1%}"] for r in rows],
     )  # fmt: skip
     return "\n".join(lines)
 

@@ -18,6 +18,7 @@ from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import demonstrator_figures, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark, get_benchmark
 from lerobot_dcrl.evaluation.protocol import across_tasks
+from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import Scale
 
@@ -279,9 +280,7 @@ def finetuning(s: Setting) -> dict:
                     s.scale.finetune_max_steps,
                 )
                 done = s.evaluate(f"finetune/{method}/k{k}/{task}", tuned, demos, [k], [task])
-                per_task[task] = done["per_n"][str(k)]["per_task"][
-                    task
-                ]  # the stored form: re-summarized below
+                per_task[task] = ProtocolResult.from_json(done).stored_task(k, task)  # re-summarized below
                 updates[task] = json.loads((out / "finetune.json").read_text())["updates"]
             per_k[str(k)] = {"per_task": per_task, "across_tasks": across_tasks(per_task), "updates": updates}
         results[method] = {

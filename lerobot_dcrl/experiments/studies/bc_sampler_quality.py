@@ -67,8 +67,8 @@ def markdown(result: dict) -> str:
         f"new: {result['labels']['new']}",
         "",
         *markdown_table(["split", "sample", "episodes", "floor", "success [95% CI]"],
-                        [[split, arm, row["episodes"], f"{row['floor']:.1%}", row_success(row)]
-                         for split, rows in result["rows"].items() for arm, row in rows.items()]),
+                        [[row["split"], row["sample"], row["episodes"], f"{row['floor']:.1%}", row_success(row)]
+                         for row in result["rows"]]),
         "",
         *markdown_table(["split", "claim", "test", "new ahead", "old ahead", "p", "verdict"],
                         [[split, c["claim"], c["test"], c["new_ahead"], c["old_ahead"], f"{c['p_value']:.3g}", c["verdict"]]
@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
     result = {
         "labels": {"old": config.old_label, "new": config.new_label},
         "checkpoints": {arm: str(path) for arm, path in arms.items()},
-        "rows": {split: {arm: pooled(per_task[arm][split]) for arm in arms} for split in SPLITS},
+        "rows": [{"split": split, "sample": arm, **pooled(per_task[arm][split])} for split in SPLITS for arm in arms],
         "claims": {split: compare(per_task["old"][split], per_task["new"][split]) for split in SPLITS},
         # per task: what a re-measurement of one task is checked against (tests/test_cli_end_to_end.py)
         "per_task": {split: {arm: {task: {"episodes": t.episodes, "successes": t.successes}

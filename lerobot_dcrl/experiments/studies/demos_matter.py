@@ -94,7 +94,7 @@ def _row(s: Setting, policy: str, split: str, demos: str, n: int, results: dict)
         "benchmark": s.benchmark, "policy": policy, "split": split, "demos": demos, "n": n,
         "episodes": across.episodes, "success": across.success, "success_ci95": list(across.success_ci95),
         "return": across.undiscounted_return, "discounted_return": across.discounted_return,
-        "solved_at_first_step": across.solved_at_first_step,
+        "floor": across.solved_at_first_step,
     }  # fmt: skip
 
 
@@ -283,7 +283,7 @@ def summary_lines(rows: list[dict]) -> list[str]:
     table = []
     for key in dict.fromkeys((r["benchmark"], r["policy"], r["split"]) for r in rows):
         mine = [r for r in rows if (r["benchmark"], r["policy"], r["split"]) == key]
-        floor = max(r["solved_at_first_step"] for r in mine)
+        floor = max(r["floor"] for r in mine)
         own = [row_success(_find(mine, demos="own", n=n)) for n in ns]
         table.append([*key, f"{floor:.1%}", row_success(_find(mine, demos="none")), *own,
                       row_success(_find(mine, demos="other"))])  # fmt: skip
@@ -308,7 +308,7 @@ def markdown(report: dict) -> str:
              *summary_lines(report["rows"]), "",
              "Every row:", ""]  # fmt: skip
     every_row = [[r["benchmark"], r["policy"], r["split"], r["demos"], r["n"], r["episodes"], f"{r['success']:.3f}",
-                  "[{:.3f}, {:.3f}]".format(*r["success_ci95"]), f"{r['solved_at_first_step']:.3f}",
+                  "[{:.3f}, {:.3f}]".format(*r["success_ci95"]), f"{r['floor']:.3f}",
                   f"{r['return']:.2f}", f"{r['discounted_return']:.2f}"] for r in report["rows"]]  # fmt: skip
     lines += markdown_table(["benchmark", "policy", "split", "demos", "n", "episodes", "success", "95% CI", "floor",
                              "return", "discounted return"], every_row)  # fmt: skip
@@ -360,9 +360,7 @@ def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -
                 for r in (r for r in mine if r["demos"] == demos):
                     ax.errorbar([r["n"]], [r["success"]], fmt=marker, capsize=3, label=f"{policy} {demos}",
                                 yerr=row_errors([r]))  # fmt: skip
-        floor = [
-            r["solved_at_first_step"] for r in rows if (r["benchmark"], r["split"]) == (benchmark, split)
-        ]
+        floor = [r["floor"] for r in rows if (r["benchmark"], r["split"]) == (benchmark, split)]
         ax.axhline(max(floor), color="grey", linestyle=":", label="floor (solved at step 0)")
         ax.set(title=f"{benchmark}, {split} tasks", xlabel="demonstrations n", ylabel="success", ylim=(0, 1))
         ax.legend(fontsize=7)

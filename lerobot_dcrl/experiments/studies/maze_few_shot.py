@@ -40,7 +40,7 @@ from lerobot_dcrl.envs.maze.generator import split_goal_task
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE
 from lerobot_dcrl.evaluation.protocol import task_summary
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult, per_task_results
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting
@@ -180,8 +180,7 @@ def baseline_cells(variant: Variant) -> list[Cell]:
     if not variant.baselines.is_file():
         return []
     stored = json.loads(variant.baselines.read_text())
-    return [Cell(variant.name, "test", f"baseline_{name}", "none", 0, "baseline",
-                 {task: TaskResult.from_json(summary) for task, summary in result["per_task"].items()})
+    return [Cell(variant.name, "test", f"baseline_{name}", "none", 0, "baseline", per_task_results(result))
             for name, result in stored["baselines"].items()]  # fmt: skip
 
 

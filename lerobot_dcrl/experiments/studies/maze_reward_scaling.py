@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> None:
         across = ProtocolResult.load(work / f"eval_{name}" / "protocol.json").at(3).across_tasks
         evaluations[name] = {
             "success": across.success, "success_ci95": list(across.success_ci95), "return": across.undiscounted_return,
-            "discounted_return": across.discounted_return, "solved_at_first_step": across.solved_at_first_step,
+            "discounted_return": across.discounted_return, "floor": across.solved_at_first_step,
             "episodes": across.episodes,
         }  # fmt: skip
     lines = ["# Maze RL from a BC checkpoint: reward scaling", "",
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     lines += markdown_table(
         ["checkpoint", "episodes", "success", "95% CI", "floor (solved at step 0)", "return", "discounted return"],
         [[label, e["episodes"], f"{e['success']:.3f}", "[{:.3f}, {:.3f}]".format(*e["success_ci95"]),
-          f"{e['solved_at_first_step']:.3f}", f"{e['return']:.1f}", f"{e['discounted_return']:.1f}"]
+          f"{e['floor']:.3f}", f"{e['return']:.1f}", f"{e['discounted_return']:.1f}"]
          for label, e in ((RUNS[name], evaluations[name]) for name in RUNS)],
     )  # fmt: skip
     lines += ["", "Per update (the sampled policy on its training episodes):", ""]
