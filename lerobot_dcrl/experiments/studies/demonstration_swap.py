@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
+from lerobot_dcrl.reporting.tables import markdown_table, success_cell, write_result
 
 HAND, OBJECT, GOAL = slice(0, 3), slice(4, 7), slice(36, 39)  # Meta-World v3's 39-dim state
 
@@ -45,7 +45,8 @@ class DemonstrationSwapConfig:
     episodes: int = 20
     # Sub-envs stepped together (the vector env's width).
     batch_size: int = 5
-    # A JSON file of the figures per demonstration task (unset: they are only printed).
+    # Where the figures per demonstration task go: <out>.json and <out>.md (a .json suffix is dropped; unset:
+    # they are only printed).
     out: Path | None = None
 
     def __post_init__(self):
@@ -126,8 +127,24 @@ def main(argv: list[str] | None = None) -> None:
               f"{r['floor']:.0%}; hand: closest to the object {r['hand_object_closest']:.3f} m, "
               f"to the goal at the end {r['hand_goal_distance_end']:.3f} m", flush=True)  # fmt: skip
     if config.out is not None:
-        write_json(config.out, {"policy": str(config.policy), "task": config.task, "n_demos": config.n_demos,
-                                "seeds": f"{cfg.seed} + i", "by_demo_task": report})  # fmt: skip
+        stored = {"policy": str(config.policy), "task": config.task, "n_demos": config.n_demos,
+                  "seeds": f"{cfg.seed} + i", "by_demo_task": report}  # fmt: skip
+        write_result(config.out, stored, markdown(stored))
+
+
+def markdown(report: dict) -> str:
+    """One row per demonstration task: success with its interval, the floor, how the object and the hand moved."""
+    rows = [[task, r["episodes"], success_cell(r["success"], r["success_ci95"]), f"{r['floor']:.0%}",
+             f"{r['object_goal_distance_start']:.3f} -> {r['object_goal_distance_end']:.3f}",
+             f"{r['hand_object_closest']:.3f}", f"{r['hand_goal_distance_end']:.3f}"]
+            for task, r in report["by_demo_task"].items()]  # fmt: skip
+    lines = [f"# {report['task']} with {report['n_demos']} demonstration(s) of each task", "",
+             f"Policy `{report['policy']}`, LeRobot's rollout on seeds {report['seeds']} (deterministic actions). "
+             "Distances in metres: the object to the goal at the start and after the last step, the hand's closest "
+             "approach to the object, the hand to the goal at the end.", "",
+             *markdown_table(["demonstrations of", "episodes", "success [95% CI]", "floor", "object-goal distance",
+                              "hand-object closest", "hand-goal at the end"], rows)]  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -337,10 +337,11 @@ def rl_curves(s: Setting) -> dict[str, list[list[float]]]:
     return curves
 
 
-def figure(rows: list[dict], png: Path, curves: dict[str, dict] | None = None) -> Path:
+def figure(report: dict, png: Path) -> Path:
     """Success (95% interval) against n for every (benchmark, policy, split), none and other as markers; and
-    per benchmark the RL stages' training success against frames, beside the BC checkpoint's."""
+    per benchmark the RL stages' training success against frames (``rl_training``), beside the BC checkpoint's."""
     plt = pyplot()
+    rows, curves = report["rows"], report.get("rl_training")
 
     groups = sorted({(r["benchmark"], r["split"]) for r in rows})
     trained = {b: c for b, c in (curves or {}).items() if c}
@@ -419,7 +420,7 @@ def write_results(
         report["measured_with"] = measured_with
     if missing:
         report["partial"] = True
-    write_result(results, report, markdown(report), lambda r, png: figure(rows, png, r["rl_training"]))
+    write_result(results, report, markdown(report), figure)
     return report
 
 

@@ -49,6 +49,14 @@ def main(argv: list[str] | None = None) -> None:
             "discounted_return": across.discounted_return, "floor": across.solved_at_first_step,
             "episodes": across.episodes,
         }  # fmt: skip
+    report = {"evaluation": evaluations, "curves": curves}
+    text = markdown(report)
+    write_result(out, report, text, figure)
+    print("\n".join(text.splitlines()[:12]))
+
+
+def markdown(report: dict) -> str:
+    evaluations, curves = report["evaluation"], report["curves"]
     lines = ["# Maze RL from a BC checkpoint: reward scaling", "",
              "Training mazes MAP01-50 (20 PPO-expert episodes each), BC 400 x 256 (`lerobot-train`), then "
              "`lerobot-dcrl-rl` for 120k frames (16 sub-envs, 2 workers, lr 1e-4, 2 value warm-up updates), with "
@@ -67,9 +75,7 @@ def main(argv: list[str] | None = None) -> None:
         [[RUNS[name], r["update"], r["frames"], f"{r['success']:.2f}", f"{r['return']:.1f}", f"{r['value_loss']:.3g}",
           f"{r['entropy']:.3f}"] for name, rows in curves.items() for r in rows],
     )  # fmt: skip
-    report = {"evaluation": evaluations, "curves": curves}
-    write_result(out, report, "\n".join(lines) + "\n", lambda r, png: figure(r, png))
-    print("\n".join(lines[:12]))
+    return "\n".join(lines) + "\n"
 
 
 def figure(report: dict, png: Path) -> Path:

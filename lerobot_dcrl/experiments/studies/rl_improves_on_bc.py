@@ -122,13 +122,15 @@ def evaluate_proof(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict
     return results
 
 
-def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
-    columns = ("demonstrators", "bc", "rl")
-    settings = {k: v for k, v in asdict(s).items() if k not in ("work_dir", "results")}  # the stages' own
+def markdown(report: dict) -> str:
+    """The result's Markdown, from its stored report alone: the settings it ran with, the frames, one row per task."""
+    columns, results, s = ("demonstrators", "bc", "rl"), report, report["settings"]
     lines = [
-        f"Settings: {json.dumps(settings)}. RL ran {rl_frames} frames. Demonstrators: the committed PPO experts "
-        f"with action noise sigma = {s.noise_std}, every episode kept; BC and RL: the evaluation protocol (LeRobot's eval loop), the same "
-        f"{s.eval_episodes} seeded episodes per task with {s.eval_n_demos} demonstrations; discounted return "
+        "# RL from a BC checkpoint",
+        "",
+        f"Settings: {json.dumps(s)}. RL ran {report['rl_frames']} frames. Demonstrators: the committed PPO experts "
+        f"with action noise sigma = {s['noise_std']}, every episode kept; BC and RL: {report['evaluation']}, the same "
+        f"{s['eval_episodes']} seeded episodes per task with {s['eval_n_demos']} demonstrations; discounted return "
         "with gamma = 0.99 (the quantity PPO maximises; the modified reward's undiscounted return barely "
         "depends on speed).",
         "",
@@ -148,7 +150,8 @@ def table(s: ProofSettings, results: dict[str, dict], rl_frames: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(results: dict[str, dict], metrics: Path, png: Path) -> Path:
+def figure(results: dict, png: Path) -> Path:
+    """Success and discounted return per task of the three, and the RL stage's curve (``rl_curve``)."""
     plt = pyplot()
 
     tasks = list(results["bc"])
@@ -160,7 +163,7 @@ def plot(results: dict[str, dict], metrics: Path, png: Path) -> Path:
         ax.set_xticks(x, tasks, rotation=15)
         ax.set_ylabel(m.replace("_", " "))
         ax.legend()
-    rows = [json.loads(line) for line in metrics.read_text().splitlines()]
+    rows = results.get("rl_curve", [])  # not stored by the first run (the committed one): an empty panel
     axes[2].plot([r["frames"] for r in rows], [r["discounted_return"] for r in rows])
     axes[2].set_xlabel("RL frames")
     axes[2].set_ylabel("discounted return of the update's episodes")
@@ -175,12 +178,20 @@ def main(argv: list[str] | None = None) -> None:
         "demonstrators": demonstrator_figures(paths["data"]),
         **evaluate_proof(settings, paths, settings.work_dir),
     }
-    metrics = paths["rl_dir"] / "metrics.jsonl"
-    text = table(settings, results, json.loads(metrics.read_text().splitlines()[-1])["frames"])
+    curve = [json.loads(line) for line in (paths["rl_dir"] / "metrics.jsonl").read_text().splitlines()]
+    report = {
+        "settings": {
+            k: v for k, v in asdict(settings).items() if k not in ("work_dir", "results")
+        },  # the stages'
+        "rl_frames": curve[-1]["frames"],
+        "evaluation": "the evaluation protocol (LeRobot's eval loop)",  # how BC and RL were evaluated
+        "rl_curve": [{"frames": r["frames"], "discounted_return": r["discounted_return"]} for r in curve],
+        **results,
+    }
+    text = markdown(report)
     print(text)
     if settings.results:
-        write_result(settings.results, results, f"# RL from a BC checkpoint\n\n{text}",
-                     lambda r, png: plot(r, metrics, png))  # fmt: skip
+        write_result(settings.results, report, text, figure)
 
 
 if __name__ == "__main__":
