@@ -325,3 +325,17 @@ def test_the_maze_study_runs_both_policies_on_the_hidden_goal_variant_and_decide
         "lerobot_dcrl.evaluation.protocol.run_protocol", lambda *a: pytest.fail("evaluated again")
     )
     maze_few_shot.main(args)
+
+
+def test_the_maze_studys_claims_are_the_registered_ones():
+    """Every claim the maze study decides carries an id of ``results/preregistered/maze_few_shot.json`` for its
+    variant, and every registered claim is decided (``not measured`` without cells)."""
+    import json
+
+    from lerobot_dcrl.experiments.studies.maze_few_shot import PREREGISTERED, VARIANTS, claims_of
+
+    registered = json.loads((Path(__file__).resolve().parent.parent / PREREGISTERED).read_text())["claims"]
+    for name, variant in VARIANTS.items():
+        decided = claims_of(variant, [])
+        assert {c["id"] for c in decided} == {c["id"] for c in registered if c["variant"] == name}, name
+        assert all(c["verdict"] == "not measured" for c in decided)

@@ -188,11 +188,22 @@ def _find(cells: list[Cell], **keys) -> list[Cell]:
     return [c for c in cells if all(getattr(c, k) == v for k, v in keys.items())]
 
 
-def claim(text: str, a: list[Cell], b: list[Cell]) -> dict:
-    """ "A beats B", paired episode by episode and maze by maze (``paired.paired_claim`` on per-maze pools)."""
+PREREGISTERED = Path("results/preregistered/maze_few_shot.json")  # the claims' ids, committed before the runs
+
+
+def claim(claim_id: str, text: str, a: list[Cell], b: list[Cell]) -> dict:
+    """ "A beats B", paired episode by episode and maze by maze (``paired.paired_claim`` on per-maze pools),
+    under its registered id (``PREREGISTERED``)."""
     if a and b and set(a[0].per_task) != set(b[0].per_task):
-        return {"claim": text, "test": "exact McNemar", "p_value": None, "verdict": paired.NOT_MEASURED}
-    return paired.paired_claim(text, [by_maze(c.per_task) for c in a], [by_maze(c.per_task) for c in b])
+        return {
+            "id": claim_id,
+            "claim": text,
+            "test": "exact McNemar",
+            "p_value": None,
+            "verdict": paired.NOT_MEASURED,
+        }
+    decided = paired.paired_claim(text, [by_maze(c.per_task) for c in a], [by_maze(c.per_task) for c in b])
+    return {"id": claim_id, **decided}
 
 
 def claims_of(variant: Variant, cells: list[Cell]) -> list[dict]:
@@ -203,22 +214,26 @@ def claims_of(variant: Variant, cells: list[Cell]) -> list[dict]:
     no_demo = _find(cells, policy="no_demo", **test) or _find(cells, policy="no_demo_bc", **test)
     if variant.name == "paper":
         greedy = _find(cells, policy="baseline_greedy", **test)
-        return [claim("dcrl own n=5 beats the greedy controller", own[5], greedy),
-                claim("dcbc_mt own n=5 beats the greedy controller", bc_own[5], greedy),
-                claim("dcrl own n=5 beats the no-demonstration policy", own[5], no_demo),
-                claim("dcbc_mt own n=5 beats the no-demonstration policy", bc_own[5], no_demo)]  # fmt: skip
+        return [claim("paper_own5_beats_greedy", "dcrl own n=5 beats the greedy controller", own[5], greedy),
+                claim("paper_own5_beats_greedy", "dcbc_mt own n=5 beats the greedy controller", bc_own[5], greedy),
+                claim("paper_own5_beats_no_demo", "dcrl own n=5 beats the no-demonstration policy", own[5], no_demo),
+                claim("paper_own5_beats_no_demo", "dcbc_mt own n=5 beats the no-demonstration policy", bc_own[5],
+                      no_demo)]  # fmt: skip
     claims = []
     for policy in ("dcrl", "dcbc_mt"):
         one = _find(cells, policy=policy, demos="own", n=1, **test)
         for control, n in (("other", 3), ("other_goal", 3), ("none", 0)):
-            c = claim(f"{policy}: own n=1 beats {control} n={n}", one,
+            c = claim(f"hg_own1_beats_{control}{n or ''}", f"{policy}: own n=1 beats {control} n={n}", one,
                       _find(cells, policy=policy, demos=control, n=n, **test))  # fmt: skip
             c["target"] = "p < 0.01 and ahead on at least 7 of the 10 mazes"
             c["target_met"] = bool(c.get("p_value") is not None and c["p_value"] < 0.01 and c["verdict"] == "holds"
                                    and c["tasks_a_ahead"] >= 7)  # fmt: skip
             claims.append(c)
-        claims.append(claim(f"{policy}: own n=5 beats own n=1", _find(cells, policy=policy, demos="own", n=5, **test),
-                            one))  # fmt: skip
+        claims.append(claim("hg_own5_beats_own1", f"{policy}: own n=5 beats own n=1",
+                            _find(cells, policy=policy, demos="own", n=5, **test), one))  # fmt: skip
+    claims.append(claim("hg_dcbc_mt_beats_no_demo_bc", "dcbc_mt: own n=1 beats the no-demonstration BC policy",
+                        _find(cells, policy="dcbc_mt", demos="own", n=1, **test),
+                        _find(cells, policy="no_demo_bc", **test)))  # fmt: skip
     return claims
 
 
@@ -250,12 +265,13 @@ def markdown(report: dict) -> str:
                                  "episodes"], table)  # fmt: skip
         claims = [c for c in report["claims"] if c["variant"] == name]
         if claims:
-            lines += ["", f"Claims (the project's rule: {RULE}):", ""]
-            table = [[c["claim"], c.get("a_ahead", ""), c.get("b_ahead", ""),
+            lines += ["", f"Claims, registered in [`{PREREGISTERED}`](preregistered/maze_few_shot.json) before the "
+                      f"held-out evaluations (the project's rule: {RULE}):", ""]  # fmt: skip
+            table = [[c.get("id", ""), c["claim"], c.get("a_ahead", ""), c.get("b_ahead", ""),
                       "" if c["p_value"] is None else f"{c['p_value']:.3g}", c["verdict"],
                       f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}" if "tasks_a_ahead" in c else "",
                       {True: "met", False: "not met"}.get(c.get("target_met"), "")] for c in claims]  # fmt: skip
-            lines += markdown_table(["claim", "episodes A ahead", "B ahead", "p", "verdict", "mazes A / B ahead",
+            lines += markdown_table(["id", "claim", "episodes A ahead", "B ahead", "p", "verdict", "mazes A / B ahead",
                                      "target"], table)  # fmt: skip
         lines.append("")
     return "\n".join(lines)
