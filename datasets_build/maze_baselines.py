@@ -30,7 +30,8 @@ from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import MAZE
 from lerobot_dcrl.envs.maze.maze_env import ACTIONS, DcrlMazeEnv
 from lerobot_dcrl.evaluation.protocol import success_interval, task_summary
-from lerobot_dcrl.reporting.tables import markdown_table, success_cell, write_result
+from lerobot_dcrl.evaluation.results import ResultRow
+from lerobot_dcrl.reporting.tables import markdown_table, row_success, write_result
 from lerobot_dcrl.returns import episode_metrics
 
 GREEDY_TURN_THRESHOLD = 10.0  # degrees
@@ -120,10 +121,10 @@ def pooled(per_task: dict[str, dict]) -> dict:
 def markdown(report: dict) -> str:
     rows = []
     for name, result in report["baselines"].items():
-        p = result["pooled"]
+        p = ResultRow.from_json(result["pooled"])
         steps = "" if p["steps_to_goal"] is None else f"{p['steps_to_goal']:.0f}"
-        rows.append([name, f"{p['floor']:.1%}", success_cell(p["success"], p["success_ci95"]), steps,
-                     f"{p['discounted_return']:.1f}", f"{p['return']:.1f}", p["episodes"]])  # fmt: skip
+        rows.append([name, f"{p.floor:.1%}", row_success(p), steps, f"{p.discounted_return:.1f}",
+                     f"{p.undiscounted_return:.1f}", p.episodes])  # fmt: skip
     header = [
         "baseline",
         "floor",

@@ -94,7 +94,7 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     for (policy, demos, n), row in pooled.items():
         (fold_row,) = [r for r in few_shot_heldout.pooled_test_rows(rows)
                        if (r["task"], r["policy"], r["demos"], r["n"]) == ("all", policy, demos, n)]  # fmt: skip
-        assert (row["episodes"], row["success"]) == (fold_row["episodes"], fold_row["success"])
+        assert (row["episodes"], row["success"]) == (fold_row.episodes, fold_row.success)
     table = few_shot_heldout.summary_table(report)
     assert "\n".join(table) in text and len(table) == 2 + 5  # header, rule, one row per policy
     own_vs_other = next(

@@ -101,6 +101,27 @@ def protocol_key_lookups(paths) -> list[str]:
             for i, line in enumerate(path.read_text().splitlines(), 1) if PROTOCOL_KEYS.search(line)]  # fmt: skip
 
 
+# A results row's own figures (``ResultRow``: success_ci95, floor): read as its attributes, never by string.
+ROW_KEYS = re.compile(r"""\[\s*["'](success_ci95|floor)["']\s*\]""")
+
+
+def test_results_rows_are_read_through_result_row_only():
+    """Outside ``evaluation/results.py`` no code reads a row's interval or floor by string (``row.floor``, not
+    ``row["floor"]``; a ``ResultRow`` refuses it: a figure is not a label)."""
+    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
+    paths = [p for folder in folders for p in (REPO / folder).rglob("*.py")
+             if str(p.relative_to(REPO)) not in SCHEMA_HOMES]  # fmt: skip
+    found = [f"{p.relative_to(REPO)}:{i}" for p in paths for i, line in enumerate(p.read_text().splitlines(), 1)
+             if ROW_KEYS.search(line)]  # fmt: skip
+    assert found == []
+    row = ResultRow.from_json(
+        {"policy": "dcrl", "episodes": 4, "success": 0.5, "success_ci95": [0.1, 0.9], "floor": 0.0}
+    )
+    assert row["policy"] == "dcrl" and row.floor == 0.0 and dict(row) == {"policy": "dcrl"}
+    with pytest.raises(KeyError):
+        row["floor"]
+
+
 def test_the_protocols_results_are_read_through_the_results_module_only():
     """Outside ``evaluation/results.py`` (and the protocol that writes them) no code walks ``protocol.json`` by
     string: ``ProtocolResult.load(path).at(n).per_task[task]``, not ``["per_n"][str(n)]["per_task"][task]``."""

@@ -185,8 +185,11 @@ class Measured:
 
 
 @dataclass(frozen=True)
-class ResultRow:
-    """A row of a committed results table (``results/*.json``): its labels and its figures."""
+class ResultRow(Mapping):
+    """A row of a results table (``results/*.json``): its figures as attributes (``row.success``,
+    ``row.success_ci95``, ``row.floor``, ``row.episodes``) and its labels (benchmark, policy, split, demos, n,
+    task, ...) as a read-only mapping (``row["policy"]``); a figure is not a label (``row["success"]`` is a
+    KeyError), so renderers read every figure through one type."""
 
     labels: Mapping[str, object]  # benchmark, policy, split, demos, n, task, ... (what the row is of)
     episodes: int
@@ -226,3 +229,12 @@ class ResultRow:
     @property
     def successes(self) -> int:
         return round(self.success * self.episodes)
+
+    def __getitem__(self, label: str):
+        return self.labels[label]
+
+    def __iter__(self):
+        return iter(self.labels)
+
+    def __len__(self) -> int:
+        return len(self.labels)

@@ -22,6 +22,7 @@ from lerobot_dcrl.atomic import building, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
+from lerobot_dcrl.evaluation.results import ResultRow
 from lerobot_dcrl.reporting.model_card import CARD_FILE, write_model_card
 from lerobot_dcrl.reporting.tables import markdown_table, row_success
 
@@ -55,6 +56,7 @@ def measured_with(report: dict) -> str:
 
 def measured_section(rows: list[dict], fold: int | None = None) -> str:
     """The card's ``Measured`` section: success with its 95% interval and the floor, per split and condition."""
+    rows = [ResultRow.from_json(r) for r in rows]
     unit = "mazes" if rows[0]["benchmark"] == "maze" else "tasks"
     unrelated = "another maze" if unit == "mazes" else "a task of another family"
     lines = [f"The evaluation protocol (LeRobot's eval loop, seeds 1000 + i, deterministic actions), episodes spread "
@@ -64,8 +66,8 @@ def measured_section(rows: list[dict], fold: int | None = None) -> str:
              "`results/demos_matter.json`:", ""]  # fmt: skip
     lines += markdown_table(
         [unit, "demonstrations", "episodes", "success [95% CI]", "floor"],
-        [[SPLITS[r["benchmark"]][r["split"]].format(fold=fold), _demos(r), r["episodes"], row_success(r),
-          f"{r['floor']:.1%}"] for r in rows],
+        [[SPLITS[r["benchmark"]][r["split"]].format(fold=fold), _demos(r), r.episodes, row_success(r),
+          f"{r.floor:.1%}"] for r in rows],
     )  # fmt: skip
     return "\n".join(lines)
 
@@ -152,11 +154,13 @@ def heldout_measured_section(rows: list[dict], fold: int) -> str:
              f"fold {fold}'s held-out tasks, never trained on; `other` = demonstrations of a task of another family "
              "(`--env.demos_of=other`); floor = episodes solved at their first step. From "
              "`results/few_shot_metaworld.json`:", ""]  # fmt: skip
-    rows = sorted(rows, key=lambda r: (r["task"] == "all", r["task"], r["demos"], r["n"]))
+    rows = sorted(
+        map(ResultRow.from_json, rows), key=lambda r: (r["task"] == "all", r["task"], r["demos"], r["n"])
+    )
     lines += markdown_table(
         ["task", "demonstrations", "episodes", "success [95% CI]", "floor"],
         [[r["task"], "none" if r["demos"] == "none" else f"{r['n']} of {'its own' if r['demos'] == 'own' else r.get('demo_task', 'another family')}",
-          r["episodes"], row_success(r), f"{r['floor']:.1%}"] for r in rows],
+          r.episodes, row_success(r), f"{r.floor:.1%}"] for r in rows],
     )  # fmt: skip
     return "\n".join(lines)
 

@@ -30,9 +30,10 @@ def success_cell(success: float, ci95: Sequence[float]) -> str:
     return f"{success:.1%} [{low:.1%}, {high:.1%}]"
 
 
-def row_success(row: Mapping | None) -> str:
-    """The success cell of a results row (``success``, ``success_ci95``); empty for a missing row."""
-    return "" if row is None else success_cell(row["success"], row["success_ci95"])
+def row_success(row) -> str:
+    """The success cell of a results row (``evaluation.results.ResultRow`` or ``Measured``: its ``success`` and
+    ``success_ci95``); empty for a missing row."""
+    return "" if row is None else success_cell(row.success, row.success_ci95)
 
 
 def interval_errors(rates: Sequence[float], intervals: Iterable[Sequence[float]]) -> list[list[float]]:
@@ -42,9 +43,9 @@ def interval_errors(rates: Sequence[float], intervals: Iterable[Sequence[float]]
             [high - rate for rate, (_, high) in zip(rates, intervals, strict=True)]]  # fmt: skip
 
 
-def row_errors(rows: Sequence[Mapping]) -> list[list[float]]:
-    """``interval_errors`` of results rows (``success``, ``success_ci95``)."""
-    return interval_errors([r["success"] for r in rows], [r["success_ci95"] for r in rows])
+def row_errors(rows: Sequence) -> list[list[float]]:
+    """``interval_errors`` of results rows (``ResultRow``s: their ``success`` and ``success_ci95``)."""
+    return interval_errors([r.success for r in rows], [r.success_ci95 for r in rows])
 
 
 def success_bars(ax, tasks: Sequence[str], series: Mapping[str, Mapping[str, tuple[float, Sequence[float]]]],

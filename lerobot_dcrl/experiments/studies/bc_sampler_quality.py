@@ -27,7 +27,7 @@ from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
 from lerobot_dcrl.evaluation.paired import RULE, mcnemar, paired_outcomes
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.reporting.tables import markdown_table, row_success, write_result
 
@@ -67,8 +67,8 @@ def markdown(result: dict) -> str:
         f"new: {result['labels']['new']}",
         "",
         *markdown_table(["split", "sample", "episodes", "floor", "success [95% CI]"],
-                        [[row["split"], row["sample"], row["episodes"], f"{row['floor']:.1%}", row_success(row)]
-                         for row in result["rows"]]),
+                        [[row["split"], row["sample"], row.episodes, f"{row.floor:.1%}", row_success(row)]
+                         for row in map(ResultRow.from_json, result["rows"])]),
         "",
         *markdown_table(["split", "claim", "test", "new ahead", "old ahead", "p", "verdict"],
                         [[split, c["claim"], c["test"], c["new_ahead"], c["old_ahead"], f"{c['p_value']:.3g}", c["verdict"]]

@@ -21,7 +21,8 @@ import torch
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
-from lerobot_dcrl.reporting.tables import markdown_table, success_cell, write_result
+from lerobot_dcrl.evaluation.results import ResultRow
+from lerobot_dcrl.reporting.tables import markdown_table, row_success, write_result
 
 HAND, OBJECT, GOAL = slice(0, 3), slice(4, 7), slice(36, 39)  # Meta-World v3's 39-dim state
 
@@ -120,11 +121,11 @@ def main(argv: list[str] | None = None) -> None:
                              "object_goal_distance_end": float(np.mean(end)),
                              "floor": float(np.mean(floor)),
                              "hand_object_closest": float(np.mean(reach)), "hand_goal_distance_end": float(np.mean(hand_end))}  # fmt: skip
-        r = report[demo_task]
-        print(f"{config.task} with {config.n_demos} of {demo_task}: success {r['success']:.0%} of {n} "
-              f"[{r['success_ci95'][0]:.0%}, {r['success_ci95'][1]:.0%}], object-goal distance "
+        r = ResultRow.from_json(report[demo_task])
+        print(f"{config.task} with {config.n_demos} of {demo_task}: success {r.success:.0%} of {n} "
+              f"[{r.success_ci95[0]:.0%}, {r.success_ci95[1]:.0%}], object-goal distance "
               f"{r['object_goal_distance_start']:.3f} -> {r['object_goal_distance_end']:.3f} m, floor "
-              f"{r['floor']:.0%}; hand: closest to the object {r['hand_object_closest']:.3f} m, "
+              f"{r.floor:.0%}; hand: closest to the object {r['hand_object_closest']:.3f} m, "
               f"to the goal at the end {r['hand_goal_distance_end']:.3f} m", flush=True)  # fmt: skip
     if config.out is not None:
         stored = {"policy": str(config.policy), "task": config.task, "n_demos": config.n_demos,
@@ -134,10 +135,10 @@ def main(argv: list[str] | None = None) -> None:
 
 def markdown(report: dict) -> str:
     """One row per demonstration task: success with its interval, the floor, how the object and the hand moved."""
-    rows = [[task, r["episodes"], success_cell(r["success"], r["success_ci95"]), f"{r['floor']:.0%}",
+    rows = [[task, r.episodes, row_success(r), f"{r.floor:.0%}",
              f"{r['object_goal_distance_start']:.3f} -> {r['object_goal_distance_end']:.3f}",
              f"{r['hand_object_closest']:.3f}", f"{r['hand_goal_distance_end']:.3f}"]
-            for task, r in report["by_demo_task"].items()]  # fmt: skip
+            for task, r in ((task, ResultRow.from_json(r)) for task, r in report["by_demo_task"].items())]  # fmt: skip
     lines = [f"# {report['task']} with {report['n_demos']} demonstration(s) of each task", "",
              f"Policy `{report['policy']}`, LeRobot's rollout on seeds {report['seeds']} (deterministic actions). "
              "Distances in metres: the object to the goal at the start and after the last step, the hand's closest "

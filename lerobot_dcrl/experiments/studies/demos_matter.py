@@ -38,7 +38,7 @@ from pathlib import Path
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.evaluation.paired import NOT_MEASURED, RULE, paired_claim
-from lerobot_dcrl.evaluation.results import ProtocolResult, TaskResult
+from lerobot_dcrl.evaluation.results import ProtocolResult, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
@@ -191,7 +191,7 @@ def git_commit() -> str:
 
 
 # -- the claims, the table, the figure ----------------------------------------------------------------------
-def _find(rows: list[dict], **keys) -> dict | None:
+def _find(rows: list[ResultRow], **keys) -> ResultRow | None:
     return next((r for r in rows if all(r[k] == v for k, v in keys.items())), None)
 
 
@@ -276,14 +276,14 @@ def claims(settings: list[Setting], checkpoints: dict[str, Path] | None = None) 
     return result  # fmt: skip
 
 
-def summary_lines(rows: list[dict]) -> list[str]:
+def summary_lines(rows: list[ResultRow]) -> list[str]:
     """One line per (benchmark, policy, split): success (95% interval) under each condition, and the floor."""
     ns = sorted({r["n"] for r in rows if r["demos"] == "own"})
     head = ["benchmark", "policy", "split", "floor", "none", *[f"own n={n}" for n in ns], "other n=3"]
     table = []
     for key in dict.fromkeys((r["benchmark"], r["policy"], r["split"]) for r in rows):
         mine = [r for r in rows if (r["benchmark"], r["policy"], r["split"]) == key]
-        floor = max(r["floor"] for r in mine)
+        floor = max(r.floor for r in mine)
         own = [row_success(_find(mine, demos="own", n=n)) for n in ns]
         table.append([*key, f"{floor:.1%}", row_success(_find(mine, demos="none")), *own,
                       row_success(_find(mine, demos="other"))])  # fmt: skip
@@ -291,6 +291,7 @@ def summary_lines(rows: list[dict]) -> list[str]:
 
 
 def markdown(report: dict) -> str:
+    rows = [ResultRow.from_json(r) for r in report["rows"]]
     lines = ["# Do the policies read the task from their demonstrations?", "",
              f"Code: commit `{report['commit']}`"
              + (f" (the stages were run by: {report['measured_with']})"
@@ -305,11 +306,11 @@ def markdown(report: dict) -> str:
              "interval; `floor` is the share of episodes that succeed at their first step (a start within the "
              "goal radius), which any policy gets. `other`: 3 demonstrations of an unrelated task of the split (a "
              "Meta-World task of another family, another maze; a fixed derangement, `--env.demos_of=other`).", "",
-             *summary_lines(report["rows"]), "",
+             *summary_lines(rows), "",
              "Every row:", ""]  # fmt: skip
-    every_row = [[r["benchmark"], r["policy"], r["split"], r["demos"], r["n"], r["episodes"], f"{r['success']:.3f}",
-                  "[{:.3f}, {:.3f}]".format(*r["success_ci95"]), f"{r['floor']:.3f}",
-                  f"{r['return']:.2f}", f"{r['discounted_return']:.2f}"] for r in report["rows"]]  # fmt: skip
+    every_row = [[r["benchmark"], r["policy"], r["split"], r["demos"], r["n"], r.episodes, f"{r.success:.3f}",
+                  "[{:.3f}, {:.3f}]".format(*r.success_ci95), f"{r.floor:.3f}",
+                  f"{r.undiscounted_return:.2f}", f"{r.discounted_return:.2f}"] for r in rows]  # fmt: skip
     lines += markdown_table(["benchmark", "policy", "split", "demos", "n", "episodes", "success", "95% CI", "floor",
                              "return", "discounted return"], every_row)  # fmt: skip
     lines += ["", "## The paper's claims, paired", "",
@@ -341,7 +342,7 @@ def figure(report: dict, png: Path) -> Path:
     """Success (95% interval) against n for every (benchmark, policy, split), none and other as markers; and
     per benchmark the RL stages' training success against frames (``rl_training``), beside the BC checkpoint's."""
     plt = pyplot()
-    rows, curves = report["rows"], report.get("rl_training")
+    rows, curves = [ResultRow.from_json(r) for r in report["rows"]], report.get("rl_training")
 
     groups = sorted({(r["benchmark"], r["split"]) for r in rows})
     trained = {b: c for b, c in (curves or {}).items() if c}
@@ -355,13 +356,13 @@ def figure(report: dict, png: Path) -> Path:
             ]
             own = sorted((r for r in mine if r["demos"] == "own"), key=lambda r: r["n"])
             if own:
-                ax.errorbar([r["n"] for r in own], [r["success"] for r in own], fmt="-o", capsize=3,
+                ax.errorbar([r["n"] for r in own], [r.success for r in own], fmt="-o", capsize=3,
                             label=f"{policy} own", yerr=row_errors(own))  # fmt: skip
             for demos, marker in (("none", "s"), ("other", "x")):
                 for r in (r for r in mine if r["demos"] == demos):
-                    ax.errorbar([r["n"]], [r["success"]], fmt=marker, capsize=3, label=f"{policy} {demos}",
+                    ax.errorbar([r["n"]], [r.success], fmt=marker, capsize=3, label=f"{policy} {demos}",
                                 yerr=row_errors([r]))  # fmt: skip
-        floor = [r["floor"] for r in rows if (r["benchmark"], r["split"]) == (benchmark, split)]
+        floor = [r.floor for r in rows if (r["benchmark"], r["split"]) == (benchmark, split)]
         ax.axhline(max(floor), color="grey", linestyle=":", label="floor (solved at step 0)")
         ax.set(title=f"{benchmark}, {split} tasks", xlabel="demonstrations n", ylabel="success", ylim=(0, 1))
         ax.legend(fontsize=7)
@@ -382,7 +383,7 @@ def figure(report: dict, png: Path) -> Path:
                 OTHER_N,
             ):
                 ax.axhline(
-                    r["success"],
+                    r.success,
                     color="grey",
                     linestyle="--",
                     label=f"the BC checkpoint (own n={OTHER_N}, evaluated)",

@@ -48,7 +48,7 @@ from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE, verdict
 from lerobot_dcrl.evaluation.protocol import success_interval
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
@@ -499,7 +499,7 @@ def summary_table(report: dict) -> list[str]:
     """The result in one table (the README's): each policy's success pooled over the held-out tasks of every
     fold, with its 95% interval, and the paired verdicts of own n=1 against other n=3 and against none."""
     summary, claims = report["summary"], {c["claim"]: c for c in report["claims"]}
-    pooled = {(r["policy"], r["demos"], r["n"]): r for r in summary["pooled"]}
+    pooled = {(r["policy"], r["demos"], r["n"]): r for r in map(ResultRow.from_json, summary["pooled"])}
 
     def verdict_cell(claim: str) -> str:
         c = claims.get(claim)
@@ -512,7 +512,7 @@ def summary_table(report: dict) -> list[str]:
         found = [pooled.get((policy, d, n)) for d, n in columns]
         if not any(found):
             continue
-        floor = max(r["floor"] for r in found if r)
+        floor = max(r.floor for r in found if r)
         table.append([f"{summary['heldout_tasks']} ({folds_text(summary['folds'])})", POLICY_NAMES[policy],
                       f"{floor:.1%}", *(row_success(r) for r in found),
                       verdict_cell(f"{policy}: own n=1 beats other n=3 (held out)"),
@@ -529,7 +529,7 @@ def folds_text(folds: list[int]) -> str:
     return f"folds {', '.join(map(str, folds[:-1]))} and {folds[-1]}"
 
 
-def pooled_test_rows(rows: list[dict]) -> list[dict]:
+def pooled_test_rows(rows: list[dict]) -> list[ResultRow]:
     """The held-out rows of the final checkpoints, with each task's ``other`` rows (one per derangement seed)
     pooled into one over its distinct partners (a partner two seeds share counts once) and each fold's ``all``
     row over those; older results, with one ``other`` row a task, come back as they are."""
@@ -545,10 +545,11 @@ def pooled_test_rows(rows: list[dict]) -> list[dict]:
         partners.setdefault(key, {}).setdefault(r.get("demo_task"), r)
 
     def pool(row: dict, parts: list[dict]) -> None:
-        episodes = sum(p["episodes"] for p in parts)
-        successes = round(sum(p["success"] * p["episodes"] for p in parts))
+        parts = [ResultRow.from_json(p) for p in parts]
+        episodes = sum(p.episodes for p in parts)
+        successes = round(sum(p.success * p.episodes for p in parts))
         row.update(episodes=episodes, success=successes / episodes, success_ci95=success_interval(successes, episodes),
-                   floor=max(p["floor"] for p in parts))  # fmt: skip
+                   floor=max(p.floor for p in parts))  # fmt: skip
 
     for r in out:
         if r["demos"] == "other" and "derangement" in r and r["task"] != "all":
@@ -559,20 +560,20 @@ def pooled_test_rows(rows: list[dict]) -> list[dict]:
         if r["demos"] == "other" and "derangement" in r and r["task"] == "all":
             pool(r, [t for t in out if t["demos"] == "other" and t["task"] != "all"
                      and (t["fold"], t["policy"], t["n"]) == (r["fold"], r["policy"], r["n"])])  # fmt: skip
-    return out
+    return [ResultRow.from_json(r) for r in out]
 
 
 def partners_table(rows: list[dict]) -> list[str]:
     """Every held-out task's ``other`` n = 3 success with each derangement seed's partner (the 3-partner
     control); empty for older results (one partner a task)."""
-    other = [r for r in rows if r["split"] == "test" and r["demos"] == "other" and r["task"] != "all"
-             and "step" not in r and "derangement" in r]  # fmt: skip
+    other = [ResultRow.from_json(r) for r in rows if r["split"] == "test" and r["demos"] == "other"
+             and r["task"] != "all" and "step" not in r and "derangement" in r]  # fmt: skip
     seeds = sorted({r["derangement"] for r in other})
     cells: dict[tuple, dict[int, dict]] = {}
     for r in other:
         cells.setdefault((r["fold"], r["task"], r["policy"]), {})[r["derangement"]] = r
     table = [[fold, task, POLICY_NAMES[policy], *(f"{by_seed[d]['demo_task'].removesuffix('-v3')}: "
-              f"{by_seed[d]['success']:.0%}" if d in by_seed else "" for d in seeds)]
+              f"{by_seed[d].success:.0%}" if d in by_seed else "" for d in seeds)]
              for (fold, task, policy), by_seed in cells.items()]  # fmt: skip
     return (
         markdown_table(["fold", "task", "policy", *(f"partner, derangement {d}" for d in seeds)], table)
@@ -624,7 +625,7 @@ def markdown(report: dict) -> str:
         found = {
             (r["policy"], r["demos"], r["n"]): r for r in test_rows if (r["fold"], r["task"]) == (fold, task)
         }
-        floor = max(r["floor"] for r in found.values())
+        floor = max(r.floor for r in found.values())
         table.append([fold, task, f"{floor:.1%}", *(row_success(found.get(c)) for c in columns)])
     lines += markdown_table(["fold", "task", "floor", *(f"{p} {d} n={n}" for p, d, n in columns)], table)
     if partners := partners_table(rows):
@@ -659,7 +660,9 @@ def markdown(report: dict) -> str:
               "The unrelated-task mapping (`other`), per fold: " + "; ".join(
                   f"fold {fold}: " + ", ".join(f"{a} <- {b}" for a, b in m.items())
                   for fold, m in report["derangements"].items())]  # fmt: skip
-    curve = [r for r in rows if "step" in r and r["task"] == "all" and r["fold"] == CURVE_FOLD]
+    curve = [
+        ResultRow.from_json(r) for r in rows if "step" in r and r["task"] == "all" and r["fold"] == CURVE_FOLD
+    ]
     if curve:
         lines += ["", "Budget curve (fold 1's DCBC+MT, held-out tasks): " + "; ".join(
             f"step {r['step']} {r['demos']} n={r['n']} {row_success(r)}" for r in sorted(curve, key=lambda r: (r["step"], r["demos"])))]  # fmt: skip
@@ -675,15 +678,19 @@ def figure(report: dict, png: Path) -> Path:
     test = [r for r in pooled_test_rows(rows) if r["task"] != "all"]
     folds = {r["task"]: r["fold"] for r in test if r["policy"] in policies}
     tasks = list(folds)
-    no_demo = {r["task"]: (r["success"], r["success_ci95"]) for r in test if r["policy"] == "no_demo"}
+    no_demo = {r["task"]: (r.success, r.success_ci95) for r in test if r["policy"] == "no_demo"}
     curve = sorted(
-        (r for r in rows if "step" in r and r["task"] == "all" and r["fold"] == CURVE_FOLD),
+        (
+            ResultRow.from_json(r)
+            for r in rows
+            if "step" in r and r["task"] == "all" and r["fold"] == CURVE_FOLD
+        ),
         key=lambda r: r["step"],
     )
     fig, axes = plt.subplots(len(policies), 2 if curve else 1, figsize=(14 if curve else 10, 4 * len(policies)),
                              squeeze=False, gridspec_kw={"width_ratios": [3, 1] if curve else [1]})  # fmt: skip
     for ax, policy in zip(axes[:, 0], policies, strict=True):
-        series = {f"{POLICY_NAMES[policy]} {demos} n={n}": {r["task"]: (r["success"], r["success_ci95"])
+        series = {f"{POLICY_NAMES[policy]} {demos} n={n}": {r["task"]: (r.success, r.success_ci95)
                                                           for r in test if (r["policy"], r["demos"], r["n"]) == (policy, demos, n)}
                   for demos, n in (("own", 1), ("other", 3), ("none", 0))}  # fmt: skip
         if no_demo:  # the paper's comparison: a policy trained without demonstrations (supplementary 4.7)
@@ -695,7 +702,7 @@ def figure(report: dict, png: Path) -> Path:
         ax = axes[0][1]
         for demos, n in CURVE_CONDITIONS:
             points = [r for r in curve if (r["demos"], r["n"]) == (demos, n)]
-            ax.errorbar([r["step"] for r in points], [r["success"] for r in points], fmt="-o", capsize=3,
+            ax.errorbar([r["step"] for r in points], [r.success for r in points], fmt="-o", capsize=3,
                         yerr=row_errors(points), label=f"DCBC+MT {demos} n={n}")  # fmt: skip
         ax.set(xlabel="BC steps (batch 256)", ylabel="success", ylim=(0, 1), title="fold 1: budget curve")
         ax.legend(fontsize=7)

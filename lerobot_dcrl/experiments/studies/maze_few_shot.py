@@ -40,7 +40,7 @@ from lerobot_dcrl.envs.maze.generator import split_goal_task
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE
 from lerobot_dcrl.evaluation.protocol import task_summary
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, TaskResult, per_task_results
+from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow, TaskResult, per_task_results
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting
@@ -256,10 +256,12 @@ def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
 def markdown(report: dict) -> str:
     lines = ["# Few-shot imitation on held-out mazes (real VizDoom)", "", report["intro"], ""]
     for name in report["variants"]:
-        rows = [r for r in report["rows"] if r["variant"] == name and r["task"] == "all"]
+        rows = [
+            r for r in map(ResultRow.from_json, report["rows"]) if r["variant"] == name and r["task"] == "all"
+        ]
         lines += [f"## Variant `{name}`", ""]
         table = [[POLICY_NAMES.get(r["policy"], r["policy"].removeprefix("baseline_") + " (baseline)"), r["split"],
-                  r["demos"], r["n"], r["action_selection"], f"{r['floor']:.1%}", row_success(r), r["episodes"]]
+                  r["demos"], r["n"], r["action_selection"], f"{r.floor:.1%}", row_success(r), r.episodes]
                  for r in rows]  # fmt: skip
         lines += markdown_table(["policy", "split", "demonstrations", "n", "actions", "floor", "success [95% CI]",
                                  "episodes"], table)  # fmt: skip
@@ -282,9 +284,8 @@ def figure(report: dict, png: Path) -> Path:
     variants = report["variants"]
     fig, axes = plt.subplots(len(variants), 1, figsize=(12, 4 * len(variants)), squeeze=False)
     for ax, name in zip(axes[:, 0], variants, strict=True):
-        rows = [
-            r for r in report["rows"] if r["variant"] == name and r["split"] == "test" and r["task"] != "all"
-        ]
+        rows = [r for r in map(ResultRow.from_json, report["rows"])
+                if r["variant"] == name and r["split"] == "test" and r["task"] != "all"]  # fmt: skip
         mazes = sorted({split_goal_task(r["task"])[0] for r in rows})
         series = {}
         for r in rows:
@@ -294,7 +295,7 @@ def figure(report: dict, png: Path) -> Path:
                 else r["policy"]
             )
             series.setdefault(label, {}).setdefault(split_goal_task(r["task"])[0], []).append(r)
-        bars = {label: {m: (float(np.mean([r["success"] for r in by[m]])), _pooled_ci(by[m])) for m in by}
+        bars = {label: {m: (float(np.mean([r.success for r in by[m]])), _pooled_ci(by[m])) for m in by}
                 for label, by in series.items()}  # fmt: skip
         success_bars(ax, mazes, bars, mazes)
         ax.set(title=f"variant {name}: held-out mazes", ylabel="success")
@@ -302,7 +303,7 @@ def figure(report: dict, png: Path) -> Path:
     return save_figure(fig, png, dpi=110)
 
 
-def _pooled_ci(rows: list[dict]) -> list[float]:
+def _pooled_ci(rows: list[ResultRow]) -> list[float]:
     return Measured.from_outcomes([r["outcomes"] for r in rows]).success_ci95
 
 

@@ -11,9 +11,9 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
-from lerobot_dcrl.evaluation.results import ProtocolResult
+from lerobot_dcrl.evaluation.results import ProtocolResult, ResultRow
 from lerobot_dcrl.extras import pyplot
-from lerobot_dcrl.reporting.tables import markdown_table, save_figure, write_result
+from lerobot_dcrl.reporting.tables import markdown_table, row_errors, save_figure, write_result
 
 RUNS = {
     "bc": "BC checkpoint (start)",
@@ -56,7 +56,8 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def markdown(report: dict) -> str:
-    evaluations, curves = report["evaluation"], report["curves"]
+    evaluations = {name: ResultRow.from_json(e) for name, e in report["evaluation"].items()}
+    curves = report["curves"]
     lines = ["# Maze RL from a BC checkpoint: reward scaling", "",
              "Training mazes MAP01-50 (20 PPO-expert episodes each), BC 400 x 256 (`lerobot-train`), then "
              "`lerobot-dcrl-rl` for 120k frames (16 sub-envs, 2 workers, lr 1e-4, 2 value warm-up updates), with "
@@ -65,8 +66,8 @@ def markdown(report: dict) -> str:
              ]  # fmt: skip
     lines += markdown_table(
         ["checkpoint", "episodes", "success", "95% CI", "floor (solved at step 0)", "return", "discounted return"],
-        [[label, e["episodes"], f"{e['success']:.3f}", "[{:.3f}, {:.3f}]".format(*e["success_ci95"]),
-          f"{e['floor']:.3f}", f"{e['return']:.1f}", f"{e['discounted_return']:.1f}"]
+        [[label, e.episodes, f"{e.success:.3f}", "[{:.3f}, {:.3f}]".format(*e.success_ci95),
+          f"{e.floor:.3f}", f"{e.undiscounted_return:.1f}", f"{e.discounted_return:.1f}"]
          for label, e in ((RUNS[name], evaluations[name]) for name in RUNS)],
     )  # fmt: skip
     lines += ["", "Per update (the sampled policy on its training episodes):", ""]
@@ -80,19 +81,19 @@ def markdown(report: dict) -> str:
 
 def figure(report: dict, png: Path) -> Path:
     plt = pyplot()
-    evaluations, curves = report["evaluation"], report["curves"]
+    evaluations = {name: ResultRow.from_json(e) for name, e in report["evaluation"].items()}
+    curves = report["curves"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for name, rows in curves.items():
         axes[0].plot([r["frames"] for r in rows], [r["success"] for r in rows], "-o", label=RUNS[name])
     axes[0].axhline(
-        evaluations["bc"]["success"], color="grey", linestyle="--", label="BC checkpoint (evaluation)"
+        evaluations["bc"].success, color="grey", linestyle="--", label="BC checkpoint (evaluation)"
     )
     axes[0].set(xlabel="RL frames", ylabel="training success (sampled policy)", ylim=(0, 1))
     axes[0].legend(fontsize=8)
     names = list(RUNS)
-    values = [evaluations[n]["success"] for n in names]
-    errors = [[v - evaluations[n]["success_ci95"][0] for n, v in zip(names, values, strict=True)],
-              [evaluations[n]["success_ci95"][1] - v for n, v in zip(names, values, strict=True)]]  # fmt: skip
+    values = [evaluations[n].success for n in names]
+    errors = row_errors([evaluations[n] for n in names])
     axes[1].bar(range(3), values, yerr=errors, capsize=4, color=["grey", "tab:blue", "tab:orange"])
     axes[1].set_xticks(range(3), [RUNS[n] for n in names], fontsize=7)
     axes[1].set(ylabel="success, 10 training mazes, n = 3 (95% CI)", ylim=(0, 1))

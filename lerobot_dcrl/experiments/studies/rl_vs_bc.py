@@ -29,7 +29,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE
-from lerobot_dcrl.evaluation.results import Measured
+from lerobot_dcrl.evaluation.results import Measured, ResultRow
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.scales import get_scale
@@ -37,7 +37,7 @@ from lerobot_dcrl.experiments.studies.few_shot_heldout import evaluate_cell
 from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
-from lerobot_dcrl.reporting.tables import markdown_table, row_success, save_figure, write_result
+from lerobot_dcrl.reporting.tables import markdown_table, row_errors, row_success, save_figure, write_result
 
 FOLD = 1
 PREREGISTERED = Path("results/preregistered/rl_vs_bc.json")
@@ -171,7 +171,7 @@ ARM_NAMES = {"start": "start: DCBC+MT, 1,200 BC steps", "A": "A: BC to 2,400 ste
 def markdown(report: dict) -> str:
     b = report["budgets"]
     table = [[ARM_NAMES[r["arm"]], "training (45 x 5)" if r["split"] == "train" else "held out (5 x 50)",
-              f"{r['floor']:.1%}", row_success(r), r["episodes"]] for r in report["rows"]]  # fmt: skip
+              f"{r.floor:.1%}", row_success(r), r.episodes] for r in map(ResultRow.from_json, report["rows"])]  # fmt: skip
     lines = [
         "# Equal CPU: the RL stage against more behaviour cloning (fold 1)",
         "",
@@ -202,7 +202,8 @@ def figure(report: dict, png: Path) -> Path:
     with the evaluated cells at their seconds; right: the evaluated cells with their intervals."""
     plt = pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.5), gridspec_kw={"width_ratios": [3, 2]})
-    cell = {(r["arm"], r["split"]): r for r in report["rows"]}
+    rows = [ResultRow.from_json(r) for r in report["rows"]]
+    cell = {(r["arm"], r["split"]): r for r in rows}
     for name, label in (("B", "B: RL rollouts (sampled)"), ("no_demo_rl", "no-demonstration RL rollouts")):
         curve = report["curves"].get(name, [])
         left.plot(
@@ -221,16 +222,16 @@ def figure(report: dict, png: Path) -> Path:
         x = minutes[arm]
         if (arm, "train") in cell:
             r = cell[(arm, "train")]
-            lo, hi = r["success_ci95"]
-            left.errorbar([x], [r["success"]], yerr=[[r["success"] - lo], [hi - r["success"]]], fmt=marker, capsize=3,
+            left.errorbar([x], [r.success], yerr=row_errors([r]), fmt=marker, capsize=3,
                           label=f"{ARM_NAMES[arm]}, evaluated")  # fmt: skip
     left.set(xlabel="wall minutes beyond the start (one lane beside another)", ylabel="success, training tasks",
              ylim=(0, 1), title="fold 1's 45 training tasks")  # fmt: skip
     left.legend(fontsize=7)
-    rows = [r for r in report["rows"] if r["split"] == "test"]
-    right.bar(range(len(rows)), [r["success"] for r in rows], color="tab:blue")
-    right.errorbar(range(len(rows)), [r["success"] for r in rows], fmt="none", ecolor="k", capsize=3,
-                   yerr=[[r["success"] - r["success_ci95"][0] for r in rows], [r["success_ci95"][1] - r["success"] for r in rows]])  # fmt: skip
+    rows = [r for r in rows if r["split"] == "test"]
+    right.bar(range(len(rows)), [r.success for r in rows], color="tab:blue")
+    right.errorbar(
+        range(len(rows)), [r.success for r in rows], fmt="none", ecolor="k", capsize=3, yerr=row_errors(rows)
+    )
     right.set_xticks(range(len(rows)), [r["arm"] for r in rows])
     right.set(ylabel="success, own n=1", ylim=(0, 1), title="fold 1's 5 held-out tasks (250 episodes)")
     return save_figure(fig, png, dpi=110)
@@ -263,7 +264,7 @@ def main(argv: list[str] | None = None) -> None:
     s = setting_for("metaworld", FOLD, config.scale, config.work_root, "cpu")
     if config.part in ("static", "rl"):
         for (arm, split), per_task in evaluate(s, config.part).items():
-            print(arm, split, row_success(Measured.pooled(per_task.values()).row()))
+            print(arm, split, row_success(Measured.pooled(per_task.values())))
         return
     print(markdown(write_results(s, config.results, finished_only=config.part == "report")))
 
