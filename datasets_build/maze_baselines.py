@@ -91,7 +91,7 @@ def evaluate_baseline(name: str, tasks: list[str], episodes: int, seed: int, pro
         total=len(tasks) * episodes, desc=f"{name} baseline", unit="episode", disable=not progress
     ) as bar:
         for task in tasks:
-            env, controller = DcrlMazeEnv(task, n_demos=0), BASELINES[name](task)
+            env, controller = DcrlMazeEnv(task), BASELINES[name](task)
             rows = []
             for i in range(episodes):
                 rows.append(run_episode(env, controller, seed + i))

@@ -6,8 +6,9 @@ Importing this package registers the plugin's LeRobot types: the ``dcrl`` policy
 """
 
 from lerobot_dcrl.configuration_dcrl import DcrlConfig
-from lerobot_dcrl.envs.benchmarks import BENCHMARKS, register_gym_envs
+from lerobot_dcrl.envs.benchmarks import BENCHMARKS
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig, DcrlMetaworldEnvConfig
+from lerobot_dcrl.envs.demonstrations import register_gym_envs
 from lerobot_dcrl.envs.integration import register_sim_integrations
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.processor_dcrl import make_dcrl_pre_post_processors

@@ -1,5 +1,6 @@
 """Demonstrations in the dcrl_metaworld observation, the env config, and its errors."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -7,10 +8,12 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from datasets_build.export import DEFAULT_REPO_ID
+from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.envs import metaworld_tasks
+from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD
 from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
-from lerobot_dcrl.envs.metaworld_env import DcrlMetaworldEnv
-from tests.conftest import EXPORT_EPISODES, EXPORT_TASKS
+from lerobot_dcrl.envs.demonstrations import make_env_with_demonstrations
+from tests.conftest import EXPORT_EPISODES, EXPORT_TASKS, MAZE_REPO_ID
 from tests.lerobot_envs import make_envs, raw
 
 
@@ -25,8 +28,15 @@ def _stored_episodes(root, task):
     return [vectors[rows & (episodes == e)] for e in np.unique(episodes[rows])]
 
 
+# check_env on the env as it is built: its demonstrations wrapper included
+WRAPPED = "ignore:.*is different from the unwrapped version:UserWarning"
+
+
+@pytest.mark.filterwarnings(WRAPPED)
 def test_env_samples_distinct_stored_demonstrations_of_its_task(exported_root):
-    env = DcrlMetaworldEnv("push-v3", n_demos=2, demo_root=str(exported_root), render_frames=False)
+    env = make_env_with_demonstrations(
+        METAWORLD, "push-v3", n_demos=2, demo_root=str(exported_root), render_frames=False
+    )
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=0)
     assert obs["demos"].shape == (2, 500, 43) and obs["demo_lengths"].shape == (2,)
@@ -45,8 +55,50 @@ def test_env_samples_distinct_stored_demonstrations_of_its_task(exported_root):
     env.close()
 
 
+@pytest.mark.parametrize("benchmark", [METAWORLD, MAZE], ids=lambda b: b.name)
+def test_both_envs_get_their_demonstrations_from_the_wrapper_drawn_after_their_own_reset(benchmark, request):
+    """The one demonstrations wrapper (``demos.source.Demonstrations``) puts the collection in both envs: the
+    env class's own observations are ``agent_pos`` only, and the env of the gym id carries, at its reset and at
+    every step, the same state and the collection the env's seeded RNG draws right after the env's own reset
+    (the maze draws its start, goal and orientation from it first; Meta-World its positions from its
+    simulator's)."""
+    metaworld = benchmark is METAWORLD
+    root = str(request.getfixturevalue("exported_root" if metaworld else "maze_root"))
+    task, repo_id = ("push-v3", DEFAULT_REPO_ID) if metaworld else ("MAP51", MAZE_REPO_ID)
+    options = {"render_frames": False} if metaworld else {}
+    action = np.zeros(4, np.float32) if metaworld else 0
+    description = benchmark.task_description(task)
+    env = gym.make(benchmark.gym_id, task=task, n_demos=2, demo_repo_id=repo_id, demo_root=root, **options)
+    bare = benchmark.make_env(task, **options)  # the env class alone
+    assert set(bare.observation_space.spaces) == {"agent_pos"}
+    assert set(env.observation_space.spaces) == {"agent_pos", "demos", "demo_lengths"}
+    bank = DemonstrationBank.from_dataset(repo_id, root, tasks=[description])
+    for seed in (0, 1):
+        observations = [env.reset(seed=seed)[0]]
+        expected = [bare.reset(seed=seed)[0]]
+        collection = bank.sample(description, 2, bare.np_random, benchmark.episode_length)
+        observations.append(env.step(action)[0])
+        expected.append(bare.step(action)[0])
+        for observation, state in zip(observations, expected, strict=True):
+            assert env.observation_space.contains(observation)
+            np.testing.assert_array_equal(observation["agent_pos"], state["agent_pos"])
+            np.testing.assert_array_equal(observation["demos"], collection.demos)
+            np.testing.assert_array_equal(observation["demo_lengths"], collection.lengths)
+    env.close()
+    bare.close()
+
+
+def test_the_wrapper_refuses_an_env_without_a_state_to_match_the_demonstrations_against():
+    from lerobot_dcrl.demos.source import Demonstrations
+
+    with pytest.raises(ValueError, match="needs dict observations with 'agent_pos'"):
+        Demonstrations(gym.make("CartPole-v1"), "balance", "Balance a pole", 1, None, "data", 500)
+
+
 def test_demonstrations_are_resampled_per_reset_and_controlled_by_the_seed(exported_root):
-    env = DcrlMetaworldEnv("reach-v3", n_demos=1, demo_root=str(exported_root), render_frames=False)
+    env = make_env_with_demonstrations(
+        METAWORLD, "reach-v3", n_demos=1, demo_root=str(exported_root), render_frames=False
+    )
     first = [env.reset(seed=s)[0]["demo_lengths"][0] for s in range(8)]
     again = [env.reset(seed=s)[0]["demo_lengths"][0] for s in range(8)]
     assert first == again
@@ -54,10 +106,11 @@ def test_demonstrations_are_resampled_per_reset_and_controlled_by_the_seed(expor
     env.close()
 
 
+@pytest.mark.filterwarnings(WRAPPED)
 def test_n_demos_unset_sends_no_demonstration_key_and_zero_an_explicit_empty_collection():
-    unset = DcrlMetaworldEnv("reach-v3", render_frames=False)
+    unset = make_env_with_demonstrations(METAWORLD, "reach-v3", render_frames=False)
     assert set(unset.reset(seed=0)[0]) == {"agent_pos"}
-    zero = DcrlMetaworldEnv("reach-v3", n_demos=0, render_frames=False)
+    zero = make_env_with_demonstrations(METAWORLD, "reach-v3", n_demos=0, render_frames=False)
     check_env(zero, skip_render_check=True)
     obs, _ = zero.reset(seed=0)
     assert set(obs) == {"agent_pos", "demo_lengths"} and obs["demo_lengths"].tolist() == [0]
@@ -155,12 +208,12 @@ def test_demonstration_dropout_removes_that_fraction_of_steps_in_order(exported_
     assert set(kept) <= set(range(1, 10)) and np.all(np.diff(kept) > 0) and not dropped.demos[0, 3:].any()
 
     kwargs = {"n_demos": 2, "demo_root": str(exported_root), "render_frames": False}
-    full, _ = DcrlMetaworldEnv("push-v3", **kwargs).reset(seed=3)
-    thinned, _ = DcrlMetaworldEnv("push-v3", demo_dropout=0.33, **kwargs).reset(seed=3)
+    full, _ = make_env_with_demonstrations(METAWORLD, "push-v3", **kwargs).reset(seed=3)
+    thinned, _ = make_env_with_demonstrations(METAWORLD, "push-v3", demo_dropout=0.33, **kwargs).reset(seed=3)
     expected = full["demo_lengths"] - np.round(0.33 * full["demo_lengths"]).astype(int)
     np.testing.assert_array_equal(thinned["demo_lengths"], expected)
     with pytest.raises(ValueError, match="demo_dropout must be in"):
-        DcrlMetaworldEnv("push-v3", demo_dropout=1.0, **kwargs)
+        make_env_with_demonstrations(METAWORLD, "push-v3", demo_dropout=1.0, **kwargs)
 
 
 def _first_states(envs, group_task):

@@ -8,7 +8,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from datasets_build.maze_planner import MazePlannerExpert
+from lerobot_dcrl.envs.benchmarks import MAZE
 from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig
+from lerobot_dcrl.envs.demonstrations import make_env_with_demonstrations
 from lerobot_dcrl.envs.maze import generator
 from lerobot_dcrl.envs.maze.maze_env import (
     GOAL_BONUS,
@@ -115,7 +117,9 @@ def test_async_vector_envs_run_one_vizdoom_per_process():
 
 
 def test_exported_maze_demonstrations_reach_the_env(maze_root):
-    env = DcrlMazeEnv("MAP51", n_demos=2, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root))
+    env = make_env_with_demonstrations(
+        MAZE, "MAP51", n_demos=2, demo_repo_id=MAZE_REPO_ID, demo_root=str(maze_root)
+    )
     obs, _ = env.reset(seed=0)
     assert obs["demos"].shape == (2, 300, 8)  # 7-dim state + the action index
     lengths = obs["demo_lengths"]
@@ -135,7 +139,7 @@ def test_unknown_maps_are_clear_errors(kwargs, message):
 
 def test_a_metaworld_dataset_is_refused_for_mazes(exported_root):
     with pytest.raises(ValueError, match="39-dim states, but this benchmark's states are 7-dim"):
-        DcrlMazeEnv("MAP01", n_demos=1, demo_root=str(exported_root))
+        make_env_with_demonstrations(MAZE, "MAP01", n_demos=1, demo_root=str(exported_root))
 
 
 def test_maze_task_strings_are_distinct():
@@ -238,7 +242,7 @@ def test_a_hidden_goal_task_keeps_its_goal_out_of_the_state_and_the_same_in_ever
     assert generator.task_description("MAP51:g3") == "Navigate maze MAP51 to its goal 3"
     with pytest.raises(ValueError, match="hidden-goal task"):
         generator.resolve_maps("MAP51:g9")
-    env = DcrlMazeEnv("MAP51:g3", n_demos=0)
+    env = DcrlMazeEnv("MAP51:g3")
     goal = fixed_goal(generator.mazes()["MAP51"], 3)
     starts = []
     for seed in range(4):
@@ -248,7 +252,7 @@ def test_a_hidden_goal_task_keeps_its_goal_out_of_the_state_and_the_same_in_ever
         starts.append(tuple(observation["agent_pos"][:2]))
     assert len(set(starts)) == 4
     assert np.linalg.norm(fixed_goal(generator.mazes()["MAP51"], 4) - goal) > 1.0
-    shown, _ = DcrlMazeEnv("MAP51", n_demos=0).reset(seed=0)
+    shown, _ = DcrlMazeEnv("MAP51").reset(seed=0)
     assert np.any(shown["agent_pos"][4:6] != 0)  # the paper's variant is unchanged
     env.close()
 
@@ -264,8 +268,8 @@ def test_hidden_goal_demonstrations_end_at_their_tasks_goal_and_other_goal_shows
     maze = generator.mazes()["MAP51"]
     assert next_goal_task("MAP51:g0") == "MAP51:g1" and next_goal_task("MAP51:g4") == "MAP51:g0"
     for task, demo_task in (("MAP51:g0", "MAP51:g0"), ("MAP51:g0", next_goal_task("MAP51:g0"))):
-        env = DcrlMazeEnv(
-            task, n_demos=2, demo_repo_id=MAZE_REPO_ID, demo_root=str(root), demo_task=demo_task
+        env = make_env_with_demonstrations(
+            MAZE, task, n_demos=2, demo_repo_id=MAZE_REPO_ID, demo_root=str(root), demo_task=demo_task
         )
         observation, _ = env.reset(seed=5)
         demos, lengths = observation["demos"], observation["demo_lengths"]

@@ -27,7 +27,7 @@ class Benchmark:
     name: str  # "metaworld" | "maze": the exporter's --benchmark, the experiments' names
     env_type: str  # LeRobot's --env.type
     gym_id: str  # the gymnasium id (``gym.make("dcrl/Maze-v0", task="MAP51")``)
-    entry_point: str  # "module:Class" of the env
+    entry_point: str  # "module:Class" of the env (without demonstrations: ``envs.demonstrations`` adds them)
     repo_id: str  # the default repo id of its demonstration dataset
     fps: int  # control steps a second (the dataset's fps)
     episode_length: int  # steps of an episode
@@ -82,7 +82,8 @@ class Benchmark:
         return "train", "test"
 
     def make_env(self, task: str, **kwargs) -> gym.Env:
-        """One env of ``task`` (``kwargs``: the env's options, e.g. ``n_demos``, ``demo_root``)."""
+        """The env class's env of ``task`` (``kwargs``: its options, e.g. ``max_episode_steps``), without
+        demonstrations (``lerobot_dcrl.envs.demonstrations.make_env_with_demonstrations`` adds them)."""
         return gym.envs.registration.load_env_creator(self.entry_point)(task=task, **kwargs)
 
 
@@ -196,13 +197,3 @@ def family_derangement(
         if all(families[t] != families[o] for t, o in mapping.items()):
             return mapping
     raise RuntimeError(f"no family derangement of {tasks} found in {tries} draws")
-
-
-def register_gym_envs() -> None:
-    """Register ``dcrl/MetaWorld-v0`` and ``dcrl/Maze-v0`` with gymnasium (task and demonstration options as
-    ``gym.make`` kwargs), for users outside LeRobot. Called when the plugin is imported."""
-    for b in BENCHMARKS.values():
-        if b.gym_id not in gym.registry:
-            gym.register(
-                b.gym_id, entry_point=b.entry_point, max_episode_steps=None, disable_env_checker=True
-            )

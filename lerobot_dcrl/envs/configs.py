@@ -26,6 +26,7 @@ from lerobot_dcrl.cli_errors import arm
 from lerobot_dcrl.demos.dataset import demonstration_root
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.envs.benchmarks import MAZE, METAWORLD, Benchmark, family_derangement
+from lerobot_dcrl.envs.demonstrations import make_env_with_demonstrations
 from lerobot_dcrl.envs.maze import generator as maze_generator
 from lerobot_dcrl.lerobot_compat import LEROBOT_07
 
@@ -96,7 +97,7 @@ class DcrlEnvConfig(EnvConfig):
 
     def env_factory(self, **overrides) -> Callable[..., gym.Env]:
         """``factory(task=...)`` builds one env of this config (``overrides`` replace its gym kwargs)."""
-        return partial(self.benchmark.make_env, **{**self.gym_kwargs, **overrides})
+        return partial(make_env_with_demonstrations, self.benchmark, **{**self.gym_kwargs, **overrides})
 
     def sim_settings(self) -> dict:
         """LeRobot 0.7's description of the env (``lerobot.envs.make_env`` builds it through the plugin's
@@ -180,7 +181,7 @@ class DcrlMazeEnvConfig(DcrlEnvConfig):
 
 
 def episode_kwargs(config) -> dict:
-    """The env arguments both env types share: demonstrations and the time limit."""
+    """The env arguments both env types share: demonstrations (``envs.demonstrations``) and the time limit."""
     return {
         "n_demos": config.n_demos,
         "demo_repo_id": config.demo_repo_id,

@@ -26,6 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lerobot_dcrl.envs.benchmarks import get_benchmark_by_env_type
+from lerobot_dcrl.envs.demonstrations import make_env_with_demonstrations
 from lerobot_dcrl.lerobot_compat import LEROBOT_07
 
 if LEROBOT_07:
@@ -67,7 +68,7 @@ class LeRobotSimEnv(gym.Wrapper):
 
 def _make(env_type: str, task: str, demo_task: str, gym_kwargs: dict) -> gym.Env:
     benchmark = get_benchmark_by_env_type(env_type)
-    env = benchmark.make_env(task=task, demo_task=demo_task, **gym_kwargs)
+    env = make_env_with_demonstrations(benchmark, task=task, demo_task=demo_task, **gym_kwargs)
     return LeRobotSimEnv(env, benchmark.discrete_actions)
 
 

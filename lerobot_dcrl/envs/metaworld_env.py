@@ -1,13 +1,9 @@
-"""A state-based Meta-World v3 environment with the paper's modified reward and demonstrations in the observation.
+"""A state-based Meta-World v3 environment with the paper's modified reward.
 
-Observation (a dict, as LeRobot expects):
-- ``agent_pos`` (39,) float32: Meta-World's full observation; LeRobot maps it to ``observation.state``.
-  The paper's 13-dim state is ``metaworld_tasks.paper_state(agent_pos)``.
-- when ``n_demos > 0``: ``demos`` (n_demos, demo_max_len, d) float32 and ``demo_lengths`` (n_demos,) int64, a
-  collection of distinct demonstrations of the current task sampled at every reset (zero-padded past each
-  length). ``lerobot-eval`` passes them on as ``observation.demos`` and ``observation.demo_lengths``. With
-  ``n_demos=0``, ``demo_lengths`` = [0] only (an explicit empty collection); unset, neither key
-  (``lerobot_dcrl.demos.source``).
+Observation (a dict, as LeRobot expects): ``agent_pos`` (39,) float32, Meta-World's full observation; LeRobot
+maps it to ``observation.state``. The paper's 13-dim state is ``metaworld_tasks.paper_state(agent_pos)``. The
+demonstrations (``demos``, ``demo_lengths``) are added by the wrapper the env is built with
+(``lerobot_dcrl.demos.source.Demonstrations``, through ``lerobot_dcrl.envs.demonstrations``).
 
 Reward (supplementary 4.1.3): ``R(s_{t+1}) - R(s_t)``, the change of Meta-World's original reward ``R``.
 The paper sets the reward of the episode's last state to 0; in a gymnasium env no action is taken from the
@@ -17,7 +13,7 @@ reward is in ``info["original_reward"]``.
 
 An episode terminates on success and truncates after ``max_episode_steps`` (500, Meta-World's limit).
 Object and goal positions are re-sampled at every reset from the env's RNG, which ``reset(seed=...)``
-seeds (the demonstration collection is drawn from the same seeded RNG).
+seeds (the demonstrations wrapper then draws the collection from the same seeded RNG).
 """
 
 import logging
@@ -27,7 +23,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs import metaworld_tasks
 from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.envs.rendering import configure_headless_gl, gl_available
@@ -80,12 +75,6 @@ class DcrlMetaworldEnv(gym.Env):
     def __init__(
         self,
         task: str,
-        n_demos: int | None = None,
-        demo_repo_id: str | None = None,
-        demo_root: str | None = None,
-        demo_max_len: int = MAX_EPISODE_STEPS,
-        demo_dropout: float = 0.0,
-        demo_task: str | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         render_frames: bool = True,
         render_size: int = 256,
@@ -98,12 +87,6 @@ class DcrlMetaworldEnv(gym.Env):
         self.task_description = metaworld_tasks.task_description(task)
         self.render_mode = "rgb_array"
         self._max_episode_steps = max_episode_steps
-        demo_task = task if demo_task is None else demo_task  # another task's: the `other` control
-        metaworld_tasks.check_task(demo_task)
-        self.demonstrations = DemonstrationSource(
-            demo_task, metaworld_tasks.task_description(demo_task), n_demos, demo_repo_id, demo_root,
-            demo_max_len, metaworld_tasks.FULL_STATE_DIM, demo_dropout,
-        )  # fmt: skip
         if render_frames:
             configure_headless_gl()
         self._render_frames = render_frames and gl_available()
@@ -114,29 +97,24 @@ class DcrlMetaworldEnv(gym.Env):
             )
 
         self.observation_space = spaces.Dict(
-            {
-                "agent_pos": spaces.Box(-np.inf, np.inf, (metaworld_tasks.FULL_STATE_DIM,), np.float32),
-                **self.demonstrations.observation_spaces(),
-            }
+            {"agent_pos": spaces.Box(-np.inf, np.inf, (metaworld_tasks.FULL_STATE_DIM,), np.float32)}
         )
         self.action_space = spaces.Box(-1.0, 1.0, (metaworld_tasks.ACTION_DIM,), np.float32)
 
         self._env: Any = None  # built on first reset, inside the vector-env worker process
         self._elapsed = 0
         self._previous_original_reward = 0.0
-        self._demo_observation: dict[str, np.ndarray] = {}
 
     # -- gymnasium API ----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
         self._ensure_env()
-        if seed is not None:  # every (task, seed) its own object and goal positions and demonstrations
+        if seed is not None:  # every (task, seed) its own object and goal positions (and demonstrations)
             self.np_random = task_rng(seed, self.task)
             self._env.seed(task_seed(seed, self.task))
         raw, _ = self._env.reset()
         self._elapsed = 0
         self._previous_original_reward = initial_original_reward(self._env, raw)
-        self._demo_observation = self.demonstrations.sample(self.np_random)
         info = {"is_success": False, "original_reward": self._previous_original_reward}
         return self._observation(raw), info
 
@@ -183,6 +161,5 @@ class DcrlMetaworldEnv(gym.Env):
             self._env = make_metaworld_env(self.task, self._render_size if self._render_frames else None)
 
     def _observation(self, raw: np.ndarray) -> dict[str, np.ndarray]:
-        # fresh arrays every call (gymnasium's contract: callers may keep and modify what they receive)
-        demos = {key: value.copy() for key, value in self._demo_observation.items()}
-        return {"agent_pos": raw.astype(np.float32), **demos}
+        # a fresh array every call (gymnasium's contract: callers may keep and modify what they receive)
+        return {"agent_pos": raw.astype(np.float32)}

@@ -18,6 +18,10 @@ The hidden-goal variant (ours; ``generator``): a task ``MAP51:g3`` keeps maze MA
 episode (``fixed_goal``: a free point drawn from that goal's own seed), draws only the start and orientation
 from the episode's seed, and reports the goal in the state as (0, 0): the reward and success still measure
 the distance to it, but the policy can learn where it is only from the demonstrations of the same task.
+
+The demonstrations (``demos``, ``demo_lengths``) are added by the wrapper the env is built with
+(``lerobot_dcrl.demos.source.Demonstrations``, through ``lerobot_dcrl.envs.demonstrations``),
+which draws them from the env's seeded RNG after its start, goal and orientation.
 """
 
 import os
@@ -27,13 +31,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_dcrl.demos.source import DemonstrationSource
 from lerobot_dcrl.envs.benchmarks import MAZE
 from lerobot_dcrl.envs.maze.generator import (
     GOAL_RADIUS,
     SIZE,
     Maze,
-    check_map,
     mazes,
     split_goal_task,
     task_description,
@@ -104,12 +106,6 @@ class DcrlMazeEnv(gym.Env):
     def __init__(
         self,
         task: str = "MAP01",
-        n_demos: int | None = None,
-        demo_repo_id: str | None = None,
-        demo_root: str | None = None,
-        demo_max_len: int = MAX_EPISODE_STEPS,
-        demo_dropout: float = 0.0,
-        demo_task: str | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         tics_per_action: int = TICS_PER_ACTION,
         render_size: int = 256,
@@ -123,29 +119,20 @@ class DcrlMazeEnv(gym.Env):
         self._max_episode_steps = max_episode_steps
         self.tics_per_action = tics_per_action
         self.render_size = render_size
-        demo_task = task if demo_task is None else demo_task  # another maze's: the `other` control
-        check_map(demo_task)
-        self.demonstrations = DemonstrationSource(
-            demo_task, task_description(demo_task), n_demos, demo_repo_id, demo_root, demo_max_len, STATE_DIM,
-            demo_dropout,
-        )  # fmt: skip
         low = np.array([0, 0, -np.inf, -np.inf, 0, 0, 0], dtype=np.float32)
         high = np.array([SIZE, SIZE, np.inf, np.inf, SIZE, SIZE, 360], dtype=np.float32)
-        self.observation_space = spaces.Dict(
-            {"agent_pos": spaces.Box(low, high, dtype=np.float32), **self.demonstrations.observation_spaces()}
-        )
+        self.observation_space = spaces.Dict({"agent_pos": spaces.Box(low, high, dtype=np.float32)})
         self.action_space = spaces.Discrete(len(ACTIONS))
         self._game: Any = None
         self._goal = np.zeros(2)
         self._state = np.zeros(STATE_DIM, dtype=np.float32)
         self._path: list[tuple[float, float]] = []
         self._elapsed = 0
-        self._demo_observation: dict[str, np.ndarray] = {}
 
     # -- gymnasium API ----------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
-        if seed is not None:  # every (maze, seed) its own start, goal and demonstrations
+        if seed is not None:  # every (maze, seed) its own start, goal (and demonstrations)
             self.np_random = task_rng(seed, self.task)
         clearance = PLAYER_RADIUS + 1.0
         start = np.round(self.maze.sample_free_point(self.np_random, clearance + 1.0))  # warp takes integers
@@ -153,7 +140,6 @@ class DcrlMazeEnv(gym.Env):
         if self.goal_index is not None:  # the hidden-goal variant: the task's own goal, not the episode's
             goal = fixed_goal(self.maze, self.goal_index)
         self.start_episode(start, goal, angle=self.np_random.uniform(0.0, 360.0))
-        self._demo_observation = self.demonstrations.sample(self.np_random)
         return self._observation(), {"is_success": self._distance_to_goal() < GOAL_RADIUS}
 
     def step(self, action: Any) -> tuple[dict, float, bool, bool, dict]:
@@ -222,8 +208,7 @@ class DcrlMazeEnv(gym.Env):
         return float(np.linalg.norm(self._state[:2].astype(np.float64) - self._goal))
 
     def _observation(self) -> dict[str, np.ndarray]:
-        demos = {key: value.copy() for key, value in self._demo_observation.items()}
         state = self._state.copy()
         if self.goal_index is not None:
             state[GOAL] = 0.0  # the hidden-goal variant: where to go is in the demonstrations only
-        return {"agent_pos": state, **demos}
+        return {"agent_pos": state}
