@@ -630,9 +630,7 @@ def fine_tune(exported_root: Path, out: Path, *recipe: str) -> tuple[list[Path],
     for name, policy in (("start", FINE_TUNED_START), ("last", checkpoints[-1])):
         result = protocol(METAWORLD, policy, exported_root, list(FINE_TUNE_TASKS), [1], out / "eval" / name,
                           EvalBudget(episodes=8, batch_size=8), "--env.episode_length=100", in_process=True)  # fmt: skip
-        returns.append(
-            float(np.mean([t["return"]["mean"] for t in result["per_n"]["1"]["per_task"].values()]))
-        )
+        returns.append(float(np.mean([t.undiscounted_return.mean for t in result.at(1).per_task.values()])))
     return checkpoints, returns
 
 

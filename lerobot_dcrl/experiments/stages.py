@@ -282,8 +282,9 @@ class EvalBudget:
 def protocol(
     bench: Benchmark, policy: Path, demos: Path | None, tasks: list[str], n_demos: list[int], out: Path,
     budget: EvalBudget, *options: str, in_process: bool = False,
-) -> dict:  # fmt: skip
-    """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns ``protocol.json``.
+) -> ProtocolResult:  # fmt: skip
+    """The evaluation protocol (supplementary 3.2) through LeRobot's eval loop; returns its ``protocol.json``,
+    typed (``ProtocolResult``; ``.stored``: the file as written).
     ``in_process``: run it in this process (no second LeRobot start-up, ~10 s; for many short evaluations)."""
     results = out / "protocol.json"
     complete = results.is_file() and all(ProtocolResult.load(results).covers(n, tasks) for n in n_demos)
@@ -301,4 +302,4 @@ def protocol(
                 [BIN / "lerobot-dcrl-eval", f"--policy.path={policy}", *flags],
                 out.with_name(out.name + ".log"),
             )
-    return json.loads(results.read_text())
+    return ProtocolResult.load(results)

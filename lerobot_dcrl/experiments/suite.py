@@ -112,6 +112,8 @@ class Setting:
     def evaluate(
         self, name: str, policy: Path, demos: Path | None, n_demos=None, tasks=None, *options: str
     ) -> dict:
+        """``stages.protocol`` of ``policy`` under ``eval/<name>``; the stored ``protocol.json`` (what the suite's
+        results embed)."""
         n_demos = list(n_demos if n_demos is not None else self.scale.n_demos)
         out = self.work / "eval" / name
         return stages.protocol(
@@ -125,7 +127,7 @@ class Setting:
             *self.scale.env_options,
             *options,
             in_process=True,  # many short evaluations: no LeRobot start-up for each
-        )
+        ).stored
 
     def rl_frames(self, name: str) -> int:
         rows = (self.work / "train" / name / "metrics.jsonl").read_text().splitlines()

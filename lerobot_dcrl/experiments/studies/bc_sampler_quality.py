@@ -27,7 +27,7 @@ from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
 from lerobot_dcrl.evaluation.paired import RULE, mcnemar, paired_outcomes
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow, TaskResult
+from lerobot_dcrl.evaluation.results import Measured, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.reporting.tables import markdown_table, row_success, write_result
 
@@ -40,11 +40,7 @@ def evaluate_arm(arm: str, checkpoint: Path, config, split: str) -> dict:
     episodes = config.train_episodes if split == "train" else config.test_episodes
     budget = stages.EvalBudget(episodes=episodes, batch_size=5)
     out = config.work / arm / split
-    return (
-        ProtocolResult.from_json(stages.protocol(bench, checkpoint, config.demos, tasks, [1], out, budget))
-        .at(1)
-        .per_task
-    )
+    return stages.protocol(bench, checkpoint, config.demos, tasks, [1], out, budget).at(1).per_task
 
 
 def pooled(per_task: dict[str, TaskResult]) -> dict:

@@ -88,8 +88,8 @@ def evaluate_conditions(
     return rows
 
 
-def _row(s: Setting, policy: str, split: str, demos: str, n: int, results: dict) -> dict:
-    across = ProtocolResult.from_json(results).at(n).across_tasks
+def _row(s: Setting, policy: str, split: str, demos: str, n: int, results: ProtocolResult) -> dict:
+    across = results.at(n).across_tasks
     return {
         "benchmark": s.benchmark, "policy": policy, "split": split, "demos": demos, "n": n,
         "episodes": across.episodes, "success": across.success, "success_ci95": list(across.success_ci95),
@@ -162,10 +162,10 @@ def cached_rows(s: Setting, given: dict[str, Path] | None = None) -> tuple[list[
         for split, tasks in splits(s):
             for kind, ns in conditions(s, tasks, WITH_DEMOS[policy]):
                 path = condition_dir(s, policy, split, kind, given) / "protocol.json"
-                results = json.loads(path.read_text()) if path.is_file() else {"per_n": {}}
+                results = ProtocolResult.load(path) if path.is_file() else ProtocolResult({})
                 expected += len(ns)
                 for n in ns:
-                    if ProtocolResult.from_json(results).covers(n, tasks):
+                    if results.covers(n, tasks):
                         rows.append(_row(s, policy, split, "none" if n == 0 else kind, n, results))
     return rows, expected
 

@@ -48,7 +48,7 @@ from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE, verdict
 from lerobot_dcrl.evaluation.protocol import success_interval
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow, TaskResult
+from lerobot_dcrl.evaluation.results import Measured, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
@@ -124,7 +124,7 @@ def evaluate_cell(
     budget = stages.EvalBudget(episodes=episodes, batch_size=min(5, episodes))
     results = stages.protocol(s.bench, checkpoint, s.demos() if n else None, tasks, [n], out, budget,
                               *s.scale.env_options, *options, in_process=True)  # fmt: skip
-    return ProtocolResult.from_json(results).at(n).per_task
+    return results.at(n).per_task
 
 
 def continued_bc(s: Setting, source: Path, steps: int) -> Path:

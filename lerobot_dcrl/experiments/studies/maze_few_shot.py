@@ -138,7 +138,7 @@ def evaluate(s: Setting, variant: Variant, policy: str, checkpoint: Path, split:
     budget = stages.EvalBudget(episodes=episodes, batch_size=min(5, episodes))
     result = stages.protocol(s.bench, checkpoint, demonstrations(s, variant) if n else None, tasks, [n], out, budget,
                              *s.scale.env_options, *options, in_process=True)  # fmt: skip
-    return ProtocolResult.from_json(result).at(n).per_task
+    return result.at(n).per_task
 
 
 def choose_selection(s: Setting, variant: Variant, policy: str, checkpoint: Path) -> tuple[str, list[Cell]]:

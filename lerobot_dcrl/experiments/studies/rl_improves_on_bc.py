@@ -26,7 +26,6 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.demos.dataset import demonstrator_figures
 from lerobot_dcrl.envs.benchmarks import METAWORLD
-from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.stages import BIN, run
 from lerobot_dcrl.extras import pyplot
@@ -116,7 +115,7 @@ def evaluate_proof(s: ProofSettings, paths: dict[str, Path], work: Path) -> dict
             METAWORLD, paths[name], paths["data"], tasks, [s.eval_n_demos], work / "eval" / name,
             stages.EvalBudget(episodes=s.eval_episodes, batch_size=s.n_envs), in_process=True,
         )  # fmt: skip
-        per_task = ProtocolResult.from_json(protocol).at(s.eval_n_demos).per_task
+        per_task = protocol.at(s.eval_n_demos).per_task
         results[name] = {t: {"success": per_task[t].success.mean, "return": per_task[t].undiscounted_return.mean,
                              "discounted_return": per_task[t].discounted_return.mean} for t in tasks}  # fmt: skip
     return results
