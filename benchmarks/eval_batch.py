@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
         for i, size in enumerate(sizes):
             task, seconds = evaluate(size, config.episodes, f"run{i}_batch{size}")
             rates[size] = config.episodes / seconds
-            outcomes[size] = json.dumps(task.outcomes["success"])
+            outcomes[size] = json.dumps(task.outcomes.columns["success"])
             print(f"batch {size}: {config.episodes} episodes in {seconds:.1f} s ({rates[size]:.2f} episodes/s), "
                   f"success {task['success']['mean']:.0%}")  # fmt: skip
     if len(set(outcomes.values())) != 1:

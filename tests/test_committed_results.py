@@ -102,12 +102,12 @@ def test_every_committed_row_with_outcomes_is_rederived_from_them():
     """Each committed figure that stores its episodes (a task's row of a held-out or RL-vs-BC result, a maze
     baseline's task) is what those episodes give: episodes, success and its 95% interval, the floor; so every
     figure and claim can be re-derived from the repository alone."""
-    from lerobot_dcrl.evaluation.results import Measured
+    from lerobot_dcrl.evaluation.results import Measured, Outcomes
 
     checked = 0
     for path in sorted((ROOT / "results").glob("*.json")):
         for row in _rows_with_outcomes(json.loads(path.read_text())):
-            measured = Measured.from_outcomes([row["outcomes"]])
+            measured = Measured.from_outcomes([Outcomes(row["outcomes"])])
             success = row["success"]["mean"] if isinstance(row["success"], dict) else row["success"]
             interval = row["success"]["ci95"] if isinstance(row["success"], dict) else row["success_ci95"]
             floor = row["solved_at_first_step"]["mean"] if "solved_at_first_step" in row else row["floor"]

@@ -132,7 +132,7 @@ def test_the_unrelated_task_control_is_three_derangements_each_decided_and_poole
 def test_every_row_carries_its_episodes_and_is_rederived_from_them(heldout):
     """A task's row stores its episodes (seed, success, returns, solved at the first step); the row's figures and
     its cell's pooled ``all`` row are what they give."""
-    from lerobot_dcrl.evaluation.results import Measured
+    from lerobot_dcrl.evaluation.results import Measured, Outcomes
 
     _, results = heldout
     rows = json.loads(results.with_suffix(".json").read_text())["rows"]
@@ -150,8 +150,8 @@ def test_every_row_carries_its_episodes_and_is_rederived_from_them(heldout):
         tasks, (pooled,) = [r for r in cell if r["task"] != "all"], [r for r in cell if r["task"] == "all"]
         for r in tasks:
             assert r["outcomes"]["seed"] == list(range(1000, 1000 + r["episodes"])), key
-            assert same(Measured.from_outcomes([r["outcomes"]]), r), key
-        assert same(Measured.from_outcomes(r["outcomes"] for r in tasks), pooled), key
+            assert same(Measured.from_outcomes([Outcomes(r["outcomes"])]), r), key
+        assert same(Measured.from_outcomes(Outcomes(r["outcomes"]) for r in tasks), pooled), key
 
 
 def test_a_rerun_evaluates_no_finished_cell_again(heldout, monkeypatch):

@@ -37,13 +37,17 @@ def test_sign_test_across_tasks_drops_ties():
 
 
 def test_outcomes_pair_up_by_seed():
-    a = {"seed": [1000, 1001, 1002], "success": [1.0, 0.0, 1.0]}
-    b = {"seed": [1002, 1001, 1003], "success": [0.0, 1.0, 1.0]}  # other order, one seed not in a
+    from lerobot_dcrl.evaluation.results import Outcomes
+
+    a = Outcomes({"seed": [1000, 1001, 1002], "success": [1.0, 0.0, 1.0]})
+    b = Outcomes({"seed": [1002, 1001, 1003], "success": [0.0, 1.0, 1.0]})  # other order, one seed not in a
     success_a, success_b = paired_outcomes(a, b)
     np.testing.assert_array_equal(success_a, [False, True])  # seeds 1001, 1002
     np.testing.assert_array_equal(success_b, [True, False])
     with pytest.raises(ValueError, match="share no seed"):
-        paired_outcomes({"seed": [1], "success": [1.0]}, {"seed": [2], "success": [1.0]})
+        paired_outcomes(Outcomes({"seed": [1], "success": [1.0]}), Outcomes({"seed": [2], "success": [1.0]}))
+    with pytest.raises(ValueError, match="one length"):
+        Outcomes({"seed": [1, 2], "success": [1.0]})
 
 
 def test_the_family_derangement_never_stays_in_a_family_and_is_reproducible():

@@ -33,7 +33,7 @@ def test_a_protocol_result_reads_as_written_and_pools_its_episodes():
     reach = result.at(1).per_task["reach-v3"]
     assert (reach.episodes, reach.successes, reach.success.mean) == (4, 3, 0.75)
     assert reach.success.ci95 == tuple(success_interval(3, 4))
-    assert reach.outcomes["seed"] == [1000, 1001, 1002, 1003]
+    assert reach.outcomes.seeds == [1000, 1001, 1002, 1003]
     across = result.at(1).across_tasks
     assert (across.episodes, across.success) == (8, 0.5) and across.success_ci95 == tuple(
         success_interval(4, 8)

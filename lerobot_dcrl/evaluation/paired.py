@@ -55,18 +55,18 @@ def _binomial_p(a_ahead: int, b_ahead: int) -> float:
     return 1.0 if trials == 0 else float(binomtest(a_ahead, trials, 0.5).pvalue)
 
 
-def paired_outcomes(a: dict[str, list[float]], b: dict[str, list[float]]) -> tuple[np.ndarray, np.ndarray]:
-    """Two conditions' ``outcomes`` (the protocol's per-task columns: ``seed``, ``success``, ...) as aligned
-    success arrays over the seeds both ran; an error if they share none."""
-    seeds_a, seeds_b = list(a["seed"]), list(b["seed"])
+def paired_outcomes(a, b) -> tuple[np.ndarray, np.ndarray]:
+    """Two conditions' per-episode outcomes of one task (``evaluation.results.Outcomes``: ``seeds``,
+    ``success``) as aligned success arrays over the seeds both ran; an error if they share none."""
+    seeds_a, seeds_b = a.seeds, b.seeds
     common = sorted(set(seeds_a) & set(seeds_b))
     if not common:
         raise ValueError("the two conditions share no seed: they cannot be compared paired")
     index_a = {s: i for i, s in enumerate(seeds_a)}
     index_b = {s: i for i, s in enumerate(seeds_b)}
-    success_a = np.array([a["success"][index_a[s]] for s in common], dtype=bool)
-    success_b = np.array([b["success"][index_b[s]] for s in common], dtype=bool)
-    return success_a, success_b
+    success_a, success_b = a.success, b.success
+    return (np.array([success_a[index_a[s]] for s in common], dtype=bool),
+            np.array([success_b[index_b[s]] for s in common], dtype=bool))  # fmt: skip
 
 
 def mcnemar(success_a: np.ndarray, success_b: np.ndarray) -> PairedTest:

@@ -11,6 +11,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from lerobot_dcrl.evaluation.protocol import success_interval
 
 METRICS = ("success", "discounted_return", "return", "solved_at_first_step")  # their names in the JSON
@@ -33,6 +35,48 @@ class Statistic:
 
 
 @dataclass(frozen=True)
+class Outcomes:
+    """Every episode of one task's evaluation (the protocol's ``outcomes``, ``protocol.task_summary``): its seed
+    and figures, one column each (``seed``, ``success``, ``solved_at_first_step``, ``return``,
+    ``discounted_return``; the baselines' also ``episode_length``), in the order the episodes ran. Read through
+    the properties; ``columns`` is the stored form, re-stored as it is."""
+
+    columns: Mapping[str, Sequence[float]]
+
+    def __post_init__(self):
+        lengths = {key: len(values) for key, values in self.columns.items()}
+        if not {"seed", "success"} <= set(lengths) or len(set(lengths.values())) != 1:
+            raise ValueError(f"outcomes need seed and success columns of one length: {lengths}")
+
+    def __len__(self) -> int:
+        return len(self.columns["seed"])
+
+    @property
+    def seeds(self) -> list[int]:
+        return [int(s) for s in self.columns["seed"]]
+
+    @property
+    def success(self) -> np.ndarray:
+        """(episodes,) bool."""
+        return np.asarray(self.columns["success"], dtype=float) > 0
+
+    @property
+    def solved_at_first_step(self) -> np.ndarray:
+        """(episodes,) bool: the floor's episodes."""
+        return np.asarray(self.columns["solved_at_first_step"], dtype=float) > 0
+
+    def column(self, name: str) -> np.ndarray:
+        """Any stored column as floats (``return``, ``discounted_return``, ``episode_length``)."""
+        return np.asarray(self.columns[name], dtype=float)
+
+    @classmethod
+    def concatenated(cls, parts: Sequence["Outcomes"]) -> "Outcomes":
+        """The episodes of several tasks (their columns in common) as one."""
+        keys = [k for k in parts[0].columns if all(k in p.columns for p in parts)]
+        return cls({k: [v for p in parts for v in p.columns[k]] for k in keys})
+
+
+@dataclass(frozen=True)
 class TaskResult:
     """One task evaluated at one number of demonstrations (``protocol.task_summary``)."""
 
@@ -41,7 +85,7 @@ class TaskResult:
     discounted_return: Statistic
     undiscounted_return: Statistic  # "return" in the JSON
     solved_at_first_step: Statistic  # the floor: episodes any policy solves
-    outcomes: Mapping[str, list] | None = None  # every episode's seed and figures (None in older files)
+    outcomes: Outcomes | None = None  # every episode's seed and figures (None in older files)
 
     @property
     def successes(self) -> int:
@@ -59,7 +103,7 @@ class TaskResult:
             discounted_return=Statistic.from_json(stored["discounted_return"]),
             undiscounted_return=Statistic.from_json(stored["return"]),
             solved_at_first_step=Statistic.from_json(stored["solved_at_first_step"]),
-            outcomes=stored.get("outcomes"),
+            outcomes=None if stored.get("outcomes") is None else Outcomes(stored["outcomes"]),
         )
 
 
@@ -168,15 +212,13 @@ class Measured:
         return cls(episodes, sum(r.successes for r in results), floor)
 
     @classmethod
-    def from_outcomes(cls, outcomes: Iterable[Mapping[str, Sequence[float]]]) -> "Measured":
-        """Pooled from per-episode outcomes (``TaskResult.outcomes``' columns: ``success``,
-        ``solved_at_first_step``, ...), as a committed row's figures are re-derived."""
+    def from_outcomes(cls, outcomes: Iterable[Outcomes]) -> "Measured":
+        """Pooled from per-episode outcomes, as a committed row's figures are re-derived."""
         outcomes = list(outcomes)
-        success = [float(v) for o in outcomes for v in o["success"]]
-        first = [float(v) for o in outcomes for v in o["solved_at_first_step"]]
-        if not success:
+        if not outcomes or not sum(map(len, outcomes)):
             raise ValueError("nothing to pool: no episodes")
-        return cls(len(success), round(sum(success)), sum(first) / len(first))
+        pooled = Outcomes.concatenated(outcomes)
+        return cls(len(pooled), int(pooled.success.sum()), float(pooled.solved_at_first_step.mean()))
 
     def row(self) -> dict:
         """The row keys the results files use: episodes, success, success_ci95, floor."""

@@ -272,8 +272,8 @@ def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
             row["demo_task"] = derangement[task]
         if summary is not None and summary.outcomes is not None:
             row["outcomes"] = (
-                summary.outcomes
-            )  # every episode: seed, success, returns, solved at its first step
+                summary.outcomes.columns
+            )  # every episode: seed, success, returns, solved at step 0
         rows.append(row)
     return rows
 

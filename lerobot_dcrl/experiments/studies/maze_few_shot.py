@@ -40,7 +40,14 @@ from lerobot_dcrl.envs.maze.generator import split_goal_task
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE
 from lerobot_dcrl.evaluation.protocol import task_summary
-from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow, TaskResult, per_task_results
+from lerobot_dcrl.evaluation.results import (
+    Measured,
+    Outcomes,
+    ProtocolResult,
+    ResultRow,
+    TaskResult,
+    per_task_results,
+)
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting
@@ -170,8 +177,9 @@ def by_maze(per_task: dict[str, TaskResult]) -> dict[str, TaskResult]:
         return {maze: results[0] for maze, results in grouped.items()}
     pooled = {}
     for maze, results in grouped.items():
-        columns = {k: [v for r in results for v in r.outcomes[k]] for k in results[0].outcomes}
-        pooled[maze] = TaskResult.from_json(task_summary(columns))
+        pooled[maze] = TaskResult.from_json(
+            task_summary(Outcomes.concatenated([r.outcomes for r in results]).columns)
+        )
     return pooled
 
 
@@ -247,7 +255,7 @@ def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
             if cell.demos == "other":
                 row["demo_task"] = derangement[task]
             row["discounted_return"] = result.discounted_return.mean
-            row["outcomes"] = result.outcomes
+            row["outcomes"] = result.outcomes.columns
         rows.append(row)
     return rows
 
@@ -304,7 +312,7 @@ def figure(report: dict, png: Path) -> Path:
 
 
 def _pooled_ci(rows: list[ResultRow]) -> list[float]:
-    return Measured.from_outcomes([r["outcomes"] for r in rows]).success_ci95
+    return Measured.from_outcomes([Outcomes(r["outcomes"]) for r in rows]).success_ci95
 
 
 def write_results(variants: list[Variant], cells: list[Cell], scale: str, results: Path) -> dict:

@@ -146,7 +146,7 @@ def write_results(s: Setting, results: Path, finished_only: bool = False) -> dic
     finished so far (an RL arm still training is left out, its claim "not measured yet")."""
     cells = {**evaluate(s, "static"), **evaluate(s, "rl", finished_only)}
     rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
-             "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes} for t, r in per_task.items()}}
+             "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes.columns} for t, r in per_task.items()}}
             for (arm, split), per_task in cells.items()]  # fmt: skip
     curves = {arm: rl_curve(s, stage) for arm, stage in TRAINING_STAGES.items()
               if (s.work / "train" / stage / "metrics.jsonl").is_file()}  # fmt: skip
