@@ -3,7 +3,7 @@
 LeRobot's commands take ``--output_dir``, ``--policy.path``, ``--dataset.root``, ``--eval.n_episodes``, and
 booleans as ``--flag=true``, parsed by draccus from a config dataclass whose field comments are the ``--help``.
 The project's commands, the experiments' ``python -m`` scripts, and the standalone scripts of ``benchmarks/``
-and ``scripts/`` do the same through ``parse_config`` (``tools/gpu_train_dcbc.py``, for a GPU machine without
+and ``tools/`` do the same through ``parse_config`` (``tools/gpu_train_dcbc.py``, for a GPU machine without
 LeRobot, loads this module without running the package's ``__init__``).
 """
 

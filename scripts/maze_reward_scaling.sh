@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Maze RL from a BC checkpoint, with and without reward scaling (--ppo.normalize_rewards); every stage is
-# skipped when done, so a rerun resumes. Summary: lerobot_dcrl/experiments/studies/maze_reward_scaling.py --work=outputs/maze_rl --out=<out>
+# skipped when done, so a rerun resumes. Summary: python -m lerobot_dcrl.experiments.studies.maze_reward_scaling --work=outputs/maze_rl --out=<out>
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export HF_HUB_OFFLINE=1

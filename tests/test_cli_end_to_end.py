@@ -140,7 +140,7 @@ def test_the_demonstration_swap_re_measures_fold_3s_door_close(tmp_path):
         ["door-close-v3", "faucet-open-v3"], tmp_path / "demos", ExportSettings(episodes=2)
     )
     out = tmp_path / "swap.json"
-    run_cli([BIN / "python", REPO / "scripts" / "demonstration_swap.py", "--policy",
+    run_cli([BIN / "python", "-m", "lerobot_dcrl.experiments.studies.demonstration_swap", "--policy",
              REPO / "pretrained" / "dcbc_mt_metaworld_fold3_heldout_cpu", "--task", "door-close-v3",
              "--demo_tasks=[faucet-open-v3,door-close-v3]", "--demos", demos, "--episodes", "5", "--out", out])  # fmt: skip
     measured = json.loads(out.read_text())["by_demo_task"]

@@ -118,3 +118,28 @@ def test_in_process_evaluations_take_policy_overrides_of_the_checkpoint(tmp_path
     cfg = protocol_config(checkpoint, [*flags, "--policy.action_selection=sample"])
     assert cfg.policy.action_selection == "sample" and cfg.n_demos == [1] and cfg.env.task == "MAP51"
     assert cfg.policy.pretrained_path == checkpoint
+
+
+@pytest.mark.slow
+def test_each_tasks_envs_are_closed_once_the_task_is_evaluated(
+    maze_checkpoint, maze_root, tmp_path, monkeypatch
+):
+    """LeRobot's ``make_env`` builds the envs of every task of a split up front, each holding its simulator (a
+    VizDoom game process per sub-env once played): the protocol closes a task's envs as soon as the task is
+    evaluated, so that a 250-task evaluation does not keep 500 game processes alive to its end."""
+    from lerobot_dcrl.evaluation import protocol
+
+    flags = ["--env.type=dcrl_maze", "--env.task=MAP01,MAP51", f"--env.demo_root={maze_root}",
+             "--env.episode_length=10", "--env.render_size=32", "--n_demos=[1]", "--eval.n_episodes=1",
+             "--eval.batch_size=1", f"--output_dir={tmp_path}"]  # fmt: skip
+    evaluated, open_before = [], []
+    real = protocol.evaluate_task
+
+    def watched(cfg, env, *args):
+        open_before.append([not e.closed for e in evaluated])  # the earlier tasks' envs when this one starts
+        evaluated.append(env)
+        return real(cfg, env, *args)
+
+    monkeypatch.setattr(protocol, "evaluate_task", watched)
+    protocol.run_protocol(protocol.protocol_config(maze_checkpoint, flags))
+    assert len(evaluated) == 2 and open_before == [[], [False]]

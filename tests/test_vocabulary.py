@@ -150,7 +150,7 @@ def test_no_experiment_script_builds_its_flags_with_argparse():
 
 
 def test_no_benchmark_or_script_builds_its_flags_with_argparse():
-    """The standalone scripts of ``benchmarks/`` and ``scripts/`` (and the experiments' modules) parse draccus
+    """The standalone scripts of ``benchmarks/``, ``scripts/`` and ``tools/`` (and the package's modules) parse draccus
     configs too: none imports argparse. The standalone ones are not importable as modules (``benchmarks/``'s
     import ``model_flops`` from their own folder, some set the environment at import), so instead of their
     ``--help`` this reads their source: every field of their config dataclasses has its comment, its ``--help``

@@ -256,6 +256,9 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
                         continue
                     pairs.set_postfix_str(f"n={n} {task}")
                     episodes = evaluate_task(cfg, env, policy, processors, env_processors, episodes_bar)
+                    # LeRobot's make_env builds every task's envs up front; each holds its simulator (a VizDoom
+                    # game process per sub-env) until closed: close it now, not when the last task is done
+                    env.close()
                     done["per_task"][task] = task_summary(episodes)
                     done["across_tasks"] = across_tasks(done["per_task"])
                     write_json(output, results)

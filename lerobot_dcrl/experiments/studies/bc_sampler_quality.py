@@ -119,9 +119,7 @@ class BCSamplerQualityConfig:
 
 @one_line_errors("bc_sampler_quality")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(
-        BCSamplerQualityConfig, argv, "lerobot_dcrl/experiments/studies/bc_sampler_quality.py"
-    )
+    config = parse_config(BCSamplerQualityConfig, argv, "lerobot_dcrl.experiments.studies.bc_sampler_quality")
     arms = {"old": config.old, "new": config.new}
     if config.only:
         arms = {config.only: arms[config.only]}

@@ -64,7 +64,7 @@ class DemonstrationSwapConfig:
 @one_line_errors("demonstration_swap")
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(
-        DemonstrationSwapConfig, argv, "lerobot_dcrl/experiments/studies/demonstration_swap.py"
+        DemonstrationSwapConfig, argv, "lerobot_dcrl.experiments.studies.demonstration_swap"
     )
 
     from lerobot.scripts.lerobot_eval import rollout

@@ -24,7 +24,7 @@ RUNS = {
 
 @dataclass
 class SummaryConfig:
-    """``lerobot_dcrl/experiments/studies/maze_reward_scaling.py``: the summary of scripts/maze_reward_scaling.sh's runs."""
+    """``python -m lerobot_dcrl.experiments.studies.maze_reward_scaling``: the summary of scripts/maze_reward_scaling.sh's runs."""
 
     # The runs' directory (maze_reward_scaling.sh's W).
     work: Path = Path("outputs/maze_rl")
@@ -32,9 +32,9 @@ class SummaryConfig:
     out: Path = Path("results/maze_reward_scaling")
 
 
-@one_line_errors("lerobot_dcrl/experiments/studies/maze_reward_scaling.py")
+@one_line_errors("lerobot_dcrl.experiments.studies.maze_reward_scaling")
 def main(argv: list[str] | None = None) -> None:
-    config = parse_config(SummaryConfig, argv, "lerobot_dcrl/experiments/studies/maze_reward_scaling.py")
+    config = parse_config(SummaryConfig, argv, "lerobot_dcrl.experiments.studies.maze_reward_scaling")
     work, out = config.work, config.out
     curves = {
         name: [json.loads(line) for line in (work / name / "metrics.jsonl").read_text().splitlines()]
