@@ -343,3 +343,28 @@ def test_the_maze_studys_claims_are_the_registered_ones():
         decided = claims_of(variant, [])
         assert {c["id"] for c in decided} == {c["id"] for c in registered if c["variant"] == name}, name
         assert all(c["verdict"] == "not measured" for c in decided)
+
+
+def test_the_maze_claims_pair_every_episode_of_a_hidden_goal_task_by_its_task_and_seed():
+    """A hidden-goal maze's goals run on the same seeds: the McNemar test pairs episodes by (task, seed), so every
+    episode counts (pooling a maze's goals first kept one episode a seed), and the sign test runs over the mazes."""
+    from lerobot_dcrl.evaluation.protocol import task_summary
+    from lerobot_dcrl.evaluation.results import TaskResult
+    from lerobot_dcrl.experiments.studies.maze_few_shot import Cell, claim
+
+    def cell(demos: str, success: list[float]) -> Cell:
+        seeds = [1000, 1001, 1002, 1003]
+        per_task = {}
+        for i, task in enumerate(["MAP51:g0", "MAP51:g1", "MAP52:g0", "MAP52:g1"]):
+            s = success[4 * i : 4 * i + 4]
+            per_task[task] = TaskResult.from_json(task_summary({"seed": seeds, "success": s, "return": s,
+                                                                "discounted_return": s, "solved_at_first_step": [0.0] * 4}))  # fmt: skip
+        return Cell("hidden_goal", "test", "dcbc_mt", demos, 1, "sample", per_task)
+
+    decided = claim("hg_x", "own beats other", [cell("own", [1.0] * 16)], [cell("other", [0.0] * 16)])
+    assert (decided["a_ahead"], decided["b_ahead"]) == (16, 0)  # all 16 episodes, not 4 seeds x 2 mazes
+    assert (decided["tasks"], decided["tasks_a_ahead"], decided["tasks_b_ahead"]) == (
+        2,
+        2,
+        0,
+    )  # the two mazes

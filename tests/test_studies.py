@@ -21,7 +21,7 @@ RESULTS = {
     "lerobot_dcrl.experiments.studies.maze_reward_scaling": ["maze_reward_scaling"],
     "lerobot_dcrl.experiments.studies.bc_sampler_quality": ["bc_sampler_quality"],
     "lerobot_dcrl.experiments.studies.demonstration_swap": ["door_close_demonstration_swap"],
-    "lerobot_dcrl.experiments.studies.maze_few_shot": [],  # not committed yet
+    "lerobot_dcrl.experiments.studies.maze_few_shot": ["maze_few_shot"],
     "datasets_build.maze_baselines": ["maze_baselines", "maze_baselines_hidden_goal"],
 }
 COMMITTED = [(module, name) for module, names in RESULTS.items() for name in names]

@@ -200,8 +200,9 @@ PREREGISTERED = Path("results/preregistered/maze_few_shot.json")  # the claims' 
 
 
 def claim(claim_id: str, text: str, a: list[Cell], b: list[Cell]) -> dict:
-    """ "A beats B", paired episode by episode and maze by maze (``paired.paired_claim`` on per-maze pools),
-    under its registered id (``PREREGISTERED``)."""
+    """ "A beats B" under its registered id (``PREREGISTERED``): the exact McNemar test over the episodes paired by
+    (task, seed) (a hidden-goal task is a (maze, goal): its goals' episodes share seeds, so they pair within their
+    task, not within their maze), and the sign test over the mazes (each maze's success, its goals pooled)."""
     if a and b and set(a[0].per_task) != set(b[0].per_task):
         return {
             "id": claim_id,
@@ -210,8 +211,14 @@ def claim(claim_id: str, text: str, a: list[Cell], b: list[Cell]) -> dict:
             "p_value": None,
             "verdict": paired.NOT_MEASURED,
         }
-    decided = paired.paired_claim(text, [by_maze(c.per_task) for c in a], [by_maze(c.per_task) for c in b])
-    return {"id": claim_id, **decided}
+    decided = paired.paired_claim(text, [c.per_task for c in a], [c.per_task for c in b])
+    if decided["verdict"] == paired.NOT_MEASURED:
+        return {"id": claim_id, **decided}
+    mazes_a, mazes_b = [by_maze(c.per_task) for c in a], [by_maze(c.per_task) for c in b]
+    across = paired.sign_test([g[m].success.mean for g in mazes_a for m in g],
+                              [h[m].success.mean for g, h in zip(mazes_a, mazes_b, strict=True) for m in g])  # fmt: skip
+    return {"id": claim_id, **decided, "tasks": sum(map(len, mazes_a)), "tasks_a_ahead": across.a_ahead,
+            "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value, "sign_test_verdict": across.verdict}  # fmt: skip
 
 
 def claims_of(variant: Variant, cells: list[Cell]) -> list[dict]:
