@@ -342,7 +342,7 @@ def test_the_maze_studys_claims_are_the_registered_ones():
     for name, variant in VARIANTS.items():
         decided = claims_of(variant, [])
         assert {c["id"] for c in decided} == {c["id"] for c in registered if c["variant"] == name}, name
-        assert all(c["verdict"] == "not measured" for c in decided)
+        assert all(c["verdict"] == "not measured" and c.get("target_met") is None for c in decided)
 
 
 def test_the_maze_claims_pair_every_episode_of_a_hidden_goal_task_by_its_task_and_seed():

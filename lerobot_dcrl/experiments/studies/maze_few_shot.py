@@ -241,8 +241,8 @@ def claims_of(variant: Variant, cells: list[Cell]) -> list[dict]:
             c = claim(f"hg_own1_beats_{control}{n or ''}", f"{policy}: own n=1 beats {control} n={n}", one,
                       _find(cells, policy=policy, demos=control, n=n, **test))  # fmt: skip
             c["target"] = "p < 0.01 and ahead on at least 7 of the 10 mazes"
-            c["target_met"] = bool(c.get("p_value") is not None and c["p_value"] < 0.01 and c["verdict"] == "holds"
-                                   and c["tasks_a_ahead"] >= 7)  # fmt: skip
+            c["target_met"] = None if c["verdict"] == paired.NOT_MEASURED else bool(  # None: not measured yet
+                c["p_value"] < 0.01 and c["verdict"] == "holds" and c["tasks_a_ahead"] >= 7)  # fmt: skip
             claims.append(c)
         claims.append(claim("hg_own5_beats_own1", f"{policy}: own n=5 beats own n=1",
                             _find(cells, policy=policy, demos="own", n=5, **test), one))  # fmt: skip
