@@ -19,7 +19,6 @@ A scripted-expert dataset of the tasks is exported to a scratch directory unless
 """
 
 import contextlib
-import json
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -38,7 +37,7 @@ from lerobot_dcrl.envs.freeze import NEW_ROLLOUT_OPTION
 from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network import ragged
 from lerobot_dcrl.rl import trainer
-from lerobot_dcrl.rl.checkpoint import METRICS_FILE
+from lerobot_dcrl.rl.checkpoint import read_metrics
 from lerobot_dcrl.rl.configuration_rl import PPOConfig, RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
 from lerobot_dcrl.rl.trainer import pack_episodes, train
@@ -131,9 +130,9 @@ def rl_loop(
     flops: list[float] = []
     with counting_update_flops(flops):
         train(cfg)
-    rows = [json.loads(line) for line in (output_dir / METRICS_FILE).read_text().splitlines()][1:]
+    rows = read_metrics(output_dir)[1:]
     totals = {
-        key: sum(r[key] for r in rows)
+        key: sum(getattr(r, key) for r in rows)
         for key in ("update_frames", "rollout_s", "update_s", "inference_s", "env_s")
     }
     return {

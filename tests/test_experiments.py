@@ -1,6 +1,7 @@
 """The paper's experiments at the smoke scale, through the real `lerobot-dcrl-experiment` command (real exports,
 lerobot-train, lerobot-dcrl-rl, REPTILE, fine-tuning and LeRobot's eval loop), and the report built on them."""
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -16,6 +17,7 @@ from lerobot_dcrl.experiments.cli import main as experiment_main
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.suite import CONTINUOUS_ACTIONS_ONLY, EXPERIMENTS
 from lerobot_dcrl.lerobot_compat import TRACKER
+from lerobot_dcrl.rl.checkpoint import UpdateMetrics, append_metrics
 
 pytestmark = pytest.mark.xdist_group("experiments")  # one worker builds and reads experiments_root
 
@@ -336,8 +338,11 @@ def test_demos_matter_resumes_a_stopped_no_demonstration_run(tmp_path, monkeypat
         (s.work / "train" / stage / "done").write_text("")
     stopped = s.work / "train" / "no_demonstration"
     (stopped / "checkpoints" / "last" / "pretrained_model").mkdir(parents=True)
+    required = [f.name for f in dataclasses.fields(UpdateMetrics) if f.default is dataclasses.MISSING]
     for stage in ("dcrl", "no_demonstration"):  # the RL stages' logs (the stopped one's first update)
-        (s.work / "train" / stage / "metrics.jsonl").write_text(json.dumps({"frames": 64}) + "\n")
+        append_metrics(
+            s.work / "train" / stage, UpdateMetrics(**{**dict.fromkeys(required, 0), "frames": 64})
+        )
     commands, evaluated = [], []
     monkeypatch.setattr(stages, "run", lambda command, log: commands.append([str(c) for c in command]))
     monkeypatch.setattr(demos_matter, "evaluate_conditions", lambda *args: evaluated.append(args[1]) or [])

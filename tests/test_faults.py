@@ -92,7 +92,7 @@ def test_an_export_killed_anywhere_resumes_to_the_same_dataset(tmp_path):
 
 def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp_path):
     from lerobot_dcrl.modeling_dcrl import DcrlPolicy
-    from lerobot_dcrl.rl.checkpoint import run_lock_file
+    from lerobot_dcrl.rl.checkpoint import read_metrics, run_lock_file
 
     out = tmp_path / "rl"
     args = [BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
@@ -133,8 +133,7 @@ def test_an_rl_run_killed_anywhere_resumes_to_its_frame_count(exported_root, tmp
     # resumed, not restarted: the checkpoint it resumed from is untouched (unless a newer one replaced it), and
     # every update is logged once, in order
     assert not kept.exists() or kept.stat().st_mtime_ns == kept_at
-    rows = [json.loads(line)["update"] for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert rows == list(range(1, state["update"] + 1))
+    assert [row.update for row in read_metrics(out)] == list(range(1, state["update"] + 1))
     DcrlPolicy.from_pretrained(last / "pretrained_model")
 
 

@@ -1,6 +1,7 @@
 """The typed results (``lerobot_dcrl.evaluation.results``): they read what the protocol writes and what is
 committed under ``results/``, and one pooling serves every table."""
 
+import ast
 import json
 import re
 from pathlib import Path
@@ -10,6 +11,7 @@ import pytest
 
 from lerobot_dcrl.evaluation.protocol import across_tasks, success_interval, task_summary
 from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow
+from lerobot_dcrl.rl.checkpoint import METRICS_FILE, UpdateMetrics, read_metrics
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -132,3 +134,66 @@ def test_the_protocols_results_are_read_through_the_results_module_only():
     assert protocol_key_lookups(paths) == []
     planted = REPO / "lerobot_dcrl" / "evaluation" / "results.py"  # the scan sees what it looks for
     assert protocol_key_lookups([planted]) and protocol_key_lookups([REPO / next(iter(LEROBOTS_SCHEMA))])
+
+
+# -- the RL trainer's per-update rows (metrics.jsonl): one type, ``UpdateMetrics``, one reader, ``read_metrics``
+
+
+def test_every_committed_rl_metrics_row_reads_as_update_metrics():
+    """The committed runs' ``metrics.jsonl`` and the rows committed results embed (``tools/rl_first_updates.py``'s
+    ``metrics``, the maze study's ``curves``) read as ``UpdateMetrics``, and write back as they were."""
+    runs = sorted((REPO / "runs").glob(f"*/train/*/{METRICS_FILE}"))
+    assert runs
+    for path in runs:
+        written = [json.loads(line) for line in path.read_text().splitlines()]
+        assert [row.to_json() for row in read_metrics(path.parent)] == written, path
+    embedded = [
+        json.loads(p.read_text())["metrics"] for p in (REPO / "results" / "rl_first_updates").glob("*.json")
+    ]
+    assert embedded
+    embedded += json.loads((REPO / "results" / "maze_reward_scaling.json").read_text())["curves"].values()
+    for row in (row for rows in embedded for row in rows):
+        assert UpdateMetrics.from_json(row).to_json() == row
+
+
+def test_a_metrics_row_with_an_unknown_or_missing_key_is_refused(tmp_path):
+    row = read_metrics(REPO / "runs" / "metaworld_fold1_cpu" / "train" / "dcrl")[0].to_json()
+    missing = {k: v for k, v in row.items() if k != "frames"}
+    for bad, error in (({**row, "sucess": 1.0}, "unknown key 'sucess'"), (missing, "missing key 'frames'")):
+        (tmp_path / METRICS_FILE).write_text(json.dumps(row) + "\n" + json.dumps(bad) + "\n")
+        with pytest.raises(ValueError, match=f"metrics.jsonl: line 2: {error}"):
+            read_metrics(tmp_path)
+
+
+def metrics_file_reads(paths) -> list[str]:
+    """Where code names the metrics file (a path literal ending ``metrics.jsonl``, ``METRICS_FILE``) or opens it
+    through ``metrics_file(...)`` (anything but ``.is_file()``): each a ``path:line``."""
+    found = []
+    for path in paths:
+        tree = ast.parse(path.read_text())
+        parent = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
+        for node in ast.walk(tree):
+            text = node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else ""
+            literal = text.endswith(METRICS_FILE) and not any(c.isspace() for c in text)  # a path, not prose
+            named = getattr(node, "id", getattr(node, "attr", None)) == "METRICS_FILE"
+            helper = isinstance(node, ast.Call) and getattr(node.func, "id", None) == "metrics_file"
+            checked = isinstance(parent.get(node), ast.Attribute) and parent[node].attr == "is_file"
+            if literal or named or (helper and not checked):
+                found.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    return found
+
+
+METRICS_HOME = "lerobot_dcrl/rl/checkpoint.py"  # the writer and the one reader
+COPIED_AS_BYTES = {"tools/carry.py"}  # carries a stage's files to runs/ and back, never parses them
+
+
+def test_rl_metrics_are_read_through_read_metrics_only():
+    """Outside ``rl/checkpoint.py`` no code opens a run's ``metrics.jsonl`` and reads its rows by string
+    (``read_metrics(run)[-1].frames``, not ``json.loads(line)["frames"]``): the reader refuses a key the
+    trainer does not write, so a renamed figure fails loudly, not as a silent ``.get``."""
+    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
+    paths = [p for folder in folders for p in (REPO / folder).rglob("*.py")
+             if str(p.relative_to(REPO)) not in {METRICS_HOME, *COPIED_AS_BYTES}]  # fmt: skip
+    assert len(paths) > 100
+    assert metrics_file_reads(paths) == []
+    assert metrics_file_reads([REPO / METRICS_HOME])  # the scan sees what it looks for

@@ -24,6 +24,7 @@ from lerobot_dcrl.configuration_dcrl import DcrlConfig
 from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
 from lerobot_dcrl.lerobot_compat import TRACKER
+from lerobot_dcrl.rl.checkpoint import read_metrics
 from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
 from lerobot_dcrl.rl.envs import MultiTaskEnv, make_training_envs, tasks_of_sub_env
 from lerobot_dcrl.rl.ppo import generalized_advantages, ppo_losses
@@ -256,7 +257,7 @@ def test_the_rl_stage_raises_the_return(exported_root, tmp_path):
              "--env.episode_length=30", "--env.render_frames=false", "--policy.type=dcrl", "--policy.device=cpu",
              "--n_envs=8", "--n_workers=1", "--use_async_envs=false", "--ppo.n_steps=60", "--total_frames=4800",
              "--ppo.learning_rate=1e-3", "--save_freq=100", "--env_eval_freq=0", f"--output_dir={out}"])  # fmt: skip
-    returns = [json.loads(line)["return"] for line in (out / "metrics.jsonl").read_text().splitlines()]
+    returns = [row.undiscounted_return for row in read_metrics(out)]
     assert len(returns) == 10
     first, last = np.mean(returns[:3]), np.mean(returns[-3:])
     assert last > first + 1.0, f"the return went from {first:.2f} to {last:.2f} over 10 updates: {returns}"
@@ -269,10 +270,10 @@ def test_rl_from_a_lerobot_train_checkpoint_to_lerobot_eval(exported_root, tmp_p
     run_cli(rl_cli(exported_root, out, f"--policy.path={bc}", "--total_frames=120", "--ppo.value_warmup_updates=1",
                    "--ppo.bc_coef=0.5", "--eval_task=push-v3", "--env_eval_freq=2", "--eval.n_episodes=2",
                    "--eval.batch_size=2", "--save_freq=1"))  # fmt: skip
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [r["update"] for r in rows] == [1, 2] and rows[-1]["frames"] >= 120
-    assert rows[0]["warm_up_value"] and not rows[1]["warm_up_value"] and "bc_loss" in rows[1]
-    assert "eval_success" in rows[1] and rows[1]["lr"] < rows[0]["lr"]
+    rows = read_metrics(out)
+    assert [r.update for r in rows] == [1, 2] and rows[-1].frames >= 120
+    assert rows[0].warm_up_value and not rows[1].warm_up_value and rows[1].bc_loss is not None
+    assert rows[1].eval_success is not None and rows[1].lr < rows[0].lr
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == "dcrl"
     bc_weights, rl_weights = load_file(bc / "model.safetensors"), load_file(checkpoint / "model.safetensors")
@@ -323,8 +324,7 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(exported_root, tmp_path):
     assert state["update"] == killed_at + 1 and state["frames"] >= target
     assert state["return_stats"]["count"] > 1  # the reward scaling's statistics continue too
     assert _optimizer_steps(out / "checkpoints" / "last") == 2 * (killed_at + 1)  # Adam's state continued
-    rows = [json.loads(line)["update"] for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert rows == list(range(1, killed_at + 2))
+    assert [row.update for row in read_metrics(out)] == list(range(1, killed_at + 2))
 
 
 # -- bad input ----------------------------------------------------------------------------------------------
@@ -365,14 +365,14 @@ def test_a_torn_last_metrics_line_does_not_stop_a_resume(tmp_path):
 
     rows = [json.dumps({"update": u, "return": 1.0}) for u in (1, 2, 3)]
     (tmp_path / METRICS_FILE).write_text("\n".join(rows) + '\n{"update": 4, "ret')
-    append_metrics(tmp_path, {}, keep_up_to=2)
+    append_metrics(tmp_path, None, keep_up_to=2)
     assert [json.loads(line)["update"] for line in (tmp_path / METRICS_FILE).read_text().splitlines()] == [
         1,
         2,
     ]
     (tmp_path / METRICS_FILE).write_text('{"upd\n' + rows[0] + "\n")
     with pytest.raises(ValueError, match="line 1 is not JSON"):
-        append_metrics(tmp_path, {}, keep_up_to=2)
+        append_metrics(tmp_path, None, keep_up_to=2)
 
 
 def test_a_run_stopped_before_its_first_checkpoint_starts_again_on_resume(exported_root, tmp_path):
@@ -446,9 +446,9 @@ def test_data_parallel_processes_share_updates(exported_root, tmp_path):
     run_cli([BIN / "torchrun", "--nproc_per_node=2", "-m", "lerobot_dcrl.rl.trainer", "--policy.type=dcrl",
              "--policy.device=cpu", *rl_cli(exported_root, out)[1:], "--n_envs=1", "--use_async_envs=false",
              "--total_frames=120"])  # fmt: skip
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [r["update"] for r in rows] == [1, 2]
-    assert [r["frames"] for r in rows] == [2 * rows[0]["update_frames"], 4 * rows[0]["update_frames"]]
+    rows = read_metrics(out)
+    assert [r.update for r in rows] == [1, 2]
+    assert [r.frames for r in rows] == [2 * rows[0].update_frames, 4 * rows[0].update_frames]
 
 
 class _TerminatesAt(gym.Env):
@@ -529,15 +529,15 @@ def test_tracking_logs_every_update_at_its_frame_count_and_a_resume_continues_th
     )
     run_cli([*args, "--total_frames=60"], env=environ)
     run_ids, history = _tracked(out, tmp_path)
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    rows = read_metrics(out)
     assert len(run_ids) == 1 and [(h["step"], h["train/frames"], h["train/success"]) for h in history] == [
-        (r["frames"], r["frames"], r["success"]) for r in rows
+        (r.frames, r.frames, r.success) for r in rows
     ]
     run_cli([*args, "--total_frames=120", "--resume=true"], env=environ)
     assert _tracked(out, tmp_path)[0] == run_ids  # the same run, continued
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    rows = read_metrics(out)
     steps = [h["step"] for h in _tracked(out, tmp_path)[1]]
-    assert steps == [r["frames"] for r in rows] and steps[-1] >= 120
+    assert steps == [r.frames for r in rows] and steps[-1] >= 120
 
 
 def _tracked(out: Path, tmp_path: Path) -> tuple[list[str], list[dict]]:

@@ -31,8 +31,9 @@ from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.studies.few_shot_heldout import curve_steps
+from lerobot_dcrl.rl.checkpoint import METRICS_FILE
 
-STAGE_FILES = ("done", "metrics.jsonl")
+STAGE_FILES = ("done", METRICS_FILE)  # copied as they are, never parsed
 SKIPPED_SUFFIXES = (".log", ".lock", ".tmp")
 
 

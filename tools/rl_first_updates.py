@@ -24,7 +24,6 @@ measure a candidate fix the same way).
 """
 
 import dataclasses
-import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,6 +40,7 @@ from lerobot_dcrl.envs.benchmarks import METAWORLD
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.stages import rl_flags
 from lerobot_dcrl.rl import trainer
+from lerobot_dcrl.rl.checkpoint import read_metrics
 from lerobot_dcrl.rl.trainer import pack_episodes
 
 TRUNK = ("network.encoder", "network.decoder", "network.demo_embedding", "network.history_embedding")
@@ -232,7 +232,7 @@ def main(argv: list[str] | None = None) -> None:
         pass
     finally:
         trainer.ppo_update, trainer.make_rl_policy = real_update, real_make
-    metrics = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    metrics = [row.to_json() for row in read_metrics(run_dir)]
     result = {"flags": flags, "config": {k: str(v) for k, v in dataclasses.asdict(config).items()},
               "cpu_s": round(time.perf_counter() - start, 1), "updates": probe.records, "steps": probe.steps,
               "metrics": metrics}  # fmt: skip

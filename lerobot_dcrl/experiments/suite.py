@@ -21,6 +21,7 @@ from lerobot_dcrl.evaluation.protocol import across_tasks
 from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import Scale
+from lerobot_dcrl.rl.checkpoint import read_metrics
 
 FOLD_SEED = 0  # which training tasks the number-of-training-tasks experiment keeps
 
@@ -130,8 +131,7 @@ class Setting:
         ).stored
 
     def rl_frames(self, name: str) -> int:
-        rows = (self.work / "train" / name / "metrics.jsonl").read_text().splitlines()
-        return json.loads(rows[-1])["frames"]
+        return read_metrics(self.work / "train" / name)[-1].frames
 
     def bc_samples(self) -> int:
         return self.scale.bc.steps * self.scale.bc.batch_size

@@ -7,7 +7,8 @@ leaves a half-written one), the trainer's state, ``metrics.jsonl`` and the run's
                                                  ``save_training_state``), rl_state.json (counters, trainer RNG)
     checkpoints/last -> <update:06d>
 
-    metrics.jsonl                                one row per update (a resumed run first drops the rows it redoes)
+    metrics.jsonl                                one row per update (a resumed run first drops the rows it redoes):
+                                                 an ``UpdateMetrics`` each, read back with ``read_metrics``
     .lock                                        the advisory lock: one lerobot-dcrl-rl writes the run at a time
 
 A checkpoint is written under a hidden temporary name and renamed into place; resuming takes the newest
@@ -18,6 +19,7 @@ away (``atomic.remove_directory``), so a checkpoint's name always holds the whol
 import dataclasses
 import json
 from pathlib import Path
+from typing import ClassVar
 
 import draccus
 from lerobot.common.train_utils import update_last_checkpoint
@@ -52,6 +54,56 @@ class TrainerState:
     def from_json(cls, stored: dict) -> "TrainerState":
         """From ``rl_state.json`` (earlier runs wrote the same keys, ``return_stats`` only when used)."""
         return cls(**{f.name: stored[f.name] for f in dataclasses.fields(cls) if f.name in stored})
+
+
+@dataclasses.dataclass(frozen=True)
+class UpdateMetrics:
+    """One row of ``metrics.jsonl``: one PPO update. The trainer writes it and ``read_metrics`` reads it back, both
+    through ``from_json`` (an unknown or missing key is refused) and ``to_json`` (a None field is not written)."""
+
+    update: int  # PPO updates done, this one included (1, 2, ...)
+    frames: int  # env frames of the updates done, all processes together
+    update_frames: int  # env frames of this update's episodes, this process
+    success: float  # the fraction of this update's (sampled-action) training episodes that succeeded
+    undiscounted_return: float  # their mean sum of rewards (the row's "return")
+    discounted_return: float  # their mean discounted return (ppo.gamma)
+    episode_length: float  # their mean length, env steps
+    n_demos: float  # their mean number of demonstrations in context
+    policy_loss: float  # the PPO clipped surrogate loss, mean over the update's minibatches
+    value_loss: float  # half the value head's squared error to the returns, mean over minibatches
+    entropy: float  # the policy's entropy, nats, mean over minibatches
+    approx_kl: float  # the approximate KL of new to old policy, nats, mean over minibatches
+    clip_fraction: float  # the fraction of steps whose probability ratio was clipped, mean over minibatches
+    grad_norm: float  # the gradient's norm before clipping, mean over minibatches
+    lr: float  # the learning rate of this update (after annealing)
+    warm_up_value: bool  # a value-only update (ppo.value_warmup_updates): the actor did not move
+    rollout_s: float  # seconds collecting this update's episodes
+    update_s: float  # seconds of this update's PPO passes
+    inference_s: float  # seconds of the rollout's policy calls
+    env_s: float  # seconds of the rollout's env steps
+    fps: float  # update_frames / (rollout_s + update_s), frames per second
+    epochs: float | None = None  # passes over the episodes made (None: rows before 2026-12-17)
+    bc_coef: float | None = None  # the BC term's weight this update (None: rows before 2026-12-22)
+    bc_loss: float | None = None  # the BC term, mean over minibatches (None: no BC term this update)
+    eval_success: float | None = None  # the held-out evaluation's success rate (None: not evaluated then)
+    eval_return: float | None = None  # its mean sum of rewards (None: not evaluated then)
+
+    JSON_KEYS: ClassVar[dict[str, str]] = {"undiscounted_return": "return"}  # field -> key, where they differ
+
+    @classmethod
+    def from_json(cls, row: dict) -> "UpdateMetrics":
+        fields = {cls.JSON_KEYS.get(f.name, f.name): f for f in dataclasses.fields(cls)}
+        for key in row:
+            if key not in fields:
+                raise ValueError(f"unknown key {key!r} in a metrics row")
+        for key, field in fields.items():
+            if key not in row and field.default is dataclasses.MISSING:
+                raise ValueError(f"missing key {key!r} in a metrics row")
+        return cls(**{field.name: row[key] for key, field in fields.items() if key in row})
+
+    def to_json(self) -> dict:
+        return {self.JSON_KEYS.get(f.name, f.name): value for f in dataclasses.fields(self)
+                if (value := getattr(self, f.name)) is not None}  # fmt: skip
 
 
 def checkpoints_dir(output_dir: Path) -> Path:
@@ -168,7 +220,7 @@ def prepare_run(cfg: RLTrainConfig) -> Path | None:
                     f"--resume=true but {checkpoints_dir(output_dir)} holds no complete checkpoint (the run stopped "
                     "before its first): give the policy too (--policy.path or --policy.type), to start it again"
                 )
-            append_metrics(output_dir, {}, keep_up_to=0)
+            append_metrics(output_dir, None, keep_up_to=0)
             return None
         checkpoint = latest_checkpoint(output_dir)
         cfg.policy = PreTrainedConfig.from_pretrained(checkpoint / "pretrained_model")
@@ -181,9 +233,30 @@ def prepare_run(cfg: RLTrainConfig) -> Path | None:
     return None
 
 
-def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -> None:
+def metrics_file(output_dir: Path) -> Path:
+    """A run's ``metrics.jsonl``: read it with ``read_metrics``."""
+    return Path(output_dir) / METRICS_FILE
+
+
+def read_metrics(output_dir: Path) -> list[UpdateMetrics]:
+    """The rows of a run's ``metrics.jsonl``, one per update, in order."""
+    path = metrics_file(output_dir)
+    rows = []
+    for i, line in enumerate(path.read_text().splitlines()):
+        if not line.strip():
+            continue
+        try:
+            rows.append(UpdateMetrics.from_json(json.loads(line)))
+        except json.JSONDecodeError:
+            raise ValueError(f"{path}: line {i + 1} is not JSON") from None
+        except ValueError as e:
+            raise ValueError(f"{path}: line {i + 1}: {e}") from None
+    return rows
+
+
+def append_metrics(output_dir: Path, row: UpdateMetrics | None, keep_up_to: int | None = None) -> None:
     """Append a row to metrics.jsonl (``keep_up_to``: first drop rows of updates a resumed run redoes)."""
-    path = Path(output_dir) / METRICS_FILE
+    path = metrics_file(output_dir)
     if keep_up_to is not None and path.is_file():
         lines = path.read_text().splitlines()
         rows = []
@@ -199,9 +272,9 @@ def append_metrics(output_dir: Path, row: dict, keep_up_to: int | None = None) -
             if update <= keep_up_to:
                 rows.append(line)
         path.write_text("".join(f"{line}\n" for line in rows))
-    if row:
+    if row is not None:
         with open(path, "a") as f:
-            f.write(json.dumps(row) + "\n")
+            f.write(json.dumps(row.to_json()) + "\n")
 
 
 def run_lock_file(output_dir: Path) -> Path:

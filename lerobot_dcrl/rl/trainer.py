@@ -46,6 +46,7 @@ from lerobot_dcrl.optimizer import adamw
 from lerobot_dcrl.returns import episode_metrics, mean_metrics
 from lerobot_dcrl.rl.checkpoint import (
     TrainerState,
+    UpdateMetrics,
     append_metrics,
     load_checkpoint_state,
     prepare_run,
@@ -395,7 +396,7 @@ def _train(cfg: RLTrainConfig) -> Path:
             return_stats.mean, return_stats.var, return_stats.count = (
                 np.float64(state.return_stats[k]) for k in ("mean", "var", "count")
             )
-        append_metrics(cfg.output_dir, {}, keep_up_to=state.update)
+        append_metrics(cfg.output_dir, None, keep_up_to=state.update)
     elif cfg.ppo.initial_log_std is not None and not policy.config.discrete_actions:
         policy.network.action_head.log_std.data.fill_(cfg.ppo.initial_log_std)
     Path(cfg.output_dir).mkdir(parents=True, exist_ok=True)
@@ -444,7 +445,7 @@ def _train(cfg: RLTrainConfig) -> Path:
                     and (state.update % cfg.env_eval_freq == 0 or state.frames >= cfg.total_frames)
                 ):
                     row.update(evaluate_held_out(cfg, policy, preprocessor, postprocessor))
-                append_metrics(cfg.output_dir, row)
+                append_metrics(cfg.output_dir, UpdateMetrics.from_json(row))  # refuses a key it does not know
                 if tracker is not None:
                     log_to_tracker(tracker, row)
                 state.rng = rng.bit_generator.state

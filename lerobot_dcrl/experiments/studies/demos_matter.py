@@ -51,6 +51,7 @@ from lerobot_dcrl.reporting.tables import (
     save_figure,
     write_result,
 )
+from lerobot_dcrl.rl.checkpoint import metrics_file, read_metrics
 
 OTHER_N = 3  # demonstrations of another task in the `other` condition (fewer at a scale with fewer)
 
@@ -331,10 +332,8 @@ def rl_curves(s: Setting) -> dict[str, list[list[float]]]:
     """Stage -> [frames, success of the update's (sampled) episodes] per RL update, from its metrics.jsonl."""
     curves = {}
     for name in RL_STAGES:
-        metrics = s.work / "train" / name / "metrics.jsonl"
-        if metrics.is_file():
-            rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
-            curves[name] = [[r["frames"], r["success"]] for r in rows]
+        if metrics_file(s.work / "train" / name).is_file():
+            curves[name] = [[r.frames, r.success] for r in read_metrics(s.work / "train" / name)]
     return curves
 
 

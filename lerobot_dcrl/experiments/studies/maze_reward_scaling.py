@@ -5,7 +5,6 @@ loss, entropy) and evaluated by the protocol on 10 training mazes with 3 of thei
     .venv/bin/python -m lerobot_dcrl.experiments.studies.maze_reward_scaling --work=outputs/maze_rl --out=results/maze_reward_scaling
 """
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.evaluation.results import ProtocolResult, ResultRow
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.reporting.tables import markdown_table, row_errors, save_figure, write_result
+from lerobot_dcrl.rl.checkpoint import read_metrics
 
 RUNS = {
     "bc": "BC checkpoint (start)",
@@ -36,11 +36,7 @@ class SummaryConfig:
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(SummaryConfig, argv, "lerobot_dcrl.experiments.studies.maze_reward_scaling")
     work, out = config.work, config.out
-    curves = {
-        name: [json.loads(line) for line in (work / name / "metrics.jsonl").read_text().splitlines()]
-        for name in RUNS
-        if name != "bc"
-    }
+    curves = {name: [row.to_json() for row in read_metrics(work / name)] for name in RUNS if name != "bc"}
     evaluations = {}
     for name in RUNS:
         across = ProtocolResult.load(work / f"eval_{name}" / "protocol.json").at(3).across_tasks

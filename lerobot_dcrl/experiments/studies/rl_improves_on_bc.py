@@ -31,6 +31,7 @@ from lerobot_dcrl.experiments.stages import BIN, run
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import tracking_off_flags
 from lerobot_dcrl.reporting.tables import markdown_table, save_figure, write_result
+from lerobot_dcrl.rl.checkpoint import read_metrics
 
 REPO_ID = "local/dcrl_rl_proof"
 METRICS = ("success", "return", "discounted_return")
@@ -177,14 +178,14 @@ def main(argv: list[str] | None = None) -> None:
         "demonstrators": demonstrator_figures(paths["data"]),
         **evaluate_proof(settings, paths, settings.work_dir),
     }
-    curve = [json.loads(line) for line in (paths["rl_dir"] / "metrics.jsonl").read_text().splitlines()]
+    curve = read_metrics(paths["rl_dir"])
     report = {
         "settings": {
             k: v for k, v in asdict(settings).items() if k not in ("work_dir", "results")
         },  # the stages'
-        "rl_frames": curve[-1]["frames"],
+        "rl_frames": curve[-1].frames,
         "evaluation": "the evaluation protocol (LeRobot's eval loop)",  # how BC and RL were evaluated
-        "rl_curve": [{"frames": r["frames"], "discounted_return": r["discounted_return"]} for r in curve],
+        "rl_curve": [{"frames": r.frames, "discounted_return": r.discounted_return} for r in curve],
         **results,
     }
     text = markdown(report)

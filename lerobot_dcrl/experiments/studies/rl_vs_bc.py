@@ -21,7 +21,6 @@ Writes ``<results>.json`` (``cells``, ``claims``, ``curves``, ``budgets``), ``.m
 training-task success against wall seconds; the paired cells).
 """
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -38,6 +37,7 @@ from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 from lerobot_dcrl.reporting.tables import markdown_table, row_errors, row_success, save_figure, write_result
+from lerobot_dcrl.rl.checkpoint import metrics_file, read_metrics
 
 FOLD = 1
 PREREGISTERED = Path("results/preregistered/rl_vs_bc.json")
@@ -116,11 +116,10 @@ def rl_curve(s: Setting, name: str) -> list[dict]:
     """Per update of an RL stage: its frames, wall seconds so far (rollouts + updates), training-rollout success
     and return (sampled actions), and the BC term's weight."""
     rows, seconds = [], 0.0
-    for line in (s.work / "train" / name / "metrics.jsonl").read_text().splitlines():
-        m = json.loads(line)
-        seconds += m["rollout_s"] + m["update_s"]
-        rows.append({"update": m["update"], "frames": m["frames"], "seconds": seconds, "success": m["success"],
-                     "return": m["return"], "bc_coef": m.get("bc_coef", 0.0)})  # fmt: skip
+    for m in read_metrics(s.work / "train" / name):
+        seconds += m.rollout_s + m.update_s
+        rows.append({"update": m.update, "frames": m.frames, "seconds": seconds, "success": m.success,
+                     "return": m.undiscounted_return, "bc_coef": 0.0 if m.bc_coef is None else m.bc_coef})  # fmt: skip
     return rows
 
 
@@ -149,7 +148,7 @@ def write_results(s: Setting, results: Path, finished_only: bool = False) -> dic
              "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes.columns} for t, r in per_task.items()}}
             for (arm, split), per_task in cells.items()]  # fmt: skip
     curves = {arm: rl_curve(s, stage) for arm, stage in TRAINING_STAGES.items()
-              if (s.work / "train" / stage / "metrics.jsonl").is_file()}  # fmt: skip
+              if metrics_file(s.work / "train" / stage).is_file()}  # fmt: skip
     seconds = {arm: curve[-1]["seconds"] if curve else None for arm, curve in curves.items()}
     report = {
         "preregistered": str(PREREGISTERED), "fold": FOLD, "rows": rows, "claims": claims(cells), "curves": curves,
