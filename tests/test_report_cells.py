@@ -3,6 +3,7 @@ and compared with what ``comparison_table`` prints, instead of checking only the
 
 from lerobot_dcrl.evaluation.protocol import across_tasks, task_summary
 from lerobot_dcrl.experiments import report
+from lerobot_dcrl.experiments.suite_result import SuiteResult
 
 
 def _entry(success_by_n: dict[int, list[float]], frames: dict) -> dict:
@@ -16,8 +17,11 @@ def _entry(success_by_n: dict[int, list[float]], frames: dict) -> dict:
     return {"protocol": {"per_n": per_n}, "frames": frames}
 
 
-def _setting(benchmark: str, experiments: dict[str, dict[str, dict]]) -> dict:
-    return {name: {"benchmark": benchmark, "scale": {"name": "cpu"}, "results": results}
+def _setting(benchmark: str, experiments: dict[str, dict[str, dict]]) -> dict[str, SuiteResult]:
+    """Experiment -> its result as the suite stores it (``<work>/results/<experiment>.json``), read back typed."""
+    return {name: SuiteResult.from_json({"experiment": name, "benchmark": benchmark, "fold": None,
+                                         "scale": {"name": "cpu"}, "train_tasks": [], "test_tasks": ["reach-v3"],
+                                         "results": results})
             for name, results in experiments.items()}  # fmt: skip
 
 

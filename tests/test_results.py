@@ -11,6 +11,7 @@ import pytest
 
 from lerobot_dcrl.evaluation.protocol import across_tasks, success_interval, task_summary
 from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow
+from lerobot_dcrl.experiments.suite_result import SuiteResult, setting_results
 from lerobot_dcrl.rl.checkpoint import METRICS_FILE, UpdateMetrics, read_metrics
 
 REPO = Path(__file__).resolve().parent.parent
@@ -134,6 +135,84 @@ def test_the_protocols_results_are_read_through_the_results_module_only():
     assert protocol_key_lookups(paths) == []
     planted = REPO / "lerobot_dcrl" / "evaluation" / "results.py"  # the scan sees what it looks for
     assert protocol_key_lookups([planted]) and protocol_key_lookups([REPO / next(iter(LEROBOTS_SCHEMA))])
+
+
+# -- the suite's results (<work>/results/<experiment>.json): one type, ``SuiteResult``, in its one home
+SUITE_HOME = "lerobot_dcrl/experiments/suite_result.py"  # the reader and the writer (the suite calls it)
+# The keys only a suite result stores (no other result file has them: checked below on every committed one), so a
+# lookup of one by string anywhere else walks a suite result by hand. Its other keys (benchmark, fold, scale, frames,
+# protocol, demonstrators, checkpoint, ...) are shared with other files and left out.
+SUITE_KEYS = ("experiment", "train_tasks", "test_tasks", "results", "tsne", "panels")
+SUITE_KEY_LOOKUPS = re.compile(rf"""(\[|\.get\()\s*["']({"|".join(SUITE_KEYS)})["']""")
+
+
+def suite_key_lookups(paths) -> list[str]:
+    return [f"{path.relative_to(REPO)}:{i}: {line.strip()}" for path in paths
+            for i, line in enumerate(path.read_text().splitlines(), 1) if SUITE_KEY_LOOKUPS.search(line)]  # fmt: skip
+
+
+def _keys(stored) -> set[str]:
+    if isinstance(stored, dict):
+        return set(stored).union(*map(_keys, stored.values()))
+    return set().union(*map(_keys, stored)) if isinstance(stored, list) else set()
+
+
+def test_the_suites_results_are_read_through_suite_result_only():
+    """Outside ``experiments/suite_result.py`` no code walks a suite result by string: the report reads
+    ``results["few_shot"].entries["dcrl"].protocol``, not ``["results"]["dcrl"]["protocol"]``."""
+    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
+    paths = [
+        p
+        for folder in folders
+        for p in (REPO / folder).rglob("*.py")
+        if str(p.relative_to(REPO)) != SUITE_HOME
+    ]
+    assert len(paths) > 100
+    assert suite_key_lookups(paths) == []
+    assert suite_key_lookups([REPO / SUITE_HOME])  # the scan sees what it looks for
+    committed = [p for folder in ("results", "pretrained") for p in (REPO / folder).rglob("*.json")]
+    assert committed and [p for p in committed if _keys(json.loads(p.read_text())) & set(SUITE_KEYS)] == []
+
+
+def _suite_file(experiment: str, results: dict) -> dict:
+    return {"experiment": experiment, "benchmark": "maze", "fold": None, "scale": {"name": "smoke", "finetune_max_steps": 3},
+            "train_tasks": ["MAP01"], "test_tasks": ["MAP51"], "results": results}  # fmt: skip
+
+
+def test_a_suite_result_reads_as_written_and_writes_back_the_same(tmp_path):
+    summary = task_summary({"seed": [1000, 1001], "success": [1.0, 0.0], "discounted_return": [0.9, 0.0],
+                            "return": [1.0, 0.0], "solved_at_first_step": [0.0, 0.0]})  # fmt: skip
+    protocol = {
+        "per_n": {"1": {"per_task": {"MAP51": summary}, "across_tasks": across_tasks({"MAP51": summary})}}
+    }
+    figures = {"MAP51": {"success": 0.5, "return": 1.0, "discounted_return": 0.5}}
+    few_shot = _suite_file("few_shot", {
+        "dcrl": {"protocol": protocol, "frames": {"bc_samples": 16, "rl_frames": 64}, "checkpoint": "/c"},
+        "dcbc_mt": {"protocol": protocol, "frames": {"bc_samples": 16}, "demonstrators": figures},
+    })  # fmt: skip
+    analysis = _suite_file("analysis", {"checkpoint": "/c", "tsne": {"tasks": ["MAP51"], "panels": {"p": [[0.0, 1.0]]}},
+                                        "attention": {"task": "MAP51", "demos": [[[0.0] * 6]], "weights": {"temporal": [[1.0]]}}})  # fmt: skip
+    for stored in (few_shot, analysis):
+        result = SuiteResult.from_json(stored)
+        assert json.dumps(result.to_json()) == json.dumps(stored)  # the same keys in the same order
+        assert SuiteResult.load(result.write(tmp_path)) == result
+    result = SuiteResult.load(tmp_path / "results" / "few_shot.json")
+    assert result.work == tmp_path and result.scale_name == "smoke" and result.finetune_max_steps == 3
+    assert result.entries["dcrl"].protocol.at(1).across_tasks.success == 0.5
+    assert result.entries["dcrl"].frames.total == 80 and result.entries["dcbc_mt"].frames.total == 16
+    assert result.entries["dcbc_mt"].demonstrators["MAP51"].discounted_return == 0.5
+    assert SuiteResult.load(tmp_path / "results" / "analysis.json").analysis.attention.task == "MAP51"
+
+
+def test_a_file_that_is_not_a_suite_result_is_refused_in_one_line(tmp_path):
+    with pytest.raises(ValueError, match=r"not a suite result \(no train_tasks, test_tasks\)"):
+        SuiteResult.from_json({k: v for k, v in _suite_file("x", {}).items() if not k.endswith("_tasks")})
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "few_shot.json").write_text(
+        json.dumps(_suite_file("few_shot", {"dcrl": {"frames": {}}}))
+    )
+    with pytest.raises(ValueError, match=r"few_shot.json: a suite result without the key 'protocol'"):
+        setting_results(tmp_path)
 
 
 # -- the RL trainer's per-update rows (metrics.jsonl): one type, ``UpdateMetrics``, one reader, ``read_metrics``

@@ -19,6 +19,7 @@ import torch
 
 from lerobot_dcrl.demos.collection import DemonstrationCollection
 from lerobot_dcrl.demos.dataset import DemonstrationBank
+from lerobot_dcrl.experiments.suite_result import ANALYSIS, Analysis, Attention, SuiteResult, Tsne
 from lerobot_dcrl.extras import require
 from lerobot_dcrl.modeling_dcrl import DcrlPolicy
 from lerobot_dcrl.network.dcrl_network import DcrlNetwork
@@ -109,12 +110,9 @@ def attention_received(policy: DcrlPolicy, collection: DemonstrationCollection) 
 
 
 # -- what the report draws: computed here from a checkpoint, stored as JSON beside the results ---------------
-ANALYSIS_FILE = "analysis.json"
-
-
 def representation_points(
     checkpoint: Path, dataset: Path, repo_id: str, task_strings: dict[str, str], per_task: int, n_demos: int
-) -> dict:
+) -> Tsne:
     """2-D t-SNE points of ``per_task`` collections of each task (name -> task string): of the time-averaged
     demonstrations, of their random embedding and of the policy's learned one (supplementary 4.2.2)."""
     policy = DcrlPolicy.from_pretrained(checkpoint).eval()
@@ -128,13 +126,13 @@ def representation_points(
         "learned embedding (DCRL)": embeddings(policy, collections),
     }
     name_of = {string: name for name, string in task_strings.items()}
-    return {
-        "tasks": [name_of[label] for label in labels],
-        "panels": {name: tsne(points).tolist() for name, points in panels.items()},
-    }
+    return Tsne(
+        tuple(name_of[label] for label in labels),
+        {name: tsne(points).tolist() for name, points in panels.items()},
+    )
 
 
-def maze_attention(checkpoint: Path, dataset: Path, repo_id: str, task: str, task_string: str) -> dict:
+def maze_attention(checkpoint: Path, dataset: Path, repo_id: str, task: str, task_string: str) -> Attention:
     """The attention each step of a collection of ``task``'s demonstrations receives in the first temporal and
     the first cross-demonstration encoder layer (supplementary 5.4, Figure 26), with the demonstrations."""
     policy = DcrlPolicy.from_pretrained(checkpoint).eval()
@@ -143,40 +141,27 @@ def maze_attention(checkpoint: Path, dataset: Path, repo_id: str, task: str, tas
         bank, [task_string], 1, min(3, bank.n_available(task_string)), policy.config.demo_max_len
     )
     lengths = collection.lengths.tolist()
-    return {
-        "task": task,
-        "demos": [collection.demos[i, :length].tolist() for i, length in enumerate(lengths)],
-        "weights": {
+    return Attention(
+        task,
+        [collection.demos[i, :length].tolist() for i, length in enumerate(lengths)],
+        {
             name: [w[:length].tolist() for w, length in zip(weights, lengths, strict=True)]
             for name, weights in attention_received(policy, collection).items()
         },
-    }
+    )
 
 
 def analyse(setting, checkpoint: Path) -> Path:
     """``<work>/results/analysis.json``: the t-SNE points of the test tasks and, on the mazes, the attention
     picture, for the DCRL checkpoint ``checkpoint`` (the few-shot experiment's); what the report draws."""
-    from dataclasses import asdict
-
-    from lerobot_dcrl.atomic import write_json
-
     repo_id = setting.bench.repo_id
     tests = {task: setting.task_string(task) for task in setting.test_tasks}
     dataset = setting.work / "data" / "plain"
     per_task = 4 if setting.scale.name == "smoke" else 20
-    found = {
-        "checkpoint": str(checkpoint),
-        "tsne": representation_points(
-            checkpoint, dataset, repo_id, tests, per_task, max(setting.scale.n_demos)
-        ),
-    }
+    tsne = representation_points(checkpoint, dataset, repo_id, tests, per_task, max(setting.scale.n_demos))
+    attention = None
     if setting.benchmark == "maze":
         first = setting.test_tasks[0]
-        found["attention"] = maze_attention(checkpoint, dataset, repo_id, first, tests[first])
-    path = setting.work / "results" / ANALYSIS_FILE
-    write_json(path, {
-        "experiment": "analysis", "benchmark": setting.benchmark, "fold": setting.fold,
-        "scale": asdict(setting.scale), "train_tasks": setting.train_tasks, "test_tasks": setting.test_tasks,
-        "results": found,
-    })  # fmt: skip
-    return path
+        attention = maze_attention(checkpoint, dataset, repo_id, first, tests[first])
+    analysis = Analysis(str(checkpoint), tsne, attention)
+    return SuiteResult.of_setting(setting, ANALYSIS, analysis=analysis).write(setting.work)

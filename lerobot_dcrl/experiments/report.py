@@ -11,6 +11,7 @@ and of random and learned embeddings (Figures 6, 21, 22), and on the mazes the e
 the maze (Figure 26). Then the comparison with the figures the paper states.
 """
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -20,7 +21,16 @@ import numpy as np
 from lerobot_dcrl.atomic import write_text
 from lerobot_dcrl.evaluation.paired import RULE
 from lerobot_dcrl.evaluation.protocol import METRICS
-from lerobot_dcrl.evaluation.results import NResult, ProtocolResult
+from lerobot_dcrl.evaluation.results import NResult
+from lerobot_dcrl.experiments.suite_result import (
+    ANALYSIS,
+    Analysis,
+    Demonstrated,
+    SuiteEntry,
+    SuiteResult,
+    demonstrated_per_task,
+    setting_results,
+)
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.reporting.tables import markdown_table, save_figure
 
@@ -38,51 +48,49 @@ PAPER_ROWS = [
 ]  # fmt: skip
 
 
-# -- reading results ------------------------------------------------------------------------------------------
-def load_results(work: Path) -> dict[str, dict]:
-    """Experiment name -> its results file, for one setting's work directory."""
-    files = sorted((work / "results").glob("*.json"))
-    if not files:
-        raise FileNotFoundError(
-            f"no results under {work / 'results'}: run `lerobot-dcrl-experiment run ...` (its --work_root holds the setting's directory)"
-        )
-    return {f.stem: json.loads(f.read_text()) for f in files}
+# -- reading results (typed: ``suite_result``) ----------------------------------------------------------------
+Results = dict[str, SuiteResult]  # one setting's: experiment name -> its result (``setting_results``)
 
 
-def setting_id(results: dict[str, dict]) -> str:
+def setting_id(results: Results) -> str:
     first = next(iter(results.values()))
-    fold = f"_fold{first['fold']}" if first["fold"] is not None else ""
-    return f"{first['benchmark']}{fold}_{first['scale']['name']}"
+    fold = f"_fold{first.fold}" if first.fold is not None else ""
+    return f"{first.benchmark}{fold}_{first.scale_name}"
 
 
-def per_n(entry: dict) -> dict[int, NResult]:
-    """An experiment entry's protocol result per number of demonstrations (typed: ``results``)."""
-    return ProtocolResult.from_json(entry["protocol"]).per_n
+def entries_of(results: Results, experiment: str) -> dict[str, SuiteEntry]:
+    """An experiment's entries (label -> its result); none when the setting did not run it."""
+    return dict(results[experiment].entries) if experiment in results else {}
 
 
-def overall(entry: dict, n: int, metric: str = "success") -> float:
+def analysis_of(results: Results) -> Analysis | None:
+    """What the report draws of the setting's DCRL checkpoint (``analysis.json``); None when not written."""
+    return results[ANALYSIS].analysis if ANALYSIS in results else None
+
+
+def per_n(entry: SuiteEntry) -> dict[int, NResult]:
+    """An experiment entry's protocol result per number of demonstrations."""
+    return entry.protocol.per_n
+
+
+def overall(entry: SuiteEntry, n: int, metric: str = "success") -> float:
     return per_n(entry)[n].across_tasks.mean(metric)
 
 
-def frames_used(entry: dict) -> int:
-    frames = entry.get("frames", {})
-    return int(frames.get("bc_samples", 0) + frames.get("rl_frames", 0))
-
-
-def reference_curves(results: dict[str, dict]) -> dict[str, dict]:
+def reference_curves(results: Results) -> dict[str, SuiteEntry]:
     """Label -> result entry, for the curves over n: the few-shot methods, ablations and variants."""
-    curves = dict(results.get("few_shot", {}).get("results", {}))
+    curves = entries_of(results, "few_shot")
     for name in ("no_history", "state_only"):
-        curves.update(results.get(name, {}).get("results", {}))
-    for p, entry in results.get("dropout", {}).get("results", {}).items():
+        curves.update(entries_of(results, name))
+    for p, entry in entries_of(results, "dropout").items():
         curves[f"dcrl, {float(p):.0%} dropout"] = entry
     if "domain_shift" in results:
-        curves["dcrl, domain-shifted demonstrations"] = results["domain_shift"]["results"]["shifted"]
+        curves["dcrl, domain-shifted demonstrations"] = results["domain_shift"].entries["shifted"]
     return curves
 
 
 # -- figures ------------------------------------------------------------------------------------------------
-def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n") -> Path:
+def task_bars(entries: dict[str, SuiteEntry], png: Path, title: str, n_label: str = "n") -> Path:
     """Per task, bars of each method's mean success and discounted return, one column per n; a method
     evaluated at n = 0 only (the no-demonstration policy) appears in every column."""
     plt = pyplot()
@@ -114,7 +122,7 @@ def task_bars(entries: dict[str, dict], png: Path, title: str, n_label: str = "n
     return save_figure(fig, png)
 
 
-def _bar(entry: dict, n: int, metric: str) -> tuple[float, float]:
+def _bar(entry: SuiteEntry, n: int, metric: str) -> tuple[float, float]:
     """The error bar's (low, high): success's 95% interval, else the mean of the per-task stds."""
     across = per_n(entry)[n].across_tasks
     if metric == "success":
@@ -124,7 +132,7 @@ def _bar(entry: dict, n: int, metric: str) -> tuple[float, float]:
     ]
 
 
-def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str = "success") -> Path:
+def curves_over_n(entries: dict[str, SuiteEntry], png: Path, title: str, metric: str = "success") -> Path:
     """Mean over tasks of ``metric`` against the number of demonstrations, one line per entry; an entry
     evaluated at a single n (the no-demonstration policy, n = 0) is a horizontal line."""
     plt = pyplot()
@@ -147,7 +155,7 @@ def curves_over_n(entries: dict[str, dict], png: Path, title: str, metric: str =
     return save_figure(fig, png)
 
 
-def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
+def sigma_curve(results: Results, png: Path, title: str) -> Path:
     """DCRL's discounted return against its demonstrators', one point per sigma (Figure 12)."""
     plt = pyplot()
     points = sigma_points(results)
@@ -165,35 +173,35 @@ def sigma_curve(results: dict[str, dict], png: Path, title: str) -> Path:
     return save_figure(fig, png)
 
 
-def sigma_points(results: dict[str, dict]) -> list[tuple[float, float, float]]:
+def sigma_points(results: Results) -> list[tuple[float, float, float]]:
     """(sigma, demonstrators' mean discounted return, DCRL's) on the test tasks; sigma 0 from few-shot."""
-    entries = dict(results["suboptimal"]["results"])
+    entries = entries_of(results, "suboptimal")
     if "few_shot" in results:
-        entries["0.0"] = {**results["few_shot"]["results"]["dcrl"], "demonstrators": None}
+        entries["0.0"] = dataclasses.replace(results["few_shot"].entries["dcrl"], demonstrators=None)
     points = []
     for sigma, entry in sorted(entries.items(), key=lambda item: float(item[0])):
         n = max(per_n(entry))
-        demonstrators = entry["demonstrators"]
+        demonstrators = entry.demonstrators
         if demonstrators is None:
             demonstrators = clean_demonstrators(results)
-        x = float(np.mean([d["discounted_return"] for d in demonstrators.values()]))
+        x = float(np.mean([d.discounted_return for d in demonstrators.values()]))
         points.append((float(sigma), x, overall(entry, n, "discounted_return")))
     return points
 
 
-def clean_demonstrators(results: dict[str, dict]) -> dict:
+def clean_demonstrators(results: Results) -> dict[str, Demonstrated]:
     """The noise-free experts' figures on the test tasks (from the few-shot experiment's dataset)."""
     from lerobot_dcrl.demos.dataset import demonstrator_figures
 
     few = results["few_shot"]
-    return demonstrator_figures(Path(few["work"]) / "data" / "plain", few["test_tasks"])
+    return demonstrated_per_task(demonstrator_figures(few.work / "data" / "plain", list(few.test_tasks)))
 
 
-def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path:
+def n_train_tasks_curve(results: Results, png: Path, title: str) -> Path:
     plt = pyplot()
-    entries = dict(results["n_train_tasks"]["results"])
+    entries = entries_of(results, "n_train_tasks")
     if "few_shot" in results:
-        entries[str(len(results["few_shot"]["train_tasks"]))] = results["few_shot"]["results"]["dcrl"]
+        entries[str(len(results["few_shot"].train_tasks))] = results["few_shot"].entries["dcrl"]
     counts = sorted(entries, key=int)
     fig, ax = plt.subplots(figsize=(6, 4))
     for n in sorted({n for e in entries.values() for n in per_n(e)}):
@@ -207,20 +215,21 @@ def n_train_tasks_curve(results: dict[str, dict], png: Path, title: str) -> Path
     return save_figure(fig, png)
 
 
-def tsne_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
+def tsne_figure(results: Results, png: Path, title: str) -> Path | None:
     """t-SNE of the test tasks' time-averaged demonstration collections and of the random and learned
     embeddings of the same collections, coloured by task (points from ``analysis.json``)."""
-    tsne = results.get("analysis", {}).get("results", {}).get("tsne")
+    analysis = analysis_of(results)
+    tsne = analysis.tsne if analysis is not None else None
     if tsne is None:
         return None
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(15, 5))
-    names = list(dict.fromkeys(tsne["tasks"]))
+    names = list(dict.fromkeys(tsne.tasks))
     colours = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
-    for ax, (name, points) in zip(axes, tsne["panels"].items(), strict=True):
+    for ax, (name, points) in zip(axes, tsne.panels.items(), strict=True):
         xy = np.asarray(points)
         for i, task in enumerate(names):
-            chosen = np.array([label == task for label in tsne["tasks"]])
+            chosen = np.array([label == task for label in tsne.tasks])
             ax.scatter(xy[chosen, 0], xy[chosen, 1], s=12, color=colours(i % colours.N), label=task)
         ax.set_title(name)
         ax.set_xticks([])
@@ -230,32 +239,33 @@ def tsne_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
     return save_figure(fig, png)
 
 
-def attention_figure(results: dict[str, dict], png: Path, title: str) -> Path | None:
+def attention_figure(results: Results, png: Path, title: str) -> Path | None:
     """Navigation: the attention each demonstration step receives in the first temporal and the first
     cross-demonstration encoder layer, drawn on the maze of the first test task (Figure 26; from
     ``analysis.json``)."""
     from lerobot_dcrl.envs.maze.generator import mazes
     from lerobot_dcrl.envs.maze.render import draw_maze
 
-    attention = results.get("analysis", {}).get("results", {}).get("attention")
+    analysis = analysis_of(results)
+    attention = analysis.attention if analysis is not None else None
     if attention is None:
         return None
     plt = pyplot()
-    demos = [np.asarray(d, dtype=np.float32) for d in attention["demos"]]
+    demos = [np.asarray(d, dtype=np.float32) for d in attention.demos]
     goal = tuple(demos[0][0, 4:6])
     fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))
-    for ax, (name, weights) in zip(axes, attention["weights"].items(), strict=True):
-        image = draw_maze(mazes()[attention["task"]], size=384, goal=goal, demonstrations=demos,
+    for ax, (name, weights) in zip(axes, attention.weights.items(), strict=True):
+        image = draw_maze(mazes()[attention.task], size=384, goal=goal, demonstrations=demos,
                           weights=[np.asarray(w) for w in weights])  # fmt: skip
         ax.imshow(image)
         ax.set_title(f"first {name.replace('_', '-')} layer")
         ax.axis("off")
-    fig.suptitle(f"{title}: {attention['task']}, {len(demos)} demonstrations")
+    fig.suptitle(f"{title}: {attention.task}, {len(demos)} demonstrations")
     return save_figure(fig, png)
 
 
 # -- tables ---------------------------------------------------------------------------------------------------
-def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
+def summary_table(entries: dict[str, SuiteEntry], n_label: str = "n") -> str:
     """Per entry and n: mean of means (mean of standard deviations) over tasks of each metric, the 95%
     interval of success, the episodes behind it, frames used. ``solved at first step`` is the floor: episodes
     any policy succeeds in (a start within the goal radius)."""
@@ -266,7 +276,7 @@ def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
             cells = [f"{across.mean(m):.3f} ({across.mean_of_stds[m]:.3f})" for m in METRICS]
             low, high = across.success_ci95
             rows.append(
-                [label, n, *cells, f"[{low:.3f}, {high:.3f}]", across.episodes, f"{frames_used(entry):,}"]
+                [label, n, *cells, f"[{low:.3f}, {high:.3f}]", across.episodes, f"{entry.frames.total:,}"]
             )
     header = [
         "method",
@@ -279,25 +289,24 @@ def summary_table(entries: dict[str, dict], n_label: str = "n") -> str:
     return "\n".join(markdown_table(header, rows))
 
 
-def finetuning_budget(finetuning: dict) -> str:
+def finetuning_budget(finetuning: SuiteResult) -> str:
     """What the fine-tuning ran with: its methods, ks and update cap, and per task the updates it took."""
-    scale = finetuning["scale"]
-    lines = [f"Fine-tuned at most {scale['finetune_max_steps']} updates (stopping at the loss threshold); "
+    lines = [f"Fine-tuned at most {finetuning.finetune_max_steps} updates (stopping at the loss threshold); "
              "updates per test task:", ""]  # fmt: skip
-    for method, entry in finetuning["results"].items():
+    for method, entry in finetuning.entries.items():
         for k, at_k in sorted(per_n(entry).items()):
             updates = ", ".join(f"{task} {n}" for task, n in (at_k.updates or {}).items())
             lines.append(f"- {method}, k = {k}: {updates}")
     return "\n".join(lines)
 
 
-def ours(settings: dict[str, dict[str, dict]], key: tuple) -> tuple[str, str, str]:
+def ours(settings: dict[str, Results], key: tuple) -> tuple[str, str, str]:
     """(our figure, scales, frames) for a comparison row, averaged over the settings that ran it."""
     experiment, method, n, benchmark, statistic = key
     values, scales, frames = [], set(), set()
     for results in settings.values():
-        entry = results.get(experiment, {}).get("results", {}).get(method)
-        if entry is None or results[experiment]["benchmark"] != benchmark:
+        entry = entries_of(results, experiment).get(method)
+        if entry is None or results[experiment].benchmark != benchmark:
             continue
         available = per_n(entry)
         if statistic == "min":
@@ -306,8 +315,8 @@ def ours(settings: dict[str, dict[str, dict]], key: tuple) -> tuple[str, str, st
             values.append(overall(entry, n))
         else:
             continue
-        scales.add(results[experiment]["scale"]["name"])
-        frames.add(f"{frames_used(entry):,}")
+        scales.add(results[experiment].scale_name)
+        frames.add(f"{entry.frames.total:,}")
     if not values:
         return "not run", "-", "-"
     return (
@@ -317,7 +326,7 @@ def ours(settings: dict[str, dict[str, dict]], key: tuple) -> tuple[str, str, st
     )
 
 
-def comparison_table(settings: dict[str, dict[str, dict]]) -> str:
+def comparison_table(settings: dict[str, Results]) -> str:
     rows = [[what, paper, *ours(settings, key)] for what, paper, key in PAPER_ROWS]
     return "\n".join(
         markdown_table(["result", "paper", "ours", "scale", "frames (BC samples + RL frames)"], rows)
@@ -325,25 +334,25 @@ def comparison_table(settings: dict[str, dict[str, dict]]) -> str:
 
 
 # -- the report -----------------------------------------------------------------------------------------------
-def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
+def setting_section(results: Results, figures: Path) -> list[str]:
     sid = setting_id(results)
     label = sid.replace("_", " ")
     lines = [f"## {label}", ""]
     first = next(iter(results.values()))
-    lines += [f"Training tasks ({len(first['train_tasks'])}): {', '.join(first['train_tasks'])}.",
-              f"Test tasks ({len(first['test_tasks'])}): {', '.join(first['test_tasks'])}.",
-              f"Scale `{first['scale']['name']}`: `{json.dumps(first['scale'])}`.", ""]  # fmt: skip
+    lines += [f"Training tasks ({len(first.train_tasks)}): {', '.join(first.train_tasks)}.",
+              f"Test tasks ({len(first.test_tasks)}): {', '.join(first.test_tasks)}.",
+              f"Scale `{first.scale_name}`: `{json.dumps(first.scale)}`.", ""]  # fmt: skip
     pictures: list[tuple[str, Path | None]] = []
     curves = reference_curves(results)
     if "few_shot" in results:
-        methods = dict(results["few_shot"]["results"])
-        methods.update(results.get("no_demonstration", {}).get("results", {}))
+        methods = entries_of(results, "few_shot")
+        methods.update(entries_of(results, "no_demonstration"))
         lines += ["### Few-shot imitation", "", summary_table(methods), ""]
         pictures.append(
             ("few-shot, per task", task_bars(methods, figures / f"{sid}_few_shot_tasks.png", label))
         )
     if "no_demonstration" in results:
-        curves.update(results["no_demonstration"]["results"])
+        curves.update(entries_of(results, "no_demonstration"))
     if curves:
         pictures.append(
             ("mean over tasks against n", curves_over_n(curves, figures / f"{sid}_over_n.png", label))
@@ -353,9 +362,9 @@ def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
         ("state_only", "State-only demonstrations"),
     ):
         if name in results:
-            lines += [f"### {heading}", "", summary_table(results[name]["results"]), ""]
+            lines += [f"### {heading}", "", summary_table(entries_of(results, name)), ""]
     if "finetuning" in results:
-        tuned = results["finetuning"]["results"]
+        tuned = entries_of(results, "finetuning")
         lines += ["### Few-shot imitation with fine-tuning (k demonstrations of the test task)", "",
                   finetuning_budget(results["finetuning"]), "", summary_table(tuned, "k"), ""]  # fmt: skip
         pictures.append(
@@ -363,12 +372,12 @@ def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
         )
     if "dropout" in results:
         lines += ["### Demonstration dropout", "", summary_table(
-            {f"{float(p):.0%} dropout": e for p, e in results["dropout"]["results"].items()}), ""]  # fmt: skip
+            {f"{float(p):.0%} dropout": e for p, e in entries_of(results, "dropout").items()}), ""]  # fmt: skip
     if "domain_shift" in results:
         lines += [
             "### Domain-shifted demonstrations",
             "",
-            summary_table(results["domain_shift"]["results"]),
+            summary_table(entries_of(results, "domain_shift")),
             "",
         ]
     if "suboptimal" in results:
@@ -382,7 +391,7 @@ def setting_section(results: dict[str, dict], figures: Path) -> list[str]:
         lines += [
             "### Number of training tasks",
             "",
-            summary_table(results["n_train_tasks"]["results"], "n"),
+            summary_table(entries_of(results, "n_train_tasks"), "n"),
             "",
         ]
         pictures.append(
@@ -448,9 +457,7 @@ def write_report(
     figures.mkdir(parents=True, exist_ok=True)
     settings = {}
     for work in works:
-        results = load_results(work)
-        for entry in results.values():
-            entry["work"] = str(work)
+        results = setting_results(work)
         settings[setting_id(results)] = results
     lines = [*report_head(out, demos_matter, heldout), AGAINST_THE_PAPER, "", comparison_table(settings), ""]
     for results in settings.values():

@@ -9,18 +9,18 @@ PPO from the ``dcbc_mt`` checkpoint: our route at reduced budgets; the paper tra
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from lerobot_dcrl.atomic import write_json
 from lerobot_dcrl.demos.dataset import demonstrator_figures, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark, get_benchmark
 from lerobot_dcrl.evaluation.protocol import across_tasks
 from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import Scale
+from lerobot_dcrl.experiments.suite_result import Frames, SuiteEntry, SuiteResult, demonstrated_per_task
 from lerobot_dcrl.rl.checkpoint import read_metrics
 
 FOLD_SEED = 0  # which training tasks the number-of-training-tasks experiment keeps
@@ -112,9 +112,9 @@ class Setting:
 
     def evaluate(
         self, name: str, policy: Path, demos: Path | None, n_demos=None, tasks=None, *options: str
-    ) -> dict:
-        """``stages.protocol`` of ``policy`` under ``eval/<name>``; the stored ``protocol.json`` (what the suite's
-        results embed)."""
+    ) -> ProtocolResult:
+        """``stages.protocol`` of ``policy`` under ``eval/<name>``: its ``protocol.json`` (what the suite's results
+        embed)."""
         n_demos = list(n_demos if n_demos is not None else self.scale.n_demos)
         out = self.work / "eval" / name
         return stages.protocol(
@@ -128,7 +128,7 @@ class Setting:
             *self.scale.env_options,
             *options,
             in_process=True,  # many short evaluations: no LeRobot start-up for each
-        ).stored
+        )
 
     def rl_frames(self, name: str) -> int:
         return read_metrics(self.work / "train" / name)[-1].frames
@@ -164,13 +164,18 @@ def few_shot_methods(s: Setting) -> dict[str, tuple[Path, dict]]:
     }
 
 
-def few_shot(s: Setting) -> dict:
+def entry(protocol: ProtocolResult, frames: dict, **more) -> SuiteEntry:
+    """One label's result: its evaluation, the frames its training used (``Setting.dcrl``'s) and ``more``
+    (``checkpoint``, ``demonstrators``)."""
+    return SuiteEntry(protocol, Frames(**frames), **more)
+
+
+def few_shot(s: Setting) -> dict[str, SuiteEntry]:
     """Few-shot imitation (paper section 4.2): each method on the test tasks with n = 1..5 demonstrations."""
     return {
-        method: {"protocol": s.evaluate(f"few_shot/{method}", path, s.demos()), "frames": frames,
-                 "checkpoint": str(path)}
+        method: entry(s.evaluate(f"few_shot/{method}", path, s.demos()), frames, checkpoint=str(path))
         for method, (path, frames) in few_shot_methods(s).items()
-    }  # fmt: skip
+    }
 
 
 def no_demonstration_policy(s: Setting) -> tuple[Path, dict]:
@@ -178,41 +183,38 @@ def no_demonstration_policy(s: Setting) -> tuple[Path, dict]:
     return s.dcrl("no_demonstration", s.train_demos(), "--policy.max_demos=0")
 
 
-def no_demonstration(s: Setting) -> dict:
+def no_demonstration(s: Setting) -> dict[str, SuiteEntry]:
     """The no-demonstration policy (sections 4.7 and 5.5): trained and evaluated with no demonstration."""
     policy, frames = no_demonstration_policy(s)
-    return {
-        "no_demonstration": {"protocol": s.evaluate("no_demonstration", policy, None, [0]), "frames": frames}
-    }
+    return {"no_demonstration": entry(s.evaluate("no_demonstration", policy, None, [0]), frames)}
 
 
-def no_history(s: Setting) -> dict:
+def no_history(s: Setting) -> dict[str, SuiteEntry]:
     """The policy that sees only its last 4 observations instead of its whole history (section 4.8)."""
     policy, frames = s.dcrl("no_history", s.train_demos(), "--policy.history=last_k", "--policy.history_k=4")
-    return {"no_history": {"protocol": s.evaluate("no_history", policy, s.demos()), "frames": frames}}
+    return {"no_history": entry(s.evaluate("no_history", policy, s.demos()), frames)}
 
 
-def state_only(s: Setting) -> dict:
+def state_only(s: Setting) -> dict[str, SuiteEntry]:
     """Demonstrations of states only, no actions (a variant of the main paper; the supplementary has no section on it), in training and at test time."""
     data, train = s.demos("state_only", "--state_only=true"), s.train_demos("state_only", "--state_only=true")
     policy, frames = s.dcrl("state_only", train)
-    return {"state_only": {"protocol": s.evaluate("state_only", policy, data), "frames": frames}}
+    return {"state_only": entry(s.evaluate("state_only", policy, data), frames)}
 
 
-def dropout(s: Setting) -> dict:
+def dropout(s: Setting) -> dict[str, SuiteEntry]:
     """Demonstration dropout at test time (section 4.6): the few-shot DCRL policy, a fraction of each
     demonstration's steps removed; 0 is the few-shot experiment's."""
     policy, frames = s.dcrl("dcrl", s.train_demos())
     return {
-        str(p): {
-            "protocol": s.evaluate(f"dropout/{p}", policy, s.demos(), None, None, f"--env.demo_dropout={p}"),
-            "frames": frames,
-        }
+        str(p): entry(
+            s.evaluate(f"dropout/{p}", policy, s.demos(), None, None, f"--env.demo_dropout={p}"), frames
+        )
         for p in s.scale.dropouts
     }
 
 
-def domain_shift(s: Setting) -> dict:
+def domain_shift(s: Setting) -> dict[str, SuiteEntry]:
     """Demonstrations from a domain-shifted demonstrator at test time (section 4.4's other robot; here the
     Meta-World task with scaled and delayed actions, failures kept): the few-shot DCRL policy."""
     policy, frames = s.dcrl("dcrl", s.train_demos())
@@ -222,16 +224,13 @@ def domain_shift(s: Setting) -> dict:
         "--keep_failures=true",
     )
     shifted = s.demos("shifted", *options, tasks=s.test_tasks)
+    demonstrators = demonstrated_per_task(demonstrator_figures(shifted))
     return {
-        "shifted": {
-            "protocol": s.evaluate("domain_shift", policy, shifted),
-            "frames": frames,
-            "demonstrators": demonstrator_figures(shifted),
-        }
+        "shifted": entry(s.evaluate("domain_shift", policy, shifted), frames, demonstrators=demonstrators)
     }
 
 
-def suboptimal(s: Setting) -> dict:
+def suboptimal(s: Setting) -> dict[str, SuiteEntry]:
     """Suboptimal demonstrators (section 4.5): Gaussian action noise sigma in training and test
     demonstrations (failures kept); DCRL's return against the demonstrators'."""
     results = {}
@@ -240,26 +239,23 @@ def suboptimal(s: Setting) -> dict:
         variant = f"sigma{sigma}"
         policy, frames = s.dcrl(variant, s.train_demos(variant, *options))
         data = s.demos(variant, *options)
-        results[str(sigma)] = {
-            "protocol": s.evaluate(variant, policy, data),
-            "frames": frames,
-            "demonstrators": demonstrator_figures(data, s.test_tasks),
-        }
+        demonstrators = demonstrated_per_task(demonstrator_figures(data, s.test_tasks))
+        results[str(sigma)] = entry(s.evaluate(variant, policy, data), frames, demonstrators=demonstrators)
     return results
 
 
-def n_train_tasks(s: Setting) -> dict:
+def n_train_tasks(s: Setting) -> dict[str, SuiteEntry]:
     """Number of training tasks (Meta-World, section 4.2.2): DCRL trained on a random subset of the fold's."""
     rng = np.random.default_rng(FOLD_SEED)
     results = {}
     for count in s.scale.train_task_counts:
         tasks = sorted(rng.choice(s.train_tasks, size=min(count, len(s.train_tasks)), replace=False).tolist())
         policy, frames = s.dcrl(f"tasks{count}", s.train_demos(tasks=tasks))
-        results[str(count)] = {"protocol": s.evaluate(f"tasks{count}", policy, s.demos()), "frames": frames}
+        results[str(count)] = entry(s.evaluate(f"tasks{count}", policy, s.demos()), frames)
     return results
 
 
-def finetuning(s: Setting) -> dict:
+def finetuning(s: Setting) -> dict[str, SuiteEntry]:
     """Few-shot imitation with fine-tuning (supplementary 3.3): each of the scale's ``finetune_methods``
     fine-tuned on the k demonstrations of each test task, then evaluated on that task with those k."""
     results = {}
@@ -282,17 +278,14 @@ def finetuning(s: Setting) -> dict:
                     s.scale.finetune_max_steps,
                 )
                 done = s.evaluate(f"finetune/{method}/k{k}/{task}", tuned, demos, [k], [task])
-                per_task[task] = ProtocolResult.from_json(done).stored_task(k, task)  # re-summarized below
+                per_task[task] = done.stored_task(k, task)  # re-summarized below
                 updates[task] = json.loads((out / "finetune.json").read_text())["updates"]
             per_k[str(k)] = {"per_task": per_task, "across_tasks": across_tasks(per_task), "updates": updates}
-        results[method] = {
-            "protocol": {"per_n": per_k},
-            "frames": frames,
-        }  # + the fine-tuning updates per task
+        results[method] = entry(ProtocolResult.from_json({"per_n": per_k}), frames)  # + the updates per task
     return results
 
 
-EXPERIMENTS: dict[str, Callable[[Setting], dict]] = {
+EXPERIMENTS: dict[str, Callable[[Setting], dict[str, SuiteEntry]]] = {
     "few_shot": few_shot,
     "finetuning": finetuning,
     "n_train_tasks": n_train_tasks,
@@ -324,14 +317,10 @@ def check_experiment(name: str, s: Setting) -> None:
 def run_experiment(name: str, s: Setting) -> Path:
     """Run (or resume) one experiment; writes and returns ``<work>/results/<name>.json``."""
     check_experiment(name, s)
-    results = {
-        "experiment": name, "benchmark": s.benchmark, "fold": s.fold, "scale": asdict(s.scale),
-        "train_tasks": s.train_tasks, "test_tasks": s.test_tasks, "results": EXPERIMENTS[name](s),
-    }  # fmt: skip
-    path = s.work / "results" / f"{name}.json"
-    write_json(path, results)
+    result = SuiteResult.of_setting(s, name, EXPERIMENTS[name](s))
+    path = result.write(s.work)
     if name == "few_shot":  # what the report draws of the DCRL checkpoint (t-SNE, attention)
         from lerobot_dcrl.experiments.analysis import analyse
 
-        analyse(s, Path(results["results"]["dcrl"]["checkpoint"]))
+        analyse(s, Path(result.entries["dcrl"].checkpoint))
     return path
