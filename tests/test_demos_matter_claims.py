@@ -41,21 +41,19 @@ def test_each_claim_follows_the_paired_rule(tmp_path: Path):
     _write(s, "dcrl", "train", "none", 0, {t: always for t in tasks})
     # dcrl other: one task missing -> not measured
     _write(s, "dcrl", "train", "other", demos_matter.OTHER_N, {tasks[0]: half} if len(tasks) > 1 else {})
-    verdicts = {c["claim"]: c["verdict"] for c in demos_matter.claims([s])}
-    assert verdicts["maze dcbc_mt, training mazes: own n=3 beats none"] == "holds"
-    assert (
-        verdicts[f"maze dcbc_mt, training mazes: own n=3 beats other n={demos_matter.OTHER_N}"]
-        == "unresolved"
-    )
-    assert verdicts["maze dcrl, training mazes: own n=3 beats none"] == "contradicted"
-    assert (
-        verdicts[f"maze dcrl, training mazes: own n=3 beats other n={demos_matter.OTHER_N}"] == "not measured"
-    )
-    assert verdicts["maze: dcrl beats dcbc_mt, own n=5 (test mazes)"] == "not measured"
-    holds = next(c for c in demos_matter.claims([s]) if c["verdict"] == "holds")
-    assert (holds["a_ahead"], holds["b_ahead"], holds["tasks_a_ahead"]) == (30 * len(tasks), 0, len(tasks))
+    claims = demos_matter.claims([s])
+    verdicts = {c.id: c.verdict for c in claims}
+    assert len(verdicts) == len(claims)  # one id a claim
+    assert verdicts["maze_dcbc_mt_train_own3_beats_none"] == "holds"
+    assert verdicts[f"maze_dcbc_mt_train_own3_beats_other{demos_matter.OTHER_N}"] == "unresolved"
+    assert verdicts["maze_dcrl_train_own3_beats_none"] == "contradicted"
+    assert verdicts[f"maze_dcrl_train_own3_beats_other{demos_matter.OTHER_N}"] == "not measured"
+    assert verdicts["maze_dcrl_beats_dcbc_mt_test_own5"] == "not measured"
+    holds = next(c for c in claims if c.verdict == "holds")
+    assert (holds.a_ahead, holds.b_ahead, holds.tasks_a_ahead) == (30 * len(tasks), 0, len(tasks))
+    assert not any(c.registered for c in claims)  # exploratory
     text = demos_matter.markdown(
-        {"rows": [], "claims": demos_matter.claims([s]), "budgets": {}, "commit": "x"}
+        {"rows": [], "claims": [c.to_json() for c in claims], "budgets": {}, "commit": "x"}
     )
     assert f"| maze dcbc_mt, training mazes: own n=3 beats none | {30 * len(tasks)} | 0 |" in text
     assert "| maze dcrl, training mazes: own n=3 beats none | 0 |" in text and "| contradicted |" in text

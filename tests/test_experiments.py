@@ -126,7 +126,13 @@ def test_the_report_has_every_figure_and_the_comparison_table(work_root, tmp_pat
     demos_matter = tmp_path / "results" / "demos_matter.md"
     demos_matter.parent.mkdir()
     demos_matter.write_text("# Do the policies read the task from their demonstrations?\n")
-    claim = {"claim": "maze dcrl, test mazes: own n=3 beats other n=3", "p_value": 0.004, "verdict": "holds"}
+    claim = {
+        "id": "maze_dcrl_test_own3_beats_other3",
+        "registered": False,
+        "claim": "maze dcrl, test mazes: own n=3 beats other n=3",
+        "p_value": 0.004,
+        "verdict": "holds",
+    }
     demos_matter.with_suffix(".json").write_text(json.dumps({"claims": [claim]}))
     experiment_main(["report", f"--work_dirs=[{work_root / METAWORLD},{work_root / MAZE}]", "--out", str(out),
                      f"--demos_matter={demos_matter}"])  # fmt: skip
@@ -277,8 +283,8 @@ def test_demos_matter_evaluates_given_checkpoints_only(work_root, tmp_path):
     assert (
         work_root / MAZE / "eval" / "demos_matter" / "dcrl@dcrl_maze_cpu" / "test" / "other_unrelated"
     ).is_dir()
-    verdicts = {c["claim"]: c["verdict"] for c in report["claims"]}
-    assert verdicts["maze dcbc_mt, test mazes: own n=3 beats other n=3"] == "not measured"
+    verdicts = {c["id"]: c["verdict"] for c in report["claims"]}
+    assert verdicts["maze_dcbc_mt_test_own3_beats_other3"] == "not measured"
     assert report["checkpoints"] == {"maze/dcrl": str(committed)}
     # how a given checkpoint was trained is on its card, not the scale's budgets: none are written, and
     # publishing from this result is refused in one line

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_dcrl.envs import metaworld_tasks
-from lerobot_dcrl.evaluation.paired import VERDICTS
+from lerobot_dcrl.evaluation.paired import VERDICTS, Claim, find_claim
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.studies import few_shot_heldout
 
@@ -83,9 +83,15 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
     assert not list(root.glob(f"*/eval/few_shot_heldout/dcbc_mt_step{steps}"))
     assert set(report["summary"]) >= SUMMARY_KEYS and report["summary"]["folds"] == [1]
     assert all(c["verdict"] in VERDICTS for c in report["claims"] if not c.get("registered"))
-    assert {c["claim"] for c in report["claims"]} >= {"dcrl: own n=1 beats other n=3 (held out)",
-                                                      "dcrl beats dcbc_mt with own n=1 (held out)",
-                                                      "dcbc_mt: own n=1 after 8 BC steps beats after 4 (fold 1, held out)"}  # fmt: skip
+    exploratory = {c["id"]: c for c in report["claims"] if not c["registered"]}
+    assert set(exploratory) >= {
+        "dcrl_own1_beats_other3",
+        "dcrl_beats_dcbc_mt_own1",
+        "dcbc_mt_curve_top_beats_budget",
+    }
+    assert exploratory["dcbc_mt_curve_top_beats_budget"]["claim"].startswith(
+        "dcbc_mt: own n=1 after 8 BC steps beats after 4"
+    )
     text = results.with_suffix(".md").read_text()
     assert results.with_suffix(".png").stat().st_size > 0 and "| claim |" in text
     # the summary (the README's table): pooled over the folds' held-out tasks, here fold 1's "all" rows
@@ -97,9 +103,7 @@ def test_the_result_holds_every_policy_condition_and_claim(heldout):
         assert (row["episodes"], row["success"]) == (fold_row.episodes, fold_row.success)
     table = few_shot_heldout.summary_table(report)
     assert "\n".join(table) in text and len(table) == 2 + 5  # header, rule, one row per policy
-    own_vs_other = next(
-        c for c in report["claims"] if c["claim"] == "dcrl: own n=1 beats other n=3 (held out)"
-    )
+    own_vs_other = exploratory["dcrl_own1_beats_other3"]
     assert f"| {own_vs_other['verdict']} (p = {own_vs_other['p_value']:.2g};" in table[2]
 
 
@@ -115,14 +119,14 @@ def test_the_unrelated_task_control_is_three_derangements_each_decided_and_poole
         mine = [r for r in other if r["policy"] == policy and r["task"] != "all"]
         assert sorted({r["derangement"] for r in mine}) == list(few_shot_heldout.DERANGEMENT_SEEDS)
         assert len(mine) == 2 * len(few_shot_heldout.DERANGEMENT_SEEDS)
-    claims = {c["claim"]: c for c in report["claims"]}
-    per_seed = [claims[f"dcrl: own n=1 beats other n=3, derangement {d} (held out)"]["verdict"]
+    claims = [Claim.from_json(c) for c in report["claims"]]
+    per_seed = [find_claim(claims, f"dcrl_own1_beats_other3_derangement{d}").verdict
                 for d in few_shot_heldout.DERANGEMENT_SEEDS]  # fmt: skip
-    decided = claims["dcrl: own n=1 beats other n=3 (held out)"]
-    assert decided["verdict"] == (per_seed[0] if len(set(per_seed)) == 1 else "unresolved")
-    assert (
-        "dcrl: own n=1 beats other n=3 of each task's strongest partner (held out; reported, not deciding)"
-        in claims
+    decided = find_claim(claims, "dcrl_own1_beats_other3")
+    assert decided.verdict == (per_seed[0] if len(set(per_seed)) == 1 else "unresolved")
+    assert find_claim(claims, "dcrl_own1_beats_other3_strongest_partner").verdict in (
+        *VERDICTS,
+        "not measured",
     )
     assert not list(root.glob("*/eval/few_shot_heldout/dcrl/test/other_n3_d*"))
     (pooled,) = [r for r in report["summary"]["pooled"] if (r["policy"], r["demos"]) == ("dcrl", "other")]

@@ -22,6 +22,7 @@ from lerobot_dcrl.envs.maze.maze_env import (
     task_description,
 )
 from lerobot_dcrl.envs.maze.render import draw_maze
+from lerobot_dcrl.evaluation.paired import Claim, find_claim
 from tests.conftest import MAZE_REPO_ID
 from tests.lerobot_envs import env_actions, make_envs, raw
 
@@ -315,13 +316,15 @@ def test_the_maze_study_runs_both_policies_on_the_hidden_goal_variant_and_decide
     assert conditions == {("own", 1), ("own", 3), ("own", 5), ("other", 3), ("other_goal", 3), ("none", 0)}
     assert all(r["outcomes"]["seed"] == [1000, 1001] for r in rows if r["split"] == "test")
     assert all(":g" in r["task"] for r in rows)  # (maze, goal) tasks
-    claims = {c["claim"]: c for c in report["claims"]}
-    assert claims["dcbc_mt: own n=1 beats other_goal n=3"]["verdict"] in (
+    claims = [Claim.from_json(c) for c in report["claims"]]
+    assert find_claim(claims, "hg_own1_beats_other_goal3", policy="dcbc_mt").verdict in (
         "holds",
         "contradicted",
         "unresolved",
     )
-    assert claims["dcrl: own n=1 beats other n=3"]["verdict"] == "not measured"  # not trained here
+    assert (
+        find_claim(claims, "hg_own1_beats_other3", policy="dcrl").verdict == "not measured"
+    )  # not trained here
     assert (tmp_path / "maze_few_shot.png").stat().st_size > 5000
 
     monkeypatch.setattr(stages, "run", lambda *a, **k: pytest.fail("trained or exported again"))
@@ -341,8 +344,12 @@ def test_the_maze_studys_claims_are_the_registered_ones():
     registered = json.loads((Path(__file__).resolve().parent.parent / PREREGISTERED).read_text())["claims"]
     for name, variant in VARIANTS.items():
         decided = claims_of(variant, [])
-        assert {c["id"] for c in decided} == {c["id"] for c in registered if c["variant"] == name}, name
-        assert all(c["verdict"] == "not measured" and c.get("target_met") is None for c in decided)
+        assert {c.id for c in decided} == {c["id"] for c in registered if c["variant"] == name}, name
+        assert all(c.verdict == "not measured" and c.details.get("target_met") is None for c in decided)
+        assert all(c.registered for c in decided)  # each under its id for each of its registered policies:
+        assert {(c.id, c.details["policy"]) for c in decided} == {
+            (c["id"], policy) for c in registered if c["variant"] == name for policy in c["policies"]
+        }
 
 
 def test_the_maze_claims_pair_every_episode_of_a_hidden_goal_task_by_its_task_and_seed():
@@ -361,9 +368,11 @@ def test_the_maze_claims_pair_every_episode_of_a_hidden_goal_task_by_its_task_an
                                                                 "discounted_return": s, "solved_at_first_step": [0.0] * 4}))  # fmt: skip
         return Cell("hidden_goal", "test", "dcbc_mt", demos, 1, "sample", per_task)
 
-    decided = claim("hg_x", "own beats other", [cell("own", [1.0] * 16)], [cell("other", [0.0] * 16)])
-    assert (decided["a_ahead"], decided["b_ahead"]) == (16, 0)  # all 16 episodes, not 4 seeds x 2 mazes
-    assert (decided["tasks"], decided["tasks_a_ahead"], decided["tasks_b_ahead"]) == (
+    decided = claim(
+        "hg_x", "dcbc_mt", "own beats other", [cell("own", [1.0] * 16)], [cell("other", [0.0] * 16)]
+    )
+    assert (decided.a_ahead, decided.b_ahead) == (16, 0)  # all 16 episodes, not 4 seeds x 2 mazes
+    assert (decided.tasks, decided.tasks_a_ahead, decided.tasks_b_ahead) == (
         2,
         2,
         0,

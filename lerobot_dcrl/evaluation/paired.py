@@ -13,10 +13,17 @@ say which condition is better: ``b`` episodes where A succeeds and B fails, ``c`
 THE RULE (``verdict``), for a claim "A beats B": ``holds`` when the paired test gives p < ``ALPHA`` (0.01) and A
 is ahead; ``contradicted`` when p < ``ALPHA`` and B is ahead; ``unresolved`` otherwise. No claim is settled by a
 point estimate or by whether two intervals overlap.
+
+A decided claim is a ``Claim``: a stable ``id`` (what a study, a test or a reader looks it up by: ``find_claim``),
+its sentence (for the reader, never looked up), its test, counts, p-value and verdict, and whether it was
+registered before its evidence was seen (``results/preregistered/``) or is exploratory; it reads and writes the
+result files' JSON (``from_json``, ``to_json``).
 """
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -101,7 +108,126 @@ NOT_MEASURED = (
 )
 
 
-def paired_claim(claim: str, a: Sequence[Mapping], b: Sequence[Mapping]) -> dict:
+# a claim's id: snake_case words, a registered id's variant after ":" (``own1_beats_other3_pooled:strongest_partner``)
+CLAIM_ID = re.compile(r"[a-z0-9]+(?:_[a-z0-9]+)*(?::[a-z0-9]+(?:_[a-z0-9]+)*)*")
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim ("A beats B", or a study's variant of it: "A is not below B", "the success is at least x") with its
+    verdict by THE RULE, as the result files store it: each field under the JSON key named in its comment
+    (``to_json``; ``from_json`` reads it back, refusing a claim without an id or with an unknown verdict). Counts
+    and tests a claim has not (a claim not measured, a level claim's discordant pairs) are None and not written."""
+
+    # "id": stable, snake_case (CLAIM_ID), what the claim is looked up by; a registered claim's as registered (one
+    # id may be registered for several policies, scopes or variants: those are in ``details``)
+    id: str
+    # "claim": the claim in English, for the reader; never looked up (look up by ``id``)
+    sentence: str
+    # "verdict": THE RULE's (VERDICTS), or NOT_MEASURED
+    verdict: str
+    # "registered": registered before its evidence was seen (results/preregistered/); else exploratory
+    registered: bool = False
+    # "test": the test that decides the verdict, e.g. "exact McNemar"
+    test: str | None = None
+    # "<sides[0]>_ahead", "<sides[1]>_ahead": the discordant pairs where A, B is the better
+    a_ahead: int | None = None
+    b_ahead: int | None = None
+    # what the JSON calls A and B in those two keys ("a", "b"; the sampler check's "new", "old")
+    sides: tuple[str, str] = ("a", "b")
+    # "success", "episodes": a level claim's pooled success rate and the episodes it pools
+    success: float | None = None
+    episodes: int | None = None
+    # "p_value": the deciding test's two-sided p; None (written as null) when not measured
+    p_value: float | None = None
+    # "tasks", "tasks_a_ahead", "tasks_b_ahead": the sign test across tasks (or mazes): how many, where A's success
+    # rate is the higher, where B's is
+    tasks: int | None = None
+    tasks_a_ahead: int | None = None
+    tasks_b_ahead: int | None = None
+    # "sign_test_p", "sign_test_verdict": its two-sided p and THE RULE on it (reported beside the verdict)
+    sign_test_p: float | None = None
+    sign_test_verdict: str | None = None
+    # the study's own keys, written after these: variant, scope, policy, deciding, target, derangements, ...
+    details: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.id, str) or not CLAIM_ID.fullmatch(self.id):
+            raise ValueError(
+                f"a claim's id must be snake_case (a registered id's variant after ':'), got {self.id!r}"
+            )
+        for name in ("verdict", "sign_test_verdict"):
+            value = getattr(self, name)
+            if value not in (*VERDICTS, NOT_MEASURED) and not (name == "sign_test_verdict" and value is None):
+                raise ValueError(
+                    f"claim {self.id!r}: {name} {value!r} is none of {[*VERDICTS, NOT_MEASURED]}"
+                )
+        if clash := sorted(set(self.details) & {*_JSON_KEYS.values(), *self._ahead_keys()}):
+            raise ValueError(f"claim {self.id!r}: its details {clash} are the claim's own keys")
+
+    def _ahead_keys(self) -> tuple[str, str]:
+        return f"{self.sides[0]}_ahead", f"{self.sides[1]}_ahead"
+
+    def with_details(self, **details) -> "Claim":
+        """The claim with more of the study's own keys (``details``)."""
+        return replace(self, details={**self.details, **details})
+
+    def to_json(self) -> dict:
+        """The result files' shape: id, registered, the sentence ("claim"), the test, its counts, p_value, verdict,
+        the sign test, then ``details``; a count or test the claim has not is left out."""
+        out = {}
+        for name, key in _JSON_KEYS.items():
+            value = getattr(self, name)
+            if name == "a_ahead":
+                key = self._ahead_keys()[0]
+            elif name == "b_ahead":
+                key = self._ahead_keys()[1]
+            if value is not None or name == "p_value":
+                out[key] = value
+        return {**out, **self.details}
+
+    @classmethod
+    def from_json(cls, stored: Mapping) -> "Claim":
+        """A claim as ``to_json`` writes it (a result file's); one line naming what is missing or wrong."""
+        missing = [key for key in ("id", "claim", "verdict", "registered") if key not in stored]
+        if missing:
+            raise ValueError(f"a stored claim lacks {missing}: {dict(stored)!r:.200}")
+        ahead = [k for k in stored if k.endswith("_ahead") and not k.startswith("tasks_")]
+        if len(ahead) not in (0, 2):
+            raise ValueError(
+                f"claim {stored['id']!r}: one count of each side (<a>_ahead, <b>_ahead), got {ahead}"
+            )
+        sides = tuple(k.removesuffix("_ahead") for k in ahead) if ahead else ("a", "b")
+        own = {
+            name: stored.get(key) for name, key in _JSON_KEYS.items() if name not in ("a_ahead", "b_ahead")
+        }
+        if ahead:
+            own.update(a_ahead=stored[ahead[0]], b_ahead=stored[ahead[1]])
+        details = {k: v for k, v in stored.items() if k not in {*_JSON_KEYS.values(), *ahead}}
+        return cls(**own, sides=sides, details=details)
+
+
+# field -> its JSON key, in the order written (a_ahead and b_ahead: under ``sides``)
+_JSON_KEYS = {name: name for name in ("id", "registered", "sentence", "test", "a_ahead", "b_ahead", "success",
+              "episodes", "p_value", "verdict", "tasks", "tasks_a_ahead", "tasks_b_ahead", "sign_test_p",
+              "sign_test_verdict")} | {"sentence": "claim"}  # fmt: skip
+assert set(_JSON_KEYS) == {f.name for f in fields(Claim)} - {"sides", "details"}
+
+
+def find_claim(claims: Iterable[Claim], claim_id: str, required: bool = True, **details) -> Claim | None:
+    """The one claim of ``claims`` with the id ``claim_id`` (and these ``details``, e.g. ``policy="dcrl"`` where a
+    registered id is shared); an error naming the id when there is none (None when not ``required``) or several."""
+    claims = list(claims)
+    found = [c for c in claims if c.id == claim_id and all(c.details.get(k) == v for k, v in details.items())]
+    which = claim_id + "".join(f", {k}={v!r}" for k, v in details.items())
+    if len(found) > 1:
+        raise ValueError(f"{len(found)} claims have the id {which}: name their policy, scope or variant too")
+    if not found and required:
+        raise ValueError(f"no claim {which} among the claims ({', '.join(sorted({c.id for c in claims}))})")
+    return found[0] if found else None
+
+
+def paired_claim(claim_id: str, sentence: str, a: Sequence[Mapping], b: Sequence[Mapping]) -> Claim:
     """ "A beats B" over matching groups of per-task results (e.g. one per fold: task -> a result with
     ``outcomes``, ``lerobot_dcrl.evaluation.results.TaskResult``), pooled (``mcnemar``) and task by task
     (``sign_test``); the verdict by the rule. A group missing on either side, or results without per-episode
@@ -112,7 +238,7 @@ def paired_claim(claim: str, a: Sequence[Mapping], b: Sequence[Mapping]) -> dict
         or len(a) != len(b)
         or any(r.outcomes is None for group in (*a, *b) for r in group.values())
     ):
-        return {"claim": claim, "test": "exact McNemar", "p_value": None, "verdict": NOT_MEASURED}
+        return Claim(claim_id, sentence, NOT_MEASURED, test="exact McNemar")
     pairs, rates_a, rates_b = [], [], []
     for group_a, group_b in zip(a, b, strict=True):
         for task in group_a:
@@ -122,7 +248,6 @@ def paired_claim(claim: str, a: Sequence[Mapping], b: Sequence[Mapping]) -> dict
             rates_b.append(success_b.mean())
     pooled = mcnemar(np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
     across = sign_test(rates_a, rates_b)
-    return {"claim": claim, "test": pooled.test, "a_ahead": pooled.a_ahead, "b_ahead": pooled.b_ahead,
-            "p_value": pooled.p_value, "verdict": pooled.verdict, "tasks": len(rates_a),
-            "tasks_a_ahead": across.a_ahead, "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value,
-            "sign_test_verdict": across.verdict}  # fmt: skip
+    return Claim(claim_id, sentence, pooled.verdict, test=pooled.test, a_ahead=pooled.a_ahead,
+                 b_ahead=pooled.b_ahead, p_value=pooled.p_value, tasks=len(rates_a), tasks_a_ahead=across.a_ahead,
+                 tasks_b_ahead=across.b_ahead, sign_test_p=across.p_value, sign_test_verdict=across.verdict)  # fmt: skip

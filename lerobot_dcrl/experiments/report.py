@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_dcrl.atomic import write_text
-from lerobot_dcrl.evaluation.paired import RULE
+from lerobot_dcrl.evaluation.paired import RULE, Claim
 from lerobot_dcrl.evaluation.protocol import METRICS
 from lerobot_dcrl.evaluation.results import NResult
 from lerobot_dcrl.experiments.suite_result import (
@@ -419,8 +419,8 @@ def claims_paragraph(kind: str, result: Path, out: Path) -> list[str]:
     stored = result.with_suffix(".json")
     claims = json.loads(stored.read_text()).get("claims", []) if stored.is_file() else []
     if claims:
-        rows = [[c["claim"], c.get("test", "exact McNemar test, paired episodes"),
-                 "" if c.get("p_value") is None else f"{c['p_value']:.3g}", c["verdict"]] for c in claims]  # fmt: skip
+        rows = [[c.sentence, "exact McNemar test, paired episodes" if c.test is None else c.test,
+                 "" if c.p_value is None else f"{c.p_value:.3g}", c.verdict] for c in map(Claim.from_json, claims)]  # fmt: skip
         lines += [
             f"Its claims (THE RULE: {RULE}):",
             "",

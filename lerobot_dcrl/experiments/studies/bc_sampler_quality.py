@@ -26,7 +26,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config, required
 from lerobot_dcrl.envs.benchmarks import get_benchmark
 from lerobot_dcrl.envs.metaworld_tasks import N_FOLDS
-from lerobot_dcrl.evaluation.paired import RULE, mcnemar, paired_outcomes
+from lerobot_dcrl.evaluation.paired import RULE, Claim, mcnemar, paired_outcomes
 from lerobot_dcrl.evaluation.results import Measured, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.reporting.tables import markdown_table, row_success, write_result
@@ -47,12 +47,12 @@ def pooled(per_task: dict[str, TaskResult]) -> dict:
     return Measured.pooled(per_task.values()).row()
 
 
-def compare(old: dict, new: dict) -> dict:
-    """New against old on the episodes of the same (task, seed), pooled over tasks."""
+def compare(old: dict, new: dict, split: str) -> Claim:
+    """New against old on the episodes of the same (task, seed) of a split, pooled over tasks (exploratory)."""
     pairs = [paired_outcomes(new[t].outcomes, old[t].outcomes) for t in sorted(new)]
     test = mcnemar(np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]))
-    return {"claim": "the new sample beats the old", "test": test.test, "new_ahead": test.a_ahead,
-            "old_ahead": test.b_ahead, "p_value": test.p_value, "verdict": test.verdict}  # fmt: skip
+    return Claim(f"new_sample_beats_old_{split}", "the new sample beats the old", test.verdict, test=test.test,
+                 a_ahead=test.a_ahead, b_ahead=test.b_ahead, sides=("new", "old"), p_value=test.p_value)  # fmt: skip
 
 
 def markdown(result: dict) -> str:
@@ -67,8 +67,8 @@ def markdown(result: dict) -> str:
                          for row in map(ResultRow.from_json, result["rows"])]),
         "",
         *markdown_table(["split", "claim", "test", "new ahead", "old ahead", "p", "verdict"],
-                        [[split, c["claim"], c["test"], c["new_ahead"], c["old_ahead"], f"{c['p_value']:.3g}", c["verdict"]]
-                         for split, c in result["claims"].items()]),
+                        [[split, c.sentence, c.test, c.a_ahead, c.b_ahead, f"{c.p_value:.3g}", c.verdict]
+                         for split, c in ((split, Claim.from_json(c)) for split, c in result["claims"].items())]),
         "",
         f"Verdicts follow the project's rule: {RULE}.",
     ]  # fmt: skip
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> None:
         "labels": {"old": config.old_label, "new": config.new_label},
         "checkpoints": {arm: str(path) for arm, path in arms.items()},
         "rows": [{"split": split, "sample": arm, **pooled(per_task[arm][split])} for split in SPLITS for arm in arms],
-        "claims": {split: compare(per_task["old"][split], per_task["new"][split]) for split in SPLITS},
+        "claims": {split: compare(per_task["old"][split], per_task["new"][split], split).to_json() for split in SPLITS},
         # per task: what a re-measurement of one task is checked against (tests/test_cli_end_to_end.py)
         "per_task": {split: {arm: {task: {"episodes": t.episodes, "successes": t.successes}
                                    for task, t in per_task[arm][split].items()} for arm in arms}

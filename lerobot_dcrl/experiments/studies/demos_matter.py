@@ -37,7 +37,7 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
-from lerobot_dcrl.evaluation.paired import NOT_MEASURED, RULE, paired_claim
+from lerobot_dcrl.evaluation.paired import NOT_MEASURED, RULE, Claim, paired_claim
 from lerobot_dcrl.evaluation.results import ProtocolResult, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
@@ -211,51 +211,57 @@ def condition_results(
     return result.at(n).per_task if result.covers(n, tasks) else None
 
 
-def claims(settings: list[Setting], checkpoints: dict[str, Path] | None = None) -> list[dict]:
+def claims(settings: list[Setting], checkpoints: dict[str, Path] | None = None) -> list[Claim]:
     """The paper's qualitative claims (supplementary 5.2.1 and 5.5, and in distribution on Meta-World), each a
     paired comparison on the same seeds with its verdict by the one rule (``paired``): holds, contradicted,
-    unresolved, or not measured."""
+    unresolved, or not measured; exploratory, each under its id."""
     result = []
 
-    def claim(text: str, s: Setting, a: tuple, b: tuple) -> None:
+    def claim(claim_id: str, text: str, s: Setting, a: tuple, b: tuple) -> None:
         given = given_checkpoints(checkpoints or {}, s.benchmark)
         found = [condition_results(s, *a, given=given), condition_results(s, *b, given=given)]
-        result.append(paired_claim(text, *([f] if f is not None else [] for f in found)))
+        result.append(paired_claim(claim_id, text, *([f] if f is not None else [] for f in found)))
 
     for s in settings:
         if s.benchmark == "maze":
             for policy in ("dcbc_mt", "dcrl"):
                 claim(
+                    f"maze_{policy}_train_own3_beats_none",
                     f"maze {policy}, training mazes: own n=3 beats none",
                     s,
                     (policy, "train", "own", 3),
                     (policy, "train", "none", 0),
                 )
                 claim(
+                    f"maze_{policy}_train_own3_beats_other{OTHER_N}",
                     f"maze {policy}, training mazes: own n=3 beats other n={OTHER_N}",
                     s,
                     (policy, "train", "own", 3),
                     (policy, "train", "other", OTHER_N),
                 )
                 claim(
+                    f"maze_{policy}_test_own3_beats_other{OTHER_N}",
                     f"maze {policy}, test mazes: own n=3 beats other n={OTHER_N}",
                     s,
                     (policy, "test", "own", 3),
                     (policy, "test", "other", OTHER_N),
                 )
                 claim(
+                    f"maze_{policy}_test_own5_beats_own1",
                     f"maze {policy}, test mazes: own n=5 beats own n=1 (success rises with n)",
                     s,
                     (policy, "test", "own", 5),
                     (policy, "test", "own", 1),
                 )
             claim(
+                "maze_dcrl_test_own5_beats_no_demo",
                 "maze: dcrl own n=5 beats the no-demonstration policy (test mazes)",
                 s,
                 ("dcrl", "test", "own", 5),
                 ("no_demo", "test", "none", 0),
             )
             claim(
+                "maze_dcrl_beats_dcbc_mt_test_own5",
                 "maze: dcrl beats dcbc_mt, own n=5 (test mazes)",
                 s,
                 ("dcrl", "test", "own", 5),
@@ -263,12 +269,14 @@ def claims(settings: list[Setting], checkpoints: dict[str, Path] | None = None) 
             )
         else:
             claim(
+                f"metaworld_fold{s.fold}_dcbc_mt_train_own3_beats_none",
                 f"metaworld fold {s.fold} dcbc_mt, training tasks: own n=3 beats none",
                 s,
                 ("dcbc_mt", "train", "own", 3),
                 ("dcbc_mt", "train", "none", 0),
             )
             claim(
+                f"metaworld_fold{s.fold}_dcbc_mt_train_own3_beats_other{OTHER_N}",
                 f"metaworld fold {s.fold} dcbc_mt, training tasks: own n=3 beats other n={OTHER_N}",
                 s,
                 ("dcbc_mt", "train", "own", 3),
@@ -318,9 +326,9 @@ def markdown(report: dict) -> str:
               "Each claim compares two conditions on the same seeds (exact McNemar test over the split's episodes "
               f"pooled; the sign test across its tasks beside it). THE RULE: {RULE}; not measured when a condition "
               "is not evaluated (or lacks per-episode outcomes).", ""]  # fmt: skip
-    claims = [[c["claim"], "", "", "", NOT_MEASURED, ""] if c["verdict"] == NOT_MEASURED else
-              [c["claim"], c["a_ahead"], c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"],
-               f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}"] for c in report.get("claims", [])]  # fmt: skip
+    claims = [[c.sentence, "", "", "", NOT_MEASURED, ""] if c.verdict == NOT_MEASURED else
+              [c.sentence, c.a_ahead, c.b_ahead, f"{c.p_value:.3g}", c.verdict, f"{c.tasks_a_ahead} / {c.tasks_b_ahead}"]
+              for c in map(Claim.from_json, report.get("claims", []))]  # fmt: skip
     lines += markdown_table(["claim", "A ahead", "B ahead", "p", "verdict", "tasks A / B ahead"], claims)
     return "\n".join(lines) + "\n"
 
@@ -411,7 +419,7 @@ def write_results(
             rows, missing = rows + cached, missing + expected - len(cached)
         else:
             rows += benchmark_rows(s, given)
-    report = {"rows": rows, "claims": claims(settings, checkpoints), "budgets": {s.benchmark: budgets(s, given_checkpoints(checkpoints or {}, s.benchmark)) for s in settings},
+    report = {"rows": rows, "claims": [c.to_json() for c in claims(settings, checkpoints)], "budgets": {s.benchmark: budgets(s, given_checkpoints(checkpoints or {}, s.benchmark)) for s in settings},
               "commit": git_commit(), "lerobot_version": str(LEROBOT_VERSION)}  # fmt: skip
     if checkpoints:
         report["checkpoints"] = {key: str(path) for key, path in checkpoints.items()}

@@ -46,7 +46,7 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.evaluation import paired
-from lerobot_dcrl.evaluation.paired import RULE, verdict
+from lerobot_dcrl.evaluation.paired import RULE, Claim, find_claim, verdict
 from lerobot_dcrl.evaluation.protocol import success_interval
 from lerobot_dcrl.evaluation.results import Measured, ResultRow, TaskResult
 from lerobot_dcrl.experiments import stages
@@ -289,12 +289,12 @@ def _find(cells: list[Cell], **keys) -> list[Cell]:
     return [c for c in cells if all(getattr(c, k) == v for k, v in keys.items()) and c.step is None]
 
 
-def paired_claim(claim: str, a: list[Cell], b: list[Cell]) -> dict:
+def paired_claim(claim_id: str, sentence: str, a: list[Cell], b: list[Cell]) -> Claim:
     """ "A beats B" over the cells' tasks (``paired.paired_claim``)."""
-    return paired.paired_claim(claim, [c.per_task for c in a], [c.per_task for c in b])
+    return paired.paired_claim(claim_id, sentence, [c.per_task for c in a], [c.per_task for c in b])
 
 
-def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[dict]:
+def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[Claim]:
     """ "own n=1 beats other n=3" against each derangement seed's cells (one per fold), and the deciding claim:
     holds when it holds against every derangement, contradicted when it is contradicted against any, unresolved
     otherwise; its task-level sign test compares each task's own n=1 success with its other n=3 success averaged
@@ -302,11 +302,16 @@ def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[dict
     under which the task's other n=3 success is highest)."""
     test = {"split": "test", "demos": "other", "n": 3}
     seeds = sorted({c.derangement for c in _find(cells, policy=policy, **test)})
-    per_seed = [paired_claim(f"{policy}: own n=1 beats other n=3, derangement {d} (held out)", own1,
+    per_seed = [paired_claim(f"{policy}_own1_beats_other3_derangement{d}",
+                             f"{policy}: own n=1 beats other n=3, derangement {d} (held out)", own1,
                              _find(cells, policy=policy, derangement=d, **test)) for d in seeds]  # fmt: skip
     if not per_seed:
-        return [paired_claim(f"{policy}: own n=1 beats other n=3 (held out)", own1, [])]
-    verdicts = {c["verdict"] for c in per_seed}
+        return [
+            paired_claim(
+                f"{policy}_own1_beats_other3", f"{policy}: own n=1 beats other n=3 (held out)", own1, []
+            )
+        ]
+    verdicts = {c.verdict for c in per_seed}
     if "contradicted" in verdicts:
         decided = "contradicted"
     elif len(verdicts) == 1:  # holds against every one (or not measured against any)
@@ -320,13 +325,12 @@ def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[dict
             own_rates.append(result.success.mean)
             averaged_rates.append(float(np.mean([c.per_task[task].success.mean for c in others])))
     across = paired.sign_test(own_rates, averaged_rates)
-    combined = {"claim": f"{policy}: own n=1 beats other n=3 (held out)",
-                "test": f"exact McNemar against each of the derangements {seeds} (all must hold)",
-                "a_ahead": sum(c.get("a_ahead", 0) for c in per_seed), "b_ahead": sum(c.get("b_ahead", 0) for c in per_seed),
-                "p_value": None if any(c["p_value"] is None for c in per_seed) else max(c["p_value"] for c in per_seed),
-                "verdict": decided, "tasks": len(own_rates), "tasks_a_ahead": across.a_ahead,
-                "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value, "sign_test_verdict": across.verdict,
-                "derangements": seeds}  # fmt: skip
+    combined = Claim(f"{policy}_own1_beats_other3", f"{policy}: own n=1 beats other n=3 (held out)", decided,
+                     test=f"exact McNemar against each of the derangements {seeds} (all must hold)",
+                     a_ahead=sum(c.a_ahead or 0 for c in per_seed), b_ahead=sum(c.b_ahead or 0 for c in per_seed),
+                     p_value=None if any(c.p_value is None for c in per_seed) else max(c.p_value for c in per_seed),
+                     tasks=len(own_rates), tasks_a_ahead=across.a_ahead, tasks_b_ahead=across.b_ahead,
+                     sign_test_p=across.p_value, sign_test_verdict=across.verdict, details={"derangements": seeds})  # fmt: skip
     strongest = []
     for own in own1:
         others = [c for c in _find(cells, policy=policy, **test) if c.fold == own.fold]
@@ -335,12 +339,12 @@ def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[dict
             for task in own.per_task
         }
         strongest.append(Cell(own.fold, "test", policy, "other", 3, best, own.budget))
-    reported = paired_claim(f"{policy}: own n=1 beats other n=3 of each task's strongest partner (held out; reported, "
-                            "not deciding)", own1, strongest)  # fmt: skip
+    reported = paired_claim(f"{policy}_own1_beats_other3_strongest_partner", f"{policy}: own n=1 beats other n=3 of "
+                            "each task's strongest partner (held out; reported, not deciding)", own1, strongest)  # fmt: skip
     return [combined, *per_seed, reported]
 
 
-def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
+def level_claim(claim_id: str, sentence: str, cells: list[Cell], level: float) -> Claim:
     """ "The pooled success is at least ``level``": a two-sided binomial test against it, the same rule."""
     from scipy.stats import binomtest
 
@@ -348,11 +352,18 @@ def level_claim(claim: str, cells: list[Cell], level: float) -> dict:
     episodes, successes = measured.episodes, measured.successes
     p_value = float(binomtest(successes, episodes, level).pvalue)
     rate = successes / episodes
-    return {"claim": claim, "test": f"binomial test against {level:.0%}", "success": rate, "episodes": episodes,
-            "p_value": p_value, "verdict": verdict(p_value, int(np.sign(rate - level)))}  # fmt: skip
+    return Claim(
+        claim_id,
+        sentence,
+        verdict(p_value, int(np.sign(rate - level))),
+        test=f"binomial test against {level:.0%}",
+        success=rate,
+        episodes=episodes,
+        p_value=p_value,
+    )
 
 
-def curve_claim(cells: list[Cell]) -> dict | None:
+def curve_claim(cells: list[Cell]) -> Claim | None:
     """ "More BC buys more": the budget curve's last checkpoint against the scale's own budget (dcbc_mt's
     checkpoint), own n=1 on the curve fold's held-out tasks, paired; None without a curve."""
     own = {
@@ -364,23 +375,24 @@ def curve_claim(cells: list[Cell]) -> dict | None:
     if budget not in own or max(own) == budget:
         return None
     top = max(own)
-    return paired_claim(f"dcbc_mt: own n=1 after {top} BC steps beats after {budget} (fold {CURVE_FOLD}, held out)",
+    return paired_claim("dcbc_mt_curve_top_beats_budget",
+                        f"dcbc_mt: own n=1 after {top} BC steps beats after {budget} (fold {CURVE_FOLD}, held out)",
                         [own[top]], [own[budget]])  # fmt: skip
 
 
-def registered(claim_id: str, scope: str, claim: dict, **extra) -> dict:
-    return {"id": claim_id, "scope": scope, "registered": True, **claim, **extra}
+def registered(claim_id: str, scope: str, claim: Claim, **extra) -> Claim:
+    """``claim`` under its registered id (``REGISTRATION``), with its scope and ``extra`` (policy, deciding)."""
+    return replace(claim, id=claim_id, registered=True, details={"scope": scope, **claim.details, **extra})
 
 
-def not_below(claim: str, beats: dict) -> dict:
+def not_below(claim_id: str, sentence: str, beats: Claim) -> Claim:
     """ "A is not below B": holds unless "A beats B" is contradicted (not measured when it is)."""
-    verdict = beats["verdict"]
-    decided = verdict if verdict in ("contradicted", paired.NOT_MEASURED) else "holds"
-    return {**beats, "claim": claim, "test": f"{beats['test']} (not below: holds unless A beats B is contradicted)",
-            "verdict": decided}  # fmt: skip
+    decided = beats.verdict if beats.verdict in ("contradicted", paired.NOT_MEASURED) else "holds"
+    return replace(beats, id=claim_id, sentence=sentence, verdict=decided,
+                   test=f"{beats.test} (not below: holds unless A beats B is contradicted)")  # fmt: skip
 
 
-def registered_claims(cells: list[Cell]) -> list[dict]:
+def registered_claims(cells: list[Cell]) -> list[Claim]:
     """The claims of ``REGISTRATION`` (their ids), decided over the folds evaluated (``folds 1-10`` once all
     are), again over folds 4-10 alone, and the ones involving dcbc_mt again with its second BC seed (folds 1-3);
     a claim whose cells are missing reads ``not measured``."""
@@ -392,30 +404,31 @@ def registered_claims(cells: list[Cell]) -> list[dict]:
         for policy in ("dcrl", "dcbc_mt"):
             combined, *rest = against_other(policy, own1[policy], these)
             strongest = (
-                rest[-1] if rest else {**combined, "claim": f"{policy}: against the strongest partner"}
+                rest[-1] if rest else replace(combined, sentence=f"{policy}: against the strongest partner")
             )
             claims.append(registered("own1_beats_other3_pooled", scope, combined, policy=policy))
-            by_task = {"claim": f"{policy}: own n=1 beats other n=3 task by task (held out)",
-                       "test": "sign test over the tasks, other n=3 averaged over the derangements",
-                       "p_value": combined.get("sign_test_p"), "tasks": combined.get("tasks"),
-                       "tasks_a_ahead": combined.get("tasks_a_ahead"), "tasks_b_ahead": combined.get("tasks_b_ahead"),
-                       "verdict": combined.get("sign_test_verdict", paired.NOT_MEASURED)}  # fmt: skip
+            by_task = Claim(f"{policy}_own1_beats_other3_by_task", f"{policy}: own n=1 beats other n=3 task by task (held out)",
+                            combined.sign_test_verdict or paired.NOT_MEASURED,
+                            test="sign test over the tasks, other n=3 averaged over the derangements",
+                            p_value=combined.sign_test_p, tasks=combined.tasks, tasks_a_ahead=combined.tasks_a_ahead,
+                            tasks_b_ahead=combined.tasks_b_ahead)  # fmt: skip
             claims.append(registered("own1_beats_other3_by_task", scope, by_task, policy=policy))
             claims.append(registered("own1_beats_other3_pooled:strongest_partner", scope, strongest, policy=policy,
                                      deciding=False))  # fmt: skip
         no_demo = _find(these, policy="no_demo", demos="none", **test)
-        claims.append(registered("dcrl_beats_no_demo", scope, paired_claim(
+        claims.append(registered("dcrl_beats_no_demo", scope, paired_claim("dcrl_beats_no_demo",
             "dcrl: own n=1 beats the no-demonstration policy (held out)", own1["dcrl"], no_demo)))  # fmt: skip
-        claims.append(registered("dcrl_beats_no_demo:bc", scope, paired_claim(
+        claims.append(registered("dcrl_beats_no_demo:bc", scope, paired_claim("dcrl_beats_no_demo:bc",
             "dcrl: own n=1 beats the no-demonstration BC checkpoint (held out)", own1["dcrl"],
             _find(these, policy="no_demo_bc", demos="none", **test)), deciding=False))  # fmt: skip
-        beats = paired_claim("dcrl beats dcbc_mt with own n=1 (held out)", own1["dcrl"], own1["dcbc_mt"])
-        claims.append(registered("dcrl_not_below_dcbc_mt", scope,
-                                 not_below("dcrl is not below dcbc_mt with own n=1 (held out)", beats)))  # fmt: skip
+        beats = paired_claim("dcrl_beats_dcbc_mt_own1", "dcrl beats dcbc_mt with own n=1 (held out)", own1["dcrl"],
+                             own1["dcbc_mt"])  # fmt: skip
+        claims.append(registered("dcrl_not_below_dcbc_mt", scope, not_below(
+            "dcrl_not_below_dcbc_mt", "dcrl is not below dcbc_mt with own n=1 (held out)", beats)))  # fmt: skip
         for policy in ("dcrl", "dcbc_mt"):
             text = f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)"
-            level = (level_claim(text, own1[policy], TARGET_OWN_MEAN) if own1[policy]
-                     else {"claim": text, "p_value": None, "verdict": paired.NOT_MEASURED})  # fmt: skip
+            level = (level_claim("own1_mean_at_least_40", text, own1[policy], TARGET_OWN_MEAN) if own1[policy]
+                     else Claim("own1_mean_at_least_40", text, paired.NOT_MEASURED))  # fmt: skip
             claims.append(registered("own1_mean_at_least_40", scope, level, policy=policy,
                                      deciding=policy == "dcrl"))  # fmt: skip
     steps = {c.step for c in cells if c.step is not None and c.fold in BUDGET_FOLDS}
@@ -423,11 +436,11 @@ def registered_claims(cells: list[Cell]) -> list[dict]:
            and (c.demos, c.n) == ("own", 1)]  # fmt: skip
     base = [c for c in _find(cells, policy="dcbc_mt", split="test", demos="own", n=1)
             if c.fold in {t.fold for t in top}]  # fmt: skip
-    claims.append(registered("bc_2400_beats_1200", "folds 2 and 3", paired_claim(
+    claims.append(registered("bc_2400_beats_1200", "folds 2 and 3", paired_claim("bc_2400_beats_1200",
         "dcbc_mt: own n=1 after twice the BC steps beats after the scale's (folds 2 and 3, held out)",
         sorted(top, key=lambda c: c.fold), sorted(base, key=lambda c: c.fold)) if len(top) == len(BUDGET_FOLDS)
-        else {"claim": "dcbc_mt: own n=1 after twice the BC steps beats after the scale's", "p_value": None,
-              "verdict": paired.NOT_MEASURED}))  # fmt: skip
+        else Claim("bc_2400_beats_1200", "dcbc_mt: own n=1 after twice the BC steps beats after the scale's",
+                   paired.NOT_MEASURED)))  # fmt: skip
     second = [c for c in cells if c.policy == "dcbc_mt_seed2000"]
     if second:  # secondary: dcbc_mt's claims with the second BC seed in its place (folds 1-3)
         swapped = [replace(c, policy="dcbc_mt") for c in second] + [c for c in cells if c.fold in SEED_FOLDS
@@ -438,8 +451,9 @@ def registered_claims(cells: list[Cell]) -> list[dict]:
             registered("own1_beats_other3_pooled", "folds 1-3, BC seed 2000", combined, policy="dcbc_mt")
         )
         claims.append(registered("dcrl_not_below_dcbc_mt", "folds 1-3, BC seed 2000", not_below(
-            "dcrl is not below dcbc_mt (seed 2000) with own n=1 (held out)", paired_claim(
-                "dcrl beats dcbc_mt (seed 2000)", _find(swapped, policy="dcrl", split="test", demos="own", n=1), own1))))  # fmt: skip
+            "dcrl_not_below_dcbc_mt", "dcrl is not below dcbc_mt (seed 2000) with own n=1 (held out)", paired_claim(
+                "dcrl_beats_dcbc_mt_seed2000", "dcrl beats dcbc_mt (seed 2000)",
+                _find(swapped, policy="dcrl", split="test", demos="own", n=1), own1))))  # fmt: skip
     return claims
 
 
@@ -452,41 +466,46 @@ def seed_differences(cells: list[Cell]) -> list[dict]:
         if first and second:
             a, b = (Measured.pooled(c[0].per_task.values()) for c in (first, second))
             out.append({"fold": fold, "seed_1000": a.success, "seed_2000": b.success, "difference": b.success - a.success,
-                        **{k: v for k, v in paired_claim(f"fold {fold}: seed 2000 beats seed 1000", second, first).items()
+                        **{k: v for k, v in paired_claim(f"fold{fold}_seed2000_beats_seed1000", f"fold {fold}: seed 2000 beats "
+                                                          "seed 1000", second, first).to_json().items()
                            if k in ("a_ahead", "b_ahead", "p_value", "verdict")}})  # fmt: skip
     return out
 
 
-def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict], dict]:
+def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[Claim], dict]:
     test = {"split": "test"}
     claims = []
     for policy in ("dcrl", "dcbc_mt"):
         own1 = _find(cells, policy=policy, demos="own", n=1, **test)
         none = _find(cells, policy=policy, demos="none", **test)
         claims += against_other(policy, own1, cells)
-        claims.append(paired_claim(f"{policy}: own n=1 beats none (held out)", own1, none))
-        claims.append(level_claim(f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)", own1,
+        claims.append(
+            paired_claim(f"{policy}_own1_beats_none", f"{policy}: own n=1 beats none (held out)", own1, none)
+        )
+        claims.append(level_claim(f"{policy}_own1_at_least_{TARGET_OWN_MEAN * 100:.0f}",
+                                  f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)", own1,
                                   TARGET_OWN_MEAN))  # fmt: skip
-    claims.append(paired_claim("dcrl beats dcbc_mt with own n=1 (held out)", _find(cells, policy="dcrl", demos="own", n=1, **test),
+    claims.append(paired_claim("dcrl_beats_dcbc_mt_own1", "dcrl beats dcbc_mt with own n=1 (held out)",
+                               _find(cells, policy="dcrl", demos="own", n=1, **test),
                                _find(cells, policy="dcbc_mt", demos="own", n=1, **test)))  # fmt: skip
     if curve := curve_claim(cells):
         claims.append(curve)
     train = _find(cells, split="train", policy="dcbc_mt", demos="own", n=1)
     if train:
-        claims.append(paired_claim("dcbc_mt: own n=1 beats other n=1 (training tasks)", train,
+        claims.append(paired_claim("dcbc_mt_train_own1_beats_other1", "dcbc_mt: own n=1 beats other n=1 (training tasks)", train,
                                    _find(cells, split="train", policy="dcbc_mt", demos="other", n=1)))  # fmt: skip
 
     def mean(policy: str, demos: str, n: int) -> float:
         return float(np.mean([t.success.mean for c in _find(cells, policy=policy, demos=demos, n=n, **test)
                               for t in c.per_task.values()]))  # fmt: skip
 
-    own_vs_other = claims[0]
+    own_vs_other = find_claim(claims, "dcrl_own1_beats_other3")
     summary = {
-        "folds": folds, "heldout_tasks": own_vs_other["tasks"], "policy": "dcrl",
+        "folds": folds, "heldout_tasks": own_vs_other.tasks, "policy": "dcrl",
         "own_n1_mean": mean("dcrl", "own", 1), "other_n3_mean": mean("dcrl", "other", 3),
         "none_mean": mean("dcrl", "none", 0), "no_demo_mean": mean("no_demo", "none", 0),
-        "tasks_own_beats_other": own_vs_other["tasks_a_ahead"], "p_own_vs_other": own_vs_other["p_value"],
-        "p_dcrl_vs_dcbc_mt": next(c for c in claims if c["claim"].startswith("dcrl beats"))["p_value"],
+        "tasks_own_beats_other": own_vs_other.tasks_a_ahead, "p_own_vs_other": own_vs_other.p_value,
+        "p_dcrl_vs_dcbc_mt": find_claim(claims, "dcrl_beats_dcbc_mt_own1").p_value,
         "dcbc_mt_own_n1_mean": mean("dcbc_mt", "own", 1), "paper": PAPER,
         "pooled": [{"policy": policy, "demos": demos, "n": n, **Measured.pooled(
                         t for c in distinct(_find(cells, policy=policy, demos=demos, n=n, **test)) for t in c.per_task.values()).row()}
@@ -498,13 +517,13 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[dict],
 def summary_table(report: dict) -> list[str]:
     """The result in one table (the README's): each policy's success pooled over the held-out tasks of every
     fold, with its 95% interval, and the paired verdicts of own n=1 against other n=3 and against none."""
-    summary, claims = report["summary"], {c["claim"]: c for c in report["claims"]}
+    summary, claims = report["summary"], [Claim.from_json(c) for c in report["claims"]]
     pooled = {(r["policy"], r["demos"], r["n"]): r for r in map(ResultRow.from_json, summary["pooled"])}
 
-    def verdict_cell(claim: str) -> str:
-        c = claims.get(claim)
-        return "" if c is None else (f"{c['verdict']} (p = {c['p_value']:.2g}; ahead on {c['tasks_a_ahead']}, "
-                                     f"behind on {c['tasks_b_ahead']} of {c['tasks']} tasks)")  # fmt: skip
+    def verdict_cell(claim_id: str) -> str:
+        c = find_claim(claims, claim_id, required=False)
+        return "" if c is None else (f"{c.verdict} (p = {c.p_value:.2g}; ahead on {c.tasks_a_ahead}, "
+                                     f"behind on {c.tasks_b_ahead} of {c.tasks} tasks)")  # fmt: skip
 
     columns = [(d, n) for p, d, n in SUMMARY_CELLS if p == "dcrl"]
     table = []
@@ -515,8 +534,7 @@ def summary_table(report: dict) -> list[str]:
         floor = max(r.floor for r in found if r)
         table.append([f"{summary['heldout_tasks']} ({folds_text(summary['folds'])})", POLICY_NAMES[policy],
                       f"{floor:.1%}", *(row_success(r) for r in found),
-                      verdict_cell(f"{policy}: own n=1 beats other n=3 (held out)"),
-                      verdict_cell(f"{policy}: own n=1 beats none (held out)")])  # fmt: skip
+                      verdict_cell(f"{policy}_own1_beats_other3"), verdict_cell(f"{policy}_own1_beats_none")])  # fmt: skip
     return markdown_table(["held-out tasks", "policy", "floor", *(f"{d} n={n}" if n else d for d, n in columns),
                            "own n=1 vs other n=3 (paired)", "own n=1 vs none (paired)"], table)  # fmt: skip
 
@@ -582,20 +600,26 @@ def partners_table(rows: list[dict]) -> list[str]:
     )
 
 
-def claim_cells(c: dict) -> list:
+def claim_cells(c: Claim) -> list:
     """A claim's cells in the claims tables: a paired claim's episodes ahead and task-level sign test, a level
     claim's success, or ``not measured``."""
-    if "a_ahead" in c:
-        tasks = (f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']} ({c['sign_test_p']:.3g}, {c['sign_test_verdict']})"
-                 if "sign_test_p" in c else "")  # fmt: skip
-        return [c["claim"], c["test"], c["a_ahead"], c["b_ahead"], f"{c['p_value']:.3g}", c["verdict"], tasks]
-    if "success" in c:
-        return [c["claim"], c["test"], f"{c['success']:.1%} of {c['episodes']}", "", f"{c['p_value']:.3g}",
-                c["verdict"], ""]  # fmt: skip
-    if "tasks_a_ahead" in c and c.get("p_value") is not None:  # a sign test only
-        return [c["claim"], c["test"], "", "", f"{c['p_value']:.3g}", c["verdict"],
-                f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}"]  # fmt: skip
-    return [c["claim"], c.get("test", ""), "", "", "", c["verdict"], ""]
+    if c.a_ahead is not None:
+        tasks = (f"{c.tasks_a_ahead} / {c.tasks_b_ahead} ({c.sign_test_p:.3g}, {c.sign_test_verdict})"
+                 if c.sign_test_p is not None else "")  # fmt: skip
+        return [c.sentence, c.test, c.a_ahead, c.b_ahead, f"{c.p_value:.3g}", c.verdict, tasks]
+    if c.success is not None:
+        return [c.sentence, c.test, f"{c.success:.1%} of {c.episodes}", "", f"{c.p_value:.3g}", c.verdict, ""]
+    if c.tasks_a_ahead is not None and c.p_value is not None:  # a sign test only
+        return [
+            c.sentence,
+            c.test,
+            "",
+            "",
+            f"{c.p_value:.3g}",
+            c.verdict,
+            f"{c.tasks_a_ahead} / {c.tasks_b_ahead}",
+        ]
+    return [c.sentence, c.test or "", "", "", "", c.verdict, ""]
 
 
 def markdown(report: dict) -> str:
@@ -640,14 +664,14 @@ def markdown(report: dict) -> str:
         "verdict",
         "tasks A ahead / B ahead (sign test p, verdict)",
     ]
-    ours = [c for c in report["claims"] if c.get("registered")]
-    earlier = [c for c in report["claims"] if not c.get("registered")]
+    claims = [Claim.from_json(c) for c in report["claims"]]
+    ours, earlier = [c for c in claims if c.registered], [c for c in claims if not c.registered]
     if ours:
         lines += ["", f"Registered claims ([{REGISTRATION}](../{REGISTRATION}), committed before any evaluation of "
                   f"folds 4-10; the project's rule: {RULE}; `deciding: no` rows are reported, not deciding):", ""]  # fmt: skip
         lines += markdown_table(["id", "scope", "deciding", *header],
-                                [[c["id"], c["scope"], "yes" if c.get("deciding", True) else "no", *claim_cells(c)]
-                                 for c in ours])  # fmt: skip
+                                [[c.id, c.details["scope"], "yes" if c.details.get("deciding", True) else "no",
+                                  *claim_cells(c)] for c in ours])  # fmt: skip
         lines += ["", "Claims found on folds 1-3 before the registration (exploratory):", ""]
     else:
         lines += ["", f"Claims (the project's rule: {RULE}):", ""]
@@ -724,7 +748,7 @@ def write_results(settings: list[Setting], results: Path) -> dict:
         key = cell.fold if cell.split == "test" else f"{cell.fold}-train"
         rows += rows_of(cell, derangements[key])
     claims, summary = claims_and_summary(cells, [s.fold for s in settings])
-    claims = [*registered_claims(cells), *claims]
+    claims = [c.to_json() for c in (*registered_claims(cells), *claims)]
     summary["seed_differences"] = seed_differences(cells)
     s = settings[0]
     budgets = {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),

@@ -27,7 +27,7 @@ whose committed result each variant's rows sit beside), so that every comparison
 
 import json
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,7 @@ from lerobot_dcrl.envs.benchmarks import MAZE, family_derangement
 from lerobot_dcrl.envs.configs import next_goal_task
 from lerobot_dcrl.envs.maze.generator import split_goal_task
 from lerobot_dcrl.evaluation import paired
-from lerobot_dcrl.evaluation.paired import RULE
+from lerobot_dcrl.evaluation.paired import RULE, Claim
 from lerobot_dcrl.evaluation.protocol import task_summary
 from lerobot_dcrl.evaluation.results import (
     Measured,
@@ -199,29 +199,26 @@ def _find(cells: list[Cell], **keys) -> list[Cell]:
 PREREGISTERED = Path("results/preregistered/maze_few_shot.json")  # the claims' ids, committed before the runs
 
 
-def claim(claim_id: str, text: str, a: list[Cell], b: list[Cell]) -> dict:
-    """ "A beats B" under its registered id (``PREREGISTERED``): the exact McNemar test over the episodes paired by
-    (task, seed) (a hidden-goal task is a (maze, goal): its goals' episodes share seeds, so they pair within their
-    task, not within their maze), and the sign test over the mazes (each maze's success, its goals pooled)."""
+def claim(claim_id: str, policy: str, text: str, a: list[Cell], b: list[Cell]) -> Claim:
+    """ "A beats B" of ``policy`` under its registered id (``PREREGISTERED``: an id is registered for each of its
+    policies): the exact McNemar test over the episodes paired by (task, seed) (a hidden-goal task is a (maze,
+    goal): its goals' episodes share seeds, so they pair within their task, not within their maze), and the sign
+    test over the mazes (each maze's success, its goals pooled)."""
     if a and b and set(a[0].per_task) != set(b[0].per_task):
-        return {
-            "id": claim_id,
-            "claim": text,
-            "test": "exact McNemar",
-            "p_value": None,
-            "verdict": paired.NOT_MEASURED,
-        }
-    decided = paired.paired_claim(text, [c.per_task for c in a], [c.per_task for c in b])
-    if decided["verdict"] == paired.NOT_MEASURED:
-        return {"id": claim_id, **decided}
+        decided = Claim(claim_id, text, paired.NOT_MEASURED, test="exact McNemar")
+    else:
+        decided = paired.paired_claim(claim_id, text, [c.per_task for c in a], [c.per_task for c in b])
+    decided = replace(decided, registered=True).with_details(policy=policy)
+    if decided.verdict == paired.NOT_MEASURED:
+        return decided
     mazes_a, mazes_b = [by_maze(c.per_task) for c in a], [by_maze(c.per_task) for c in b]
     across = paired.sign_test([g[m].success.mean for g in mazes_a for m in g],
                               [h[m].success.mean for g, h in zip(mazes_a, mazes_b, strict=True) for m in g])  # fmt: skip
-    return {"id": claim_id, **decided, "tasks": sum(map(len, mazes_a)), "tasks_a_ahead": across.a_ahead,
-            "tasks_b_ahead": across.b_ahead, "sign_test_p": across.p_value, "sign_test_verdict": across.verdict}  # fmt: skip
+    return replace(decided, tasks=sum(map(len, mazes_a)), tasks_a_ahead=across.a_ahead, tasks_b_ahead=across.b_ahead,
+                   sign_test_p=across.p_value, sign_test_verdict=across.verdict)  # fmt: skip
 
 
-def claims_of(variant: Variant, cells: list[Cell]) -> list[dict]:
+def claims_of(variant: Variant, cells: list[Cell]) -> list[Claim]:
     """The issue's targets on the held-out mazes, by the project's rule."""
     test = {"variant": variant.name, "split": "test"}
     own = {n: _find(cells, policy="dcrl", demos="own", n=n, **test) for n in (1, 5)}
@@ -229,24 +226,25 @@ def claims_of(variant: Variant, cells: list[Cell]) -> list[dict]:
     no_demo = _find(cells, policy="no_demo", **test) or _find(cells, policy="no_demo_bc", **test)
     if variant.name == "paper":
         greedy = _find(cells, policy="baseline_greedy", **test)
-        return [claim("paper_own5_beats_greedy", "dcrl own n=5 beats the greedy controller", own[5], greedy),
-                claim("paper_own5_beats_greedy", "dcbc_mt own n=5 beats the greedy controller", bc_own[5], greedy),
-                claim("paper_own5_beats_no_demo", "dcrl own n=5 beats the no-demonstration policy", own[5], no_demo),
-                claim("paper_own5_beats_no_demo", "dcbc_mt own n=5 beats the no-demonstration policy", bc_own[5],
-                      no_demo)]  # fmt: skip
+        return [claim("paper_own5_beats_greedy", "dcrl", "dcrl own n=5 beats the greedy controller", own[5], greedy),
+                claim("paper_own5_beats_greedy", "dcbc_mt", "dcbc_mt own n=5 beats the greedy controller", bc_own[5],
+                      greedy),
+                claim("paper_own5_beats_no_demo", "dcrl", "dcrl own n=5 beats the no-demonstration policy", own[5],
+                      no_demo),
+                claim("paper_own5_beats_no_demo", "dcbc_mt", "dcbc_mt own n=5 beats the no-demonstration policy",
+                      bc_own[5], no_demo)]  # fmt: skip
     claims = []
     for policy in ("dcrl", "dcbc_mt"):
         one = _find(cells, policy=policy, demos="own", n=1, **test)
         for control, n in (("other", 3), ("other_goal", 3), ("none", 0)):
-            c = claim(f"hg_own1_beats_{control}{n or ''}", f"{policy}: own n=1 beats {control} n={n}", one,
+            c = claim(f"hg_own1_beats_{control}{n or ''}", policy, f"{policy}: own n=1 beats {control} n={n}", one,
                       _find(cells, policy=policy, demos=control, n=n, **test))  # fmt: skip
-            c["target"] = "p < 0.01 and ahead on at least 7 of the 10 mazes"
-            c["target_met"] = None if c["verdict"] == paired.NOT_MEASURED else bool(  # None: not measured yet
-                c["p_value"] < 0.01 and c["verdict"] == "holds" and c["tasks_a_ahead"] >= 7)  # fmt: skip
-            claims.append(c)
-        claims.append(claim("hg_own5_beats_own1", f"{policy}: own n=5 beats own n=1",
+            claims.append(c.with_details(target="p < 0.01 and ahead on at least 7 of the 10 mazes",
+                                         target_met=None if c.verdict == paired.NOT_MEASURED else bool(  # None: not measured yet
+                                             c.p_value < 0.01 and c.verdict == "holds" and c.tasks_a_ahead >= 7)))  # fmt: skip
+        claims.append(claim("hg_own5_beats_own1", policy, f"{policy}: own n=5 beats own n=1",
                             _find(cells, policy=policy, demos="own", n=5, **test), one))  # fmt: skip
-    claims.append(claim("hg_dcbc_mt_beats_no_demo_bc", "dcbc_mt: own n=1 beats the no-demonstration BC policy",
+    claims.append(claim("hg_dcbc_mt_beats_no_demo_bc", "dcbc_mt", "dcbc_mt: own n=1 beats the no-demonstration BC policy",
                         _find(cells, policy="dcbc_mt", demos="own", n=1, **test),
                         _find(cells, policy="no_demo_bc", **test)))  # fmt: skip
     return claims
@@ -280,14 +278,14 @@ def markdown(report: dict) -> str:
                  for r in rows]  # fmt: skip
         lines += markdown_table(["policy", "split", "demonstrations", "n", "actions", "floor", "success [95% CI]",
                                  "episodes"], table)  # fmt: skip
-        claims = [c for c in report["claims"] if c["variant"] == name]
+        claims = [c for c in map(Claim.from_json, report["claims"]) if c.details["variant"] == name]
         if claims:
             lines += ["", f"Claims, registered in [`{PREREGISTERED}`](preregistered/maze_few_shot.json) before the "
                       f"held-out evaluations (the project's rule: {RULE}):", ""]  # fmt: skip
-            table = [[c.get("id", ""), c["claim"], c.get("a_ahead", ""), c.get("b_ahead", ""),
-                      "" if c["p_value"] is None else f"{c['p_value']:.3g}", c["verdict"],
-                      f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}" if "tasks_a_ahead" in c else "",
-                      {True: "met", False: "not met"}.get(c.get("target_met"), "")] for c in claims]  # fmt: skip
+            table = [[c.id, c.sentence, "" if c.a_ahead is None else c.a_ahead, "" if c.b_ahead is None else c.b_ahead,
+                      "" if c.p_value is None else f"{c.p_value:.3g}", c.verdict,
+                      f"{c.tasks_a_ahead} / {c.tasks_b_ahead}" if c.tasks_a_ahead is not None else "",
+                      {True: "met", False: "not met"}.get(c.details.get("target_met"), "")] for c in claims]  # fmt: skip
             lines += markdown_table(["id", "claim", "episodes A ahead", "B ahead", "p", "verdict", "mazes A / B ahead",
                                      "target"], table)  # fmt: skip
         lines.append("")
@@ -331,7 +329,7 @@ def write_results(variants: list[Variant], cells: list[Cell], scale: str, result
         with_baselines = ours + [b for b in baseline_cells(v) if not tasks or set(b.per_task) == set(tasks)]
         for cell in with_baselines:
             rows += rows_of(cell, derangement)
-        claims += [{"variant": v.name, **c} for c in claims_of(v, with_baselines)]
+        claims += [c.with_details(variant=v.name).to_json() for c in claims_of(v, with_baselines)]
     s = get_scale(scale)
     intro = (f"Held-out mazes MAP51-60 at the `{scale}` scale: BC {s.bc.steps} x {s.bc.batch_size}, RL "
              f"{s.rl.frames:,} frames; {EPISODES_PER_MAZE[scale]} episodes a maze and condition on seeds 1000 + i "

@@ -21,13 +21,13 @@ Writes ``<results>.json`` (``cells``, ``claims``, ``curves``, ``budgets``), ``.m
 training-task success against wall seconds; the paired cells).
 """
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.evaluation import paired
-from lerobot_dcrl.evaluation.paired import RULE
+from lerobot_dcrl.evaluation.paired import RULE, Claim
 from lerobot_dcrl.evaluation.results import Measured, ResultRow
 from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
@@ -65,10 +65,22 @@ CLAIMS = (  # (registered id, claim, A arm, B arm, split, kind)
     ("d_no_demo_rl_beats_bc_train", "the no-demonstration policy after RL beats its BC checkpoint on the 45 "
      "training tasks (none)", "no_demo_rl", "no_demo_bc", "train", "beats"),
 )  # fmt: skip
-ALSO_REPORTED = (
-    ("A beats its start on the 45 training tasks (own n=1)", "A", "start", "train"),
-    ("B beats A on the 45 training tasks (own n=1)", "B", "A", "train"),
-    ("A beats its start on the 5 held-out tasks (own n=1)", "A", "start", "test"),
+ALSO_REPORTED = (  # (id, claim, A arm, B arm, split): exploratory
+    (
+        "more_bc_beats_start_train",
+        "A beats its start on the 45 training tasks (own n=1)",
+        "A",
+        "start",
+        "train",
+    ),
+    ("rl_beats_more_bc_train", "B beats A on the 45 training tasks (own n=1)", "B", "A", "train"),
+    (
+        "more_bc_beats_start_heldout",
+        "A beats its start on the 5 held-out tasks (own n=1)",
+        "A",
+        "start",
+        "test",
+    ),
 )
 
 
@@ -123,26 +135,25 @@ def rl_curve(s: Setting, name: str) -> list[dict]:
     return rows
 
 
-def claims(cells: dict[tuple[str, str], dict]) -> list[dict]:
+def claims(cells: dict[tuple[str, str], dict]) -> list[Claim]:
     decided = []
     for claim_id, text, a, b, split, kind in CLAIMS:
         if (a, split) not in cells or (b, split) not in cells:  # an arm still training: said so, not dropped
-            decided.append({"id": claim_id, "registered": True, "claim": text, "verdict": "not measured yet"})
+            decided.append(Claim(claim_id, text, paired.NOT_MEASURED, registered=True))
             continue
-        c = paired.paired_claim(text, [cells[(a, split)]], [cells[(b, split)]])
+        c = paired.paired_claim(claim_id, text, [cells[(a, split)]], [cells[(b, split)]])
         if kind == "not_below":  # holds unless "A beats B" is contradicted
-            c["verdict"] = "contradicted" if c["verdict"] == "contradicted" else "holds"
-        decided.append({"id": claim_id, "registered": True, **c})
-    for text, a, b, split in ALSO_REPORTED:
+            c = replace(c, verdict="contradicted" if c.verdict == "contradicted" else "holds")
+        decided.append(replace(c, registered=True))
+    for claim_id, text, a, b, split in ALSO_REPORTED:
         if (a, split) in cells and (b, split) in cells:
-            c = paired.paired_claim(text, [cells[(a, split)]], [cells[(b, split)]])
-            decided.append({"id": None, "registered": False, **c})
+            decided.append(paired.paired_claim(claim_id, text, [cells[(a, split)]], [cells[(b, split)]]))
     return decided
 
 
 def write_results(s: Setting, results: Path, finished_only: bool = False) -> dict:
     """Run (or resume) every arm and cell, then write the result; ``finished_only``: the result of what has
-    finished so far (an RL arm still training is left out, its claim "not measured yet")."""
+    finished so far (an RL arm still training is left out, its claim "not measured")."""
     cells = {**evaluate(s, "static"), **evaluate(s, "rl", finished_only)}
     rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
              "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes.columns} for t, r in per_task.items()}}
@@ -151,7 +162,7 @@ def write_results(s: Setting, results: Path, finished_only: bool = False) -> dic
               if metrics_file(s.work / "train" / stage).is_file()}  # fmt: skip
     seconds = {arm: curve[-1]["seconds"] if curve else None for arm, curve in curves.items()}
     report = {
-        "preregistered": str(PREREGISTERED), "fold": FOLD, "rows": rows, "claims": claims(cells), "curves": curves,
+        "preregistered": str(PREREGISTERED), "fold": FOLD, "rows": rows, "claims": [c.to_json() for c in claims(cells)], "curves": curves,
         "budgets": {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
                     "arm_a_extra_bc_steps": s.scale.bc.steps, "arm_a_seconds": ARM_A_SECONDS,
                     "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": seconds["B"],
@@ -186,10 +197,11 @@ def markdown(report: dict) -> str:
         f"Claims (the project's rule: {RULE}):",
         "",
     ]
-    claim_rows = [[c["claim"] + ("" if c["registered"] else " (not registered: reported)"), c.get("a_ahead", ""),
-                   c.get("b_ahead", ""), "" if c.get("p_value") is None else f"{c['p_value']:.3g}", c["verdict"],
-                   f"{c['tasks_a_ahead']} / {c['tasks_b_ahead']}" if "tasks_a_ahead" in c else ""]
-                  for c in report["claims"]]  # fmt: skip
+    claim_rows = [[c.sentence + ("" if c.registered else " (not registered: reported)"),
+                   "" if c.a_ahead is None else c.a_ahead, "" if c.b_ahead is None else c.b_ahead,
+                   "" if c.p_value is None else f"{c.p_value:.3g}", c.verdict,
+                   f"{c.tasks_a_ahead} / {c.tasks_b_ahead}" if c.tasks_a_ahead is not None else ""]
+                  for c in map(Claim.from_json, report["claims"])]  # fmt: skip
     lines += markdown_table(
         ["claim", "A ahead", "B ahead", "p", "verdict", "tasks A ahead / B ahead"], claim_rows
     )
@@ -242,7 +254,7 @@ class RLvsBCConfig:
 
     # static (A, the start and the no-demonstration BC: evaluations only), rl (the two RL stages and their cells),
     # all (both, then the result) or report (the result of what has finished: an RL arm still training is left
-    # out and its claim "not measured yet"; trains nothing).
+    # out and its claim "not measured"; trains nothing).
     part: str = "all"
     # The budgets: smoke, cpu or paper (lerobot_dcrl.experiments.scales).
     scale: str = "cpu"
