@@ -1,6 +1,7 @@
 """The committed figures say what the committed result files hold: the README's demos_matter table and the
 ``Measured`` section of every card under ``pretrained/`` are the rows of ``results/demos_matter.json`` (or, for
-a fold's policy of the held-out experiment, of ``results/few_shot_metaworld.json``)."""
+a fold's policy of the held-out experiment, of ``results/few_shot_metaworld.json``; for a policy of the maze
+study, of ``results/maze_few_shot.json``)."""
 
 import json
 import re
@@ -8,7 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_dcrl.experiments.pretrained import heldout_measured_section, measured_section
+from lerobot_dcrl.experiments.pretrained import (
+    heldout_measured_section,
+    maze_measured_section,
+    measured_section,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = json.loads((ROOT / "results" / "demos_matter.json").read_text())
@@ -68,6 +73,14 @@ def test_every_pretrained_card_measures_its_rows_of_the_result(card):
         rows = [r for r in report["rows"] if (r["fold"], r["policy"], r["split"]) == (fold, policy, "test")
                 and "step" not in r]  # fmt: skip
         assert rows and heldout_measured_section(rows, fold) in text
+        return
+    if "`results/maze_few_shot.json`" in text:  # a policy of the maze study (one variant)
+        report = json.loads((ROOT / "results" / "maze_few_shot.json").read_text())
+        (variant,) = [v for v in report["variants"] if f"`{v}` variant" in text]
+        assert maze_measured_section(report, variant, policy) in text
+        measured = {r["action_selection"] for r in report["rows"] if (r["variant"], r["policy"], r["split"]) ==
+                    (variant, policy, "test")}  # fmt: skip
+        assert measured == {config["action_selection"]}  # the checkpoint acts as its rows were measured
         return
     rows = [r for r in RESULTS["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
     fold = None if benchmark == "maze" else int(re.search(r"fold (\d)", text).group(1))

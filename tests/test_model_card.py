@@ -4,6 +4,7 @@ training data and budget, the BibTeX (offline: nothing here reaches the Hub)."""
 from pathlib import Path
 from types import SimpleNamespace
 
+import pytest
 import torch
 from huggingface_hub import ModelCard
 from lerobot.policies.factory import make_pre_post_processors
@@ -132,6 +133,50 @@ def test_a_held_out_experiments_policy_is_published_with_its_measured_tasks(tmp_
     loaded, saved = DcrlPolicy.from_pretrained(out), DcrlPolicy.from_pretrained(source)
     for name, value in saved.state_dict().items():
         assert torch.equal(loaded.state_dict()[name], value), name
+
+
+def test_a_maze_study_policy_is_published_acting_as_it_was_measured(tmp_path):
+    """``pretrained`` publishes a policy of maze_few_shot with the action selection its held-out rows were
+    measured with written into its config (the training default is ``mode``), its example evaluation on the
+    variant's held-out tasks, and a card of its rows beside the baselines, not another policy's."""
+    import json
+    import shutil
+
+    from lerobot_dcrl.experiments import pretrained
+
+    root = Path(__file__).resolve().parent.parent
+    checkpoint = shutil.copytree(
+        root / "pretrained" / "dcbc_mt_maze_hidden_goal_cpu", tmp_path / "checkpoint"
+    )
+    config = json.loads((checkpoint / "config.json").read_text())
+    (checkpoint / "config.json").write_text(json.dumps({**config, "action_selection": "mode"}))
+    report = json.loads((root / "results" / "maze_few_shot.json").read_text())
+    assert {
+        r["action_selection"] for r in report["rows"] if r["policy"] == "dcbc_mt" and r["split"] == "test"
+    } == {"sample"}
+    other = {
+        **report["rows"][0],
+        "policy": "no_demo_bc",
+        "task": "all",
+        "success": 0.0123,
+        "action_selection": "mode",
+    }
+    report["rows"].append(other)
+    results = tmp_path / "maze_few_shot.json"
+    results.write_text(json.dumps(report))
+    out = tmp_path / "published"
+    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt",
+                     f"--results={results}", f"--output_dir={out}", "--code=commit abc1234"])  # fmt: skip
+    assert json.loads((out / "config.json").read_text())["action_selection"] == "sample"
+    card = (out / "README.md").read_text()
+    assert "--env.type=dcrl_maze --env.task=test_goals " in card
+    assert "| test | dcbc_mt | own | 1 | sample | 200 | 64.0% [57.1%, 70.3%] | 2.5% |" in card
+    assert "| test | baseline_planner | none | 0 | baseline | 200 | 100.0% [98.1%, 100.0%] | 2.5% |" in card
+    assert "no_demo_bc" not in card and "1.2%" not in card  # another policy's rows are not its
+    assert "`hidden_goal` variant" in card and "commit abc1234" in card and "LeRobot 0.7.1" in card
+    with pytest.raises(SystemExit):  # a published checkpoint is not replaced without --overwrite=true
+        pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt",
+                         f"--results={results}", f"--output_dir={out}"])  # fmt: skip
 
 
 def test_remeasure_replaces_only_the_cards_measured_section(tmp_path):

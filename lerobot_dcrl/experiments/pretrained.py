@@ -30,6 +30,7 @@ POLICIES = {  # demos_matter's policy names: how each was trained
     "dcbc_mt": "DCBC+MT (behaviour cloning with `lerobot-train --policy.type=dcrl`)",
     "dcrl": "DCBC+MT then DCRL (`lerobot-dcrl-rl` from that checkpoint)",
     "no_demo": "the no-demonstration policy (`--policy.max_demos=0`: behaviour cloning then `lerobot-dcrl-rl`)",
+    "no_demo_bc": "the no-demonstration policy's behaviour cloning (`--policy.max_demos=0`)",
 }
 MEASURED_HEADING = "## Measured\n"
 SPLITS = {"maze": {"train": "training MAP01-50", "test": "held out MAP51-60"},
@@ -204,6 +205,82 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
     return output_dir
 
 
+MAZE_TEST_TASKS = {"paper": "test", "hidden_goal": "test_goals"}  # the example evaluation's --env.task
+
+
+def maze_measured_section(report: dict, variant: str, policy: str) -> str:
+    """The card's ``Measured`` section from ``maze_few_shot``'s rows of one variant and policy: the held-out mazes
+    pooled per demonstration condition, beside the baselines on the same seeds, and the training-task cells the
+    action selection was chosen on; then the registered claims of the policy."""
+    rows = [ResultRow.from_json(r) for r in report["rows"] if r["variant"] == variant and r["task"] == "all"]
+    ours = [r for r in rows if r["policy"] == policy]
+    if not ours:
+        raise ValueError(f"the result has no {variant} rows of {policy}; run maze_few_shot for them first")
+    baselines = [r for r in rows if r["action_selection"] == "baseline"]
+    lines = ["The evaluation protocol (LeRobot's eval loop, seeds 1000 + i, the same in every condition and baseline) "
+             "on the held-out mazes MAP51-60, never trained on; the action selection (`mode` or `sample`, "
+             "`--policy.action_selection`, set in this checkpoint's config) was chosen on the training tasks first. "
+             "`other` = another maze's demonstrations, `other_goal` = the same maze's next goal's, `none` = no "
+             "demonstration; floor = episodes solved at their first step. From `results/maze_few_shot.json`:", ""]  # fmt: skip
+    lines += markdown_table(
+        ["split", "policy", "demonstrations", "n", "actions", "episodes", "success [95% CI]", "floor"],
+        [[r["split"], r["policy"], r["demos"], r["n"], r["action_selection"], r.episodes, row_success(r),
+          f"{r.floor:.1%}"] for r in sorted(ours, key=lambda r: (r["split"] != "test", r["demos"], r["n"])) + baselines],
+    )  # fmt: skip
+    lines += [
+        "",
+        "The registered claims and their verdicts (the project's rule) are in `results/maze_few_shot.md`.",
+    ]
+    return "\n".join(lines)
+
+
+def maze_training_text(report: dict, variant: str, policy: str, code: str) -> str:
+    """How a policy of ``maze_few_shot`` was trained, from the budgets its result records."""
+    bc = report["budgets"]["bc"]
+    data = {"hidden_goal": "20 planner episodes of each of the 250 training (maze, goal) tasks of MAP01-50 "
+                           "(`lerobot-dcrl-export --benchmark maze --expert planner --tasks train_goals`; the goal is "
+                           "not in the state: docs/envs.md, the hidden-goal variant)",
+            "paper": "the PPO experts' episodes of the training mazes MAP01-50"}[variant]  # fmt: skip
+    text = (f"{POLICIES[policy]} on the maze study's `{variant}` variant at the `{report['budgets']['scale']}` scale "
+            f"(`python -m lerobot_dcrl.experiments.studies.maze_few_shot --variants='[{variant}]'`): {data}; "
+            f"behaviour cloning {bc['steps']} steps at batch {bc['batch_size']} with the egocentric input "
+            "(`--policy.state_features=maze_egocentric`: heading as (cos, sin), the goal offset in the agent's frame; "
+            "docs/deviations.md)")  # fmt: skip
+    if policy not in ("dcbc_mt", "no_demo_bc"):
+        text += f"; then `lerobot-dcrl-rl`, {report['budgets']['rl']['frames']:,} frames"
+    return f"{text}. Code: {code}."
+
+
+def publish_maze(checkpoint: Path, output_dir: Path, report: dict, policy: str, code: str,
+                 overwrite: bool = False) -> Path:  # fmt: skip
+    """Publish a policy of ``maze_few_shot`` (its one variant) with the action selection it was measured with and
+    a card of its held-out rows."""
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+
+    checkpoint, output_dir = Path(checkpoint), Path(output_dir)
+    if not (checkpoint / "config.json").is_file():
+        raise FileNotFoundError(f"no dcrl checkpoint at {checkpoint} (config.json is missing)")
+    if output_dir.exists() and not overwrite:
+        raise FileExistsError(f"{output_dir} exists; pass --overwrite=true to replace it")
+    if len(report["variants"]) != 1:
+        raise ValueError(f"the result holds the variants {report['variants']}: publish from a result of one")
+    variant = report["variants"][0]
+    selections = {r["action_selection"] for r in report["rows"]
+                  if r["policy"] == policy and r["split"] == "test" and r["variant"] == variant}  # fmt: skip
+    if len(selections) != 1:
+        raise ValueError(f"the result has no held-out rows of {variant}/{policy} with one action selection")
+    measured = maze_measured_section(report, variant, policy)
+    config = DcrlConfig.from_pretrained(checkpoint)
+    with building(output_dir) as staging:
+        shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+        saved = json.loads((staging / "config.json").read_text())
+        saved["action_selection"] = selections.pop()  # what the card's rows measured
+        write_text(staging / "config.json", json.dumps(saved, indent=4) + "\n")
+        write_model_card(staging, config, get_benchmark("maze").repo_id, maze_training_text(report, variant, policy, code),
+                         f"{measured}\n\n{measured_with(report)}", eval_task=MAZE_TEST_TASKS[variant], benchmark="maze")  # fmt: skip
+    return output_dir
+
+
 @dataclasses.dataclass
 class PublishedPolicy:
     # The checkpoint's pretrained_model directory (required).
@@ -222,7 +299,8 @@ class PublishConfig:
     benchmark: str | None = None
     # Its Meta-World fold (the card names it).
     fold: int | None = None
-    # The result that measured it: demos_matter's, or few_shot_heldout's (results/few_shot_metaworld.json).
+    # The result that measured it: demos_matter's, few_shot_heldout's (results/few_shot_metaworld.json) or
+    # maze_few_shot's (results/maze_few_shot.json; --benchmark=maze).
     results: Path = Path("results/demos_matter.json")
     # Where to publish it: pretrained/<name> (required).
     output_dir: Path | None = None
@@ -259,7 +337,12 @@ def main(argv: list[str] | None = None) -> None:
         card = remeasure(config.output_dir, report, config.benchmark, policy, config.fold)
         print(f"wrote the measured rows of {config.results} into {card}")
         return
-    if "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
+    if "variants" in report:  # maze_few_shot's: held-out mazes of one variant
+        if config.benchmark != "maze":
+            raise ValueError("a maze_few_shot result is the mazes': give --benchmark=maze")
+        code = config.code or f"the code that wrote {config.results}"
+        out = publish_maze(checkpoint, config.output_dir, report, policy, code, config.overwrite)
+    elif "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
         if config.benchmark != "metaworld" or config.fold is None:
             raise ValueError(
                 "a few_shot_heldout result is Meta-World's: give --benchmark=metaworld --fold=<k>"

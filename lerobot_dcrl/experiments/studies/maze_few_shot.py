@@ -52,6 +52,7 @@ from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.suite import Setting
 from lerobot_dcrl.extras import pyplot
+from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 from lerobot_dcrl.reporting.tables import (
     markdown_table,
     row_success,
@@ -337,7 +338,8 @@ def write_results(variants: list[Variant], cells: list[Cell], scale: str, result
              "first step. Action selection chosen on the training tasks (split `train`). `other`: another maze's "
              "demonstrations; `other_goal`: the same maze's next goal's; `none`: no demonstration.")  # fmt: skip
     report = {"intro": intro, "variants": [v.name for v in variants], "rows": rows, "claims": claims,
-              "budgets": {"scale": scale, "bc": asdict(s.bc), "rl": asdict(s.rl)}}  # fmt: skip
+              "budgets": {"scale": scale, "bc": asdict(s.bc), "rl": asdict(s.rl)},
+              "lerobot_version": str(LEROBOT_VERSION)}  # fmt: skip
     write_result(results, report, markdown(report), figure)
     return report
 
