@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
             rates[size] = config.episodes / seconds
             outcomes[size] = json.dumps(task.outcomes.columns["success"])
             print(f"batch {size}: {config.episodes} episodes in {seconds:.1f} s ({rates[size]:.2f} episodes/s), "
-                  f"success {task['success']['mean']:.0%}")  # fmt: skip
+                  f"success {task.success.mean:.0%}")  # fmt: skip
     if len(set(outcomes.values())) != 1:
         print("warning: the batch sizes saw different outcomes (they should not)")
     first, widest = sizes[0], max(sizes)

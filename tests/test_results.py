@@ -90,6 +90,8 @@ def test_a_row_with_the_floor_under_the_protocols_name_is_refused():
 # The protocol's own keys (``protocol.json``, lerobot-dcrl-eval): read through ``ProtocolResult`` only.
 PROTOCOL_KEYS = re.compile(
     r"""\[\s*["'](per_n|per_task|across_tasks|mean_of_means|mean_of_stds)["']\s*\]|\.get\(\s*["'](per_n|per_task|across_tasks)["']"""
+    # a task's or a cell's figure by string (``task.success.mean``, not ``task["success"]["mean"]``)
+    r"""|\[\s*["'](success|discounted_return|return|solved_at_first_step)["']\s*\]\s*\[\s*["'](mean|std|ci95)["']"""
 )
 SCHEMA_HOMES = {
     "lerobot_dcrl/evaluation/results.py",
