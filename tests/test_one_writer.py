@@ -4,11 +4,10 @@ file set through ``write_result`` (each file atomic), so that tables look alike 
 result."""
 
 import re
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-FOLDERS = ("lerobot_dcrl", "datasets_build", "scripts", "benchmarks", "tools")
-WRITER = REPO / "lerobot_dcrl" / "reporting" / "tables.py"
+from tests.scans import code_files
+
+WRITER = "lerobot_dcrl/reporting/tables.py"
 HAND_BUILT = {
     "a Markdown table rule": re.compile(r"""["'][|]?\s*---\s*[|]"""),
     "a savefig": re.compile(r"\.savefig\("),
@@ -28,7 +27,7 @@ def offenders(paths) -> list[str]:
 
 
 def test_tables_figures_and_result_files_are_written_by_the_reporting_layer_only():
-    sources = [p for folder in FOLDERS for p in (REPO / folder).rglob("*.py") if p != WRITER]
+    sources = code_files(WRITER)
     assert len(sources) > 50
     assert offenders(sources) == []
 

@@ -20,6 +20,7 @@ from lerobot_dcrl.evaluation.paired import (
 )
 from lerobot_dcrl.evaluation.protocol import task_summary
 from lerobot_dcrl.evaluation.results import TaskResult
+from tests.scans import code_files
 
 
 def _task(success: list[float]) -> TaskResult:
@@ -198,13 +199,7 @@ def test_claims_are_looked_up_by_their_id_never_by_their_sentence():
     """Outside ``evaluation/paired.py`` no code finds a claim by its English sentence or reads the JSON's
     ``"claim"`` key: ``find_claim(claims, "dcrl_own1_beats_other3")``, not ``c["claim"].startswith("dcrl: own")``
     (a reworded sentence would silently find nothing, or another claim)."""
-    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
-    paths = [
-        p
-        for folder in folders
-        for p in (REPO / folder).rglob("*.py")
-        if str(p.relative_to(REPO)) != CLAIM_HOME
-    ]
+    paths = code_files(CLAIM_HOME)
     assert len(paths) > 100
     assert claim_sentence_lookups(paths) == []
     assert claim_sentence_lookups([REPO / CLAIM_HOME])  # the scan sees what it looks for

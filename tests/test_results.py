@@ -13,6 +13,7 @@ from lerobot_dcrl.evaluation.protocol import across_tasks, success_interval, tas
 from lerobot_dcrl.evaluation.results import Measured, ProtocolResult, ResultRow
 from lerobot_dcrl.experiments.suite_result import SuiteResult, setting_results
 from lerobot_dcrl.rl.checkpoint import METRICS_FILE, UpdateMetrics, read_metrics
+from tests.scans import code_files
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -113,9 +114,7 @@ ROW_KEYS = re.compile(r"""\[\s*["'](success_ci95|floor)["']\s*\]""")
 def test_results_rows_are_read_through_result_row_only():
     """Outside ``evaluation/results.py`` no code reads a row's interval or floor by string (``row.floor``, not
     ``row["floor"]``; a ``ResultRow`` refuses it: a figure is not a label)."""
-    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
-    paths = [p for folder in folders for p in (REPO / folder).rglob("*.py")
-             if str(p.relative_to(REPO)) not in SCHEMA_HOMES]  # fmt: skip
+    paths = code_files(*SCHEMA_HOMES)
     found = [f"{p.relative_to(REPO)}:{i}" for p in paths for i, line in enumerate(p.read_text().splitlines(), 1)
              if ROW_KEYS.search(line)]  # fmt: skip
     assert found == []
@@ -130,9 +129,7 @@ def test_results_rows_are_read_through_result_row_only():
 def test_the_protocols_results_are_read_through_the_results_module_only():
     """Outside ``evaluation/results.py`` (and the protocol that writes them) no code walks ``protocol.json`` by
     string: ``ProtocolResult.load(path).at(n).per_task[task]``, not ``["per_n"][str(n)]["per_task"][task]``."""
-    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
-    paths = [p for folder in folders for p in (REPO / folder).rglob("*.py")
-             if str(p.relative_to(REPO)) not in SCHEMA_HOMES | LEROBOTS_SCHEMA]  # fmt: skip
+    paths = code_files(*SCHEMA_HOMES, *LEROBOTS_SCHEMA)
     assert len(paths) > 100
     assert protocol_key_lookups(paths) == []
     planted = REPO / "lerobot_dcrl" / "evaluation" / "results.py"  # the scan sees what it looks for
@@ -162,13 +159,7 @@ def _keys(stored) -> set[str]:
 def test_the_suites_results_are_read_through_suite_result_only():
     """Outside ``experiments/suite_result.py`` no code walks a suite result by string: the report reads
     ``results["few_shot"].entries["dcrl"].protocol``, not ``["results"]["dcrl"]["protocol"]``."""
-    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
-    paths = [
-        p
-        for folder in folders
-        for p in (REPO / folder).rglob("*.py")
-        if str(p.relative_to(REPO)) != SUITE_HOME
-    ]
+    paths = code_files(SUITE_HOME)
     assert len(paths) > 100
     assert suite_key_lookups(paths) == []
     assert suite_key_lookups([REPO / SUITE_HOME])  # the scan sees what it looks for
@@ -272,9 +263,7 @@ def test_rl_metrics_are_read_through_read_metrics_only():
     """Outside ``rl/checkpoint.py`` no code opens a run's ``metrics.jsonl`` and reads its rows by string
     (``read_metrics(run)[-1].frames``, not ``json.loads(line)["frames"]``): the reader refuses a key the
     trainer does not write, so a renamed figure fails loudly, not as a silent ``.get``."""
-    folders = ("lerobot_dcrl", "datasets_build", "benchmarks", "tools", "scripts")
-    paths = [p for folder in folders for p in (REPO / folder).rglob("*.py")
-             if str(p.relative_to(REPO)) not in {METRICS_HOME, *COPIED_AS_BYTES}]  # fmt: skip
+    paths = code_files(METRICS_HOME, *COPIED_AS_BYTES)
     assert len(paths) > 100
     assert metrics_file_reads(paths) == []
     assert metrics_file_reads([REPO / METRICS_HOME])  # the scan sees what it looks for
