@@ -559,7 +559,8 @@ def _tracked(out: Path, tmp_path: Path) -> tuple[list[str], list[dict]]:
 
 def test_the_actors_learning_rate_warms_up_after_the_value_only_phase(rl_policy, exported_root):
     """Known answers: 2 value-only updates, then a 4-update warm-up: the actor's share 0, 0, 1/4, 2/4, 3/4, 1, 1;
-    the optimizer's actor group (every weight but the value head's) gets it, the critic the full rate."""
+    the optimizer's actor group (every weight but the value head's) gets it, the critic the full rate; with
+    ``ppo.actor_learning_rate`` the actor's share is of its own rate."""
     from lerobot_dcrl.rl.ppo import actor_share
     from lerobot_dcrl.rl.trainer import anneal_learning_rate, make_optimizer
 
@@ -579,6 +580,14 @@ def test_the_actors_learning_rate_warms_up_after_the_value_only_phase(rl_policy,
     assert len(groups["actor"]["params"]) + len(critic) == len(list(rl_policy.parameters()))
     anneal_learning_rate(optimizer, cfg, frames=0, update=3)
     assert groups["actor"]["lr"] == pytest.approx(0.5e-3) and groups["critic"]["lr"] == pytest.approx(1e-3)
+    cfg.ppo.actor_learning_rate, cfg.ppo.anneal_lr = (
+        1e-4,
+        True,
+    )  # the actor's own rate, annealed and warmed up
+    assert anneal_learning_rate(optimizer, cfg, frames=500, update=3) == pytest.approx(0.5e-3)
+    assert groups["actor"]["lr"] == pytest.approx(1e-4 * 0.5 * 0.5) and groups["critic"][
+        "lr"
+    ] == pytest.approx(0.5e-3)
 
 
 def test_the_bc_terms_weight_decays_from_the_first_actor_update():

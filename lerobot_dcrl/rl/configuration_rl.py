@@ -74,6 +74,11 @@ class PPOConfig:
     # learning_rate / actor_warmup_updates to learning_rate (PIRLNav's warm-up; 0: at once). The value head
     # always gets the full rate.
     actor_warmup_updates: int = 0
+    # The actor's own learning rate (every weight but the value head's), annealed and warmed up as learning_rate
+    # is; None: learning_rate. The critic (the value head) keeps learning_rate. A precise BC policy wants a small
+    # one (PIRLNav gives the actor a rate ~15 times below the critic's): Adam moves every weight by about its
+    # rate at each step, whatever the gradient (docs/rl.md).
+    actor_learning_rate: float | None = None
     # False: the value loss trains the value head alone and leaves the trunk it shares with the policy (the
     # encoder and decoder) to the policy's loss, so fitting the critic cannot move the actions.
     value_trunk_gradients: bool = True
@@ -105,6 +110,10 @@ class PPOConfig:
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"ppo.{name} must be >= 0, got {getattr(self, name)}")
+        if self.actor_learning_rate is not None and self.actor_learning_rate < 0:
+            raise ValueError(
+                f"ppo.actor_learning_rate must be >= 0 (or None: learning_rate), got {self.actor_learning_rate}"
+            )
         if self.target_kl is not None and self.target_kl <= 0:
             raise ValueError(f"ppo.target_kl must be > 0 (or None: no early stop), got {self.target_kl}")
         if not 0 < self.bc_coef_decay <= 1:

@@ -138,12 +138,16 @@ def anneal_learning_rate(
     optimizer: torch.optim.Optimizer, cfg: RLTrainConfig, frames: int, update: int = 0
 ) -> float:
     """Linear annealing from ``ppo.learning_rate`` to 0 over the run's frames (derived from the frame count, so a
-    resumed run continues the schedule), the actor's group times its warm-up share at update ``update``
-    (``ppo.actor_share``); returns the critic's (the full) learning rate of the coming update."""
-    lr = cfg.ppo.learning_rate * (max(1.0 - frames / cfg.total_frames, 0.0) if cfg.ppo.anneal_lr else 1.0)
+    resumed run continues the schedule), the actor's group from ``ppo.actor_learning_rate`` (if given) times its
+    warm-up share at update ``update`` (``ppo.actor_share``); returns the critic's (the full) learning rate of the coming update."""
+    remaining = max(1.0 - frames / cfg.total_frames, 0.0) if cfg.ppo.anneal_lr else 1.0
+    lr = cfg.ppo.learning_rate * remaining
+    actor = (
+        cfg.ppo.learning_rate if cfg.ppo.actor_learning_rate is None else cfg.ppo.actor_learning_rate
+    ) * remaining
     share = actor_share(update, cfg.ppo.value_warmup_updates, cfg.ppo.actor_warmup_updates)
     for group in optimizer.param_groups:
-        group["lr"] = lr * share if group.get("name") == "actor" else lr
+        group["lr"] = actor * share if group.get("name") == "actor" else lr
     return lr
 
 
