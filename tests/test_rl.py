@@ -669,3 +669,24 @@ def test_fine_tuning_starts_from_the_checkpoint_moves_the_actor_and_keeps_its_re
         weights[0]["network.value_head.0.weight"], weights[1]["network.value_head.0.weight"]
     )
     assert last >= 0.8 * start, f"the deterministic training return fell from {start:.2f} to {last:.2f}"
+
+
+def test_the_first_updates_comparison_reads_the_committed_measurements_as_docs_rl_gives_them(capsys):
+    """``tools/rl_first_updates.py --compare`` pools each committed measurement's rollouts before and after its
+    first actor step: the figures docs/rl.md quotes (the recipe 0.633 -> 0.535 over 240 and 480 episodes; the
+    warm-up's first step a KL of 0.0095 on held-aside steps)."""
+    from tests.cli import REPO, load_tool
+
+    tool = load_tool("rl_first_updates")
+    measured = REPO / "results" / "rl_first_updates"
+    before, after = tool.before_and_after(json.loads((measured / "dcbc_mt.json").read_text()))
+    assert before == (152, 240, pytest.approx(4.41, abs=0.005)) and after[:2] == (257, 480)
+    tool.main([f"--compare=[{measured / 'dcbc_mt.json'},{measured / 'dcbc_mt_actor_warmup8.json'}]"])
+    table = capsys.readouterr().out
+    assert "| dcbc_mt | - | 0.563 | 0.633 [0.571, 0.692] (240) | 4.41 | 0.535 [0.491, 0.580] (480) |" in table
+    warm_up = next(line for line in table.splitlines() if line.startswith("| dcbc_mt_actor_warmup8 |"))
+    assert (
+        "| actor_warmup_updates=8 | 0.00946 |" in warm_up and "initial_log_std=-1.0 target_kl=0.02" in table
+    )
+    with pytest.raises(SystemExit):  # a measurement that is not there: one line, exit 2
+        tool.main(["--compare=[results/rl_first_updates/nothing.json]"])

@@ -24,6 +24,7 @@ measure a candidate fix the same way).
 """
 
 import dataclasses
+import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,8 +38,10 @@ from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
 from lerobot_dcrl.demos.dataset import read_provenance
 from lerobot_dcrl.envs.benchmarks import METAWORLD
+from lerobot_dcrl.evaluation.protocol import success_interval
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.stages import rl_flags
+from lerobot_dcrl.reporting.tables import markdown_table
 from lerobot_dcrl.rl import trainer
 from lerobot_dcrl.rl.checkpoint import read_metrics
 from lerobot_dcrl.rl.trainer import pack_episodes
@@ -62,8 +65,15 @@ class FirstUpdatesConfig:
     held_aside_episodes: int = 8
     # Flags added to the RL stage (a candidate fix), e.g. ["--ppo.actor_warmup_updates=4"].
     rl_options: list[str] = field(default_factory=list)
+    # Instead of measuring: compare these measurements (their <out>.json files): each run's rollout success
+    # before its first actor step and after it, pooled, with 95% Wilson intervals (a Markdown table).
+    compare: list[Path] = field(default_factory=list)
 
     def __post_init__(self):
+        if self.compare:
+            if missing := [str(p) for p in self.compare if not p.is_file()]:
+                raise ValueError(f"--compare: no measurement at {', '.join(missing)}")
+            return
         if self.dataset is None or not self.dataset.is_dir():
             raise ValueError(
                 f"--dataset must be a dataset directory (a fold's training subset), got {self.dataset}"
@@ -201,9 +211,60 @@ class Probe:
         self.steps.append(self.step)
 
 
+def before_and_after(measurement: dict) -> list[tuple[int, int, float]]:
+    """(successes, episodes, mean return) of a measurement's rollouts before its first actor step (the value-only
+    updates and the first actor update's own rollout, which precedes its step) and after it, over the updates the
+    run finished (those with a metrics row)."""
+    first_actor = min(r["update"] for r in measurement["updates"] if not r["value_only"])
+    returns = {m["update"]: m["return"] for m in measurement["metrics"]}
+    parts = []
+    for before in (True, False):
+        records = [
+            r
+            for r in measurement["updates"]
+            if (r["update"] <= first_actor) == before and r["episodes"] and r["update"] in returns
+        ]  # fmt: skip  (the run stops in the update after its last measured one)
+        successes = sum(round(r["success"] * r["episodes"]) for r in records)
+        episodes = sum(r["episodes"] for r in records)
+        mean_return = sum(returns[r["update"]] * r["episodes"] for r in records) / episodes
+        parts.append((successes, episodes, mean_return))
+    return parts
+
+
+def _ppo_settings(measurement: dict) -> dict[str, str]:
+    """The RL run's ``--ppo.*`` settings, the last of a repeated flag winning (as draccus reads them)."""
+    flags = [f.split("=", 1) for f in measurement["flags"] if f.startswith("--ppo.")]
+    return {name.removeprefix("--ppo."): value for name, value in flags}
+
+
+def comparison_table(paths: list[Path]) -> list[str]:
+    """The Markdown table of ``--compare``: per measurement, the PPO settings in which it differs from the others
+    (those all share are left out), the first actor step's KL on held-aside steps, and the rollout success and
+    return before and after the first actor step."""
+    measurements = [json.loads(p.read_text()) for p in paths]
+    settings = [_ppo_settings(m) for m in measurements]
+    shared = {k: v for k, v in settings[0].items() if all(s.get(k) == v for s in settings)}
+    rows = []
+    for path, measurement, ppo in zip(paths, measurements, settings, strict=True):
+        (s0, n0, r0), (s1, n1, r1) = before_and_after(measurement)
+        first_actor = min(r["update"] for r in measurement["updates"] if not r["value_only"])
+        first = next((s for s in measurement["steps"] if s["update"] == first_actor), {})
+        cells = [f"{s / n:.3f} [{low:.3f}, {high:.3f}] ({n})" for s, n in ((s0, n0), (s1, n1))
+                 for low, high in [success_interval(s, n)]]  # fmt: skip
+        differing = " ".join(f"{k}={v}" for k, v in ppo.items() if k not in shared) or "-"
+        rows.append([path.stem, differing, f"{first.get('held_aside_kl', float('nan')):.3g}", cells[0], f"{r0:.2f}",
+                     cells[1], f"{r1:.2f}"])  # fmt: skip
+    header = ["measurement", "PPO settings not shared", "first actor step's KL (held aside)",
+              "success before [95% CI] (episodes)", "return before", "success after", "return after"]  # fmt: skip
+    return [f"Shared: {' '.join(f'{k}={v}' for k, v in shared.items())}", "", *markdown_table(header, rows)]
+
+
 @one_line_errors("tools/rl_first_updates.py")
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(FirstUpdatesConfig, argv, "tools/rl_first_updates.py")
+    if config.compare:
+        print("\n".join(comparison_table(config.compare)))
+        return
     budget = get_scale("cpu").rl
     run_dir = config.run_root / config.out.name
     if run_dir.exists():
