@@ -464,3 +464,41 @@ def test_the_ten_fold_lanes_share_every_bc_stage_once():
     assert [k for k, name, _ in a[:4]] == [4, 6, 8, 10] and [k for k, _, _ in b[:3]] == [5, 7, 9]
     with pytest.raises(ValueError, match="budget_folds"):
         lanes.LanesConfig(budget_folds=[2, 2])
+
+
+def test_an_rl_stage_of_another_recipe_is_refused_not_reused(tmp_path, monkeypatch):
+    """A scale's RL recipe that changed since its stage was trained: the cached stage (done, or resumable) is
+    refused in one line naming the settings that differ, before anything runs; the same recipe reuses it, and a
+    setting the checkpoint predates counts as its default."""
+    from lerobot_dcrl.experiments.scales import get_scale
+    from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME
+
+    s = setting_for("metaworld", 1, "smoke", tmp_path, "cpu")
+    out = s.work / "train" / "dcrl"
+    stored = out / "checkpoints" / "last" / stages.PRETRAINED
+    stored.mkdir(parents=True)
+    budget = get_scale("smoke").rl
+    flags = stages.rl_flags(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget)
+    ppo = dict(f.removeprefix("--ppo.").split("=", 1) for f in flags if f.startswith("--ppo."))
+    typed = {
+        k: (float(v) if k in ("learning_rate", "initial_log_std", "target_kl") else int(v))
+        for k, v in ppo.items()
+    }
+    (stored / RL_CONFIG_NAME).write_text(
+        json.dumps({"ppo": typed})
+    )  # (no actor_learning_rate: older than it)
+    (out / "done").write_text("")
+    ran = []
+    monkeypatch.setattr(stages, "run", lambda *a, **k: ran.append(a))
+    assert (
+        stages.reinforcement_learning(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget)
+        == stored
+    )
+    newer = dataclasses.replace(budget, learning_rate=budget.learning_rate / 2)
+    with pytest.raises(ValueError, match=r"another RL recipe: learning_rate=5e-05 \(trained: 0.0001\)"):
+        stages.reinforcement_learning(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, newer)
+    (out / "done").unlink()  # a stopped stage would be resumed: the same check first
+    with pytest.raises(ValueError, match=r"actor_learning_rate=1e-5 \(trained: None\)"):
+        stages.reinforcement_learning(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget,
+                                      "--ppo.actor_learning_rate=1e-5")  # fmt: skip
+    assert ran == []

@@ -12,7 +12,7 @@ import shutil
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from tqdm import tqdm
@@ -218,13 +218,40 @@ def reinforcement_learning(
     """DCRL: ``lerobot-dcrl-rl`` (PPO) from the checkpoint ``start`` on ``tasks``, demonstrations from
     ``dataset``; resumed from its newest checkpoint."""
     done = out / "done"
+    flags = rl_flags(bench, start, dataset, tasks, out, budget, *options)
+    require_same_recipe(out, flags)
     if not done.is_file():
         # a run that stopped before its first checkpoint starts again from ``start`` (rl.checkpoint.prepare_run)
         resume = ["--resume=true"] if out.is_dir() else []
-        run([BIN / "lerobot-dcrl-rl", *rl_flags(bench, start, dataset, tasks, out, budget, *options), *resume],
-            out.with_name(out.name + ".log"))  # fmt: skip
+        run([BIN / "lerobot-dcrl-rl", *flags, *resume], out.with_name(out.name + ".log"))
         done.write_text("")
     return out / "checkpoints" / "last" / PRETRAINED
+
+
+def _same_setting(flag_value: str, stored) -> bool:
+    if stored is None or isinstance(stored, bool):
+        return flag_value.lower() == str(stored).lower()
+    try:
+        return float(flag_value) == float(stored)
+    except (TypeError, ValueError):
+        return flag_value == str(stored)
+
+
+def require_same_recipe(out: Path, flags: list[str]) -> None:
+    """Refuse to reuse or resume the RL stage at ``out`` if its newest checkpoint was trained with other PPO
+    settings than ``flags`` give (a scale's recipe changed since): its cells would be reported as the new
+    recipe's. Settings the checkpoint predates (absent from its ``rl_config.json``) count as their defaults."""
+    from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, PPOConfig
+
+    stored = out / "checkpoints" / "last" / PRETRAINED / RL_CONFIG_NAME
+    if not stored.is_file():
+        return
+    ppo = {**asdict(PPOConfig()), **json.loads(stored.read_text())["ppo"]}
+    asked = dict(f.removeprefix("--ppo.").split("=", 1) for f in flags if f.startswith("--ppo."))
+    if differ := [f"{name}={value} (trained: {ppo.get(name)})" for name, value in asked.items()
+                  if name in ppo and not _same_setting(value, ppo[name])]:  # fmt: skip
+        raise ValueError(f"{out} was trained with another RL recipe: {', '.join(differ)}; move it aside to train "
+                         "the new recipe, or give the recipe it was trained with")  # fmt: skip
 
 
 @dataclass(frozen=True)
