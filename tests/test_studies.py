@@ -22,6 +22,7 @@ RESULTS = {
     "lerobot_dcrl.experiments.studies.bc_sampler_quality": ["bc_sampler_quality"],
     "lerobot_dcrl.experiments.studies.demonstration_swap": ["door_close_demonstration_swap"],
     "lerobot_dcrl.experiments.studies.maze_few_shot": ["maze_few_shot"],
+    "lerobot_dcrl.experiments.studies.ml45": [],  # no committed result yet (its cpu run: docs/results.md)
     "datasets_build.maze_baselines": ["maze_baselines", "maze_baselines_hidden_goal"],
 }
 COMMITTED = [(module, name) for module, names in RESULTS.items() for name in names]

@@ -21,6 +21,7 @@ from lerobot_dcrl.experiments.studies import (
     few_shot_heldout,
     maze_few_shot,
     maze_reward_scaling,
+    ml45,
     rl_improves_on_bc,
     rl_vs_bc,
 )
@@ -107,6 +108,7 @@ DRACCUS_COMMANDS = {
     ),
     "rl_vs_bc": (rl_vs_bc.RLvsBCConfig, "lerobot_dcrl.experiments.studies.rl_vs_bc"),
     "maze_few_shot": (maze_few_shot.MazeFewShotConfig, "lerobot_dcrl.experiments.studies.maze_few_shot"),
+    "ml45": (ml45.ML45Config, "lerobot_dcrl.experiments.studies.ml45"),
     "maze_baselines": (maze_baselines.MazeBaselinesConfig, "datasets_build.maze_baselines"),
     "bc_sampler_quality": (
         bc_sampler_quality.BCSamplerQualityConfig,

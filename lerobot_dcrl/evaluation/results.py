@@ -240,6 +240,8 @@ class ResultRow(Mapping):
     floor: float | None  # the share of episodes solved at their first step ("floor" in the JSON)
     discounted_return: float | None = None
     undiscounted_return: float | None = None
+    # (R - R_random) / (R_expert - R_random) of its mean return (``evaluation.normalised``; "normalised_return")
+    normalised_return: float | None = None
 
     FIGURES = (
         "episodes",
@@ -248,6 +250,7 @@ class ResultRow(Mapping):
         "floor",
         "discounted_return",
         "return",
+        "normalised_return",
     )
 
     @classmethod
@@ -266,6 +269,7 @@ class ResultRow(Mapping):
             floor=None if floor is None else float(floor),
             discounted_return=stored.get("discounted_return"),
             undiscounted_return=stored.get("return"),
+            normalised_return=stored.get("normalised_return"),
         )
 
     @property

@@ -97,7 +97,7 @@ DERANGEMENT_SEEDS = (0, 1, 2)
 class Cell:
     """One evaluated (fold, split, policy, condition): the protocol's per-task results."""
 
-    fold: int
+    fold: int | None  # the Meta-World fold (None: a split of no fold, ML45's: studies.ml45)
     split: str  # "test" | "train"
     policy: str  # "dcbc_mt" | "dcrl" | "no_demo"
     demos: str  # "own" | "other" | "none"
@@ -158,13 +158,18 @@ def curve_steps(steps: int, save_freq: int) -> list[int]:
     return [step for step in wanted if step > 0 and step % save_freq == 0]
 
 
+def same_tasks(first: Setting, s: Setting) -> bool:
+    """Whether the two settings export the same tasks (every Meta-World fold's 45 + 5, and ML45's, are the same 50;
+    not at ``smoke``, which keeps two of each)."""
+    return {*first.train_tasks, *first.test_tasks} == {*s.train_tasks, *s.test_tasks}
+
+
 def share_export(first: Setting, s: Setting) -> None:
     """Every Meta-World fold exports the same 50 tasks (its 45 training and 5 test tasks) at the same settings:
     fold ``s`` uses ``first``'s export (a link in its work directory) instead of exporting them again; its
     training subset is its own. A scale that keeps fewer tasks (``smoke``) exports each fold's own."""
     ours, theirs = s.work / "data" / "plain", first.work / "data" / "plain"
-    same_tasks = {*first.train_tasks, *first.test_tasks} == {*s.train_tasks, *s.test_tasks}  # (not at smoke)
-    if s.work != first.work and same_tasks and not (ours.exists() or ours.is_symlink()):
+    if s.work != first.work and same_tasks(first, s) and not (ours.exists() or ours.is_symlink()):
         ours.parent.mkdir(parents=True, exist_ok=True)
         ours.symlink_to(theirs.resolve())
 
@@ -256,6 +261,13 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
 
 
 # -- rows, claims and the summary ---------------------------------------------------------------------------
+def partners_of(s: Setting, cell: Cell) -> dict[str, str]:
+    """The unrelated-task mapping of ``cell``'s split under its derangement seed (seed 0's for a cell that is not
+    an ``other`` cell): each task's partner, which the cell's rows name (``rows_of``)."""
+    tasks = s.test_tasks if cell.split == "test" else s.train_tasks
+    return family_derangement(tasks, s.bench.task_family, cell.derangement or 0)
+
+
 def rows_of(cell: Cell, derangement: dict[str, str]) -> list[dict]:
     """One row per task of the cell and one ``task: all`` row pooling them; ``derangement``: the mapping of the
     cell's derangement seed (an ``other`` cell's rows name it and each task's partner)."""
@@ -743,10 +755,9 @@ def write_results(settings: list[Setting], results: Path) -> dict:
     if cells and any(c.split == "train" for c in cells):
         s = settings[0]
         derangements[f"{s.fold}-train"] = family_derangement(s.train_tasks, s.bench.task_family, 0)
-    rows = []
-    for cell in cells:
-        key = cell.fold if cell.split == "test" else f"{cell.fold}-train"
-        rows += rows_of(cell, derangements[key])
+    rows, by_fold = [], {s.fold: s for s in settings}
+    for cell in cells:  # each other cell's rows name its own derangement's partners
+        rows += rows_of(cell, partners_of(by_fold[cell.fold], cell))
     claims, summary = claims_and_summary(cells, [s.fold for s in settings])
     claims = [c.to_json() for c in (*registered_claims(cells), *claims)]
     summary["seed_differences"] = seed_differences(cells)
