@@ -282,8 +282,8 @@ def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_p
     rl_vs_bc.main(["--scale=smoke", f"--work_root={root}", f"--results={results}"])
     report = json.loads(results.with_suffix(".json").read_text())
     cells = {(r["arm"], r["split"]) for r in report["rows"]}
-    assert cells == {(c[0], c[3]) for c in (*rl_vs_bc.STATIC_CELLS, *rl_vs_bc.RL_CELLS)}
-    registered = json.loads(rl_vs_bc.PREREGISTERED.read_text())
+    assert cells == {(c[0], c[3]) for c in rl_vs_bc.STATIC_CELLS} | {(c[0], c[1]) for c in rl_vs_bc.RL_CELLS}
+    registered = json.loads(rl_vs_bc.ROUNDS["1"].preregistered.read_text())
     decided = [c for c in report["claims"] if c["registered"]]
     assert [c["id"] for c in decided] == [c["id"] for c in registered["claims"]]
     assert all(c["verdict"] in ("holds", "contradicted", "unresolved") for c in decided)
@@ -297,6 +297,22 @@ def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_p
     assert [p["update"] for p in curve] == sorted(p["update"] for p in curve) and curve[-1]["seconds"] > 0
     assert results.with_suffix(".png").stat().st_size > 10_000
     assert "B beats its start on the 45 training tasks" in results.with_suffix(".md").read_text()
+    # round 2: arm B and the no-demonstration RL again, with its recipe, in their own stages and cells
+    rl_vs_bc.main(["--scale=smoke", "--round=2", f"--work_root={root}", f"--results={tmp_path / 'r2'}"])
+    second = json.loads((tmp_path / "r2.json").read_text())
+    assert second["rl_options"] == list(rl_vs_bc.ROUNDS["2"].rl_options) and second["round"] == "2"
+    work = next(root.glob("metaworld_fold1_smoke"))
+    trained = json.loads(
+        (
+            work / "train" / "dcrl_r2" / "checkpoints" / "last" / "pretrained_model" / "rl_config.json"
+        ).read_text()
+    )
+    assert trained["ppo"]["actor_learning_rate"] == 1e-5 and trained["ppo"]["initial_log_std"] == -2.0
+    assert (work / "eval" / "few_shot_heldout" / "dcrl_r2").is_dir()  # not round 1's cells
+    assert [c["id"] for c in second["claims"] if c["registered"]] == [c["id"] for c in registered["claims"]]
+    assert (
+        "Arm B's recipe: the cpu scale's with `--ppo.initial_log_std=-2.0" in (tmp_path / "r2.md").read_text()
+    )
 
 
 def test_the_registered_claims_are_decided_each_by_its_id_and_scope(heldout):

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.demos.dataset import read_provenance
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE, Claim
 from lerobot_dcrl.evaluation.results import Measured, ResultRow
@@ -33,14 +34,39 @@ from lerobot_dcrl.experiments import stages
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.scales import get_scale
 from lerobot_dcrl.experiments.studies.few_shot_heldout import evaluate_cell
-from lerobot_dcrl.experiments.suite import Setting, no_demonstration_policy
+from lerobot_dcrl.experiments.suite import Setting
 from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import LEROBOT_VERSION
 from lerobot_dcrl.reporting.tables import markdown_table, row_errors, row_success, save_figure, write_result
 from lerobot_dcrl.rl.checkpoint import metrics_file, read_metrics
 
 FOLD = 1
-PREREGISTERED = Path("results/preregistered/rl_vs_bc.json")
+
+
+@dataclass(frozen=True)
+class Round:
+    """One registered run of the comparison: arm B's RL recipe (the cpu scale's, plus ``rl_options``), where its
+    two RL stages and their cells live, and its registration, committed before its arm B ran."""
+
+    name: str
+    rl_options: tuple[
+        str, ...
+    ]  # lerobot-dcrl-rl flags beyond the cpu scale's recipe (the last of a flag wins)
+    stages: dict[str, str]  # the RL arms' stages: arm -> train/<stage>
+    cells: dict[str, str]  # the RL arms' evaluation names (eval/few_shot_heldout/<name>)
+    preregistered: Path
+    results: Path
+
+
+ROUNDS = {
+    "1": Round("1", (), {"B": "dcrl", "no_demo_rl": "no_demonstration"}, {"B": "dcrl", "no_demo_rl": "no_demo"},
+               Path("results/preregistered/rl_vs_bc.json"), Path("results/rl_vs_bc")),
+    # chosen on fold 1's training rollouts (docs/rl.md, "The next candidates": candidate 4)
+    "2": Round("2", ("--ppo.initial_log_std=-2.0", "--ppo.bc_coef=2.0", "--ppo.bc_coef_decay=1.0",
+                     "--ppo.actor_learning_rate=1e-5"),
+               {"B": "dcrl_r2", "no_demo_rl": "no_demonstration_r2"}, {"B": "dcrl_r2", "no_demo_rl": "no_demo_r2"},
+               Path("results/preregistered/rl_vs_bc_r2.json"), Path("results/rl_vs_bc_r2")),
+}  # fmt: skip
 # Arm A's 1,200 extra BC steps: wall time of one niced lane beside a second lane (the held-out experiment's budget
 # curve, 2026-12-21, LeRobot 0.6.1; docs/results.md). Its lerobot-train log stayed on that machine.
 ARM_A_SECONDS = 86 * 60
@@ -52,10 +78,10 @@ STATIC_CELLS = (
     ("A", "dcbc_mt_step2400", "A", "test", "own", 1),
     ("no_demo_bc", "no_demo_bc", "no_demo_bc", "train", "none", 0),
 )
-RL_CELLS = (
-    ("B", "dcrl", "B", "train", "own", 1),
-    ("B", "dcrl", "B", "test", "own", 1),
-    ("no_demo_rl", "no_demo", "no_demo_rl", "train", "none", 0),
+RL_CELLS = (  # (arm, split, demos, n): their names are the round's
+    ("B", "train", "own", 1),
+    ("B", "test", "own", 1),
+    ("no_demo_rl", "train", "none", 0),
 )
 CLAIMS = (  # (registered id, claim, A arm, B arm, split, kind)
     ("a_rl_beats_start_train", "B beats its start on the 45 training tasks (own n=1)", "B", "start", "train", "beats"),
@@ -84,10 +110,13 @@ ALSO_REPORTED = (  # (id, claim, A arm, B arm, split): exploratory
 )
 
 
-def trainers(s: Setting) -> dict:
+def trainers(s: Setting, rnd: Round) -> dict:
     """Each arm's checkpoint, trained (cached) when first asked for: the start, A and the no-demonstration BC are
-    finished runs; B and the no-demonstration RL are this comparison's two RL stages."""
+    finished runs; B and the no-demonstration RL are the round's two RL stages."""
     train = s.train_demos()
+
+    def rl_arm(arm: str, start: Path) -> Path:
+        return s.rl(rnd.stages[arm], start, train, list(read_provenance(train)["tasks"]), *rnd.rl_options)
 
     def arm_a() -> Path:
         budget = s.work / "train" / "dcbc_mt_budget"
@@ -101,21 +130,21 @@ def trainers(s: Setting) -> dict:
         "start": lambda: s.bc("dcrl_bc", train),
         "A": arm_a,
         "no_demo_bc": lambda: s.bc("no_demonstration_bc", train, "--policy.max_demos=0"),
-        "B": lambda: s.dcrl("dcrl", train)[0],
-        "no_demo_rl": lambda: no_demonstration_policy(s)[0],
+        "B": lambda: rl_arm("B", s.bc("dcrl_bc", train)),
+        "no_demo_rl": lambda: rl_arm(
+            "no_demo_rl", s.bc("no_demonstration_bc", train, "--policy.max_demos=0")
+        ),
     }
 
 
-TRAINING_STAGES = {"B": "dcrl", "no_demo_rl": "no_demonstration"}  # the RL arms' stages (train/<name>)
-
-
-def evaluate(s: Setting, part: str, finished_only: bool = False) -> dict[tuple[str, str], dict]:
+def evaluate(s: Setting, part: str, rnd: Round, finished_only: bool = False) -> dict[tuple[str, str], dict]:
     """(arm, split) -> the cell's per-task results, for the part's cells (cached by the held-out experiment), each
     arm evaluated as soon as it is trained (a stopped run keeps B's cells while the no-demonstration RL runs).
     ``finished_only``: leave out the RL arms whose stage has not finished (trains nothing)."""
-    train, paths, cells = trainers(s), {}, {}
-    for arm, name, key, split, demos, n in STATIC_CELLS if part == "static" else RL_CELLS:
-        stage = TRAINING_STAGES.get(key)
+    train, paths, cells = trainers(s, rnd), {}, {}
+    rl_cells = [(arm, rnd.cells[arm], arm, split, demos, n) for arm, split, demos, n in RL_CELLS]
+    for arm, name, key, split, demos, n in STATIC_CELLS if part == "static" else rl_cells:
+        stage = rnd.stages.get(key)
         if finished_only and stage and not (s.work / "train" / stage / "done").is_file():
             continue
         if key not in paths:
@@ -151,18 +180,18 @@ def claims(cells: dict[tuple[str, str], dict]) -> list[Claim]:
     return decided
 
 
-def write_results(s: Setting, results: Path, finished_only: bool = False) -> dict:
-    """Run (or resume) every arm and cell, then write the result; ``finished_only``: the result of what has
-    finished so far (an RL arm still training is left out, its claim "not measured")."""
-    cells = {**evaluate(s, "static"), **evaluate(s, "rl", finished_only)}
+def write_results(s: Setting, results: Path, rnd: Round, finished_only: bool = False) -> dict:
+    """Run (or resume) every arm and cell of the round, then write the result; ``finished_only``: the result of
+    what has finished so far (an RL arm still training is left out, its claim "not measured")."""
+    cells = {**evaluate(s, "static", rnd), **evaluate(s, "rl", rnd, finished_only)}
     rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
              "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes.columns} for t, r in per_task.items()}}
             for (arm, split), per_task in cells.items()]  # fmt: skip
-    curves = {arm: rl_curve(s, stage) for arm, stage in TRAINING_STAGES.items()
+    curves = {arm: rl_curve(s, stage) for arm, stage in rnd.stages.items()
               if metrics_file(s.work / "train" / stage).is_file()}  # fmt: skip
     seconds = {arm: curve[-1]["seconds"] if curve else None for arm, curve in curves.items()}
     report = {
-        "preregistered": str(PREREGISTERED), "fold": FOLD, "rows": rows, "claims": [c.to_json() for c in claims(cells)], "curves": curves,
+        "preregistered": str(rnd.preregistered), "fold": FOLD, **({"round": rnd.name, "rl_options": list(rnd.rl_options)} if rnd.rl_options else {}), "rows": rows, "claims": [c.to_json() for c in claims(cells)], "curves": curves,
         "budgets": {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
                     "arm_a_extra_bc_steps": s.scale.bc.steps, "arm_a_seconds": ARM_A_SECONDS,
                     "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": seconds["B"],
@@ -183,10 +212,16 @@ def markdown(report: dict) -> str:
     table = [[ARM_NAMES[r["arm"]], "training (45 x 5)" if r["split"] == "train" else "held out (5 x 50)",
               f"{r.floor:.1%}", row_success(r), r.episodes] for r in map(ResultRow.from_json, report["rows"])]  # fmt: skip
     lines = [
-        "# Equal CPU: the RL stage against more behaviour cloning (fold 1)",
+        "# Equal CPU: the RL stage against more behaviour cloning (fold 1"
+        + (f", round {report['round']})" if "round" in report else ")"),
         "",
-        f"Claims registered before arm B ran: [`{report['preregistered']}`](preregistered/rl_vs_bc.json). "
-        f"Arm A: {b['arm_a_extra_bc_steps']:,} more BC steps x {b['bc']['batch_size']} "
+        f"Claims registered before arm B ran: [`{report['preregistered']}`](preregistered/{Path(report['preregistered']).name}). "
+        + (
+            f"Arm B's recipe: the cpu scale's with `{' '.join(report['rl_options'])}`. "
+            if "rl_options" in report
+            else ""
+        )
+        + f"Arm A: {b['arm_a_extra_bc_steps']:,} more BC steps x {b['bc']['batch_size']} "
         f"({b['arm_a_seconds'] / 60:.0f} min beside another lane); arm B: {b['arm_b_frames']:,} RL frames "
         f"({b['arm_b_seconds'] / 60:.0f} min of rollouts and updates beside another lane). Deterministic actions, "
         f"seeds 1000 + i in every cell (paired); success with its 95% Wilson interval; floor: episodes solved at "
@@ -260,24 +295,31 @@ class RLvsBCConfig:
     scale: str = "cpu"
     # Where fold 1's work directory goes (that of the held-out experiment: the stages and cells are shared).
     work_root: Path = Path("outputs/experiments")
-    # The result's path without its suffix: <results>.json, .md and .png.
-    results: Path = Path("results/rl_vs_bc")
+    # Which registered round: 1 (the cpu scale's recipe of 2026-12-23) or 2 (its arm B with the recipe chosen
+    # after it; results/preregistered/rl_vs_bc_r2.json).
+    round: str = "1"
+    # The result's path without its suffix: <results>.json, .md and .png (default: the round's,
+    # results/rl_vs_bc or results/rl_vs_bc_r2).
+    results: Path | None = None
 
     def __post_init__(self):
         if self.part not in ("static", "rl", "all", "report"):
             raise ValueError(f"--part is static, rl, all or report, got {self.part!r}")
+        if self.round not in ROUNDS:
+            raise ValueError(f"--round is one of {', '.join(ROUNDS)}, got {self.round!r}")
         get_scale(self.scale)
 
 
 @one_line_errors("rl_vs_bc")
 def main(argv: list[str] | None = None) -> None:
     config = parse_config(RLvsBCConfig, argv, "lerobot_dcrl.experiments.studies.rl_vs_bc")
-    s = setting_for("metaworld", FOLD, config.scale, config.work_root, "cpu")
+    s, rnd = setting_for("metaworld", FOLD, config.scale, config.work_root, "cpu"), ROUNDS[config.round]
     if config.part in ("static", "rl"):
-        for (arm, split), per_task in evaluate(s, config.part).items():
+        for (arm, split), per_task in evaluate(s, config.part, rnd).items():
             print(arm, split, row_success(Measured.pooled(per_task.values())))
         return
-    print(markdown(write_results(s, config.results, finished_only=config.part == "report")))
+    results = config.results or rnd.results
+    print(markdown(write_results(s, results, rnd, finished_only=config.part == "report")))
 
 
 if __name__ == "__main__":
