@@ -612,6 +612,18 @@ def partners_table(rows: list[dict]) -> list[str]:
     )
 
 
+# the columns of claim_cells in the claims tables
+CLAIM_HEADER = (
+    "claim",
+    "test",
+    "A ahead",
+    "B ahead",
+    "p",
+    "verdict",
+    "tasks A ahead / B ahead (sign test p, verdict)",
+)
+
+
 def claim_cells(c: Claim) -> list:
     """A claim's cells in the claims tables: a paired claim's episodes ahead and task-level sign test, a level
     claim's success, or ``not measured``."""
@@ -667,15 +679,7 @@ def markdown(report: dict) -> str:
     if partners := partners_table(rows):
         lines += ["", "The unrelated-task control's partners (other n = 3 under each derangement seed; pooled above over "
                   "the distinct partners):", "", *partners]  # fmt: skip
-    header = [
-        "claim",
-        "test",
-        "A ahead",
-        "B ahead",
-        "p",
-        "verdict",
-        "tasks A ahead / B ahead (sign test p, verdict)",
-    ]
+    header = list(CLAIM_HEADER)
     claims = [Claim.from_json(c) for c in report["claims"]]
     ours, earlier = [c for c in claims if c.registered], [c for c in claims if not c.registered]
     if ours:

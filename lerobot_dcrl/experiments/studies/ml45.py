@@ -61,6 +61,7 @@ from lerobot_dcrl.evaluation.results import Measured, ResultRow, TaskResult
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.scales import ASSUMED_PAPER_BC_STEPS, get_scale
 from lerobot_dcrl.experiments.studies.few_shot_heldout import (
+    CLAIM_HEADER,
     DERANGEMENT_SEEDS,
     EPISODES,
     POLICY_NAMES,
@@ -268,15 +269,7 @@ def markdown(report: dict) -> str:
                         for r, c in zip(cells, columns, strict=True))])  # fmt: skip
     lines += markdown_table(["task", "R_expert (episodes, expert success)", "R_random (episodes)",
                              *(f"{p} {condition(d, n)}" for p, d, n in columns)], table)  # fmt: skip
-    header = [
-        "claim",
-        "test",
-        "A ahead",
-        "B ahead",
-        "p",
-        "verdict",
-        "tasks A ahead / B ahead (sign test p, verdict)",
-    ]
+    header = list(CLAIM_HEADER)
     claims = [Claim.from_json(c) for c in report["claims"]]
     lines += ["", f"Claims (exploratory: not registered; the project's rule: {RULE}):", ""]
     lines += markdown_table(["id", *header], [[c.id, *claim_cells(c)] for c in claims])
