@@ -21,6 +21,7 @@ from lerobot_dcrl.cli_errors import arm, policy_config_checks
 from lerobot_dcrl.demos.dataset import DEMO_CONTENTS
 from lerobot_dcrl.demos.keys import MAX_DEMOS
 from lerobot_dcrl.demos.training import HISTORIES_PER_COLLECTION
+from lerobot_dcrl.lerobot_compat import LEROBOT_07
 from lerobot_dcrl.network.dcrl_network import DcrlArchitecture
 
 HISTORY_MODES = ("full", "last_k")
@@ -139,9 +140,18 @@ class DcrlConfig(PreTrainedConfig, DcrlArchitecture):
 
     push_to_hub: bool = False
 
+    if not LEROBOT_07:
+        # LeRobot 0.7's parameter storage dtype (a field of its PreTrainedConfig, saved in every config.json), declared
+        # on 0.6.1 so that a checkpoint saved with 0.7 loads there; 0.6.1 has no such setting, so only None (PyTorch's
+        # default) is accepted.
+        dtype: str | None = None
+
     def __post_init__(self):
         arm()  # under lerobot-train/lerobot-eval: this config's errors in one line
         super().__post_init__()
+        if not LEROBOT_07 and self.dtype is not None:
+            raise ValueError(f"policy.dtype={self.dtype} is LeRobot 0.7's parameter dtype; LeRobot 0.6.1 has no such "
+                             "setting (a checkpoint saved with it loads only on LeRobot 0.7)")  # fmt: skip
         with policy_config_checks():
             require_finite_numbers(self, "policy.")
             if self.history not in HISTORY_MODES:
