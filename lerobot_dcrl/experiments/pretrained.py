@@ -102,22 +102,34 @@ def training_text(
     return f"{text}. Code: {code}."
 
 
-def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, policy: str, fold: int | None,
-            overwrite: bool = False, code: str | None = None) -> Path:  # fmt: skip
-    """Copy ``checkpoint``'s files to ``output_dir`` and write its card there."""
-    from lerobot_dcrl.configuration_dcrl import DcrlConfig
-
+def _source_and_destination(checkpoint: Path, output_dir: Path, overwrite: bool) -> tuple[Path, Path]:
+    """A publisher's checked paths: a dcrl checkpoint to copy, and a destination it may write (an existing one
+    only with ``overwrite``)."""
     checkpoint, output_dir = Path(checkpoint), Path(output_dir)
     if not (checkpoint / "config.json").is_file():
         raise FileNotFoundError(f"no dcrl checkpoint at {checkpoint} (config.json is missing)")
     if output_dir.exists() and not overwrite:
         raise FileExistsError(f"{output_dir} exists; pass --overwrite=true to replace it")
+    return checkpoint, output_dir
+
+
+def _copy_checkpoint(checkpoint: Path, staging: Path) -> None:
+    """The checkpoint's files into the staging directory, less its old card and its training config."""
+    shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+
+
+def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, policy: str, fold: int | None,
+            overwrite: bool = False, code: str | None = None) -> Path:  # fmt: skip
+    """Copy ``checkpoint``'s files to ``output_dir`` and write its card there."""
+    from lerobot_dcrl.configuration_dcrl import DcrlConfig
+
+    checkpoint, output_dir = _source_and_destination(checkpoint, output_dir, overwrite)
     rows = [r for r in report["rows"] if r["benchmark"] == benchmark and r["policy"] == policy]
     if not rows:
         raise ValueError(f"the result has no rows of {benchmark}/{policy}; run demos_matter for them first")
     config = DcrlConfig.from_pretrained(checkpoint)
     with building(output_dir) as staging:
-        shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+        _copy_checkpoint(checkpoint, staging)
         write_model_card(staging, config, get_benchmark(benchmark).repo_id,
                          training_text(report, benchmark, policy, fold, code),
                          f"{measured_section(rows, fold)}\n\n{measured_with(report)}",
@@ -185,11 +197,7 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
     """Publish a policy of ``few_shot_heldout`` (one fold's) with a card measured on its held-out tasks."""
     from lerobot_dcrl.configuration_dcrl import DcrlConfig
 
-    checkpoint, output_dir = Path(checkpoint), Path(output_dir)
-    if not (checkpoint / "config.json").is_file():
-        raise FileNotFoundError(f"no dcrl checkpoint at {checkpoint} (config.json is missing)")
-    if output_dir.exists() and not overwrite:
-        raise FileExistsError(f"{output_dir} exists; pass --overwrite=true to replace it")
+    checkpoint, output_dir = _source_and_destination(checkpoint, output_dir, overwrite)
     rows = [r for r in report["rows"] if r["fold"] == fold and r["policy"] == policy and r["split"] == "test" and "step" not in r]  # fmt: skip
     if not rows:
         raise ValueError(
@@ -197,7 +205,7 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
         )
     config = DcrlConfig.from_pretrained(checkpoint)
     with building(output_dir) as staging:
-        shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+        _copy_checkpoint(checkpoint, staging)
         write_model_card(staging, config, get_benchmark("metaworld").repo_id,
                          heldout_training_text(report, policy, fold, code),
                          f"{heldout_measured_section(rows, fold)}\n\n{measured_with(report)}",
@@ -211,7 +219,7 @@ MAZE_TEST_TASKS = {"paper": "test", "hidden_goal": "test_goals"}  # the example 
 def maze_measured_section(report: dict, variant: str, policy: str) -> str:
     """The card's ``Measured`` section from ``maze_few_shot``'s rows of one variant and policy: the held-out mazes
     pooled per demonstration condition, beside the baselines on the same seeds, and the training-task cells the
-    action selection was chosen on; then the registered claims of the policy."""
+    action selection was chosen on; the claims are left to the result's Markdown."""
     rows = [ResultRow.from_json(r) for r in report["rows"] if r["variant"] == variant and r["task"] == "all"]
     ours = [r for r in rows if r["policy"] == policy]
     if not ours:
@@ -257,11 +265,7 @@ def publish_maze(checkpoint: Path, output_dir: Path, report: dict, policy: str, 
     a card of its held-out rows."""
     from lerobot_dcrl.configuration_dcrl import DcrlConfig
 
-    checkpoint, output_dir = Path(checkpoint), Path(output_dir)
-    if not (checkpoint / "config.json").is_file():
-        raise FileNotFoundError(f"no dcrl checkpoint at {checkpoint} (config.json is missing)")
-    if output_dir.exists() and not overwrite:
-        raise FileExistsError(f"{output_dir} exists; pass --overwrite=true to replace it")
+    checkpoint, output_dir = _source_and_destination(checkpoint, output_dir, overwrite)
     if len(report["variants"]) != 1:
         raise ValueError(f"the result holds the variants {report['variants']}: publish from a result of one")
     variant = report["variants"][0]
@@ -272,7 +276,7 @@ def publish_maze(checkpoint: Path, output_dir: Path, report: dict, policy: str, 
     measured = maze_measured_section(report, variant, policy)
     config = DcrlConfig.from_pretrained(checkpoint)
     with building(output_dir) as staging:
-        shutil.copytree(checkpoint, staging, ignore=shutil.ignore_patterns(CARD_FILE, "train_config.json"))
+        _copy_checkpoint(checkpoint, staging)
         saved = json.loads((staging / "config.json").read_text())
         saved["action_selection"] = selections.pop()  # what the card's rows measured
         write_text(staging / "config.json", json.dumps(saved, indent=4) + "\n")
