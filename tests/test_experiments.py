@@ -399,14 +399,16 @@ def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
     from lerobot_dcrl.experiments.scales import get_scale
     from lerobot_dcrl.rl.configuration_rl import PPOConfig
 
-    def ppo_flags(scale: str) -> list[str]:
-        flags = stages.rl_flags(
-            METAWORLD, Path("start"), Path("data"), ["reach-v3"], Path("out"), get_scale(scale).rl
-        )
+    def ppo_flags(scale: str, **recipe) -> list[str]:
+        budget = dataclasses.replace(get_scale(scale).rl, **recipe)
+        flags = stages.rl_flags(METAWORLD, Path("start"), Path("data"), ["reach-v3"], Path("out"), budget)
         return [f.replace("--ppo.", "--", 1) for f in flags if f.startswith("--ppo.")]
 
     ppo = draccus.parse(PPOConfig, args=ppo_flags("cpu"))
     assert (ppo.actor_warmup_updates, ppo.bc_coef, ppo.bc_coef_decay, ppo.target_kl) == (8, 5.0, 0.95, 0.02)
+    assert ppo.actor_learning_rate is None  # the critic's rate
+    slower = draccus.parse(PPOConfig, args=ppo_flags("cpu", actor_learning_rate=1e-5))
+    assert (slower.actor_learning_rate, slower.learning_rate) == (1e-5, 1e-4)
     smoke = draccus.parse(PPOConfig, args=ppo_flags("smoke"))
     assert (smoke.actor_warmup_updates, smoke.bc_coef, smoke.bc_coef_decay) == (0, 0.0, 1.0)
 

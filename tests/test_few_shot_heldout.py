@@ -315,6 +315,37 @@ def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_p
     )
 
 
+def test_arm_b_at_a_cpu_is_its_last_kept_checkpoint_within_a_seconds(tmp_path):
+    """B at A's CPU: of an RL stage's kept checkpoints (every 10th update and its last), the last one whose rollouts
+    and updates took no more wall seconds than arm A's extra BC; none while the stage has not run that long."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from lerobot_dcrl.experiments.studies import rl_vs_bc
+    from lerobot_dcrl.rl.checkpoint import UpdateMetrics, append_metrics
+
+    s, out = SimpleNamespace(work=tmp_path), tmp_path / "train" / "dcrl_r2"
+    required = [f.name for f in dataclasses.fields(UpdateMetrics) if f.default is dataclasses.MISSING]
+    a = rl_vs_bc.ARM_A_SECONDS
+    out.mkdir(parents=True)
+    # 30 updates of a / 20 seconds each (whole seconds: exact sums): update 20 ends exactly at A's seconds
+    for update in range(1, 31):
+        append_metrics(out, UpdateMetrics(**{**dict.fromkeys(required, 0), "update": update, "frames": 100 * update,
+                                             "rollout_s": a / 40, "update_s": a / 40}))  # fmt: skip
+        if update in (10, 30):
+            (out / "checkpoints" / f"{update:06d}" / "pretrained_model").mkdir(parents=True)
+    point = rl_vs_bc.equal_cpu_checkpoint(s, "dcrl_r2")
+    assert (point["update"], point["frames"], point["seconds"]) == (10, 1000, a / 2)
+    assert point["checkpoint"] == out / "checkpoints" / "000010" / "pretrained_model"
+    (out / "checkpoints" / "000020" / "pretrained_model").mkdir(parents=True)  # kept at exactly A's seconds
+    assert rl_vs_bc.equal_cpu_checkpoint(s, "dcrl_r2")["update"] == 20
+    short = tmp_path / "train" / "short"  # a stage that has not yet spent A's seconds
+    short.mkdir()
+    append_metrics(short, UpdateMetrics(**{**dict.fromkeys(required, 0), "update": 1, "rollout_s": a}))
+    assert rl_vs_bc.equal_cpu_checkpoint(s, "short") is None
+    assert rl_vs_bc.equal_cpu_checkpoint(s, "never_started") is None
+
+
 def test_the_registered_claims_are_decided_each_by_its_id_and_scope(heldout):
     """Every claim of results/preregistered/ten_folds.json is in the result under its id, over all the folds
     evaluated and over folds 4-10 alone (none here: not measured), the ones on dcbc_mt again with the second BC

@@ -112,15 +112,19 @@ def early_stop(bench: Benchmark, dataset: Path, out: Path, share: float) -> Path
         from lerobot_dcrl.training.early_stopping import held_out_episodes, select_checkpoint
 
         held_out = held_out_episodes(episodes_by_task(bench.repo_id, dataset), share)
-        checkpoints = {
-            int(p.name): p / PRETRAINED for p in (out / "checkpoints").iterdir() if p.name.isdigit()
-        }
+        checkpoints = kept_checkpoints(out)
         bank = DemonstrationBank.from_dataset(bench.repo_id, dataset)
         chosen = select_checkpoint(checkpoints, bank, held_out, DcrlPolicy.from_pretrained)
         path = checkpoints[chosen["selected_step"]]
         write_json(record, {"share": share, "held_out_episodes": len(held_out), **chosen,
                             "selected": str(path.relative_to(out))})  # fmt: skip
     return out / json.loads(record.read_text())["selected"]
+
+
+def kept_checkpoints(out: Path) -> dict[int, Path]:
+    """Step (or RL update) -> ``checkpoints/<number>/pretrained_model`` of a run's kept checkpoints (lerobot-train's,
+    REPTILE's and lerobot-dcrl-rl's layout; ``last`` is left out)."""
+    return {int(p.name): p / PRETRAINED for p in (out / "checkpoints").iterdir() if p.name.isdigit()}
 
 
 # -- training -----------------------------------------------------------------------------------------------
@@ -193,6 +197,7 @@ class RLBudget:
     actor_warmup_updates: int = 0
     bc_coef: float = 0.0
     bc_coef_decay: float = 1.0
+    actor_learning_rate: float | None = None  # --ppo.actor_learning_rate (None: the critic's, learning_rate)
 
 
 def rl_flags(
@@ -206,6 +211,7 @@ def rl_flags(
             f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}",
             *([f"--ppo.actor_warmup_updates={budget.actor_warmup_updates}"] if budget.actor_warmup_updates else []),
             *([f"--ppo.bc_coef={budget.bc_coef}", f"--ppo.bc_coef_decay={budget.bc_coef_decay}"] if budget.bc_coef else []),
+            *([f"--ppo.actor_learning_rate={budget.actor_learning_rate}"] if budget.actor_learning_rate else []),
             *bench.rl_options, f"--use_async_envs={str(budget.async_envs).lower()}",
             "--env_eval_freq=0", *options, *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
             f"--output_dir={out}"]  # fmt: skip

@@ -6,6 +6,9 @@ From fold 1's DCBC+MT checkpoint (the start: ``lerobot-train``, 1,200 x 256 at t
     B       the ``cpu`` scale's RL stage from the start (``lerobot-dcrl-rl``; fold 1's ``dcrl``), its frames chosen
             to cost about the CPU seconds of A's 1,200 extra steps
     and the no-demonstration policy: its BC checkpoint and its continuation by the same RL stage.
+    B at A's CPU (reported, not registered): B's last kept checkpoint whose rollouts and updates took no more wall
+    seconds than A's extra steps (``equal_cpu_checkpoint``): B's frames are fixed by the registration, and a
+    recipe whose updates run more minibatches spends more CPU on them than A.
 
 Every cell is the held-out experiment's own (``few_shot_heldout.evaluate_cell``: deterministic actions, seeds
 1000 + i, so cells pair episode by episode, and cached where that experiment reads them): own n = 1 on the 45
@@ -93,6 +96,27 @@ CLAIMS = (  # (registered id, claim, A arm, B arm, split, kind)
 )  # fmt: skip
 ALSO_REPORTED = (  # (id, claim, A arm, B arm, split): exploratory
     (
+        "rl_at_a_cpu_beats_start_train",
+        "B at A's CPU beats its start on the 45 training tasks (own n=1)",
+        "B_at_A_cpu",
+        "start",
+        "train",
+    ),
+    (
+        "rl_at_a_cpu_beats_more_bc_heldout",
+        "B at A's CPU beats A on the 5 held-out tasks (own n=1)",
+        "B_at_A_cpu",
+        "A",
+        "test",
+    ),
+    (
+        "more_bc_beats_rl_at_a_cpu_train",
+        "A beats B at A's CPU on the 45 training tasks (own n=1)",
+        "A",
+        "B_at_A_cpu",
+        "train",
+    ),
+    (
         "more_bc_beats_start_train",
         "A beats its start on the 45 training tasks (own n=1)",
         "A",
@@ -135,6 +159,35 @@ def trainers(s: Setting, rnd: Round) -> dict:
             "no_demo_rl", s.bc("no_demonstration_bc", train, "--policy.max_demos=0")
         ),
     }
+
+
+def equal_cpu_checkpoint(s: Setting, stage: str) -> dict | None:
+    """Arm B at arm A's CPU: the kept checkpoint (every ``save_freq``-th update) of the most RL whose rollouts and
+    updates took no more wall seconds than A's extra BC (``ARM_A_SECONDS``), as {update, frames, seconds,
+    checkpoint}; None until the stage has run past A's seconds. A check of the registered comparison's premise
+    (arm B's 1.6 M frames can cost more than A: round 2's updates run more minibatches), reported, not
+    registered."""
+    out = s.work / "train" / stage
+    curve = rl_curve(s, stage) if metrics_file(out).is_file() else []
+    if not curve or curve[-1]["seconds"] <= ARM_A_SECONDS:
+        return None
+    kept = stages.kept_checkpoints(out)
+    within = [p for p in curve if p["seconds"] <= ARM_A_SECONDS and p["update"] in kept]
+    if not within:
+        return None
+    point = within[-1]
+    return {"update": point["update"], "frames": point["frames"], "seconds": point["seconds"],
+            "checkpoint": kept[point["update"]]}  # fmt: skip
+
+
+def evaluate_equal_cpu(s: Setting, rnd: Round) -> dict[tuple[str, str], dict]:
+    """The cells of arm B at A's CPU (``equal_cpu_checkpoint``), on both splits; none before B has run that long."""
+    point = equal_cpu_checkpoint(s, rnd.stages["B"])
+    if point is None:
+        return {}
+    name = f"{rnd.cells['B']}_at_a_cpu"
+    return {("B_at_A_cpu", split): evaluate_cell(s, name, point["checkpoint"], split, "own", 1, name)
+            for split in ("train", "test")}  # fmt: skip
 
 
 def evaluate(s: Setting, part: str, rnd: Round, finished_only: bool = False) -> dict[tuple[str, str], dict]:
@@ -183,7 +236,11 @@ def claims(cells: dict[tuple[str, str], dict]) -> list[Claim]:
 def write_results(s: Setting, results: Path, rnd: Round, finished_only: bool = False) -> dict:
     """Run (or resume) every arm and cell of the round, then write the result; ``finished_only``: the result of
     what has finished so far (an RL arm still training is left out, its claim "not measured")."""
-    cells = {**evaluate(s, "static", rnd), **evaluate(s, "rl", rnd, finished_only)}
+    cells = {
+        **evaluate(s, "static", rnd),
+        **evaluate(s, "rl", rnd, finished_only),
+        **evaluate_equal_cpu(s, rnd),
+    }
     rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
              "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes.columns} for t, r in per_task.items()}}
             for (arm, split), per_task in cells.items()]  # fmt: skip
@@ -196,14 +253,21 @@ def write_results(s: Setting, results: Path, rnd: Round, finished_only: bool = F
                     "arm_a_extra_bc_steps": s.scale.bc.steps, "arm_a_seconds": ARM_A_SECONDS,
                     "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": seconds["B"],
                     "arm_b_finished": ("B", "train") in cells, "no_demo_rl_seconds": seconds.get("no_demo_rl"),
-                    "no_demo_rl_finished": ("no_demo_rl", "train") in cells},
+                    "no_demo_rl_finished": ("no_demo_rl", "train") in cells,
+                    "arm_b_at_a_cpu": equal_cpu_json(s, rnd)},
         "lerobot_version": str(LEROBOT_VERSION),
     }  # fmt: skip
     write_result(results, report, markdown(report), figure)
     return report
 
 
+def equal_cpu_json(s: Setting, rnd: Round) -> dict | None:
+    point = equal_cpu_checkpoint(s, rnd.stages["B"])
+    return None if point is None else {**point, "checkpoint": str(point["checkpoint"].relative_to(s.work))}
+
+
 ARM_NAMES = {"start": "start: DCBC+MT, 1,200 BC steps", "A": "A: BC to 2,400 steps", "B": "B: + the RL stage",
+             "B_at_A_cpu": "B at A's CPU: its kept checkpoint within A's seconds",
              "no_demo_bc": "no-demonstration BC", "no_demo_rl": "no-demonstration BC + the RL stage"}  # fmt: skip
 
 
@@ -225,7 +289,14 @@ def markdown(report: dict) -> str:
         f"({b['arm_a_seconds'] / 60:.0f} min beside another lane); arm B: {b['arm_b_frames']:,} RL frames "
         f"({b['arm_b_seconds'] / 60:.0f} min of rollouts and updates beside another lane). Deterministic actions, "
         f"seeds 1000 + i in every cell (paired); success with its 95% Wilson interval; floor: episodes solved at "
-        f"their first step. LeRobot {report['lerobot_version']}.",
+        f"their first step. LeRobot {report['lerobot_version']}."
+        + (
+            f" B at A's CPU (not registered: a check of the comparison's premise): B's checkpoint after update "
+            f"{e['update']} ({e['frames']:,} frames, {e['seconds'] / 60:.0f} min), the last kept one within A's "
+            f"{b['arm_a_seconds'] / 60:.0f} min."
+            if (e := b.get("arm_b_at_a_cpu"))
+            else ""
+        ),
         "",
         *markdown_table(["arm", "tasks", "floor", "success [95% CI]", "episodes"], table),
         "",
@@ -256,12 +327,14 @@ def figure(report: dict, png: Path) -> Path:
             [p["seconds"] / 60 for p in curve], [p["success"] for p in curve], "-", alpha=0.7, label=label
         )
     b = report["budgets"]
+    equal_cpu = b.get("arm_b_at_a_cpu") or {"seconds": 0}
     minutes = {"start": 0, "A": b["arm_a_seconds"] / 60, "B": (b["arm_b_seconds"] or 0) / 60, "no_demo_bc": 0,
-               "no_demo_rl": (b["no_demo_rl_seconds"] or 0) / 60}  # fmt: skip
+               "no_demo_rl": (b["no_demo_rl_seconds"] or 0) / 60, "B_at_A_cpu": equal_cpu["seconds"] / 60}  # fmt: skip
     for arm, marker in (
         ("start", "ks"),
         ("A", "bo"),
         ("B", "r^"),
+        ("B_at_A_cpu", "m^"),
         ("no_demo_bc", "gs"),
         ("no_demo_rl", "gv"),
     ):
