@@ -38,6 +38,27 @@ def test_the_random_policys_reference_replays_on_its_seeds():
     assert first == again and first[0] != first[1] and all(map(math.isfinite, first))
 
 
+def test_the_random_policys_episode_starts_where_the_protocols_episode_of_its_seed_does(exported_root):
+    """R_random's episode of seed s and the protocol's (the env with its demonstrations, reset with s) start from
+    the same state: the demonstrations are drawn after the env's own reset; another seed starts elsewhere."""
+    from lerobot_dcrl.demos.source import DEMOS
+    from lerobot_dcrl.envs.demonstrations import make_env_with_demonstrations
+
+    protocol = make_env_with_demonstrations(METAWORLD, "reach-v3", n_demos=1, demo_repo_id=METAWORLD.repo_id,
+                                            demo_root=str(exported_root), render_frames=False)  # fmt: skip
+    reference = METAWORLD.make_env("reach-v3", render_frames=False)  # what random_policy_returns resets
+    try:
+        for seed in (1000, 1001):
+            with_demos, _ = protocol.reset(seed=seed)
+            alone, _ = reference.reset(seed=seed)
+            assert with_demos[DEMOS].any()  # a demonstration came with it
+            np.testing.assert_array_equal(with_demos["agent_pos"], alone["agent_pos"])
+        assert not np.array_equal(protocol.reset(seed=1000)[0]["agent_pos"], alone["agent_pos"])
+    finally:
+        protocol.close()
+        reference.close()
+
+
 def test_a_bad_scale_is_one_line(capsys):
     with pytest.raises(SystemExit) as exit_:
         ml45.main(["--scale=huge"])

@@ -64,8 +64,9 @@ def read_provenance(root: str | Path) -> dict:
 
 
 def demonstrator_figures(root: str | Path, tasks: list[str] | None = None) -> dict[str, dict[str, float]]:
-    """Per task (all, or ``tasks``), the demonstrators' success rate and mean (discounted) return over the
-    episodes they attempted, from the exporter's provenance record."""
+    """Per task (all, or ``tasks``), from the exporter's provenance record: the demonstrators' success rate over
+    the episodes they attempted, and the mean (discounted) return over the episodes kept in the dataset (all of
+    them attempted when failures are kept, the successful ones otherwise)."""
     return {
         task: {
             "success": r["successes"] / r["attempted"],
