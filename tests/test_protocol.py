@@ -71,6 +71,9 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
                                               "episodes"}  # fmt: skip
         assert len(per_n["across_tasks"]["success"]["ci95"]) == 2
 
+    from lerobot_dcrl.evaluation.protocol import policy_fingerprint
+
+    assert results["settings"]["policy_sha256"] == policy_fingerprint(maze_checkpoint)  # what it measured
     info = lerobot_eval(
         maze_checkpoint, tmp_path / "eval", *env_args, "--env.n_demos=2", "--env.render_size=32"
     )
@@ -95,6 +98,45 @@ def test_protocol_numbers_are_lerobot_evals_and_a_rerun_resumes(maze_checkpoint,
     run_cli(protocol)  # every (n, task) pair is done: nothing is evaluated again
     assert json.loads((tmp_path / "protocol.json").read_text())["per_n"] == results["per_n"]
     assert (tmp_path / "protocol.json").stat().st_mtime_ns == before
+
+
+def test_results_of_another_checkpoint_are_neither_resumed_nor_reused(tmp_path, monkeypatch):
+    """A protocol.json records the sha256 of the weights it measured; resuming it (``run_protocol``) or reusing it
+    as a cached cell (``stages.protocol``) with another checkpoint is refused in one line, before anything runs and
+    without touching the file; the same weights, or a file older than the fingerprint, go on."""
+    import hashlib
+    from pathlib import Path
+
+    from lerobot_dcrl.envs.benchmarks import MAZE
+    from lerobot_dcrl.evaluation.protocol import policy_fingerprint, protocol_config, run_protocol
+    from lerobot_dcrl.experiments import stages
+
+    checkpoint = Path(__file__).parent.parent / "pretrained" / "dcrl_maze_cpu"
+    fingerprint = policy_fingerprint(checkpoint)
+    assert fingerprint == hashlib.sha256((checkpoint / "model.safetensors").read_bytes()).hexdigest()
+    assert policy_fingerprint("lerobot/some_hub_id") is None  # nothing local to compare
+    stored = tmp_path / "protocol.json"
+    flags = ["--env.type=dcrl_maze", "--env.task=MAP51", "--n_demos=[0]", f"--output_dir={tmp_path}"]
+    ran = []
+    monkeypatch.setattr(stages, "run", lambda *a, **k: ran.append(a))
+    budget = stages.EvalBudget(episodes=1, batch_size=1)
+    for recorded, refused in (("0" * 64, True), (fingerprint, False), (None, False)):
+        settings = {} if recorded is None else {"policy_sha256": recorded}
+        stored.write_text(json.dumps({"per_n": {}, "settings": settings}))
+        before = stored.read_bytes()
+        if refused:
+            with pytest.raises(
+                ValueError,
+                match=r"protocol.json holds results of another checkpoint \(weights sha256 000000000000\.\.\., this one's ",
+            ):
+                run_protocol(protocol_config(checkpoint, flags))
+            with pytest.raises(ValueError, match="holds results of another checkpoint"):
+                stages.protocol(MAZE, checkpoint, None, ["MAP51"], [0], tmp_path, budget)
+            assert stored.read_bytes() == before and not ran
+        else:
+            stages.protocol(MAZE, checkpoint, None, ["MAP51"], [0], tmp_path, budget)  # not complete: it runs
+            assert len(ran) == 1
+            ran.clear()
 
 
 def test_a_policy_is_required(maze_root):

@@ -22,8 +22,10 @@ conditions or policies evaluated with the same seeds compare episode by episode 
 """
 
 import dataclasses
+import hashlib
 import json
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -222,6 +224,30 @@ def check_every_n(cfg: ProtocolConfig, names: list[str]) -> None:
         check_demonstrations(list(dict.fromkeys(demo_tasks[t] for t in names)), cfg.env, largest)
 
 
+POLICY_FINGERPRINT = (
+    "policy_sha256"  # a protocol.json's settings: the sha256 of the evaluated checkpoint's weights
+)
+
+
+def policy_fingerprint(policy_path: str | Path) -> str | None:
+    """The sha256 of a local checkpoint's weights (its ``model.safetensors``); None for a Hub id or a directory
+    without them (nothing to compare)."""
+    weights = Path(policy_path) / "model.safetensors"
+    return hashlib.sha256(weights.read_bytes()).hexdigest() if weights.is_file() else None
+
+
+def require_same_policy(stored: Mapping, fingerprint: str | None, where: Path) -> None:
+    """Refuse to resume or reuse the results ``stored`` (a protocol.json at ``where``) for another checkpoint than
+    the one they were measured with: a stage trained again into the same directory (``checkpoints/last``) has the
+    same path and other weights. Results written before fingerprints were recorded are accepted."""
+    before = stored.get("settings", {}).get(POLICY_FINGERPRINT)
+    if before and fingerprint and before != fingerprint:
+        raise ValueError(
+            f"{where} holds results of another checkpoint (weights sha256 {before[:12]}..., this one's "
+            f"{fingerprint[:12]}...): give another --output_dir, or move that one aside"
+        )
+
+
 def run_protocol(cfg: ProtocolConfig) -> dict:
     """All (n, task) pairs not yet in ``output_dir/protocol.json``; returns the completed results."""
     from lerobot.envs.factory import make_env
@@ -230,9 +256,11 @@ def run_protocol(cfg: ProtocolConfig) -> dict:
     cfg.validate()
     output = Path(cfg.output_dir) / RESULTS_FILE
     results = json.loads(output.read_text()) if output.is_file() else {"per_n": {}}
+    fingerprint = policy_fingerprint(cfg.policy.pretrained_path)
+    require_same_policy(results, fingerprint, output)  # a resumed evaluation: the same checkpoint's episodes
     results["settings"] = {
         "policy": str(cfg.policy.pretrained_path), "env": cfg.env.type, "task": cfg.env.task,
-        "n_episodes": cfg.eval.n_episodes, "seed": cfg.seed, "gamma": cfg.gamma,
+        "n_episodes": cfg.eval.n_episodes, "seed": cfg.seed, "gamma": cfg.gamma, POLICY_FINGERPRINT: fingerprint,
     }  # fmt: skip
     names = config_tasks(cfg.env)
     check_every_n(cfg, names)  # before the first episode: not after finishing the smaller n

@@ -20,6 +20,7 @@ from tqdm import tqdm
 from lerobot_dcrl.atomic import exclusive, write_json
 from lerobot_dcrl.demos.dataset import PROVENANCE_FILE, read_provenance
 from lerobot_dcrl.envs.benchmarks import Benchmark
+from lerobot_dcrl.evaluation.protocol import policy_fingerprint, require_same_policy
 from lerobot_dcrl.evaluation.results import ProtocolResult
 from lerobot_dcrl.lerobot_compat import tracking_off_flags
 
@@ -320,6 +321,8 @@ def protocol(
     typed (``ProtocolResult``; ``.stored``: the file as written).
     ``in_process``: run it in this process (no second LeRobot start-up, ~10 s; for many short evaluations)."""
     results = out / "protocol.json"
+    if results.is_file():  # cached: only the same checkpoint's (a stage trained again keeps its path)
+        require_same_policy(json.loads(results.read_text()), policy_fingerprint(policy), results)
     complete = results.is_file() and all(ProtocolResult.load(results).covers(n, tasks) for n in n_demos)
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
