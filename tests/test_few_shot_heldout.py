@@ -315,6 +315,35 @@ def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_p
     )
 
 
+def test_the_bc_policies_alone_are_evaluated_without_any_rl_stage(heldout, tmp_path, monkeypatch):
+    """``--policies='[dcbc_mt,no_demo_bc]'``: the folds' BC policies evaluated while their RL stages wait (none is
+    run), the claims on DCRL "not measured", the ones on DCBC+MT decided as in the whole result."""
+    from lerobot_dcrl.experiments import stages
+
+    root, whole = heldout
+    monkeypatch.setattr(
+        stages, "reinforcement_learning", lambda *a, **k: pytest.fail("an RL stage was reached")
+    )
+    results = tmp_path / "bc_only"
+    few_shot_heldout.main(["--folds=[1]", "--scale=smoke", f"--work_root={root}", f"--results={results}",
+                           "--policies=[dcbc_mt,no_demo_bc]"])  # fmt: skip
+    report = json.loads(results.with_suffix(".json").read_text())
+    assert {r["policy"] for r in report["rows"]} == {"dcbc_mt", "no_demo_bc"}
+    claims = [Claim.from_json(c) for c in report["claims"] if c["registered"]]
+    everything = [Claim.from_json(c) for c in json.loads(whole.with_suffix(".json").read_text())["claims"]]
+    decided = {
+        (c.id, c.details["scope"], c.details.get("policy")): c.verdict for c in everything if c.registered
+    }
+    for c in claims:
+        key = (c.id, c.details["scope"], c.details.get("policy"))
+        if c.details.get("policy") == "dcbc_mt" and c.id.startswith("own1_"):
+            assert c.verdict == decided[key]
+        if c.details.get("policy") == "dcrl" or c.id.startswith("dcrl_"):
+            assert c.verdict == "not measured", key
+    with pytest.raises(SystemExit):
+        few_shot_heldout.main(["--policies=[dcbc]"])
+
+
 def test_arm_b_at_a_cpu_is_its_last_kept_checkpoint_within_a_seconds(tmp_path):
     """B at A's CPU: of an RL stage's kept checkpoints (every 10th update and its last), the last one whose rollouts
     and updates took no more wall seconds than arm A's extra BC; none while the stage has not run that long."""

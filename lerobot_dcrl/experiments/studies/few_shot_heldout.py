@@ -751,10 +751,14 @@ def figure(report: dict, png: Path) -> Path:
     return save_figure(fig, png, dpi=120)
 
 
-def write_results(settings: list[Setting], results: Path) -> dict:
+def write_results(
+    settings: list[Setting], results: Path, policies: tuple[str, ...] = tuple(POLICY_NAMES)
+) -> dict:
+    """Train (cached) and evaluate (cached) every fold's ``policies``, decide the claims (a claim whose cells are
+    missing reads "not measured"), write ``<results>.json``, ``.md`` and ``.png``."""
     for s in settings[1:]:
         share_export(settings[0], s)
-    cells = [cell for s in settings for cell in fold_cells(s, curve=s.fold == CURVE_FOLD)]
+    cells = [cell for s in settings for cell in fold_cells(s, curve=s.fold == CURVE_FOLD, policies=policies)]
     derangements = {s.fold: family_derangement(s.test_tasks, s.bench.task_family, 0) for s in settings}
     if cells and any(c.split == "train" for c in cells):
         s = settings[0]
@@ -787,8 +791,15 @@ class FewShotHeldoutConfig:
     work_root: Path = Path("outputs/experiments")
     # The result's path without its suffix: <results>.json, .md and .png.
     results: Path = Path("results/few_shot_metaworld")
+    # The policies trained and evaluated (all by default): e.g. --policies='[dcbc_mt,no_demo_bc]' evaluates the BC
+    # policies of folds whose RL stages have not run (their claims read "not measured"; nothing RL is trained).
+    policies: list[str] = field(default_factory=lambda: list(POLICY_NAMES))
 
     def __post_init__(self):
+        if unknown := sorted(set(self.policies) - set(POLICY_NAMES)):
+            raise ValueError(
+                f"unknown policies {unknown}: the held-out experiment's are {list(POLICY_NAMES)}"
+            )
         if not self.folds:
             raise ValueError("--folds is empty: give Meta-World folds, e.g. --folds='[1,2,3]'")
         if repeated := sorted({k for k in self.folds if self.folds.count(k) > 1}):
@@ -803,7 +814,7 @@ def main(argv: list[str] | None = None) -> None:
     settings = [
         setting_for("metaworld", fold, config.scale, config.work_root, "cpu") for fold in config.folds
     ]
-    print(markdown(write_results(settings, config.results)))
+    print(markdown(write_results(settings, config.results, tuple(config.policies))))
 
 
 if __name__ == "__main__":
