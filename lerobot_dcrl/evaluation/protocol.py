@@ -224,9 +224,8 @@ def check_every_n(cfg: ProtocolConfig, names: list[str]) -> None:
         check_demonstrations(list(dict.fromkeys(demo_tasks[t] for t in names)), cfg.env, largest)
 
 
-POLICY_FINGERPRINT = (
-    "policy_sha256"  # a protocol.json's settings: the sha256 of the evaluated checkpoint's weights
-)
+# a protocol.json's settings: the sha256 of the evaluated checkpoint's weights
+POLICY_FINGERPRINT = "policy_sha256"
 
 
 def policy_fingerprint(policy_path: str | Path) -> str | None:
