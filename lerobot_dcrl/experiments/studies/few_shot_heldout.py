@@ -357,9 +357,12 @@ def against_other(policy: str, own1: list[Cell], cells: list[Cell]) -> list[Clai
 
 
 def level_claim(claim_id: str, sentence: str, cells: list[Cell], level: float) -> Claim:
-    """ "The pooled success is at least ``level``": a two-sided binomial test against it, the same rule."""
+    """ "The pooled success is at least ``level``": a two-sided binomial test against it, the same rule
+    (``not measured`` without cells)."""
     from scipy.stats import binomtest
 
+    if not cells:
+        return Claim(claim_id, sentence, paired.NOT_MEASURED, test=f"binomial test against {level:.0%}")
     measured = Measured.pooled(t for c in cells for t in c.per_task.values())
     episodes, successes = measured.episodes, measured.successes
     p_value = float(binomtest(successes, episodes, level).pvalue)
@@ -439,8 +442,7 @@ def registered_claims(cells: list[Cell]) -> list[Claim]:
             "dcrl_not_below_dcbc_mt", "dcrl is not below dcbc_mt with own n=1 (held out)", beats)))  # fmt: skip
         for policy in ("dcrl", "dcbc_mt"):
             text = f"{policy}: own n=1 succeeds at least {TARGET_OWN_MEAN:.0%} (held out)"
-            level = (level_claim("own1_mean_at_least_40", text, own1[policy], TARGET_OWN_MEAN) if own1[policy]
-                     else Claim("own1_mean_at_least_40", text, paired.NOT_MEASURED))  # fmt: skip
+            level = level_claim("own1_mean_at_least_40", text, own1[policy], TARGET_OWN_MEAN)
             claims.append(registered("own1_mean_at_least_40", scope, level, policy=policy,
                                      deciding=policy == "dcrl"))  # fmt: skip
     steps = {c.step for c in cells if c.step is not None and c.fold in BUDGET_FOLDS}
@@ -507,13 +509,15 @@ def claims_and_summary(cells: list[Cell], folds: list[int]) -> tuple[list[Claim]
         claims.append(paired_claim("dcbc_mt_train_own1_beats_other1", "dcbc_mt: own n=1 beats other n=1 (training tasks)", train,
                                    _find(cells, split="train", policy="dcbc_mt", demos="other", n=1)))  # fmt: skip
 
-    def mean(policy: str, demos: str, n: int) -> float:
-        return float(np.mean([t.success.mean for c in _find(cells, policy=policy, demos=demos, n=n, **test)
-                              for t in c.per_task.values()]))  # fmt: skip
+    def mean(policy: str, demos: str, n: int) -> float | None:  # None: the policy was not evaluated
+        rates = [t.success.mean for c in _find(cells, policy=policy, demos=demos, n=n, **test)
+                 for t in c.per_task.values()]  # fmt: skip
+        return float(np.mean(rates)) if rates else None
 
     own_vs_other = find_claim(claims, "dcrl_own1_beats_other3")
+    heldout_tasks = len({(c.fold, task) for c in _find(cells, **test) for task in c.per_task})
     summary = {
-        "folds": folds, "heldout_tasks": own_vs_other.tasks, "policy": "dcrl",
+        "folds": folds, "heldout_tasks": heldout_tasks, "policy": "dcrl",
         "own_n1_mean": mean("dcrl", "own", 1), "other_n3_mean": mean("dcrl", "other", 3),
         "none_mean": mean("dcrl", "none", 0), "no_demo_mean": mean("no_demo", "none", 0),
         "tasks_own_beats_other": own_vs_other.tasks_a_ahead, "p_own_vs_other": own_vs_other.p_value,
@@ -692,10 +696,13 @@ def markdown(report: dict) -> str:
     else:
         lines += ["", f"Claims (the project's rule: {RULE}):", ""]
     lines += markdown_table(header, [claim_cells(c) for c in earlier])
-    s = summary
-    lines += ["", f"Mean over the {s['heldout_tasks']} held-out tasks (DCRL): own n=1 {s['own_n1_mean']:.1%}, other "
-              f"n=3 {s['other_n3_mean']:.1%}, none {s['none_mean']:.1%}; the no-demonstration policy "
-              f"{s['no_demo_mean']:.1%}; DCBC+MT own n=1 {s['dcbc_mt_own_n1_mean']:.1%}. The paper: "
+    s = {
+        k: ("not measured" if v is None else f"{v:.1%}") if k.endswith("_mean") else v
+        for k, v in summary.items()
+    }
+    lines += ["", f"Mean over the {s['heldout_tasks']} held-out tasks (DCRL): own n=1 {s['own_n1_mean']}, other "
+              f"n=3 {s['other_n3_mean']}, none {s['none_mean']}; the no-demonstration policy "
+              f"{s['no_demo_mean']}; DCBC+MT own n=1 {s['dcbc_mt_own_n1_mean']}. The paper: "
               f"{PAPER['dcrl_own_n1_mean']:.0%} and {PAPER['no_demo_mean']:.0%} ({PAPER['source']}).", "",
               "The unrelated-task mapping (`other`), per fold: " + "; ".join(
                   f"fold {fold}: " + ", ".join(f"{a} <- {b}" for a, b in m.items())
