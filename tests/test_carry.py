@@ -30,12 +30,17 @@ def test_pack_carries_the_newest_checkpoint_and_evaluations_and_follows_the_run(
     (work / "data" / "plain" / "episodes.parquet").write_text("a dataset")
     (work / "eval" / "cell").mkdir(parents=True)
     (work / "eval" / "cell" / "protocol.json").write_text("{}")
+    # a cell of the kept checkpoint 000200 (measured where the work root was elsewhere): that checkpoint goes too
+    (work / "eval" / "at_200").mkdir(parents=True)
+    measured = "/elsewhere/outputs/setting/train/dcrl/checkpoints/000200/pretrained_model"
+    (work / "eval" / "at_200" / "protocol.json").write_text(f'{{"settings": {{"policy": "{measured}"}}}}')
     (work / "train" / "dcrl.log").write_text("a log")
     runs = tmp_path / "runs"
 
     assert carry.pack(tmp_path / "outputs", ["setting"], runs, keep_steps=[100]) > 0
     carried = {p.relative_to(runs / "setting").as_posix() for p in runs.rglob("*") if p.is_file()}
-    assert carried == {"train/dcrl/metrics.jsonl", "eval/cell/protocol.json",
+    assert carried == {"train/dcrl/metrics.jsonl", "eval/cell/protocol.json", "eval/at_200/protocol.json",
+                       "train/dcrl/checkpoints/000200/pretrained_model/weights.safetensors",
                        "train/dcrl/checkpoints/000300/pretrained_model/weights.safetensors",
                        "train/dcrl/checkpoints/000300/training_state/weights.safetensors",
                        "train/dcrl/checkpoints/000100/pretrained_model/weights.safetensors"}  # fmt: skip
@@ -54,6 +59,7 @@ def test_pack_carries_the_newest_checkpoint_and_evaluations_and_follows_the_run(
     checkpoints = runs / "setting" / "train" / "dcrl" / "checkpoints"
     assert sorted(p.relative_to(checkpoints).as_posix() for p in checkpoints.rglob("*") if p.is_file()) == [
         "000100/pretrained_model/weights.safetensors",
+        "000200/pretrained_model/weights.safetensors",
         "000400/pretrained_model/weights.safetensors",
         "000500/pretrained_model/weights.safetensors",
         "000500/training_state/weights.safetensors",

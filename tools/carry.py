@@ -10,6 +10,8 @@ directory,
     train/<stage>/checkpoints/last  (+ target)   the newest checkpoint, with its training state: a stage
                                                  stopped mid-way resumes from it
     train/<stage>/checkpoints/<k>/pretrained_model   the budget curve's steps (``few_shot_heldout.curve_steps``)
+                                                 and every kept checkpoint a cached evaluation measured (its
+                                                 ``protocol.json``'s policy: e.g. an RL arm at another arm's CPU)
     eval/**                                      every cached evaluation (the protocol's per-task results)
 
 into ``--into`` (a folder to commit, e.g. ``runs/``; a file the stage changed since, such as its ``last``
@@ -21,6 +23,7 @@ stay behind; a checkpoint the pack carried as an earlier ``last`` is removed fro
     python tools/carry.py --action=restore --into=runs
 """
 
+import json
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -57,9 +60,26 @@ def _copy_tree(source: Path, target: Path) -> int:
     )
 
 
+def evaluated_checkpoints(work: Path) -> list[Path]:
+    """The kept checkpoints of ``work`` (``train/<stage>/checkpoints/<k>/pretrained_model``) that a cached
+    evaluation measured: the policy its ``protocol.json`` names, found by its path from ``train/`` (the work root
+    may have been elsewhere); the checkpoints a new machine needs to check those cells against (their weights'
+    fingerprint) and to re-derive which checkpoint a study evaluated."""
+    found = set()
+    for result in (work / "eval").rglob("protocol.json") if (work / "eval").is_dir() else ():
+        policy = json.loads(result.read_text()).get("settings", {}).get("policy")
+        parts = Path(policy).parts if policy else ()
+        if "train" not in parts:
+            continue
+        candidate = work.joinpath(*parts[len(parts) - 1 - parts[::-1].index("train") :])
+        if candidate.parent.name.isdigit() and candidate.is_dir():
+            found.add(candidate)
+    return sorted(found)
+
+
 def carried_files(work: Path, keep_steps: list[int]) -> list[Path]:
     """The files of ``work`` (one setting's directory) that ``pack`` carries, relative to it."""
-    files = []
+    files = [p for kept in evaluated_checkpoints(work) for p in kept.rglob("*") if p.is_file()]
     for stage in sorted(p for p in (work / "train").glob("*") if p.is_dir()):
         files += [stage / name for name in STAGE_FILES if (stage / name).is_file()]
         checkpoints = stage / "checkpoints"
