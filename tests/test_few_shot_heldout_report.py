@@ -10,7 +10,6 @@ from lerobot_dcrl.evaluation.results import TaskResult
 from lerobot_dcrl.experiments.cli import setting_for
 from lerobot_dcrl.experiments.studies import few_shot_heldout
 
-
 BUDGET = {"bc_steps": 1200, "bc_batch_size": 256}
 
 
