@@ -321,9 +321,10 @@ def protocol(
     typed (``ProtocolResult``; ``.stored``: the file as written).
     ``in_process``: run it in this process (no second LeRobot start-up, ~10 s; for many short evaluations)."""
     results = out / "protocol.json"
-    if results.is_file():  # cached: only the same checkpoint's (a stage trained again keeps its path)
-        require_same_policy(json.loads(results.read_text()), policy_fingerprint(policy), results)
-    complete = results.is_file() and all(ProtocolResult.load(results).covers(n, tasks) for n in n_demos)
+    cached = json.loads(results.read_text()) if results.is_file() else None
+    if cached is not None:  # only the same checkpoint's (a stage trained again keeps its path)
+        require_same_policy(cached, policy_fingerprint(policy), results)
+    complete = cached is not None and all(ProtocolResult.from_json(cached).covers(n, tasks) for n in n_demos)
     if not complete:
         demo_args = [f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={demos}"] if demos else []
         flags = [*bench.env_args, f"--env.task={','.join(tasks)}", *demo_args, f"--n_demos={json.dumps(n_demos)}",

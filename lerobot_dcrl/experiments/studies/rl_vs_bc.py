@@ -180,9 +180,9 @@ def equal_cpu_checkpoint(s: Setting, stage: str) -> dict | None:
             "checkpoint": kept[point["update"]]}  # fmt: skip
 
 
-def evaluate_equal_cpu(s: Setting, rnd: Round) -> dict[tuple[str, str], dict]:
-    """The cells of arm B at A's CPU (``equal_cpu_checkpoint``), on both splits; none before B has run that long."""
-    point = equal_cpu_checkpoint(s, rnd.stages["B"])
+def evaluate_equal_cpu(s: Setting, rnd: Round, point: dict | None) -> dict[tuple[str, str], dict]:
+    """The cells of arm B at A's CPU (``point``: ``equal_cpu_checkpoint``), on both splits; none before B has run
+    that long."""
     if point is None:
         return {}
     name = f"{rnd.cells['B']}_at_a_cpu"
@@ -239,7 +239,7 @@ def write_results(s: Setting, results: Path, rnd: Round, finished_only: bool = F
     cells = {
         **evaluate(s, "static", rnd),
         **evaluate(s, "rl", rnd, finished_only),
-        **evaluate_equal_cpu(s, rnd),
+        **evaluate_equal_cpu(s, rnd, equal_cpu := equal_cpu_checkpoint(s, rnd.stages["B"])),
     }
     rows = [{"arm": arm, "split": split, **Measured.pooled(per_task.values()).row(),
              "per_task": {t: {**Measured.pooled([r]).row(), "outcomes": r.outcomes.columns} for t, r in per_task.items()}}
@@ -254,16 +254,12 @@ def write_results(s: Setting, results: Path, rnd: Round, finished_only: bool = F
                     "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": seconds["B"],
                     "arm_b_finished": ("B", "train") in cells, "no_demo_rl_seconds": seconds.get("no_demo_rl"),
                     "no_demo_rl_finished": ("no_demo_rl", "train") in cells,
-                    "arm_b_at_a_cpu": equal_cpu_json(s, rnd)},
+                    "arm_b_at_a_cpu": None if equal_cpu is None else
+                    {**equal_cpu, "checkpoint": str(equal_cpu["checkpoint"].relative_to(s.work))}},
         "lerobot_version": str(LEROBOT_VERSION),
     }  # fmt: skip
     write_result(results, report, markdown(report), figure)
     return report
-
-
-def equal_cpu_json(s: Setting, rnd: Round) -> dict | None:
-    point = equal_cpu_checkpoint(s, rnd.stages["B"])
-    return None if point is None else {**point, "checkpoint": str(point["checkpoint"].relative_to(s.work))}
 
 
 ARM_NAMES = {"start": "start: DCBC+MT, 1,200 BC steps", "A": "A: BC to 2,400 steps", "B": "B: + the RL stage",
