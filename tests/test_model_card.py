@@ -165,7 +165,12 @@ def test_a_maze_study_policy_is_published_acting_as_it_was_measured(tmp_path):
     results = tmp_path / "maze_few_shot.json"
     results.write_text(json.dumps(report))
     out = tmp_path / "published"
-    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt",
+    assert set(report["variants"]) == {"paper", "hidden_goal"}
+    with pytest.raises(SystemExit):  # which variant's rows the card takes is the user's to say
+        pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt",
+                         f"--results={results}", f"--output_dir={out}"])  # fmt: skip
+    assert not out.exists()
+    pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt", "--variant=hidden_goal",
                      f"--results={results}", f"--output_dir={out}", "--code=commit abc1234"])  # fmt: skip
     assert json.loads((out / "config.json").read_text())["action_selection"] == "sample"
     card = (out / "README.md").read_text()
@@ -174,8 +179,11 @@ def test_a_maze_study_policy_is_published_acting_as_it_was_measured(tmp_path):
     assert "| test | baseline_planner | none | 0 | baseline | 200 | 100.0% [98.1%, 100.0%] | 2.5% |" in card
     assert "no_demo_bc" not in card and "1.2%" not in card  # another policy's rows are not its
     assert "`hidden_goal` variant" in card and "commit abc1234" in card and "LeRobot 0.7.1" in card
+    assert (
+        "83.5%" not in card and "75.0%" not in card
+    )  # nor the paper variant's (its DCBC+MT own n=1, greedy)
     with pytest.raises(SystemExit):  # a published checkpoint is not replaced without --overwrite=true
-        pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt",
+        pretrained.main([f"--policy.path={checkpoint}", "--benchmark=maze", "--policy.name=dcbc_mt", "--variant=hidden_goal",
                          f"--results={results}", f"--output_dir={out}"])  # fmt: skip
 
 

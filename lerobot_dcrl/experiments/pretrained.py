@@ -260,15 +260,17 @@ def maze_training_text(report: dict, variant: str, policy: str, code: str) -> st
 
 
 def publish_maze(checkpoint: Path, output_dir: Path, report: dict, policy: str, code: str,
-                 overwrite: bool = False) -> Path:  # fmt: skip
-    """Publish a policy of ``maze_few_shot`` (its one variant) with the action selection it was measured with and
-    a card of its held-out rows."""
+                 overwrite: bool = False, variant: str | None = None) -> Path:  # fmt: skip
+    """Publish a policy of ``maze_few_shot``'s ``variant`` (needed when the result holds several) with the action
+    selection it was measured with and a card of its held-out rows."""
     from lerobot_dcrl.configuration_dcrl import DcrlConfig
 
+    if variant is None and len(report["variants"]) != 1:
+        raise ValueError(f"the result holds the variants {report['variants']}: give --variant (one of them)")
+    variant = variant or report["variants"][0]
+    if variant not in report["variants"]:
+        raise ValueError(f"--variant={variant} is not in the result, which holds {report['variants']}")
     checkpoint, output_dir = _source_and_destination(checkpoint, output_dir, overwrite)
-    if len(report["variants"]) != 1:
-        raise ValueError(f"the result holds the variants {report['variants']}: publish from a result of one")
-    variant = report["variants"][0]
     selections = {r["action_selection"] for r in report["rows"]
                   if r["policy"] == policy and r["split"] == "test" and r["variant"] == variant}  # fmt: skip
     if len(selections) != 1:
@@ -308,6 +310,8 @@ class PublishConfig:
     results: Path = Path("results/demos_matter.json")
     # Where to publish it: pretrained/<name> (required).
     output_dir: Path | None = None
+    # The maze result's variant the checkpoint belongs to (paper or hidden_goal); needed when the result holds both.
+    variant: str | None = None
     # Which code trained and evaluated the checkpoint (default: the result's measured_with or commit).
     code: str | None = None
     # Replace an existing --output_dir.
@@ -341,11 +345,15 @@ def main(argv: list[str] | None = None) -> None:
         card = remeasure(config.output_dir, report, config.benchmark, policy, config.fold)
         print(f"wrote the measured rows of {config.results} into {card}")
         return
-    if "variants" in report:  # maze_few_shot's: held-out mazes of one variant
+    if config.variant is not None and "variants" not in report:
+        raise ValueError(f"--variant is a maze_few_shot result's; {config.results} is not one")
+    if "variants" in report:  # maze_few_shot's: held-out mazes of one variant or several
         if config.benchmark != "maze":
             raise ValueError("a maze_few_shot result is the mazes': give --benchmark=maze")
         code = config.code or f"the code that wrote {config.results}"
-        out = publish_maze(checkpoint, config.output_dir, report, policy, code, config.overwrite)
+        out = publish_maze(
+            checkpoint, config.output_dir, report, policy, code, config.overwrite, config.variant
+        )
     elif "summary" in report and "derangements" in report:  # few_shot_heldout's: held-out tasks of a fold
         if config.benchmark != "metaworld" or config.fold is None:
             raise ValueError(
