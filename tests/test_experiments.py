@@ -391,8 +391,9 @@ def test_tracking_flags_reach_every_training_stage(tmp_path, monkeypatch):
 
 
 def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
-    """The experiments' RL stage at the cpu scale passes the recipe of docs/rl.md (the actor's warm-up, DAPG's
-    decaying BC term) to lerobot-dcrl-rl, which parses it into its PPO settings; smoke keeps the paper's PPO."""
+    """The experiments' RL stage at the cpu scale passes the recipe of docs/rl.md (round 2 of results/rl_vs_bc:
+    the actor's warm-up at its own rate, the constant BC term, log std -2) to lerobot-dcrl-rl, which parses it
+    into its PPO settings; smoke keeps the paper's PPO."""
     import draccus
 
     from lerobot_dcrl.envs.benchmarks import METAWORLD
@@ -405,10 +406,14 @@ def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
         return [f.replace("--ppo.", "--", 1) for f in flags if f.startswith("--ppo.")]
 
     ppo = draccus.parse(PPOConfig, args=ppo_flags("cpu"))
-    assert (ppo.actor_warmup_updates, ppo.bc_coef, ppo.bc_coef_decay, ppo.target_kl) == (8, 5.0, 0.95, 0.02)
-    assert ppo.actor_learning_rate is None  # the critic's rate
-    slower = draccus.parse(PPOConfig, args=ppo_flags("cpu", actor_learning_rate=1e-5))
-    assert (slower.actor_learning_rate, slower.learning_rate) == (1e-5, 1e-4)
+    assert (ppo.actor_warmup_updates, ppo.bc_coef, ppo.bc_coef_decay, ppo.target_kl) == (8, 2.0, 1.0, 0.02)
+    assert (ppo.actor_learning_rate, ppo.learning_rate, ppo.initial_log_std) == (
+        1e-5,
+        1e-4,
+        -2.0,
+    )  # round 2's
+    critic_rate = draccus.parse(PPOConfig, args=ppo_flags("cpu", actor_learning_rate=None))
+    assert critic_rate.actor_learning_rate is None
     smoke = draccus.parse(PPOConfig, args=ppo_flags("smoke"))
     assert (smoke.actor_warmup_updates, smoke.bc_coef, smoke.bc_coef_decay) == (0, 0.0, 1.0)
 
@@ -500,7 +505,59 @@ def test_an_rl_stage_of_another_recipe_is_refused_not_reused(tmp_path, monkeypat
     with pytest.raises(ValueError, match=r"another RL recipe: learning_rate=5e-05 \(trained: 0.0001\)"):
         stages.reinforcement_learning(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, newer)
     (out / "done").unlink()  # a stopped stage would be resumed: the same check first
-    with pytest.raises(ValueError, match=r"actor_learning_rate=1e-5 \(trained: None\)"):
+    with pytest.raises(
+        ValueError, match=r"actor_learning_rate=1e-5 \(trained: 0.0001\)"
+    ):  # None: the critic's
         stages.reinforcement_learning(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget,
                                       "--ppo.actor_learning_rate=1e-5")  # fmt: skip
     assert ran == []
+    (out / "done").write_text("")  # the rate an actor rate of None stands for is the same recipe (round 1's)
+    stages.reinforcement_learning(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget,
+                                  "--ppo.actor_learning_rate=0.0001")  # fmt: skip
+    assert ran == []
+
+
+def test_the_cpu_scales_rl_stages_and_cells_carry_its_recipes_name(tmp_path):
+    """At the cpu scale the RL stages and the RL policies' cells are named after the scale's recipe (round 2's):
+    fold 1's DCRL and no-demonstration RL of the held-out experiment ARE round 2's arms (the same directories,
+    so the same checkpoints and cells), and no stage or cell of round 1's plain-named recipe is taken for them;
+    BC stages and the BC policies' cells keep their names; smoke's recipe has no name."""
+    from lerobot_dcrl.experiments.studies.rl_vs_bc import ROUNDS
+
+    s = setting_for("metaworld", 1, "cpu", tmp_path, "cpu")
+    assert [s.rl_recipe_name(n) for n in ("dcrl", "no_demonstration")] == list(ROUNDS["2"].stages.values())
+    assert [s.cells_name(p) for p in ("dcrl", "no_demo")] == list(ROUNDS["2"].cells.values())
+    assert [s.cells_name(p) for p in ("dcbc_mt", "no_demo_bc")] == ["dcbc_mt", "no_demo_bc"]
+    assert set(ROUNDS["1"].stages.values()).isdisjoint(
+        {s.rl_recipe_name(n) for n in ("dcrl", "no_demonstration")}
+    )
+    smoke = setting_for("metaworld", 1, "smoke", tmp_path, "cpu")
+    assert (smoke.rl_recipe_name("dcrl"), smoke.cells_name("no_demo")) == ("dcrl", "no_demo")
+
+
+def test_round_1s_flags_still_give_the_recipe_its_arm_b_was_trained_with():
+    """Round 1 of results/rl_vs_bc ran the cpu scale's recipe of 2026-12-23; now that the scale runs round 2's,
+    round 1's own flags (the later of a flag wins) must still give every PPO setting its committed arm B's
+    checkpoint was trained with, so that its result re-renders (the recipe check passes) and round 2's differ."""
+    import draccus
+
+    from lerobot_dcrl.experiments.scales import get_scale
+    from lerobot_dcrl.experiments.studies.rl_vs_bc import ROUNDS
+    from lerobot_dcrl.rl.configuration_rl import PPOConfig
+
+    root = Path(__file__).resolve().parent.parent / "runs" / "metaworld_fold1_cpu" / "train"
+    s = setting_for("metaworld", 1, "cpu", Path("unused"), "cpu")
+    for rnd, stage, update in (("1", "dcrl", "000088"), ("2", "dcrl_r2", "000085")):
+        trained = json.loads(
+            (root / stage / "checkpoints" / update / "pretrained_model" / "rl_config.json").read_text()
+        )
+        flags = stages.rl_flags(s.bench, Path("start"), Path("data"), ["reach-v3"], Path("out"), get_scale("cpu").rl,
+                                *ROUNDS[rnd].options(s))  # fmt: skip
+        parsed = draccus.parse(
+            PPOConfig, args=[f.replace("--ppo.", "--", 1) for f in flags if f.startswith("--ppo.")]
+        )
+        ppo = {**dataclasses.asdict(PPOConfig()), **trained["ppo"]}
+        assert {k: v for k, v in dataclasses.asdict(parsed).items() if k != "actor_learning_rate"} == {
+            k: v for k, v in ppo.items() if k != "actor_learning_rate"
+        }, rnd
+        assert parsed.actor_learning_rate in (ppo["actor_learning_rate"], ppo["learning_rate"]), rnd

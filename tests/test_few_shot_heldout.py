@@ -311,7 +311,8 @@ def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_p
     assert (work / "eval" / "few_shot_heldout" / "dcrl_r2").is_dir()  # not round 1's cells
     assert [c["id"] for c in second["claims"] if c["registered"]] == [c["id"] for c in registered["claims"]]
     assert (
-        "Arm B's recipe: the cpu scale's with `--ppo.initial_log_std=-2.0" in (tmp_path / "r2.md").read_text()
+        "Arm B's recipe: the `smoke` scale's with `--ppo.initial_log_std=-2.0"
+        in (tmp_path / "r2.md").read_text()
     )
 
 

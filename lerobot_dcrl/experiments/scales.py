@@ -76,11 +76,13 @@ SCALES = {
     "cpu": Scale(
         name="cpu", train_tasks=None, test_tasks=None, episodes=100,
         bc=BCBudget(steps=1200, batch_size=256, save_freq=100),  # a stopped session keeps most of its steps
-        # the RL recipe fixed by the issue "An RL stage that improves what it starts from" (docs/rl.md): the actor's
-        # warm-up and DAPG's decaying BC term (chosen on fold 1's training tasks), 1.6 M frames = about the CPU
-        # seconds of 1,200 more BC steps (results/preregistered/rl_vs_bc.json; results/rl_vs_bc.md decides it)
+        # the RL recipe of the issue "An RL stage that improves what it starts from" (docs/rl.md): round 2 of the
+        # equal-CPU comparison (results/rl_vs_bc_r2.md), chosen over round 1's on fold 1's training tasks: the
+        # actor's warm-up at its own rate 1e-5 (the critic's 1e-4), the BC term at a constant weight 2, the
+        # benchmark's rl_options (Meta-World: log std -2, target_kl 0.02); 1.6 M frames. Its stages and cells are
+        # train/dcrl_r2, eval/.../dcrl_r2 (round 1's keep their plain names: Setting.rl_recipe_name)
         rl=RLBudget(frames=1_600_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2,
-                    actor_warmup_updates=8, bc_coef=5.0, bc_coef_decay=0.95),
+                    actor_warmup_updates=8, bc_coef=2.0, bc_coef_decay=1.0, actor_learning_rate=1e-5, recipe="r2"),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 5), finetune_max_steps=100, finetune_methods=("dcrl",),

@@ -199,6 +199,9 @@ class RLBudget:
     bc_coef: float = 0.0
     bc_coef_decay: float = 1.0
     actor_learning_rate: float | None = None  # --ppo.actor_learning_rate (None: the critic's, learning_rate)
+    # the recipe's name, appended to the directories of the RL stages trained with it (train/dcrl_<recipe>) and
+    # of their cells, so that a recipe changed since is never resumed, reused or reported as the new one's
+    recipe: str = ""
 
 
 def rl_flags(
@@ -244,16 +247,26 @@ def _same_setting(flag_value: str, stored) -> bool:
         return flag_value == str(stored)
 
 
-def require_same_recipe(out: Path, flags: list[str]) -> None:
-    """Refuse to reuse or resume the RL stage at ``out`` if its newest checkpoint was trained with other PPO
-    settings than ``flags`` give (a scale's recipe changed since): its cells would be reported as the new
-    recipe's. Settings the checkpoint predates (absent from its ``rl_config.json``) count as their defaults."""
+def trained_ppo(out: Path) -> dict | None:
+    """The PPO settings the RL stage at ``out`` was trained with (its newest checkpoint's ``rl_config.json``;
+    settings it predates count as their defaults; an actor rate of None as the rate it stands for,
+    ``learning_rate``), or None before its first checkpoint."""
     from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, PPOConfig
 
     stored = out / "checkpoints" / "last" / PRETRAINED / RL_CONFIG_NAME
     if not stored.is_file():
-        return
+        return None
     ppo = {**asdict(PPOConfig()), **json.loads(stored.read_text())["ppo"]}
+    actor_rate = ppo["learning_rate"] if ppo["actor_learning_rate"] is None else ppo["actor_learning_rate"]
+    return {**ppo, "actor_learning_rate": actor_rate}
+
+
+def require_same_recipe(out: Path, flags: list[str]) -> None:
+    """Refuse to reuse or resume the RL stage at ``out`` if its newest checkpoint was trained with other PPO
+    settings than ``flags`` give (a scale's recipe changed since): its cells would be reported as the new
+    recipe's (``trained_ppo``)."""
+    if (ppo := trained_ppo(out)) is None:
+        return
     asked = dict(f.removeprefix("--ppo.").split("=", 1) for f in flags if f.startswith("--ppo."))
     if differ := [f"{name}={value} (trained: {ppo.get(name)})" for name, value in asked.items()
                   if name in ppo and not _same_setting(value, ppo[name])]:  # fmt: skip

@@ -24,6 +24,10 @@ from lerobot_dcrl.experiments.suite_result import Frames, SuiteEntry, SuiteResul
 from lerobot_dcrl.rl.checkpoint import read_metrics
 
 FOLD_SEED = 0  # which training tasks the number-of-training-tasks experiment keeps
+RL_POLICIES = (
+    "dcrl",
+    "no_demo",
+)  # the studies' policies trained by the RL stage (their cells: Setting.cells_name)
 
 
 @dataclass(frozen=True)
@@ -130,6 +134,17 @@ class Setting:
             in_process=True,  # many short evaluations: no LeRobot start-up for each
         )
 
+    def rl_recipe_name(self, name: str) -> str:
+        """``name`` tagged with the scale's RL recipe: the directory of an RL stage (``dcrl`` -> ``dcrl_r2`` at the
+        ``cpu`` scale, whose earlier recipe's stages keep their plain names) or of an RL policy's cells."""
+        return f"{name}_{self.scale.rl.recipe}" if self.scale.rl.recipe else name
+
+    def cells_name(self, policy: str) -> str:
+        """The directory of a study's cells of ``policy``: an RL policy's (``RL_POLICIES``) tagged with the scale's
+        RL recipe like its stage, so that cells measured under an earlier recipe are never resumed or reported as
+        this one's."""
+        return self.rl_recipe_name(policy) if policy in RL_POLICIES else policy
+
     def rl_frames(self, name: str) -> int:
         return read_metrics(self.work / "train" / name)[-1].frames
 
@@ -139,10 +154,12 @@ class Setting:
     def dcrl(
         self, name: str, dataset: Path, *policy_options: str, rl_options: tuple = ()
     ) -> tuple[Path, dict]:
-        """BC then RL on ``dataset``'s training tasks; the RL checkpoint and the frames of both."""
+        """BC (``train/<name>_bc``) then RL (``train/<rl_recipe_name(name)>``) on ``dataset``'s training tasks; the RL
+        checkpoint and the frames of both."""
         bc = self.bc(f"{name}_bc", dataset, *policy_options)
-        rl = self.rl(name, bc, dataset, self._tasks_of(dataset), *rl_options)
-        return rl, {"bc_samples": self.bc_samples(), "rl_frames": self.rl_frames(name)}
+        stage = self.rl_recipe_name(name)
+        rl = self.rl(stage, bc, dataset, self._tasks_of(dataset), *rl_options)
+        return rl, {"bc_samples": self.bc_samples(), "rl_frames": self.rl_frames(stage)}
 
     def _tasks_of(self, dataset: Path) -> list[str]:
         return list(read_provenance(dataset)["tasks"])

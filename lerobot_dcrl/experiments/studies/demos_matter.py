@@ -340,8 +340,10 @@ def rl_curves(s: Setting) -> dict[str, list[list[float]]]:
     """Stage -> [frames, success of the update's (sampled) episodes] per RL update, from its metrics.jsonl."""
     curves = {}
     for name in RL_STAGES:
-        if metrics_file(s.work / "train" / name).is_file():
-            curves[name] = [[r.frames, r.success] for r in read_metrics(s.work / "train" / name)]
+        if metrics_file(s.work / "train" / s.rl_recipe_name(name)).is_file():
+            curves[name] = [
+                [r.frames, r.success] for r in read_metrics(s.work / "train" / s.rl_recipe_name(name))
+            ]
     return curves
 
 

@@ -209,14 +209,16 @@ def fold_cells(s: Setting, curve: bool, policies: tuple[str, ...] = tuple(POLICY
     for policy, checkpoint, budget in trained_policies(s, train, bc_budget, policies):
         for demos, n in TEST_CONDITIONS if policy not in NO_DEMONSTRATION else (("none", 0),):
             if demos != "other":
-                per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy)
+                per_task = evaluate_cell(s, policy, checkpoint, "test", demos, n, s.cells_name(policy))
                 cells.append(Cell(s.fold, "test", policy, demos, n, per_task, budget))
                 continue
             evaluated: dict[tuple, dict] = {}  # a mapping already evaluated under an earlier seed: its cell
             for d in DERANGEMENT_SEEDS:
                 mapping = tuple(sorted(family_derangement(s.test_tasks, s.bench.task_family, d).items()))
                 if mapping not in evaluated:
-                    evaluated[mapping] = evaluate_cell(s, policy, checkpoint, "test", demos, n, policy, d)
+                    evaluated[mapping] = evaluate_cell(
+                        s, policy, checkpoint, "test", demos, n, s.cells_name(policy), d
+                    )
                 cells.append(
                     Cell(s.fold, "test", policy, demos, n, evaluated[mapping], budget, derangement=d)
                 )

@@ -131,18 +131,20 @@ def trained(s: Setting, variant: Variant, policy: str) -> Path:
     if policy == "no_demo_bc":
         return s.bc("no_demonstration_bc", train, STATE_FEATURES, "--policy.max_demos=0")
     start = trained(s, variant, "dcbc_mt" if policy == "dcrl" else "no_demo_bc")
-    return s.rl("dcrl" if policy == "dcrl" else "no_demonstration", start, train, s.train_tasks)
+    return s.rl(
+        s.rl_recipe_name("dcrl" if policy == "dcrl" else "no_demonstration"), start, train, s.train_tasks
+    )
 
 
 def evaluate(s: Setting, variant: Variant, policy: str, checkpoint: Path, split: str, demos: str, n: int,
              selection: str) -> dict[str, TaskResult]:  # fmt: skip
-    """One cell (cached under ``eval/maze_few_shot/<policy>/<split>/<selection>/<demos>_n<n>``)."""
+    """One cell (cached under ``eval/maze_few_shot/<cells_name(policy)>/<split>/<selection>/<demos>_n<n>``)."""
     tasks = s.test_tasks if split == "test" else s.train_tasks
     episodes = episodes_per_task(s, variant) if split == "test" else CHOICE_EPISODES[s.scale.name]
     options = [f"--policy.action_selection={selection}"]
     if demos != "own" and n:
         options.append(f"--env.demos_of={demos}")
-    out = s.work / "eval" / "maze_few_shot" / policy / split / selection / f"{demos}_n{n}"
+    out = s.work / "eval" / "maze_few_shot" / s.cells_name(policy) / split / selection / f"{demos}_n{n}"
     budget = stages.EvalBudget(episodes=episodes, batch_size=min(5, episodes))
     result = stages.protocol(s.bench, checkpoint, demonstrations(s, variant) if n else None, tasks, [n], out, budget,
                              *s.scale.env_options, *options, in_process=True)  # fmt: skip
@@ -375,7 +377,7 @@ def evaluated_cells(s: Setting, variant: Variant, policies: list[str]) -> list[C
     """The cells already evaluated (``--part=report``): nothing is trained or run."""
     cells = []
     for policy in policies:
-        root = s.work / "eval" / "maze_few_shot" / policy
+        root = s.work / "eval" / "maze_few_shot" / s.cells_name(policy)
         for path in sorted(root.glob("*/*/*_n*/protocol.json")):
             split, selection, name = path.parts[-4:-1]
             demos, n = name.rsplit("_n", 1)

@@ -48,22 +48,30 @@ FOLD = 1
 
 @dataclass(frozen=True)
 class Round:
-    """One registered run of the comparison: arm B's RL recipe (the cpu scale's, plus ``rl_options``), where its
+    """One registered run of the comparison: arm B's RL recipe (the scale's, plus ``rl_options``), where its
     two RL stages and their cells live, and its registration, committed before its arm B ran."""
 
     name: str
-    rl_options: tuple[
-        str, ...
-    ]  # lerobot-dcrl-rl flags beyond the cpu scale's recipe (the last of a flag wins)
+    rl_options: tuple[str, ...]  # lerobot-dcrl-rl flags beyond the scale's recipe (the last of a flag wins)
     stages: dict[str, str]  # the RL arms' stages: arm -> train/<stage>
     cells: dict[str, str]  # the RL arms' evaluation names (eval/few_shot_heldout/<name>)
     preregistered: Path
     results: Path
+    # the scale recipe (RLBudget.recipe) that rl_options turn into the round's; at a scale of another recipe
+    # (smoke's) the round adds nothing to it. None: rl_options apply at every scale
+    relative_to: str | None = None
+
+    def options(self, s: Setting) -> tuple[str, ...]:
+        """The flags arm B's recipe adds to the scale's at the setting ``s``."""
+        return self.rl_options if self.relative_to in (None, s.scale.rl.recipe) else ()
 
 
 ROUNDS = {
-    "1": Round("1", (), {"B": "dcrl", "no_demo_rl": "no_demonstration"}, {"B": "dcrl", "no_demo_rl": "no_demo"},
-               Path("results/preregistered/rl_vs_bc.json"), Path("results/rl_vs_bc")),
+    # the cpu scale's recipe of 2026-12-23: since the scale took round 2's (2026-12-24), the flags that undo it
+    "1": Round("1", ("--ppo.initial_log_std=-1.0", "--ppo.bc_coef=5.0", "--ppo.bc_coef_decay=0.95",
+                     "--ppo.actor_learning_rate=0.0001"),
+               {"B": "dcrl", "no_demo_rl": "no_demonstration"}, {"B": "dcrl", "no_demo_rl": "no_demo"},
+               Path("results/preregistered/rl_vs_bc.json"), Path("results/rl_vs_bc"), relative_to="r2"),
     # chosen on fold 1's training rollouts (docs/rl.md, "The next candidates": candidate 4)
     "2": Round("2", ("--ppo.initial_log_std=-2.0", "--ppo.bc_coef=2.0", "--ppo.bc_coef_decay=1.0",
                      "--ppo.actor_learning_rate=1e-5"),
@@ -140,7 +148,7 @@ def trainers(s: Setting, rnd: Round) -> dict:
     train = s.train_demos()
 
     def rl_arm(arm: str, start: Path) -> Path:
-        return s.rl(rnd.stages[arm], start, train, list(read_provenance(train)["tasks"]), *rnd.rl_options)
+        return s.rl(rnd.stages[arm], start, train, list(read_provenance(train)["tasks"]), *rnd.options(s))
 
     def arm_a() -> Path:
         budget = s.work / "train" / "dcbc_mt_budget"
@@ -248,8 +256,9 @@ def write_results(s: Setting, results: Path, rnd: Round, finished_only: bool = F
               if metrics_file(s.work / "train" / stage).is_file()}  # fmt: skip
     seconds = {arm: curve[-1]["seconds"] if curve else None for arm, curve in curves.items()}
     report = {
-        "preregistered": str(rnd.preregistered), "fold": FOLD, **({"round": rnd.name, "rl_options": list(rnd.rl_options)} if rnd.rl_options else {}), "rows": rows, "claims": [c.to_json() for c in claims(cells)], "curves": curves,
-        "budgets": {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl": asdict(s.scale.rl),
+        "preregistered": str(rnd.preregistered), "fold": FOLD, **({"round": rnd.name, "rl_options": list(rnd.options(s))} if rnd.options(s) else {}), "rows": rows, "claims": [c.to_json() for c in claims(cells)], "curves": curves,
+        "budgets": {"scale": s.scale.name, "bc": asdict(s.scale.bc), "rl_frames": s.scale.rl.frames,
+                    "arm_b_ppo": stages.trained_ppo(s.work / "train" / rnd.stages["B"]),
                     "arm_a_extra_bc_steps": s.scale.bc.steps, "arm_a_seconds": ARM_A_SECONDS,
                     "arm_b_frames": curves["B"][-1]["frames"], "arm_b_seconds": seconds["B"],
                     "arm_b_finished": ("B", "train") in cells, "no_demo_rl_seconds": seconds.get("no_demo_rl"),
@@ -277,7 +286,8 @@ def markdown(report: dict) -> str:
         "",
         f"Claims registered before arm B ran: [`{report['preregistered']}`](preregistered/{Path(report['preregistered']).name}). "
         + (
-            f"Arm B's recipe: the cpu scale's with `{' '.join(report['rl_options'])}`. "
+            f"Arm B's recipe: the `{b['scale']}` scale's with `{' '.join(report['rl_options'])}` (the later of a "
+            "flag wins; every PPO setting it ran with: the JSON's `budgets.arm_b_ppo`). "
             if "rl_options" in report
             else ""
         )
