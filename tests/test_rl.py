@@ -650,7 +650,8 @@ def cpu_recipe() -> list[str]:
 
     rl = get_scale("cpu").rl
     return [f"--ppo.actor_warmup_updates={rl.actor_warmup_updates}", f"--ppo.bc_coef={rl.bc_coef}",
-            f"--ppo.bc_coef_decay={rl.bc_coef_decay}", *METAWORLD.rl_options]  # fmt: skip
+            f"--ppo.bc_coef_decay={rl.bc_coef_decay}", f"--ppo.actor_learning_rate={rl.actor_learning_rate}",
+            *METAWORLD.rl_options]  # fmt: skip
 
 
 @pytest.mark.slow

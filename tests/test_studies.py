@@ -16,7 +16,7 @@ STUDIES = sorted(
 RESULTS = {
     "lerobot_dcrl.experiments.studies.few_shot_heldout": ["few_shot_metaworld"],
     "lerobot_dcrl.experiments.studies.demos_matter": ["demos_matter"],
-    "lerobot_dcrl.experiments.studies.rl_vs_bc": ["rl_vs_bc"],
+    "lerobot_dcrl.experiments.studies.rl_vs_bc": ["rl_vs_bc", "rl_vs_bc_r2"],
     "lerobot_dcrl.experiments.studies.rl_improves_on_bc": ["rl_improves_on_bc"],
     "lerobot_dcrl.experiments.studies.maze_reward_scaling": ["maze_reward_scaling"],
     "lerobot_dcrl.experiments.studies.bc_sampler_quality": ["bc_sampler_quality"],
