@@ -24,10 +24,8 @@ from lerobot_dcrl.experiments.suite_result import Frames, SuiteEntry, SuiteResul
 from lerobot_dcrl.rl.checkpoint import read_metrics
 
 FOLD_SEED = 0  # which training tasks the number-of-training-tasks experiment keeps
-RL_POLICIES = (
-    "dcrl",
-    "no_demo",
-)  # the studies' policies trained by the RL stage (their cells: Setting.cells_name)
+# the studies' policies trained by the RL stage (their cells' directories: Setting.cells_name)
+RL_POLICIES = ("dcrl", "no_demo")
 
 
 @dataclass(frozen=True)
