@@ -537,20 +537,25 @@ def test_the_cpu_scales_rl_stages_and_cells_carry_its_recipes_name(tmp_path):
 
 def test_round_1s_flags_still_give_the_recipe_its_arm_b_was_trained_with():
     """Round 1 of results/rl_vs_bc ran the cpu scale's recipe of 2026-12-23; now that the scale runs round 2's,
-    round 1's own flags (the later of a flag wins) must still give every PPO setting its committed arm B's
-    checkpoint was trained with, so that its result re-renders (the recipe check passes) and round 2's differ."""
+    round 1's own flags (the later of a flag wins) must still give every PPO setting its arm B was trained with
+    (its committed result's ``budgets.arm_b_ppo``), so that its result re-renders (the recipe check passes)."""
     import draccus
 
     from lerobot_dcrl.experiments.scales import get_scale
     from lerobot_dcrl.experiments.studies.rl_vs_bc import ROUNDS
     from lerobot_dcrl.rl.configuration_rl import PPOConfig
 
-    root = Path(__file__).resolve().parent.parent / "runs" / "metaworld_fold1_cpu" / "train"
+    repo = Path(__file__).resolve().parent.parent
     s = setting_for("metaworld", 1, "cpu", Path("unused"), "cpu")
-    for rnd, stage, update in (("1", "dcrl", "000088"), ("2", "dcrl_r2", "000085")):
-        trained = json.loads(
-            (root / stage / "checkpoints" / update / "pretrained_model" / "rl_config.json").read_text()
-        )
+    for rnd in (
+        "1",
+        "2",
+    ):  # each result records its arm B's settings, read from its checkpoint (stages.trained_ppo)
+        trained = {
+            "ppo": json.loads((repo / ROUNDS[rnd].results.with_suffix(".json")).read_text())["budgets"][
+                "arm_b_ppo"
+            ]
+        }
         flags = stages.rl_flags(s.bench, Path("start"), Path("data"), ["reach-v3"], Path("out"), get_scale("cpu").rl,
                                 *ROUNDS[rnd].options(s))  # fmt: skip
         parsed = draccus.parse(
