@@ -38,7 +38,7 @@ from lerobot_dcrl.envs.metaworld_tasks import PAPER_STATE_INDICES
 from lerobot_dcrl.network import ragged
 from lerobot_dcrl.rl import trainer
 from lerobot_dcrl.rl.checkpoint import read_metrics
-from lerobot_dcrl.rl.configuration_rl import PPOConfig, RLTrainConfig
+from lerobot_dcrl.rl.configuration_rl import TABLE_2, PPOConfig, RLTrainConfig
 from lerobot_dcrl.rl.envs import make_training_envs
 from lerobot_dcrl.rl.trainer import pack_episodes, train
 
@@ -121,7 +121,9 @@ def rl_loop(
     env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers: int, updates: int, output_dir: Path
 ) -> dict[str, float]:
     """Frames per second of ``train`` (first update excluded: worker start-up and env construction)."""
-    ppo = PPOConfig()
+    ppo = PPOConfig(
+        **TABLE_2
+    )  # Table 2: every update a whole one (value-only or early-stopped ones flatter it)
     cfg = RLTrainConfig(
         env=env_cfg, policy=DcrlConfig(device="cpu"), ppo=ppo, n_envs=n_envs, n_workers=n_workers, max_demos=5,
         fixed_n_demos=True, total_frames=(updates + 1) * ppo.n_steps * n_envs, output_dir=output_dir,

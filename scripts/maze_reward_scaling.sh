@@ -8,6 +8,8 @@ W=outputs/maze_rl
 B=.venv/bin
 # lerobot-train's tracking off, in the flags of the LeRobot installed (0.7: --trackio.*, 0.6.1: --wandb.*)
 TRACKING_OFF=$($B/python -c "from lerobot_dcrl.lerobot_compat import tracking_off_flags; print(*tracking_off_flags())")
+# Table 2's PPO, which this study measured (lerobot-dcrl-rl's defaults are the fine-tuning recipe since 2026-12-24)
+TABLE_2=$($B/python -c "from lerobot_dcrl.rl.configuration_rl import TABLE_2_FLAGS; print(*TABLE_2_FLAGS)")
 [ -f $W/demos/meta/info.json ] || $B/lerobot-dcrl-export --benchmark maze --tasks train --episodes 20 --dataset.root $W/demos > $W/export.log 2>&1
 [ -d $W/bc/checkpoints/last/pretrained_model ] || $B/lerobot-train --policy.type=dcrl --policy.device=cpu --policy.use_paper_state=false \
   --dataset.repo_id=local/dcrl_maze --dataset.root=$W/demos --steps=400 --batch_size=256 --num_workers=0 --env_eval_freq=0 \
@@ -18,7 +20,7 @@ for norm in true false; do
   start="--policy.path=$W/bc/checkpoints/last/pretrained_model"
   [ -d $out/checkpoints ] && start="--resume=true"
   $B/lerobot-dcrl-rl $start --env.type=dcrl_maze --env.task=train --env.demo_repo_id=local/dcrl_maze --env.demo_root=$W/demos \
-    --n_envs=16 --n_workers=2 --total_frames=120000 --ppo.learning_rate=1e-4 --ppo.value_warmup_updates=2 --ppo.normalize_rewards=$norm \
+    $TABLE_2 --n_envs=16 --n_workers=2 --total_frames=120000 --ppo.learning_rate=1e-4 --ppo.value_warmup_updates=2 --ppo.normalize_rewards=$norm \
     --env_eval_freq=0 --output_dir=$out > $out.log 2>&1
   touch $out/done
 done

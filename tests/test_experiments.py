@@ -393,12 +393,13 @@ def test_tracking_flags_reach_every_training_stage(tmp_path, monkeypatch):
 def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
     """The experiments' RL stage at the cpu scale passes the recipe of docs/rl.md (round 2 of results/rl_vs_bc:
     the actor's warm-up at its own rate, the constant BC term, log std -2) to lerobot-dcrl-rl, which parses it
-    into its PPO settings; smoke keeps the paper's PPO."""
+    into its PPO settings, and those are lerobot-dcrl-rl's defaults (what a user gets without a flag); smoke
+    keeps the paper's PPO (Table 2's, spelt out: a scale never rests on the defaults)."""
     import draccus
 
     from lerobot_dcrl.envs.benchmarks import METAWORLD
     from lerobot_dcrl.experiments.scales import get_scale
-    from lerobot_dcrl.rl.configuration_rl import PPOConfig
+    from lerobot_dcrl.rl.configuration_rl import TABLE_2_FLAGS, PPOConfig
 
     def ppo_flags(scale: str, **recipe) -> list[str]:
         budget = dataclasses.replace(get_scale(scale).rl, **recipe)
@@ -412,10 +413,23 @@ def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
         1e-4,
         -2.0,
     )  # round 2's
+    assert ppo == PPOConfig()  # the defaults are the recipe
     critic_rate = draccus.parse(PPOConfig, args=ppo_flags("cpu", actor_learning_rate=None))
-    assert critic_rate.actor_learning_rate is None
+    assert critic_rate.actor_learning_rate == critic_rate.learning_rate == 1e-4
     smoke = draccus.parse(PPOConfig, args=ppo_flags("smoke"))
-    assert (smoke.actor_warmup_updates, smoke.bc_coef, smoke.bc_coef_decay) == (0, 0.0, 1.0)
+    assert (smoke.actor_warmup_updates, smoke.bc_coef, smoke.bc_coef_decay, smoke.value_warmup_updates) == (
+        0,
+        0,
+        1,
+        0,
+    )
+    table_2 = draccus.parse(PPOConfig, args=[f.replace("--ppo.", "--", 1) for f in TABLE_2_FLAGS])
+    assert (table_2.learning_rate, table_2.actor_learning_rate, table_2.target_kl, table_2.bc_coef) == (
+        3e-4,
+        None,
+        None,
+        0,
+    )
 
 
 @pytest.mark.slow
@@ -487,13 +501,10 @@ def test_an_rl_stage_of_another_recipe_is_refused_not_reused(tmp_path, monkeypat
     budget = get_scale("smoke").rl
     flags = stages.rl_flags(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget)
     ppo = dict(f.removeprefix("--ppo.").split("=", 1) for f in flags if f.startswith("--ppo."))
-    typed = {
-        k: (float(v) if k in ("learning_rate", "initial_log_std", "target_kl") else int(v))
-        for k, v in ppo.items()
-    }
-    (stored / RL_CONFIG_NAME).write_text(
-        json.dumps({"ppo": typed})
-    )  # (no actor_learning_rate: older than it)
+    typed = {k: None if v == "null" else float(v) for k, v in ppo.items()}
+    for predated in ("actor_learning_rate", "actor_warmup_updates"):  # older than them: they count as Table 2's
+        del typed[predated]  # (PPOConfig's defaults today are 1e-5 and 8: the stage would be refused)
+    (stored / RL_CONFIG_NAME).write_text(json.dumps({"ppo": typed}))
     (out / "done").write_text("")
     ran = []
     monkeypatch.setattr(stages, "run", lambda *a, **k: ran.append(a))

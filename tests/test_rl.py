@@ -25,7 +25,7 @@ from lerobot_dcrl.demos.dataset import DemonstrationBank
 from lerobot_dcrl.envs.configs import DcrlMetaworldEnvConfig
 from lerobot_dcrl.lerobot_compat import TRACKER
 from lerobot_dcrl.rl.checkpoint import read_metrics
-from lerobot_dcrl.rl.configuration_rl import RLTrainConfig
+from lerobot_dcrl.rl.configuration_rl import TABLE_2, TABLE_2_FLAGS, PPOConfig, RLTrainConfig
 from lerobot_dcrl.rl.envs import MultiTaskEnv, make_training_envs, tasks_of_sub_env
 from lerobot_dcrl.rl.ppo import generalized_advantages, ppo_losses
 from lerobot_dcrl.rl.rollout import RolloutEpisode, collect_round
@@ -77,8 +77,9 @@ def rl_policy(exported_root):
 
 
 def rl_config(root, **changes) -> RLTrainConfig:
+    """Table 2's PPO (the mechanics tested here are the paper's; the defaults add the fine-tuning recipe)."""
     env = DcrlMetaworldEnvConfig(task="reach-v3,push-v3", demo_root=str(root), episode_length=25)
-    return RLTrainConfig(env=env, **changes)
+    return RLTrainConfig(env=env, **{"ppo": PPOConfig(**TABLE_2), **changes})
 
 
 def test_log_probs_and_entropy_match_torch_distributions(rl_policy, exported_root):
@@ -184,7 +185,6 @@ def test_target_kl_stops_an_update_at_the_first_minibatch_past_it(exported_root)
     lets only the first minibatch step), and moves the policy less."""
     from accelerate import Accelerator
 
-    from lerobot_dcrl.rl.configuration_rl import PPOConfig
     from lerobot_dcrl.rl.trainer import make_optimizer, ppo_update
 
     bank = DemonstrationBank.from_dataset(DEFAULT_REPO_ID, exported_root)
@@ -198,7 +198,9 @@ def test_target_kl_stops_an_update_at_the_first_minibatch_past_it(exported_root)
     envs.close()
     moved, epochs = {}, {}
     for target_kl in (None, 1e-12):
-        cfg.ppo = PPOConfig(n_epochs=3, batch_size=25, learning_rate=1e-3, target_kl=target_kl)
+        cfg.ppo = PPOConfig(
+            **{**TABLE_2, "n_epochs": 3, "batch_size": 25, "learning_rate": 1e-3, "target_kl": target_kl}
+        )
         policy.load_state_dict(start)
         stats = ppo_update(cfg, policy, make_optimizer(policy, cfg), episodes, bank, np.random.default_rng(0),
                            warm_up_value=False, accelerator=Accelerator(cpu=True))  # fmt: skip
@@ -243,7 +245,7 @@ def rl_cli(exported_root, output_dir, *extra: str) -> list:
     return [
         BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3,push-v3",
         f"--env.demo_root={exported_root}", "--env.episode_length=30", "--env.render_frames=false",
-        "--n_envs=2", "--ppo.n_steps=30", "--ppo.n_epochs=2", f"--output_dir={output_dir}", *extra,
+        "--n_envs=2", "--ppo.n_steps=30", "--ppo.n_epochs=2", *TABLE_2_FLAGS, f"--output_dir={output_dir}", *extra,
     ]  # fmt: skip
 
 
@@ -256,7 +258,7 @@ def test_the_rl_stage_raises_the_return(exported_root, tmp_path):
     run_cli([BIN / "lerobot-dcrl-rl", "--env.type=dcrl_metaworld", "--env.task=reach-v3", f"--env.demo_root={exported_root}",
              "--env.episode_length=30", "--env.render_frames=false", "--policy.type=dcrl", "--policy.device=cpu",
              "--n_envs=8", "--n_workers=1", "--use_async_envs=false", "--ppo.n_steps=60", "--total_frames=4800",
-             "--ppo.learning_rate=1e-3", "--save_freq=100", "--env_eval_freq=0", f"--output_dir={out}"])  # fmt: skip
+             *TABLE_2_FLAGS, "--ppo.learning_rate=1e-3", "--save_freq=100", "--env_eval_freq=0", f"--output_dir={out}"])  # fmt: skip
     returns = [row.undiscounted_return for row in read_metrics(out)]
     assert len(returns) == 10
     first, last = np.mean(returns[:3]), np.mean(returns[-3:])
@@ -643,24 +645,13 @@ def fine_tune(exported_root: Path, out: Path, *recipe: str) -> tuple[list[Path],
     return checkpoints, returns
 
 
-def cpu_recipe() -> list[str]:
-    """The experiments' cpu-scale RL recipe (its fine-tuning options and Meta-World's), as lerobot-dcrl-rl flags."""
-    from lerobot_dcrl.envs.benchmarks import METAWORLD
-    from lerobot_dcrl.experiments.scales import get_scale
-
-    rl = get_scale("cpu").rl
-    return [f"--ppo.actor_warmup_updates={rl.actor_warmup_updates}", f"--ppo.bc_coef={rl.bc_coef}",
-            f"--ppo.bc_coef_decay={rl.bc_coef_decay}", f"--ppo.actor_learning_rate={rl.actor_learning_rate}",
-            *METAWORLD.rl_options]  # fmt: skip
-
-
 @pytest.mark.slow
 def test_fine_tuning_starts_from_the_checkpoint_moves_the_actor_and_keeps_its_return(exported_root, tmp_path):
-    """The cpu recipe from a real BC checkpoint: the value-only update leaves every actor weight as the checkpoint
-    has it, the actor updates move it, and the deterministic return on the training tasks stays within 20% of
-    the start's. The recipe before the fix (no warm-up of the actor, no BC term) fails the bound: measured
-    2026-12-23 on this export, start 7.90, the old recipe 3.58 (docs/rl.md)."""
-    checkpoints, (start, last) = fine_tune(exported_root, tmp_path / "rl", *cpu_recipe())
+    """lerobot-dcrl-rl's defaults (the cpu recipe) from a real BC checkpoint: the value-only update leaves every
+    actor weight as the checkpoint has it, the actor updates move it, and the deterministic return on the
+    training tasks stays within 20% of the start's. The recipe before the fix (no warm-up of the actor, no BC
+    term) fails the bound: measured 2026-12-23 on this export, start 7.90, the old recipe 3.58 (docs/rl.md)."""
+    checkpoints, (start, last) = fine_tune(exported_root, tmp_path / "rl")
     assert len(checkpoints) == 3
     weights = [load_file(c / "model.safetensors") for c in (FINE_TUNED_START, *checkpoints)]
     actor = [name for name in weights[0] if not name.startswith("network.value_head.")]

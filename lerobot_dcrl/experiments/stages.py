@@ -208,15 +208,26 @@ def rl_flags(
     bench: Benchmark, start: Path, dataset: Path, tasks: list[str], out: Path, budget: RLBudget, *options: str
 ) -> list[str]:
     """The flags of the experiments' ``lerobot-dcrl-rl`` from the checkpoint ``start`` (the RL recipe of a
-    scale: its budget, the benchmark's options, then ``options``)."""
+    scale: its budget, the benchmark's options, then ``options``; the last of a flag wins). Every setting of
+    Table 2 that the fine-tuning recipe changes is spelt out, so that a scale never depends on lerobot-dcrl-rl's
+    defaults (``TABLE_2``: what the budget does not set is Table 2's)."""
+    from lerobot_dcrl.rl.configuration_rl import TABLE_2, ppo_flags
+
+    recipe = {
+        **TABLE_2,
+        "learning_rate": budget.learning_rate,
+        "value_warmup_updates": budget.value_warmup_updates,
+        "actor_warmup_updates": budget.actor_warmup_updates,
+        "bc_coef": budget.bc_coef,
+        "bc_coef_decay": budget.bc_coef_decay,
+        # None stands for the critic's rate (PPOConfig); spelt as that rate, as trained_ppo reads it
+        "actor_learning_rate": budget.actor_learning_rate or budget.learning_rate,
+    }
+    recipe.update(f.removeprefix("--ppo.").split("=", 1) for f in bench.rl_options if f.startswith("--ppo."))
     return [f"--policy.path={start}", *bench.env_args, f"--env.task={','.join(tasks)}",
             f"--env.demo_repo_id={bench.repo_id}", f"--env.demo_root={dataset}", f"--n_envs={budget.n_envs}",
-            f"--total_frames={budget.frames}", f"--ppo.n_steps={budget.n_steps}",
-            f"--ppo.learning_rate={budget.learning_rate}", f"--ppo.value_warmup_updates={budget.value_warmup_updates}",
-            *([f"--ppo.actor_warmup_updates={budget.actor_warmup_updates}"] if budget.actor_warmup_updates else []),
-            *([f"--ppo.bc_coef={budget.bc_coef}", f"--ppo.bc_coef_decay={budget.bc_coef_decay}"] if budget.bc_coef else []),
-            *([f"--ppo.actor_learning_rate={budget.actor_learning_rate}"] if budget.actor_learning_rate else []),
-            *bench.rl_options, f"--use_async_envs={str(budget.async_envs).lower()}",
+            f"--total_frames={budget.frames}", f"--ppo.n_steps={budget.n_steps}", *ppo_flags(recipe),
+            *(f for f in bench.rl_options if not f.startswith("--ppo.")), f"--use_async_envs={str(budget.async_envs).lower()}",
             "--env_eval_freq=0", *options, *([f"--n_workers={budget.n_workers}"] if budget.n_workers else []),
             f"--output_dir={out}"]  # fmt: skip
 
@@ -239,7 +250,9 @@ def reinforcement_learning(
 
 
 def _same_setting(flag_value: str, stored) -> bool:
-    if stored is None or isinstance(stored, bool):
+    if stored is None:
+        return flag_value.lower() in ("null", "none")
+    if isinstance(stored, bool):
         return flag_value.lower() == str(stored).lower()
     try:
         return float(flag_value) == float(stored)
@@ -249,14 +262,14 @@ def _same_setting(flag_value: str, stored) -> bool:
 
 def trained_ppo(out: Path) -> dict | None:
     """The PPO settings the RL stage at ``out`` was trained with (its newest checkpoint's ``rl_config.json``;
-    settings it predates count as their defaults; an actor rate of None as the rate it stands for,
-    ``learning_rate``), or None before its first checkpoint."""
-    from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, PPOConfig
+    settings it predates count as Table 2's, the defaults of their day; an actor rate of None as the rate it
+    stands for, ``learning_rate``), or None before its first checkpoint."""
+    from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, TABLE_2, PPOConfig
 
     stored = out / "checkpoints" / "last" / PRETRAINED / RL_CONFIG_NAME
     if not stored.is_file():
         return None
-    ppo = {**asdict(PPOConfig()), **json.loads(stored.read_text())["ppo"]}
+    ppo = {**asdict(PPOConfig()), **TABLE_2, **json.loads(stored.read_text())["ppo"]}
     actor_rate = ppo["learning_rate"] if ppo["actor_learning_rate"] is None else ppo["actor_learning_rate"]
     return {**ppo, "actor_learning_rate": actor_rate}
 

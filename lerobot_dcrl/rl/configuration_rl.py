@@ -28,8 +28,14 @@ RL_CONFIG_NAME = "rl_config.json"
 
 @dataclass
 class PPOConfig:
-    """Supplementary Table 2, plus what the imitation pipeline adds (all off or neutral by default). Names as
-    in stable-baselines3's ``PPO`` (the PPO experts' settings use the same), so one vocabulary serves both."""
+    """Supplementary Table 2, plus what the imitation pipeline adds. Names as in stable-baselines3's ``PPO`` (the
+    PPO experts' settings use the same), so one vocabulary serves both.
+
+    The defaults fine-tune a BC checkpoint without losing it: the measured recipe of docs/rl.md (round 2 of the
+    equal-CPU comparison, chosen on fold 1's training tasks; the ``cpu`` scale's RL stage): two value-only
+    updates, the actor's rate warmed up over 8 updates to 1e-5 (the critic's 1e-4), the BC term at a constant
+    weight 2, the log std reset to -2, an early stop at a KL of 1.5 x 0.02. Table 2's PPO as the paper ran it
+    (from scratch) is ``TABLE_2_FLAGS``; each field's comment gives its Table 2 value."""
 
     # PPO's clipping epsilon (Table 2: 0.2).
     clip_range: float = 0.2
@@ -39,8 +45,9 @@ class PPOConfig:
     gae_lambda: float = 0.95
     # Passes over an update's frames (Table 2: 6).
     n_epochs: int = 6
-    # AdamW learning rate (Table 2: 3e-4).
-    learning_rate: float = 3e-4
+    # AdamW learning rate, the critic's (the value head's) and, unless actor_learning_rate says otherwise, the
+    # actor's (Table 2: 3e-4).
+    learning_rate: float = 1e-4
     # Anneal the learning rate linearly to 0 over the run's total_frames (Table 2: yes).
     anneal_lr: bool = True
     # Entropy bonus coefficient (Table 2: 1e-3).
@@ -61,35 +68,37 @@ class PPOConfig:
     # 1.5 x target_kl (stable-baselines3's PPO; None: all n_epochs, the paper's). A fine-tuned BC policy can
     # need it: on Meta-World fold 1 at the cpu scale the first policy update moved it by a KL of 0.59 and its
     # training-task success fell by a third (docs/results.md). (No percent signs here: argparse formats help.)
-    target_kl: float | None = None
+    # --ppo.target_kl=null: no early stop (Table 2).
+    target_kl: float | None = 0.02
     # Standardize the advantages over each update's steps (stable-baselines3 does it per minibatch; ours hold
     # a few whole episodes, often one, and standardizing within one episode would erase how well it went).
     normalize_advantage: bool = True
-    # Weight of a behaviour-cloning term on bc_batch_size frames of the demonstration dataset (0: the paper's).
-    bc_coef: float = 0.0
+    # Weight of a behaviour-cloning term on bc_batch_size frames of the demonstration dataset (Table 2: 0).
+    bc_coef: float = 2.0
     # The BC term's weight is bc_coef * bc_coef_decay ** k at the k-th update after the value-only phase (DAPG's
     # decaying imitation term; 1: constant).
     bc_coef_decay: float = 1.0
     # Updates after the value-only phase over which the actor's learning rate rises linearly from
     # learning_rate / actor_warmup_updates to learning_rate (PIRLNav's warm-up; 0: at once). The value head
-    # always gets the full rate.
-    actor_warmup_updates: int = 0
+    # always gets the full rate (Table 2: 0).
+    actor_warmup_updates: int = 8
     # The actor's own learning rate (every weight but the value head's), annealed and warmed up as learning_rate
     # is; None: learning_rate. The critic (the value head) keeps learning_rate. A precise BC policy wants a small
     # one (PIRLNav gives the actor a rate ~15 times below the critic's): Adam moves every weight by about its
-    # rate at each step, whatever the gradient (docs/rl.md).
-    actor_learning_rate: float | None = None
+    # rate at each step, whatever the gradient (docs/rl.md). --ppo.actor_learning_rate=null: learning_rate
+    # (Table 2).
+    actor_learning_rate: float | None = 1e-5
     # False: the value loss trains the value head alone and leaves the trunk it shares with the policy (the
     # encoder and decoder) to the policy's loss, so fitting the critic cannot move the actions.
     value_trunk_gradients: bool = True
     # Frames of the behaviour-cloning term per minibatch.
     bc_batch_size: int = 32
     # First updates that train the value head alone: use it when starting from a BC checkpoint, whose critic is
-    # untrained, so that random advantages do not move a good policy.
-    value_warmup_updates: int = 0
-    # Reset the Gaussian policy's log standard deviation at the start (a BC checkpoint never trained it; None
-    # keeps it).
-    initial_log_std: float | None = None
+    # untrained, so that random advantages do not move a good policy (Table 2: 0).
+    value_warmup_updates: int = 2
+    # Reset the Gaussian policy's log standard deviation at the start of a run (a BC checkpoint never trained it;
+    # the mazes' discrete actions have none). --ppo.initial_log_std=null keeps the policy's (Table 2).
+    initial_log_std: float | None = -2.0
     # Scale the rewards the losses see by the running standard deviation of the discounted return
     # (stable-baselines3's VecNormalize; the paper does not say). The env's rewards and the logged returns keep
     # the env's units. The mazes need it: their +100 goal and -20 a step near walls otherwise reach a critic
@@ -128,6 +137,29 @@ class PPOConfig:
         for name in ("ent_coef", "vf_coef", "weight_decay", "max_grad_norm"):
             if getattr(self, name) < 0:
                 raise ValueError(f"ppo.{name} must be >= 0, got {getattr(self, name)}")
+
+
+# Supplementary Table 2's PPO as the paper ran it, from where the defaults above differ (the fields added for
+# fine-tuning off): what an RL checkpoint written before a field existed was trained with (stages.trained_ppo),
+# and the flags that give the paper's PPO from lerobot-dcrl-rl (docs/rl.md).
+TABLE_2 = {
+    "learning_rate": 3e-4,
+    "actor_learning_rate": None,
+    "value_warmup_updates": 0,
+    "actor_warmup_updates": 0,
+    "bc_coef": 0.0,
+    "bc_coef_decay": 1.0,
+    "target_kl": None,
+    "initial_log_std": None,
+}
+
+
+def ppo_flags(settings: dict) -> list[str]:
+    """``--ppo.<name>=<value>`` for each setting (None as draccus spells it: ``null``)."""
+    return [f"--ppo.{name}={'null' if value is None else value}" for name, value in settings.items()]
+
+
+TABLE_2_FLAGS = ppo_flags(TABLE_2)
 
 
 @dataclass

@@ -32,6 +32,7 @@ from lerobot_dcrl.extras import pyplot
 from lerobot_dcrl.lerobot_compat import tracking_off_flags
 from lerobot_dcrl.reporting.tables import markdown_table, save_figure, write_result
 from lerobot_dcrl.rl.checkpoint import read_metrics
+from lerobot_dcrl.rl.configuration_rl import TABLE_2_FLAGS
 
 REPO_ID = "local/dcrl_rl_proof"
 METRICS = ("success", "return", "discounted_return")
@@ -94,7 +95,8 @@ def train_stages(s: ProofSettings, work: Path) -> dict[str, Path]:
         start = ["--resume=true"] if (rl / "checkpoints").is_dir() else [f"--policy.path={bc_checkpoint}"]
         run([BIN / "lerobot-dcrl-rl", *start, "--env.type=dcrl_metaworld", f"--env.task={s.tasks}",
              f"--env.demo_repo_id={REPO_ID}", f"--env.demo_root={data}", "--env.render_frames=false",
-             f"--n_envs={s.n_envs}", f"--total_frames={s.frames}", f"--ppo.learning_rate={s.learning_rate}", f"--ppo.bc_coef={s.bc_coef}",
+             f"--n_envs={s.n_envs}", *TABLE_2_FLAGS,  # the PPO it was measured with, then its own settings
+             f"--total_frames={s.frames}", f"--ppo.learning_rate={s.learning_rate}", f"--ppo.bc_coef={s.bc_coef}",
              "--ppo.value_warmup_updates=2", f"--ppo.initial_log_std={s.initial_log_std}", f"--output_dir={rl}"],
             work / f"{rl.name}.log")  # fmt: skip
         (rl / "done").write_text("")
