@@ -49,15 +49,18 @@ def row_errors(rows: Sequence) -> list[list[float]]:
 
 
 def success_bars(ax, tasks: Sequence[str], series: Mapping[str, Mapping[str, tuple[float, Sequence[float]]]],
-                 tick_labels: Sequence[str] | None = None, rotation: float = 20) -> None:  # fmt: skip
+                 tick_labels: Sequence[str] | None = None, rotation: float = 20,
+                 colors: Mapping[str, object] | None = None) -> None:  # fmt: skip
     """Grouped bars on ``ax``: per task, one bar per series (``label -> task -> (success, its 95% interval)``),
-    each with its interval; a task a series did not measure is left empty."""
+    each with its interval; a task a series did not measure is left empty. ``colors``: a colour per label (the
+    same series in the same colour across panels; None: matplotlib's cycle)."""
     width = 0.8 / len(series)
     for i, (label, measured) in enumerate(series.items()):
         shown = [(j, task) for j, task in enumerate(tasks) if task in measured]
         rates = [measured[task][0] for _, task in shown]
         ax.bar([j + (i - (len(series) - 1) / 2) * width for j, _ in shown], rates, width, capsize=2, label=label,
-               yerr=interval_errors(rates, [measured[task][1] for _, task in shown]))  # fmt: skip
+               yerr=interval_errors(rates, [measured[task][1] for _, task in shown]),
+               **({"color": colors[label]} if colors else {}))  # fmt: skip
     ax.set_xticks(range(len(tasks)), tick_labels or tasks, rotation=rotation, ha="right", fontsize=7)
     ax.set(ylabel="success (95% interval)", ylim=(0, 1.05))
 

@@ -298,11 +298,11 @@ def markdown(report: dict) -> str:
 def figure(report: dict, png: Path) -> Path:
     plt = pyplot()
     variants = report["variants"]
-    fig, axes = plt.subplots(len(variants), 1, figsize=(12, 4 * len(variants)), squeeze=False)
-    for ax, name in zip(axes[:, 0], variants, strict=True):
+    fig, axes = plt.subplots(len(variants), 1, figsize=(14, 4 * len(variants)), squeeze=False)
+    panels = {}
+    for name in variants:
         rows = [r for r in map(ResultRow.from_json, report["rows"])
                 if r["variant"] == name and r["split"] == "test" and r["task"] != "all"]  # fmt: skip
-        mazes = sorted({split_goal_task(r["task"])[0] for r in rows})
         series = {}
         for r in rows:
             label = (
@@ -311,11 +311,18 @@ def figure(report: dict, png: Path) -> Path:
                 else r["policy"]
             )
             series.setdefault(label, {}).setdefault(split_goal_task(r["task"])[0], []).append(r)
+        panels[name] = (sorted({split_goal_task(r["task"])[0] for r in rows}), series)
+    labels = list(dict.fromkeys(label for _, series in panels.values() for label in series))
+    palette = plt.get_cmap("tab20").colors
+    colors = {
+        label: palette[i % len(palette)] for i, label in enumerate(labels)
+    }  # one per label, every panel
+    for ax, (name, (mazes, series)) in zip(axes[:, 0], panels.items(), strict=True):
         bars = {label: {m: (float(np.mean([r.success for r in by[m]])), _pooled_ci(by[m])) for m in by}
                 for label, by in series.items()}  # fmt: skip
-        success_bars(ax, mazes, bars, mazes)
-        ax.set(title=f"variant {name}: held-out mazes", ylabel="success")
-        ax.legend(fontsize=6, ncol=3)
+        success_bars(ax, mazes, bars, mazes, colors=colors)
+        ax.set(title=f"variant {name}: held-out mazes", ylabel="success (95% interval)")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))  # beside the bars, not over them
     return save_figure(fig, png, dpi=110)
 
 
