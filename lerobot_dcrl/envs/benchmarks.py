@@ -112,10 +112,9 @@ METAWORLD = Benchmark(
     paper_state_indices=metaworld_tasks.PAPER_STATE_INDICES,  # 13 of the 39 (supplementary 4.1.2)
     env_options=("--env.render_frames=false",),  # no frames: software rendering costs ~150 ms each
     # the Gaussian's standard deviation reset to e^-2 = 0.14 (BC never trained it), so that the rollouts act about
-    # as the deterministic evaluation does (round 2 of results/rl_vs_bc; e^-1 until 2026-12-24), and
-    # stable-baselines3's early stop at a KL of 1.5 x 0.02 (without it, fold 1's first policy update moved the BC
-    # policy by a KL of 0.59, and its training-task success fell from 54% to 35% on average: docs/results.md)
-    rl_options=("--ppo.initial_log_std=-2.0", "--ppo.target_kl=0.02"),
+    # as the deterministic evaluation does (round 2 of results/rl_vs_bc; e^-1 until 2026-12-24). (The early stop
+    # at a KL of 1.5 x 0.02 is the scales' RL recipe since 2026-12-24, for both benchmarks: scales.py.)
+    rl_options=("--ppo.initial_log_std=-2.0",),
     n_folds=metaworld_tasks.N_FOLDS,
     simulator_modules=("metaworld", "metaworld.policies"),
 )

@@ -79,10 +79,14 @@ SCALES = {
         # the RL recipe of the issue "An RL stage that improves what it starts from" (docs/rl.md): round 2 of the
         # equal-CPU comparison (results/rl_vs_bc_r2.md), chosen over round 1's on fold 1's training tasks: the
         # actor's warm-up at its own rate 1e-5 (the critic's 1e-4), the BC term at a constant weight 2, the
-        # benchmark's rl_options (Meta-World: log std -2, target_kl 0.02); 1.6 M frames. Its stages and cells are
-        # train/dcrl_r2, eval/.../dcrl_r2 (round 1's keep their plain names: Setting.rl_recipe_name)
+        # early stop at a KL of 1.5 x 0.02 (stable-baselines3's; without it, fold 1's first policy update moved the
+        # BC policy by a KL of 0.59 and its training-task success fell from 54% to 35%: docs/results.md; on both
+        # benchmarks since 2026-12-24: a maze update without it ran all 6 epochs, 235-262 s, docs/rl.md), the
+        # benchmark's rl_options (Meta-World: log std -2); 1.6 M frames. Its stages and cells are train/dcrl_r2,
+        # eval/.../dcrl_r2 (round 1's keep their plain names: Setting.rl_recipe_name)
         rl=RLBudget(frames=1_600_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2,
-                    actor_warmup_updates=8, bc_coef=2.0, bc_coef_decay=1.0, actor_learning_rate=1e-5, recipe="r2"),
+                    actor_warmup_updates=8, bc_coef=2.0, bc_coef_decay=1.0, actor_learning_rate=1e-5, target_kl=0.02,
+                    recipe="r2"),
         reptile=ReptileBudget(outer_updates=60, inner_updates=25, batch_size=32, save_every=10),
         evaluation=EvalBudget(episodes=10, batch_size=5),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 5), finetune_max_steps=100, finetune_methods=("dcrl",),
@@ -91,7 +95,8 @@ SCALES = {
     "paper": Scale(
         name="paper", train_tasks=None, test_tasks=None, episodes=200,
         bc=BCBudget(steps=ASSUMED_PAPER_BC_STEPS, batch_size=256, save_freq=10_000, early_stopping_share=0.1),
-        rl=RLBudget(frames=250_000_000, n_envs=48, n_steps=1024, learning_rate=3e-4, value_warmup_updates=2),
+        rl=RLBudget(frames=250_000_000, n_envs=48, n_steps=1024, learning_rate=3e-4, value_warmup_updates=2,
+                    target_kl=0.02),
         reptile=ReptileBudget(outer_updates=1000, inner_updates=250, batch_size=256, save_every=50, early_stopping_share=0.1),
         evaluation=EvalBudget(episodes=300, batch_size=10),
         n_demos=(1, 2, 3, 4, 5), finetune_ks=(1, 2, 3, 4, 5), finetune_max_steps=10_000,

@@ -199,6 +199,7 @@ class RLBudget:
     bc_coef: float = 0.0
     bc_coef_decay: float = 1.0
     actor_learning_rate: float | None = None  # --ppo.actor_learning_rate (None: the critic's, learning_rate)
+    target_kl: float | None = None  # --ppo.target_kl: an update's epochs stop at a KL of 1.5 x it (None: all)
     # the recipe's name, appended to the directories of the RL stages trained with it (train/dcrl_<recipe>) and
     # of their cells, so that a recipe changed since is never resumed, reused or reported as the new one's
     recipe: str = ""
@@ -220,8 +221,11 @@ def rl_flags(
         "actor_warmup_updates": budget.actor_warmup_updates,
         "bc_coef": budget.bc_coef,
         "bc_coef_decay": budget.bc_coef_decay,
+        "target_kl": budget.target_kl,
         # None stands for the critic's rate (PPOConfig); spelt as that rate, as trained_ppo reads it
-        "actor_learning_rate": budget.actor_learning_rate or budget.learning_rate,
+        "actor_learning_rate": budget.learning_rate
+        if budget.actor_learning_rate is None
+        else budget.actor_learning_rate,
     }
     recipe.update(f.removeprefix("--ppo.").split("=", 1) for f in bench.rl_options if f.startswith("--ppo."))
     return [f"--policy.path={start}", *bench.env_args, f"--env.task={','.join(tasks)}",
