@@ -1,5 +1,5 @@
 # The commands a new user needs (see README):
-#   make quickstart   set up (if needed), then few-shot imitation with a committed checkpoint (~5 min)
+#   make quickstart   set up (if needed), then few-shot imitation with a committed checkpoint (minutes: README)
 #   make pipeline     set up (if needed), then export -> lerobot-train dcrl -> lerobot-dcrl-rl -> lerobot-eval (smoke scale)
 #   make test         set up (if needed), lint, and run the fast tests (no command-line tool started; the quick loop)
 #   make test-all     set up (if needed), lint, and run every test (the slow end-to-end ones too; CI runs this)

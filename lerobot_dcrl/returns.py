@@ -10,7 +10,6 @@ evaluated episode) all compute them here.
 import numpy as np
 
 DISCOUNT = 0.99  # the paper's gamma
-EPISODE_METRICS = ("success", "return", "discounted_return", "episode_length")
 
 
 def discounted_return(

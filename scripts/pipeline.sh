@@ -11,7 +11,7 @@
 #   7. the COMMITTED pretrained maze checkpoint (pretrained/dcrl_maze_cpu: DCBC+MT then DCRL at the cpu scale,
 #      see its README) on the 10 held-out mazes MAP51-60 with no demonstration and with 3 of the maze's own,
 #      to show what the demonstrations do for a policy trained with them (at that budget: little).
-# Re-running reuses what exists (delete outputs/pipeline to start over). `make pipeline` runs it; the 5-minute
+# Re-running reuses what exists (delete outputs/pipeline to start over). `make pipeline` runs it; the few-minute
 # `make quickstart` (scripts/quickstart.sh) shows few-shot imitation with a committed checkpoint instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."

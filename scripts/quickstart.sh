@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Few-shot imitation in about 5 minutes on 2 CPU cores, with real LeRobot tools and a COMMITTED checkpoint:
+# Few-shot imitation in minutes on 2 CPU cores (the README gives the measured times), with real LeRobot tools and a COMMITTED checkpoint:
 # pretrained/dcbc_mt_metaworld_fold1_heldout_cpu (DCBC+MT, trained by lerobot-train on fold 1's 45 training tasks only,
 # see its README) on two of fold 1's HELD-OUT tasks, which it never saw, on the same 10 seeds per task, shown
 #   own    one demonstration of the task itself,

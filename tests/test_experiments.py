@@ -502,7 +502,10 @@ def test_an_rl_stage_of_another_recipe_is_refused_not_reused(tmp_path, monkeypat
     flags = stages.rl_flags(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget)
     ppo = dict(f.removeprefix("--ppo.").split("=", 1) for f in flags if f.startswith("--ppo."))
     typed = {k: None if v == "null" else float(v) for k, v in ppo.items()}
-    for predated in ("actor_learning_rate", "actor_warmup_updates"):  # older than them: they count as Table 2's
+    for predated in (
+        "actor_learning_rate",
+        "actor_warmup_updates",
+    ):  # older than them: they count as Table 2's
         del typed[predated]  # (PPOConfig's defaults today are 1e-5 and 8: the stage would be refused)
     (stored / RL_CONFIG_NAME).write_text(json.dumps({"ppo": typed}))
     (out / "done").write_text("")

@@ -19,7 +19,8 @@ the value-only phase. ``ppo_update``'s probe records, without changing the updat
   means (in units of the policy's standard deviation) on held-aside steps: episodes of the previous update,
   which this update does not train on.
 
-Writes ``<out>.json`` (every record and the run's metrics.jsonl rows) and prints a summary. ``--rl_options`` adds flags to the RL stage (to
+Writes ``<out>.json`` (every record, the run's metrics.jsonl rows and the exact ``flags`` it ran with: the committed
+measurements ran with the recipes of their day, docs/rl.md) and prints a summary. ``--rl_options`` adds flags to the RL stage (to
 measure a candidate fix the same way).
 """
 

@@ -20,7 +20,8 @@
   The paper's BC step count is our assumption (``ASSUMED_PAPER_BC_STEPS``): Table 3 gives the batch size
   (256) and early stopping, not a number of steps.
 - ``paper``: the paper's budgets (about 250 million RL frames per benchmark with 45-50 training
-  environments, Table 2-4 settings, 300 evaluation episodes); for a GPU machine (``--device``), not run here.
+  environments, Table 2-4 settings (the RL stage's from the DCBC+MT checkpoint with 2 value-only updates and
+  the early stop at a KL of 1.5 x 0.02), 300 evaluation episodes); for a GPU machine (``--device``), not run here.
 
 The values a sweep leaves out at a scale are taken from the few-shot experiment (sigma 0, all training
 tasks, no dropout, the normal demonstrator), so a figure always has its reference point.

@@ -3,7 +3,8 @@
 Parsed by draccus like ``lerobot-train``'s: ``--policy.path=<lerobot-train checkpoint>/pretrained_model`` (a
 ``dcrl`` checkpoint, e.g. the imitation pipeline's) or ``--policy.type=dcrl`` (from scratch),
 ``--env.type=dcrl_metaworld --env.task=fold3-train --env.demo_root=<dataset>`` (the training tasks and the
-dataset their demonstrations are drawn from), ``--ppo.*`` (supplementary Table 2) and the run's own fields.
+dataset their demonstrations are drawn from), ``--ppo.*`` (supplementary Table 2's PPO, with the fine-tuning
+recipe of docs/rl.md as its defaults: ``PPOConfig``) and the run's own fields.
 """
 
 import datetime as dt
