@@ -213,3 +213,27 @@ def test_remeasure_replaces_only_the_cards_measured_section(tmp_path):
     assert after[:cut] == before[:cut]  # how it was trained: kept
     assert after[after.index("## Citation") :] == before[before.index("## Citation") :]
     assert (published / "model.safetensors").read_bytes() == weights
+
+
+def test_an_rl_checkpoints_card_states_the_ppo_recipe_it_was_trained_with(tmp_path):
+    """The published card of an RL checkpoint gives the PPO settings a recipe may change from Table 2, read from
+    its ``rl_config.json`` (a setting the file predates counts as Table 2's); a BC checkpoint's says nothing."""
+    import json
+
+    from lerobot_dcrl.experiments.pretrained import rl_settings_text
+    from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME
+
+    assert rl_settings_text(tmp_path) == "" and rl_settings_text(None) == ""  # no rl_config.json: BC
+    recipe = {"learning_rate": 1e-4, "actor_learning_rate": 1e-5, "actor_warmup_updates": 8, "bc_coef": 2.0,
+              "value_warmup_updates": 2, "target_kl": 0.02, "initial_log_std": -2.0, "normalize_rewards": False}  # fmt: skip
+    (tmp_path / RL_CONFIG_NAME).write_text(json.dumps({"ppo": recipe}))
+    text = rl_settings_text(tmp_path)
+    for flag in ("--ppo.actor_learning_rate=1e-05", "--ppo.actor_warmup_updates=8", "--ppo.bc_coef=2.0",
+                 "--ppo.target_kl=0.02", "--ppo.initial_log_std=-2.0", "--ppo.bc_coef_decay=1.0"):  # fmt: skip
+        assert flag in text, flag
+    (tmp_path / RL_CONFIG_NAME).write_text(
+        json.dumps({"ppo": {"learning_rate": 3e-4, "value_warmup_updates": 2}})
+    )
+    older = rl_settings_text(tmp_path)  # before the fine-tuning settings existed: Table 2's
+    assert "--ppo.actor_warmup_updates=0" in older and "--ppo.target_kl=null" in older
+    assert "--ppo.actor_learning_rate=0.0003" in older  # None: the rate it stands for

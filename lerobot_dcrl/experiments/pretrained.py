@@ -74,10 +74,12 @@ def measured_section(rows: list[dict], fold: int | None = None) -> str:
 
 
 def training_text(
-    report: dict, benchmark: str, policy: str, fold: int | None, code: str | None = None
-) -> str:
-    """How ``policy`` was trained, from the budgets and training curves the result records; ``code``: which code
-    trained and evaluated it (default: the result's ``measured_with``, or its commit)."""
+    report: dict, benchmark: str, policy: str, fold: int | None, code: str | None = None,
+    checkpoint: Path | None = None,
+) -> str:  # fmt: skip
+    """How ``policy`` was trained, from the budgets and training curves the result records (and an RL checkpoint's
+    PPO settings: ``rl_settings_text``); ``code``: which code trained and evaluated it (default: the result's
+    ``measured_with``, or its commit)."""
     budget = report["budgets"][benchmark]
     if "bc" not in budget:
         raise ValueError(f"the result evaluated given {benchmark} checkpoints (--checkpoints): it does not say how "
@@ -96,10 +98,22 @@ def training_text(
         frames = curve[-1][0] if curve else rl["frames"]
         text += (f"; then `lerobot-dcrl-rl`, {frames:,} frames ({frames / rl['frames'] * paper['rl_frames']:.2%} of the paper's) in "
                  f"{rl['n_envs']} sub-envs, learning rate {rl['learning_rate']:g}, {rl['value_warmup_updates']} "
-                 f"value warm-up updates, `{' '.join(get_benchmark(benchmark).rl_options)}` (`rl_config.json` has every "
-                 "RL setting)")  # fmt: skip
+                 f"value warm-up updates{rl_settings_text(checkpoint) or ' (`rl_config.json` has every RL setting)'}")  # fmt: skip
     code = code or report.get("measured_with") or f"the plugin of commit `{report['commit'][:7]}`"
     return f"{text}. Code: {code}."
+
+
+def rl_settings_text(checkpoint: Path | None) -> str:
+    """The PPO settings an RL checkpoint was trained with where a recipe may differ from Table 2 (its
+    ``rl_config.json``: ``stages.checkpoint_ppo``), as the card's clause; empty for a BC checkpoint."""
+    from lerobot_dcrl.experiments.stages import checkpoint_ppo
+    from lerobot_dcrl.rl.configuration_rl import TABLE_2, ppo_flags
+
+    ppo = None if checkpoint is None else checkpoint_ppo(checkpoint)
+    if ppo is None:
+        return ""
+    recipe = {name: ppo[name] for name in (*TABLE_2, "normalize_rewards")}
+    return f" (its PPO beyond Table 2's other settings: `{' '.join(ppo_flags(recipe))}`; `rl_config.json` has every RL setting)"
 
 
 def _source_and_destination(checkpoint: Path, output_dir: Path, overwrite: bool) -> tuple[Path, Path]:
@@ -131,7 +145,7 @@ def publish(checkpoint: Path, output_dir: Path, report: dict, benchmark: str, po
     with building(output_dir) as staging:
         _copy_checkpoint(checkpoint, staging)
         write_model_card(staging, config, get_benchmark(benchmark).repo_id,
-                         training_text(report, benchmark, policy, fold, code),
+                         training_text(report, benchmark, policy, fold, code, checkpoint),
                          f"{measured_section(rows, fold)}\n\n{measured_with(report)}",
                          eval_task=None if fold is None else f"fold{fold}", benchmark=benchmark)  # fmt: skip
     return output_dir
@@ -178,8 +192,11 @@ def heldout_measured_section(rows: list[dict], fold: int) -> str:
     return "\n".join(lines)
 
 
-def heldout_training_text(report: dict, policy: str, fold: int, code: str) -> str:
-    """How a policy of ``few_shot_heldout`` was trained, from the budgets its result records."""
+def heldout_training_text(
+    report: dict, policy: str, fold: int, code: str, checkpoint: Path | None = None
+) -> str:
+    """How a policy of ``few_shot_heldout`` was trained, from the budgets its result records (and an RL
+    checkpoint's PPO settings: ``rl_settings_text``)."""
     budgets = report["budgets"]
     bc, rl = budgets["bc"], budgets["rl"]
     text = (f"{POLICIES[policy]} at the `{budgets['scale']}` scale (`python -m "
@@ -188,7 +205,7 @@ def heldout_training_text(report: dict, policy: str, fold: int, code: str) -> st
             f"({budgets['paper_fraction_bc']:.1%} of the 100k x 256 we assume for the paper, whose Table 3 gives no "
             "step count)")  # fmt: skip
     if policy != "dcbc_mt":
-        text += f"; then `lerobot-dcrl-rl`, {rl['frames']:,} frames in {rl['n_envs']} sub-envs"
+        text += f"; then `lerobot-dcrl-rl`, {rl['frames']:,} frames in {rl['n_envs']} sub-envs{rl_settings_text(checkpoint)}"
     return f"{text}. Code: {code}."
 
 
@@ -207,7 +224,7 @@ def publish_heldout(checkpoint: Path, output_dir: Path, report: dict, policy: st
     with building(output_dir) as staging:
         _copy_checkpoint(checkpoint, staging)
         write_model_card(staging, config, get_benchmark("metaworld").repo_id,
-                         heldout_training_text(report, policy, fold, code),
+                         heldout_training_text(report, policy, fold, code, checkpoint),
                          f"{heldout_measured_section(rows, fold)}\n\n{measured_with(report)}",
                          eval_task=f"fold{fold}", benchmark="metaworld")  # fmt: skip
     return output_dir
@@ -242,8 +259,11 @@ def maze_measured_section(report: dict, variant: str, policy: str) -> str:
     return "\n".join(lines)
 
 
-def maze_training_text(report: dict, variant: str, policy: str, code: str) -> str:
-    """How a policy of ``maze_few_shot`` was trained, from the budgets its result records."""
+def maze_training_text(
+    report: dict, variant: str, policy: str, code: str, checkpoint: Path | None = None
+) -> str:
+    """How a policy of ``maze_few_shot`` was trained, from the budgets its result records (and an RL checkpoint's
+    PPO settings: ``rl_settings_text``)."""
     bc = report["budgets"]["bc"]
     data = {"hidden_goal": "20 planner episodes of each of the 250 training (maze, goal) tasks of MAP01-50 "
                            "(`lerobot-dcrl-export --benchmark maze --expert planner --tasks train_goals`; the goal is "
@@ -255,7 +275,7 @@ def maze_training_text(report: dict, variant: str, policy: str, code: str) -> st
             "(`--policy.state_features=maze_egocentric`: heading as (cos, sin), the goal offset in the agent's frame; "
             "docs/deviations.md)")  # fmt: skip
     if policy not in ("dcbc_mt", "no_demo_bc"):
-        text += f"; then `lerobot-dcrl-rl`, {report['budgets']['rl']['frames']:,} frames"
+        text += f"; then `lerobot-dcrl-rl`, {report['budgets']['rl']['frames']:,} frames{rl_settings_text(checkpoint)}"
     return f"{text}. Code: {code}."
 
 
@@ -282,7 +302,7 @@ def publish_maze(checkpoint: Path, output_dir: Path, report: dict, policy: str, 
         saved = json.loads((staging / "config.json").read_text())
         saved["action_selection"] = selections.pop()  # what the card's rows measured
         write_text(staging / "config.json", json.dumps(saved, indent=4) + "\n")
-        write_model_card(staging, config, get_benchmark("maze").repo_id, maze_training_text(report, variant, policy, code),
+        write_model_card(staging, config, get_benchmark("maze").repo_id, maze_training_text(report, variant, policy, code, checkpoint),
                          f"{measured}\n\n{measured_with(report)}", eval_task=MAZE_TEST_TASKS[variant], benchmark="maze")  # fmt: skip
     return output_dir
 

@@ -265,12 +265,18 @@ def _same_setting(flag_value: str, stored) -> bool:
 
 
 def trained_ppo(out: Path) -> dict | None:
-    """The PPO settings the RL stage at ``out`` was trained with (its newest checkpoint's ``rl_config.json``;
-    settings it predates count as Table 2's, the defaults of their day; an actor rate of None as the rate it
-    stands for, ``learning_rate``), or None before its first checkpoint."""
+    """The PPO settings the RL stage at ``out`` was trained with (its newest checkpoint's: ``checkpoint_ppo``), or
+    None before its first checkpoint."""
+    return checkpoint_ppo(out / "checkpoints" / "last" / PRETRAINED)
+
+
+def checkpoint_ppo(pretrained: Path) -> dict | None:
+    """The PPO settings an RL checkpoint (a ``pretrained_model`` directory) was trained with, from its
+    ``rl_config.json`` (settings it predates count as Table 2's, the defaults of their day; an actor rate of None
+    as the rate it stands for, ``learning_rate``); None for a checkpoint no RL stage wrote."""
     from lerobot_dcrl.rl.configuration_rl import RL_CONFIG_NAME, TABLE_2, PPOConfig
 
-    stored = out / "checkpoints" / "last" / PRETRAINED / RL_CONFIG_NAME
+    stored = Path(pretrained) / RL_CONFIG_NAME
     if not stored.is_file():
         return None
     ppo = {**asdict(PPOConfig()), **TABLE_2, **json.loads(stored.read_text())["ppo"]}
