@@ -272,6 +272,23 @@ def test_the_folds_share_one_export_of_the_fifty_tasks(tmp_path):
     assert not (fold3.work / "data" / "plain").is_symlink()
 
 
+def test_a_fold_run_alone_uses_another_folds_finished_export(tmp_path):
+    """``exported_fold``: ``--folds='[4]'`` beside fold 1's complete export links it instead of exporting the 50
+    tasks again (15-20 min); an export still in progress (no provenance file) is not taken."""
+    from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
+    from lerobot_dcrl.experiments.cli import setting_for
+
+    fold1, fold2, fold4 = (setting_for("metaworld", k, "cpu", tmp_path, "cpu") for k in (1, 2, 4))
+    (fold2.work / "data" / "plain").mkdir(parents=True)  # fold 2's export stopped part-way
+    assert few_shot_heldout.exported_fold(fold4).work == fold4.work  # none finished: its own
+    (fold1.work / "data" / "plain" / PROVENANCE_FILE).parent.mkdir(parents=True)
+    (fold1.work / "data" / "plain" / PROVENANCE_FILE).write_text("{}")
+    first = few_shot_heldout.exported_fold(fold4)
+    assert first.work == fold1.work
+    few_shot_heldout.share_export(first, fold4)
+    assert (fold4.work / "data" / "plain").resolve() == (fold1.work / "data" / "plain").resolve()
+
+
 def test_rl_vs_bc_decides_the_registered_claims_from_paired_cells(heldout, tmp_path):
     """The equal-CPU comparison on the smoke stages: every arm's cells (the held-out experiment's own, cached),
     the four registered claims decided by the rule, B's per-update curve, and the figure."""

@@ -44,6 +44,7 @@ import numpy as np
 from lerobot_dcrl.atomic import building, write_text
 from lerobot_dcrl.cli_errors import one_line_errors
 from lerobot_dcrl.cli_flags import parse_config
+from lerobot_dcrl.demos.dataset import PROVENANCE_FILE
 from lerobot_dcrl.envs.benchmarks import family_derangement
 from lerobot_dcrl.evaluation import paired
 from lerobot_dcrl.evaluation.paired import RULE, Claim, find_claim, verdict
@@ -172,6 +173,16 @@ def share_export(first: Setting, s: Setting) -> None:
     if s.work != first.work and same_tasks(first, s) and not (ours.exists() or ours.is_symlink()):
         ours.parent.mkdir(parents=True, exist_ok=True)
         ours.symlink_to(theirs.resolve())
+
+
+def exported_fold(s: Setting) -> Setting:
+    """A fold beside ``s`` (the same work root and scale) whose export of the 50 tasks is complete, to share
+    (``share_export``): a run of one fold uses another's export instead of exporting again; ``s`` if none has."""
+    for k in range(1, s.bench.n_folds + 1):
+        other = setting_for(s.benchmark, k, s.scale.name, s.work.parent, s.device, s.tracking)
+        if (other.work / "data" / "plain" / PROVENANCE_FILE).is_file() and same_tasks(other, s):
+            return other
+    return s
 
 
 def trained_policies(
@@ -765,8 +776,9 @@ def write_results(
 ) -> dict:
     """Train (cached) and evaluate (cached) every fold's ``policies``, decide the claims (a claim whose cells are
     missing reads "not measured"), write ``<results>.json``, ``.md`` and ``.png``."""
-    for s in settings[1:]:
-        share_export(settings[0], s)
+    first = exported_fold(settings[0])
+    for s in settings:
+        share_export(first, s)
     cells = [cell for s in settings for cell in fold_cells(s, curve=s.fold == CURVE_FOLD, policies=policies)]
     derangements = {s.fold: family_derangement(s.test_tasks, s.bench.task_family, 0) for s in settings}
     if cells and any(c.split == "train" for c in cells):
