@@ -68,7 +68,7 @@ class PPOConfig:
     # Stop an update's epochs at the first minibatch whose approximate KL from the rollout's policy exceeds
     # 1.5 x target_kl (stable-baselines3's PPO; None: all n_epochs, the paper's). A fine-tuned BC policy can
     # need it: on Meta-World fold 1 at the cpu scale the first policy update moved it by a KL of 0.59 and its
-    # training-task success fell by a third (docs/results.md). (No percent signs here: argparse formats help.)
+    # training-task success fell by a third (docs/results.md).
     # --ppo.target_kl=null: no early stop (Table 2).
     target_kl: float | None = 0.02
     # Standardize the advantages over each update's steps (stable-baselines3 does it per minibatch; ours hold
