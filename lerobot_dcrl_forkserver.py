@@ -21,13 +21,27 @@ import sys
 PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
 
 
-def die_with_parent() -> None:
-    """Arm this process to be SIGKILLed when its parent dies; call it first thing in a worker process."""
+def die_with_parent(signum: int = signal.SIGKILL) -> None:
+    """Arm this process to get ``signum`` (SIGKILL: to end at once) when its parent dies; call it first thing in a
+    worker process."""
     if not sys.platform.startswith("linux"):
         return
     libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL) != 0:
+    if libc.prctl(PR_SET_PDEATHSIG, signum) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+
+
+def _close_and_exit(signum, frame) -> None:
+    signal.alarm(10)  # closing must not hang it: SIGALRM's default action ends it in 10 s at the latest
+    raise SystemExit(128 + signum)
+
+
+def close_with_parent() -> None:
+    """Arm a worker to close its envs and exit when its parent dies: SIGTERM raises SystemExit in it, so that its
+    ``finally`` closes the envs. For envs that own processes of their own (a VizDoom game runs its own binary,
+    which a SIGKILLed worker would leave running, orphaned, with its memory); within 10 s whatever happens."""
+    signal.signal(signal.SIGTERM, _close_and_exit)
+    die_with_parent(signal.SIGTERM)
 
 
 die_with_parent()

@@ -153,6 +153,44 @@ def test_workers_killed_while_they_build_their_envs_die_with_the_main_process(tm
     assert not [p for p in alive if p.status() != psutil.STATUS_ZOMBIE], f"workers outlived the kill: {alive}"
 
 
+@pytest.mark.slow
+def test_a_killed_main_process_leaves_no_vizdoom_game_running(maze_root, tmp_path):
+    """A maze env's VizDoom game is a process of its own, a child of the worker: a SIGKILLed worker left it
+    running, orphaned (41 of them after one killed maze RL run, measured 2026-12-24). Armed with
+    ``close_with_parent``, a worker whose main process is killed closes its envs, and their games end with it."""
+    import psutil
+
+    script = tmp_path / "main.py"
+    script.write_text(
+        "import pathlib, sys, time\n"
+        "from lerobot_dcrl.envs.configs import DcrlMazeEnvConfig\n"
+        "from lerobot_dcrl.rl.envs import make_training_envs\n"
+        "if __name__ == '__main__':\n"
+        "    cfg = DcrlMazeEnvConfig(task='MAP01,MAP51', demo_root=sys.argv[1])\n"
+        "    envs = make_training_envs(['MAP01', 'MAP51'], cfg.env_factory(n_demos=None), 2, True, 2)\n"
+        "    envs.reset(seed=[0, 1])\n"
+        "    pathlib.Path(__file__).with_name('ready').touch()\n"
+        "    time.sleep(300)\n"
+    )
+    process = subprocess.Popen([sys.executable, str(script), str(maze_root)], cwd=tmp_path)
+    try:
+        deadline = time.time() + 240
+        while not (tmp_path / "ready").is_file():
+            assert process.poll() is None and time.time() < deadline, "the maze envs never started"
+            time.sleep(0.2)
+        below = psutil.Process(process.pid).children(recursive=True)
+        games = [p for p in below if p.name() == "vizdoom"]
+        assert len(games) >= 2, f"no VizDoom game among the workers' processes: {below}"
+    finally:
+        process.kill()
+        process.wait()
+    _, alive = psutil.wait_procs(below, timeout=20)
+    left = [p for p in alive if p.status() != psutil.STATUS_ZOMBIE]
+    for p in left:  # do not leave them to the next test
+        p.kill()
+    assert not left, f"processes outlived the killed main process: {left}"
+
+
 def test_rollout_log_probs_are_those_training_recomputes(rl_policy, exported_root):
     """Acting step by step through the cache (as evaluation does) and re-scoring whole episodes in one pass
     (as the PPO update does) must agree: otherwise the first probability ratio is not 1."""

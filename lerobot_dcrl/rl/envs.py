@@ -98,10 +98,11 @@ def _worker(pipe, factories: bytes) -> None:
     """A worker process: its sub-envs as a SyncVectorEnv, driven by (command, payload) messages. It is armed to
     die with the forkserver (which dies with the main process) before it unpickles its ``factories`` (they come
     cloudpickled: unpickling one imports its simulator) and builds its envs, seconds in which it does not read
-    its pipe; after that, the pipe's end of file ends it too."""
-    from lerobot_dcrl_forkserver import die_with_parent  # here: the main process must not arm itself
+    its pipe; after that, the pipe's end of file ends it too. It closes its envs as it goes (``close_with_parent``:
+    a maze's VizDoom games are processes of their own)."""
+    from lerobot_dcrl_forkserver import close_with_parent  # here: the main process must not arm itself
 
-    die_with_parent()
+    close_with_parent()
     envs = None
     try:
         envs = gym.vector.SyncVectorEnv(
