@@ -121,9 +121,8 @@ def rl_loop(
     env_cfg: DcrlMetaworldEnvConfig, n_envs: int, n_workers: int, updates: int, output_dir: Path
 ) -> dict[str, float]:
     """Frames per second of ``train`` (first update excluded: worker start-up and env construction)."""
-    ppo = PPOConfig(
-        **TABLE_2
-    )  # Table 2: every update a whole one (value-only or early-stopped ones flatter it)
+    # Table 2's PPO: every update a whole one (the recipe's value-only or early-stopped updates would flatter it)
+    ppo = PPOConfig(**TABLE_2)
     cfg = RLTrainConfig(
         env=env_cfg, policy=DcrlConfig(device="cpu"), ppo=ppo, n_envs=n_envs, n_workers=n_workers, max_demos=5,
         fixed_n_demos=True, total_frames=(updates + 1) * ppo.n_steps * n_envs, output_dir=output_dir,

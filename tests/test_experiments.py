@@ -417,12 +417,13 @@ def test_the_cpu_scales_rl_stage_runs_the_fixed_recipe():
     critic_rate = draccus.parse(PPOConfig, args=ppo_flags("cpu", actor_learning_rate=None))
     assert critic_rate.actor_learning_rate == critic_rate.learning_rate == 1e-4
     smoke = draccus.parse(PPOConfig, args=ppo_flags("smoke"))
-    assert (smoke.actor_warmup_updates, smoke.bc_coef, smoke.bc_coef_decay, smoke.value_warmup_updates) == (
-        0,
-        0,
-        1,
-        0,
+    smoke_recipe = (
+        smoke.actor_warmup_updates,
+        smoke.bc_coef,
+        smoke.bc_coef_decay,
+        smoke.value_warmup_updates,
     )
+    assert smoke_recipe == (0, 0, 1, 0)
     table_2 = draccus.parse(PPOConfig, args=[f.replace("--ppo.", "--", 1) for f in TABLE_2_FLAGS])
     assert (table_2.learning_rate, table_2.actor_learning_rate, table_2.target_kl, table_2.bc_coef) == (
         3e-4,
@@ -502,11 +503,10 @@ def test_an_rl_stage_of_another_recipe_is_refused_not_reused(tmp_path, monkeypat
     flags = stages.rl_flags(s.bench, tmp_path / "bc", tmp_path / "data", ["reach-v3"], out, budget)
     ppo = dict(f.removeprefix("--ppo.").split("=", 1) for f in flags if f.startswith("--ppo."))
     typed = {k: None if v == "null" else float(v) for k, v in ppo.items()}
-    for predated in (
-        "actor_learning_rate",
-        "actor_warmup_updates",
-    ):  # older than them: they count as Table 2's
-        del typed[predated]  # (PPOConfig's defaults today are 1e-5 and 8: the stage would be refused)
+    # a checkpoint older than these settings: they count as Table 2's (PPOConfig's defaults today, 1e-5 and 8,
+    # would have it refused)
+    for predated in ("actor_learning_rate", "actor_warmup_updates"):
+        del typed[predated]
     (stored / RL_CONFIG_NAME).write_text(json.dumps({"ppo": typed}))
     (out / "done").write_text("")
     ran = []

@@ -113,7 +113,7 @@ def rl_settings_text(checkpoint: Path | None) -> str:
     if ppo is None:
         return ""
     recipe = {name: ppo[name] for name in (*TABLE_2, "normalize_rewards")}
-    return f" (its PPO beyond Table 2's other settings: `{' '.join(ppo_flags(recipe))}`; `rl_config.json` has every RL setting)"
+    return f" (its PPO settings where a recipe may differ from Table 2's: `{' '.join(ppo_flags(recipe))}`; `rl_config.json` has every RL setting)"
 
 
 def _source_and_destination(checkpoint: Path, output_dir: Path, overwrite: bool) -> tuple[Path, Path]:

@@ -82,7 +82,7 @@ SCALES = {
         # actor's warm-up at its own rate 1e-5 (the critic's 1e-4), the BC term at a constant weight 2, the
         # early stop at a KL of 1.5 x 0.02 (stable-baselines3's; without it, fold 1's first policy update moved the
         # BC policy by a KL of 0.59 and its training-task success fell from 54% to 35%: docs/results.md; on both
-        # benchmarks since 2026-12-24: a maze update without it ran all 6 epochs, 235-262 s, docs/rl.md), the
+        # benchmarks since 2026-12-24, the whole recipe on both; a maze update has not reached it yet, docs/rl.md), the
         # benchmark's rl_options (Meta-World: log std -2); 1.6 M frames. Its stages and cells are train/dcrl_r2,
         # eval/.../dcrl_r2 (round 1's keep their plain names: Setting.rl_recipe_name)
         rl=RLBudget(frames=1_600_000, n_envs=16, n_steps=1024, learning_rate=1e-4, value_warmup_updates=2, n_workers=2,

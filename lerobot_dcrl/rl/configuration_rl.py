@@ -141,7 +141,7 @@ class PPOConfig:
 
 
 # Supplementary Table 2's PPO as the paper ran it, from where the defaults above differ (the fields added for
-# fine-tuning off): what an RL checkpoint written before a field existed was trained with (stages.trained_ppo),
+# fine-tuning off): what an RL checkpoint written before a field existed was trained with (stages.checkpoint_ppo),
 # and the flags that give the paper's PPO from lerobot-dcrl-rl (docs/rl.md).
 TABLE_2 = {
     "learning_rate": 3e-4,
